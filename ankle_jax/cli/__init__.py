@@ -1,0 +1,58 @@
+"""``ankle-jax`` command line: one subcommand per phase, each in its own module.
+
+Bad input is reported as one line on stderr with exit status 2 (``InputError`` from the
+boundary code), never as a traceback.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from ankle_jax import __version__
+from ankle_jax.errors import InputError
+
+
+class Group(click.Group):
+    """Turns ``InputError``, usage errors and file errors into a one-line message, exit 2."""
+
+    def main(self, args=None, prog_name=None, **extra):
+        try:
+            return super().main(args, prog_name, standalone_mode=False, **extra)
+        except click.exceptions.Exit as e:
+            sys.exit(e.exit_code)
+        except click.Abort:
+            click.echo("aborted", err=True)
+            sys.exit(130)
+        except click.ClickException as e:
+            hint = f" (see '{e.ctx.command_path} --help')" if getattr(e, "ctx", None) else ""
+            click.echo(f"error: {e.format_message()}{hint}", err=True)
+            sys.exit(2)
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except InputError as e:
+            click.echo(f"error: {e}", err=True)
+            sys.exit(2)
+        except OSError as e:
+            click.echo(f"error: {e.filename or ''}: {e.strerror or e}", err=True)
+            sys.exit(2)
+
+
+@click.group(cls=Group)
+@click.version_option(__version__, prog_name="ankle-jax")
+def main():
+    """Design-space explorer for active ankle prosthesis actuators (motor, gear ratio, springs)."""
+
+
+def _register():
+    from ankle_jax.cli import evaluate
+
+    for mod in (evaluate,):
+        for cmd in mod.COMMANDS:
+            main.add_command(cmd)
+
+
+_register()

@@ -1,0 +1,223 @@
+"""Gait data: one stride of ankle angle and torque as a smooth periodic signal.
+
+The model (paper §II-A) needs the required torque T and angle θ with up to three time
+derivatives (the SEA needs T̈ for the motor acceleration, eq. 14, and T⃛ for L·dI/dt in
+eq. 7). Raw gait tables are too coarse and noisy to differentiate, so a stride is fitted
+by a truncated Fourier series (least squares, any sample times) and evaluated analytically
+on a uniform grid of ``samples`` points per stride. The number of harmonics is the
+smoothing; the README tabulates how Table II moves with it.
+
+Sign frame (NOTES.md): θ dorsiflexion positive; the CSV moment is plantarflexor positive,
+so the torque the actuator applies to the foot is ``T = -moment`` (negative in stance).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import hashlib
+import io
+import math
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ankle_jax.errors import InputError
+
+
+
+def data_path(fname: str) -> Path:
+    """Path of a file shipped in the project's ``data/`` (packaged as ``ankle_jax.data``)."""
+    local = Path(__file__).resolve().parents[1] / "data" / fname  # a source checkout
+    if local.exists():
+        return local
+    from importlib.resources import files
+
+    return Path(str(files("ankle_jax.data").joinpath(fname)))
+
+
+#: Built-in datasets: name -> (file, stride time in s if the file is in percent of gait).
+BUILTIN = {
+    "winter1991": ("winter1991_natural_cadence_ankle.csv", 1.1396),
+    "winter2009": ("winter2009_appendix_stride_ankle.csv", None),
+}
+DEFAULT_GAIT = "winter1991"
+DEFAULT_MASS = 75.0
+DEFAULT_HARMONICS = 8
+DEFAULT_SAMPLES = 1000
+MIN_ROWS = 20
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Gait:
+    """One stride sampled uniformly: ``angle[k]`` and ``torque[k]`` are the k-th time derivatives.
+
+    angle: (4, N) θ, θ̇, θ̈, θ⃛ in rad, rad/s, rad/s², rad/s³.
+    torque: (4, N) T and its derivatives in N·m, N·m/s, ... (actuator torque on the foot,
+        dorsiflexion positive: eq. 1's T).
+    dt: sample spacing in s (stride time / N); integrals are ∑ f·dt, exact for the
+        band-limited parts and spectrally accurate for the rest.
+    """
+
+    angle: jax.Array
+    torque: jax.Array
+    dt: jax.Array
+    source: str = dataclasses.field(default="", metadata=dict(static=True))
+    sha256: str = dataclasses.field(default="", metadata=dict(static=True))
+    mass: float = dataclasses.field(default=DEFAULT_MASS, metadata=dict(static=True))
+    harmonics: int = dataclasses.field(default=DEFAULT_HARMONICS, metadata=dict(static=True))
+
+    @property
+    def samples(self) -> int:
+        return int(self.angle.shape[-1])
+
+    @property
+    def stride_time(self) -> float:
+        return float(self.dt) * self.samples
+
+    @property
+    def time(self) -> np.ndarray:
+        return np.arange(self.samples) * float(self.dt)
+
+    @property
+    def percent(self) -> np.ndarray:
+        return 100.0 * np.arange(self.samples) / self.samples
+
+
+@dataclasses.dataclass(frozen=True)
+class FourierSeries:
+    """y(t) = c0 + Σ_k a_k cos(kωt) + b_k sin(kωt), ω = 2π/period; fitted by least squares."""
+
+    period: float
+    cos: np.ndarray  # (K+1,) with cos[0] = c0
+    sin: np.ndarray  # (K+1,) with sin[0] = 0
+
+    @classmethod
+    def fit(cls, t: np.ndarray, y: np.ndarray, period: float, harmonics: int) -> "FourierSeries":
+        k = np.arange(harmonics + 1)
+        phase = 2.0 * math.pi * np.outer(t, k) / period
+        basis = np.concatenate([np.cos(phase), np.sin(phase[:, 1:])], axis=1)
+        coef, *_ = np.linalg.lstsq(basis, y, rcond=None)
+        return cls(period, coef[: harmonics + 1], np.concatenate([[0.0], coef[harmonics + 1 :]]))
+
+    def __call__(self, t: np.ndarray, derivative: int = 0) -> np.ndarray:
+        k = np.arange(self.cos.size)
+        w = 2.0 * math.pi * k / self.period
+        phase = np.outer(t, w) + derivative * math.pi / 2.0  # d/dt shifts each term by π/2
+        return (np.cos(phase) * self.cos + np.sin(phase) * self.sin) @ w**derivative
+
+
+def _read_table(text: str, name: str) -> dict[str, np.ndarray]:
+    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    if not lines:
+        raise InputError(f"{name}: no data rows")
+    reader = csv.reader(io.StringIO("\n".join(lines)))
+    header = [h.strip() for h in next(reader)]
+    rows = list(reader)
+    cols: dict[str, list[float]] = {h: [] for h in header}
+    for i, row in enumerate(rows, start=2):
+        if len(row) != len(header):
+            raise InputError(f"{name}: data row {i} has {len(row)} fields, header has {len(header)}")
+        for h, v in zip(header, row):
+            try:
+                cols[h].append(float(v))
+            except ValueError:
+                raise InputError(f"{name}: column '{h}' row {i}: not a number: {v.strip()!r}") from None
+    return {h: np.asarray(v, dtype=np.float64) for h, v in cols.items()}
+
+
+def _column(cols: dict[str, np.ndarray], name: str, *options: str) -> tuple[str, np.ndarray]:
+    for o in options:
+        if o in cols:
+            v = cols[o]
+            if not np.all(np.isfinite(v)):
+                raise InputError(f"{name}: column '{o}' has NaN or infinite values")
+            return o, v
+    raise InputError(f"{name}: missing column {' or '.join(repr(o) for o in options)}")
+
+
+def from_table(
+    text: str,
+    *,
+    name: str,
+    mass: float = DEFAULT_MASS,
+    stride_time: float | None = None,
+    harmonics: int = DEFAULT_HARMONICS,
+    samples: int = DEFAULT_SAMPLES,
+) -> Gait:
+    """Parse a gait CSV (documented in the README) and fit one stride.
+
+    ``percent_gait`` rows need ``stride_time``; ``time_s`` rows give it as last − first time
+    unless ``stride_time`` is set. A row at exactly one stride after the first closes the
+    cycle and is dropped (same phase as the first).
+    """
+    if not (math.isfinite(mass) and mass > 0):
+        raise InputError(f"mass: must be > 0 kg, got {mass}")
+    if harmonics < 1:
+        raise InputError(f"harmonics: must be >= 1, got {harmonics}")
+    if samples < 8 * harmonics:
+        raise InputError(f"samples: must be >= 8 x harmonics ({8 * harmonics}), got {samples}")
+    cols = _read_table(text, name)
+    tcol, t = _column(cols, name, "time_s", "percent_gait")
+    _, angle_deg = _column(cols, name, "ankle_angle_deg")
+    mcol, moment = _column(cols, name, "ankle_moment_Nm_per_kg", "ankle_moment_Nm")
+    if t.size < MIN_ROWS:
+        raise InputError(f"{name}: {t.size} samples, need at least {MIN_ROWS}")
+    if np.any(np.diff(t) <= 0):
+        raise InputError(f"{name}: column '{tcol}' is not strictly increasing")
+    if stride_time is not None and not (math.isfinite(stride_time) and stride_time > 0):
+        raise InputError(f"stride_time: must be > 0 s, got {stride_time}")
+    if tcol == "percent_gait":
+        if stride_time is None:
+            raise InputError(f"{name}: 'percent_gait' needs a stride time (--stride-time)")
+        t = (t - t[0]) / 100.0 * stride_time
+    else:
+        t = t - t[0]
+        stride_time = float(t[-1]) if stride_time is None else stride_time
+    keep = t < stride_time * (1.0 - 1e-9)  # the closing row repeats the first phase
+    if np.any(t > stride_time * (1.0 + 1e-9)):
+        raise InputError(f"{name}: rows extend beyond one stride of {stride_time} s")
+    t, angle_deg, moment = t[keep], angle_deg[keep], moment[keep]
+    if 2 * harmonics + 1 > t.size:
+        raise InputError(f"harmonics: {harmonics} needs at least {2 * harmonics + 1} samples per stride, got {t.size}")
+    torque = -(moment * mass if mcol.endswith("per_kg") else moment)  # plantarflexor + -> dorsiflexion + frame
+    fa = FourierSeries.fit(t, np.deg2rad(angle_deg), stride_time, harmonics)
+    ft = FourierSeries.fit(t, torque, stride_time, harmonics)
+    tt = np.arange(samples) * (stride_time / samples)
+    return Gait(
+        angle=jnp.asarray(np.stack([fa(tt, d) for d in range(4)])),
+        torque=jnp.asarray(np.stack([ft(tt, d) for d in range(4)])),
+        dt=jnp.asarray(stride_time / samples),
+        source=name,
+        sha256=hashlib.sha256(text.encode()).hexdigest(),
+        mass=float(mass),
+        harmonics=int(harmonics),
+    )
+
+
+def load(
+    path_or_name: str | Path = DEFAULT_GAIT,
+    *,
+    mass: float = DEFAULT_MASS,
+    stride_time: float | None = None,
+    harmonics: int = DEFAULT_HARMONICS,
+    samples: int = DEFAULT_SAMPLES,
+) -> Gait:
+    """Load a built-in dataset by name (``winter1991``, ``winter2009``) or a CSV file."""
+    key = str(path_or_name)
+    if key in BUILTIN:
+        fname, builtin_stride = BUILTIN[key]
+        path = data_path(fname)
+        stride_time = builtin_stride if stride_time is None else stride_time
+    else:
+        path = Path(key)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"gait: cannot read {path}: {e.strerror if isinstance(e, OSError) else e}") from None
+    return from_table(
+        text, name=key, mass=mass, stride_time=stride_time, harmonics=harmonics, samples=samples
+    )

@@ -1,0 +1,221 @@
+"""Inverse dynamics over one stride (paper §II): designs, options, trajectories, metrics.
+
+``simulate`` composes the pieces: gait → parallel offload (springs.load_torque, eq. 1–3) →
+series path (springs.gearbox_kinematics, eq. 6/14) → gearbox and motor (motor.drive,
+eq. 4–7). ``evaluate`` reduces a trajectory to the metrics and constraint ratios (eqs. 8–13).
+Both are pure and jit/vmap-able; nothing here raises: a design outside its domain (n ≤ 0,
+negative stiffness, NaN) yields ``valid = False`` and ``feasible = False``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ankle_jax import springs
+from ankle_jax.gait import Gait
+from ankle_jax.motor import Drive, Motor, drive
+
+TOPOLOGIES = ("rigid", "sea", "pea", "sea_ups")
+#: Which design parameters each topology frees (the others stay at their rigid values).
+FREE = {
+    "rigid": ("n",),
+    "sea": ("n", "compliance"),
+    "pea": ("n", "k_p", "theta_eq"),
+    "sea_ups": ("n", "compliance", "k_p", "theta_eq"),
+}
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Design:
+    """Actuator design. compliance = 1/k_s in rad/(N·m) (0 = rigid); k_p in N·m/rad; θ_eq in rad.
+
+    Leaves may be batched (same shape each), e.g. for ``jax.vmap``.
+    """
+
+    n: jax.Array
+    compliance: jax.Array
+    k_p: jax.Array
+    theta_eq: jax.Array
+
+    @classmethod
+    def make(cls, n, *, k_s=math.inf, k_p=0.0, theta_eq_deg=0.0, dtype=jnp.float64) -> "Design":
+        """Convenience constructor in catalog units (k_s in N·m/rad, ``inf`` = rigid; θ_eq in degrees)."""
+        n, k_s, k_p, th = jnp.broadcast_arrays(*(jnp.asarray(v, dtype) for v in (n, k_s, k_p, theta_eq_deg)))
+        return cls(
+            n=n,
+            compliance=jnp.where(jnp.isinf(k_s), jnp.zeros_like(k_s), 1.0 / k_s),
+            k_p=k_p,
+            theta_eq=jnp.deg2rad(th),
+        )
+
+    def astype(self, dtype) -> "Design":
+        return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), self)
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelOptions:
+    """Static model settings (hashable, so jit specializes on them).
+
+    u_max: supply voltage limit of eq. (11), V. smoothing: s of the unidirectional spring,
+    rad. parallel: 'unidirectional' (eq. 2/3) or 'bidirectional' (linear). switch_width:
+    gearbox power width of the smooth efficiency switch, W (0 = hard switch, eq. 5).
+    """
+
+    u_max: float = 48.0
+    smoothing: float = springs.DEFAULT_SMOOTHING
+    parallel: str = springs.UNIDIRECTIONAL
+    switch_width: float = 0.0
+
+
+class Trajectory(NamedTuple):
+    """Time series of one design over one stride, each (N,)."""
+
+    angle: jax.Array  # θ, rad
+    torque: jax.Array  # T, required actuator torque on the foot, N·m
+    spring_torque: jax.Array  # T_s, N·m
+    load_torque: jax.Array  # T_l = T + T_s, N·m
+    output_power: jax.Array  # T·θ̇, W (required biological power)
+    drive: Drive
+
+
+class Metrics(NamedTuple):
+    """Per-design results; field names are the JSON keys of ``ankle-jax evaluate``."""
+
+    P_mech_peak_W: jax.Array
+    E_mech_abs_J: jax.Array
+    P_elec_peak_W: jax.Array
+    E_elec_J: jax.Array
+    E_elec_noregen_J: jax.Array
+    speed_ratio: jax.Array
+    rms_torque_ratio: jax.Array
+    peak_current_ratio: jax.Array
+    voltage_ratio: jax.Array
+    feasible: jax.Array
+    reflected_inertia_kgm2: jax.Array
+    mean_motor_efficiency: jax.Array
+    valid: jax.Array
+
+
+CONSTRAINTS = ("speed_ratio", "rms_torque_ratio", "peak_current_ratio", "voltage_ratio")
+
+
+def simulate(design: Design, motor: Motor, gait: Gait, options: ModelOptions = ModelOptions()) -> Trajectory:
+    """Load-side and motor-side signals of one design (eqs. 1–7)."""
+    load = springs.load_torque(
+        gait.torque, gait.angle, design.k_p, design.theta_eq,
+        kind=options.parallel, smoothing=options.smoothing,
+    )
+    kin = springs.gearbox_kinematics(load, gait.angle, design.compliance)
+    d = drive(load, kin, design.n, motor, switch_width=options.switch_width)
+    return Trajectory(
+        angle=gait.angle[0],
+        torque=gait.torque[0],
+        spring_torque=load[0] - gait.torque[0],
+        load_torque=load[0],
+        output_power=gait.torque[0] * gait.angle[1],
+        drive=d,
+    )
+
+
+def electrical_power(d: Drive, motor: Motor):
+    """Terminal power U·I, W (eq. 13's integrand)."""
+    return d.voltage * d.current
+
+
+def inertial_power(d: Drive, motor: Motor):
+    """Power into the reflected drivetrain inertia, (J_m + J_tr)·θ̈_m·θ̇_m, W (Fig. 2)."""
+    return motor.inertia * d.accel * d.speed
+
+
+def motor_output_power(d: Drive, motor: Motor):
+    """Rotor mechanical power (k_t·I − v_m·θ̇_m)·θ̇_m = (T_m + J·θ̈_m)·θ̇_m, W (Fig. 3)."""
+    return (motor.k_t * d.current - motor.nu * d.speed) * d.speed
+
+
+def losses(d: Drive, motor: Motor, dt):
+    """Stride energies of each loss and of the work, J: (joule, viscous, gearbox, mech work)."""
+    joule = jnp.sum(motor.R * d.current * d.current) * dt
+    viscous = jnp.sum(motor.nu * d.speed * d.speed) * dt
+    gearbox = jnp.sum((d.factor - 1.0) * d.gearbox_power) * dt
+    work = jnp.sum(d.gearbox_power) * dt
+    return joule, viscous, gearbox, work
+
+
+def is_valid(design: Design):
+    """Design inside the model's domain: n > 0, compliance ≥ 0, k_p ≥ 0, all finite."""
+    leaves = (design.n, design.compliance, design.k_p, design.theta_eq)
+    finite = jnp.all(jnp.stack([jnp.isfinite(x) for x in leaves]), axis=0)
+    return finite & (design.n > 0) & (design.compliance >= 0) & (design.k_p >= 0)
+
+
+def metrics_of(traj: Trajectory, design: Design, motor: Motor, gait: Gait, options: ModelOptions) -> Metrics:
+    """Reduce a trajectory to metrics (eqs. 8–13); integrals are periodic rectangle rules."""
+    d, dt = traj.drive, gait.dt
+    p_mech = d.gearbox_power
+    p_elec = electrical_power(d, motor)
+    # ∫ L·İ·I dt = 0 over a periodic stride (module note in motor.py): energy without L.
+    e_elec = jnp.sum((motor.R * d.current + motor.k_t * d.speed) * d.current) * dt
+    p_out = motor_output_power(d, motor)
+    e_in = jnp.sum(jnp.maximum(p_elec, 0.0) + jnp.maximum(-p_out, 0.0))
+    e_out = jnp.sum(jnp.maximum(p_out, 0.0) + jnp.maximum(-p_elec, 0.0))
+    ratios = (
+        jnp.max(jnp.abs(d.speed)) / motor.speed_max,
+        jnp.sqrt(jnp.mean(jnp.square(motor.k_t * d.current))) / motor.torque_cont,
+        jnp.max(jnp.abs(d.current)) / motor.current_max,
+        jnp.max(jnp.abs(d.voltage)) / options.u_max,
+    )
+    valid = is_valid(design)
+    feasible = valid & jnp.all(jnp.stack([r <= 1.0 for r in ratios]))
+    return Metrics(
+        P_mech_peak_W=jnp.max(jnp.abs(p_mech)),
+        E_mech_abs_J=jnp.sum(jnp.abs(p_mech)) * dt,
+        P_elec_peak_W=jnp.max(jnp.abs(p_elec)),
+        E_elec_J=e_elec,
+        E_elec_noregen_J=jnp.sum(jnp.maximum(p_elec, 0.0)) * dt,
+        speed_ratio=ratios[0],
+        rms_torque_ratio=ratios[1],
+        peak_current_ratio=ratios[2],
+        voltage_ratio=ratios[3],
+        feasible=feasible,
+        reflected_inertia_kgm2=motor.inertia * design.n * design.n,
+        mean_motor_efficiency=e_out / e_in,
+        valid=valid,
+    )
+
+
+def evaluate(design: Design, motor: Motor, gait: Gait, options: ModelOptions = ModelOptions()) -> Metrics:
+    """Metrics of one design (vmap it for many)."""
+    return metrics_of(simulate(design, motor, gait, options), design, motor, gait, options)
+
+
+def _evaluate_batch(design, motor, gait, options):
+    return jax.vmap(evaluate, in_axes=(0, None, None, None))(design, motor, gait, options)
+
+
+evaluate_batch = jax.jit(_evaluate_batch, static_argnums=3)
+evaluate_batch.__doc__ = "jit(vmap(evaluate)) over a batch of designs (leading axis) for one motor."
+
+
+def evaluate_many(design: Design, motor: Motor, gait: Gait, options: ModelOptions = ModelOptions(), *, chunk: int = 4096) -> Metrics:
+    """``evaluate_batch`` over any number of designs (1-D leaves), in fixed-size chunks.
+
+    The last chunk is padded by repeating its final design, so one compilation serves all.
+    Returns NumPy arrays.
+    """
+    import numpy as np
+
+    total = int(jnp.size(design.n))
+    out = []
+    for start in range(0, total, chunk):
+        stop = min(start + chunk, total)
+        idx = np.minimum(np.arange(start, start + chunk), stop - 1)
+        part = jax.tree_util.tree_map(lambda x: jnp.asarray(x)[idx], design)
+        res = evaluate_batch(part, motor, gait, options)
+        out.append(jax.tree_util.tree_map(lambda x: np.asarray(x)[: stop - start], res))
+    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *out)

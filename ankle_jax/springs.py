@@ -1,0 +1,66 @@
+"""Springs: the parallel-spring offload (eqs. 1–3) and the series-spring path (eqs. 6, 14).
+
+Every signal here is a stack of time derivatives, shape (4, N): value, 1st, 2nd, 3rd.
+A topology is a composition, not a copy: ``load_torque`` (parallel offload) feeds
+``gearbox_kinematics`` (series path). Rigid is compliance 0 and k_p = 0; SEA sets the
+compliance; PEA sets k_p and θ_eq; SEA+UPS sets all three.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+#: Smoothing of the unidirectional spring's engagement, an angle in rad (paper: s = 0.01).
+DEFAULT_SMOOTHING = 0.01
+
+UNIDIRECTIONAL = "unidirectional"
+BIDIRECTIONAL = "bidirectional"
+PARALLEL_KINDS = (UNIDIRECTIONAL, BIDIRECTIONAL)
+
+
+def _compose(f: tuple, angle: jnp.ndarray) -> jnp.ndarray:
+    """Time derivatives of F(θ(t)) from F, F', F'', F''' at θ(t) (Faà di Bruno to 3rd order)."""
+    f0, f1, f2, f3 = f
+    th1, th2, th3 = angle[1], angle[2], angle[3]
+    return jnp.stack(
+        [
+            f0,
+            f1 * th1,
+            f2 * th1 * th1 + f1 * th2,
+            f3 * th1 * th1 * th1 + 3.0 * f2 * th1 * th2 + f1 * th3,
+        ]
+    )
+
+
+def parallel_torque(angle, k_p, theta_eq, *, kind: str = UNIDIRECTIONAL, smoothing: float = DEFAULT_SMOOTHING):
+    """Parallel spring torque T_s and its time derivatives, (4, N).
+
+    Unidirectional: the smooth form ½ k_p (x + √(x² + s²)), x = θ − θ_eq, which tends to
+    eq. (2) as s → 0 (the printed eq. 3 does not; see NOTES.md). Bidirectional: k_p·x.
+    """
+    x = angle[0] - theta_eq
+    if kind == BIDIRECTIONAL:
+        zero = jnp.zeros_like(x)
+        return _compose((k_p * x, k_p + zero, zero, zero), angle)
+    r = jnp.sqrt(x * x + smoothing * smoothing)  # > 0 for s > 0: finite gradients at θ = θ_eq
+    half = 0.5 * k_p
+    f0 = half * (x + r)
+    f1 = half * (1.0 + x / r)
+    f2 = half * smoothing * smoothing / (r * r * r)
+    f3 = -3.0 * f2 * x / (r * r)
+    return _compose((f0, f1, f2, f3), angle)
+
+
+def load_torque(torque, angle, k_p, theta_eq, **parallel):
+    """Gearbox load torque T_l = T + T_s (eq. 1) with its time derivatives, (4, N)."""
+    return torque + parallel_torque(angle, k_p, theta_eq, **parallel)
+
+
+def gearbox_kinematics(load, angle, compliance):
+    """Gearbox output angle derivatives θ̇_g, θ̈_g, θ⃛_g, shape (3, N).
+
+    Hooke's law through the series spring: θ_g = θ + T_l / k_s, so eq. (6) is
+    θ̇_m = n·θ̇_g and eq. (14) is θ̈_m = n·θ̈_g. Parametrized by the compliance 1/k_s so
+    rigid (0) is exact and differentiable.
+    """
+    return angle[1:] + compliance * load[1:]
