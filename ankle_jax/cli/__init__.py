@@ -47,11 +47,17 @@ def main():
     """Design-space explorer for active ankle prosthesis actuators (motor, gear ratio, springs)."""
 
 
-def _register():
-    from ankle_jax.cli import evaluate
+#: Subcommand modules of ankle_jax.cli, each exporting COMMANDS; one per line.
+MODULES = (
+    "evaluate",
+)
 
-    for mod in (evaluate,):
-        for cmd in mod.COMMANDS:
+
+def _register():
+    import importlib
+
+    for name in MODULES:
+        for cmd in importlib.import_module(f"ankle_jax.cli.{name}").COMMANDS:
             main.add_command(cmd)
 
 
