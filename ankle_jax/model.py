@@ -161,9 +161,8 @@ def metrics_of(traj: Trajectory, design: Design, motor: Motor, gait: Gait, optio
     p_elec = electrical_power(d, motor)
     # ∫ L·İ·I dt = 0 over a periodic stride (module note in motor.py): energy without L.
     e_elec = jnp.sum((motor.R * d.current + motor.k_t * d.speed) * d.current) * dt
-    p_out = motor_output_power(d, motor)
-    e_in = jnp.sum(jnp.maximum(p_elec, 0.0) + jnp.maximum(-p_out, 0.0))
-    e_out = jnp.sum(jnp.maximum(p_out, 0.0) + jnp.maximum(-p_elec, 0.0))
+    # Paper §III-C "actual efficiency": net rotor work over net electrical energy per stride.
+    e_rotor = jnp.sum(motor_output_power(d, motor)) * dt
     ratios = (
         jnp.max(jnp.abs(d.speed)) / motor.speed_max,
         jnp.sqrt(jnp.mean(jnp.square(motor.k_t * d.current))) / motor.torque_cont,
@@ -184,7 +183,7 @@ def metrics_of(traj: Trajectory, design: Design, motor: Motor, gait: Gait, optio
         voltage_ratio=ratios[3],
         feasible=feasible,
         reflected_inertia_kgm2=motor.inertia * design.n * design.n,
-        mean_motor_efficiency=e_out / e_in,
+        mean_motor_efficiency=e_rotor / e_elec,
         valid=valid,
     )
 

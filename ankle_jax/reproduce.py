@@ -15,7 +15,6 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import jax.numpy as jnp
 import numpy as np
 
 from ankle_jax import model
@@ -90,7 +89,7 @@ def zoom_search(objective, axes: dict, fixed: dict, *, points=(16, 9, 9, 9)) -> 
         i = int(np.argmin(value))
         if not np.isfinite(value[i]):
             return best
-        best = {**{k: float(np.asarray(v).ravel()[i]) if np.ndim(v) else float(v) for k, v in params.items()}}
+        best = {k: float(v[i]) if np.ndim(v) else float(v) for k, v in params.items()}
         new = {}
         for k, grid in zip(names, grids):
             j = int(np.argmin(np.abs(grid - best[k])))
@@ -110,22 +109,27 @@ def optimize(topology: str, criterion: str, motor_name: str, catalog: Catalog, g
     motor = catalog[motor_name]
     energy = "E_elec_J" if regen else "E_elec_noregen_J"
 
-    def run(params, want):
+    def metrics(params):
         return model.evaluate_many(_design(params), motor, gait, options)
+
+    def eec(params):  # E_elec subject to constraints (8)–(11)
+        m = metrics(params)
+        return getattr(m, energy), m.feasible
 
     free = _free_axes(topology)
     if criterion == "eec":
-        params = zoom_search(lambda p: (lambda m: (getattr(m, energy), m.feasible))(run(p, energy)),
-                             {k: RANGES[k] for k in free}, {})
+        params = zoom_search(eec, {k: RANGES[k] for k in free}, {})
         if not params:
             return None
     else:
-        params: dict = {}
+        params = {}
         springs = [k for k in free if k != "n"]
-        if springs:  # MEC: springs first (E_mech,abs does not depend on n or the motor)
-            params = zoom_search(lambda p: (run(p, None).E_mech_abs_J, True), {k: RANGES[k] for k in springs}, {"n": 1.0})
+        if springs:  # MEC: springs first (E_mech,abs depends on neither n nor the motor)
+            params = zoom_search(lambda p: (metrics(p).E_mech_abs_J, True),
+                                 {k: RANGES[k] for k in springs}, {"n": 1.0})
             params.pop("n")
-        params = {**params, **zoom_search(lambda p: (getattr(run(p, None), energy), True), {"n": RANGES["n"]}, params)}
+        # then the n minimizing E_elec for those springs, unconstrained (the paper's bracketed n)
+        params = {**params, **zoom_search(lambda p: (getattr(metrics(p), energy), True), {"n": RANGES["n"]}, params)}
     m = model.evaluate(_design(params), motor, gait, options)
     return Optimum(topology, criterion, motor_name, params, {k: float(v) for k, v in m._asdict().items()})
 

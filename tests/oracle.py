@@ -16,7 +16,7 @@ def oracle(design: dict, motor: dict, angle, torque, dt: float, *, u_max=48.0, s
     J = motor["J_m"] + motor["J_tr"]
     eta = motor["eta_tr"]
     N = len(angle[0])
-    acc = dict(Em_abs=0.0, Ee=0.0, Ee_pos=0.0, I2=0.0, ein=0.0, eout=0.0)
+    acc = dict(Em_abs=0.0, Ee=0.0, Ee_pos=0.0, I2=0.0, Erotor=0.0)
     peak = dict(Pm=0.0, Pe=0.0, w=0.0, I=0.0, U=0.0)
     for i in range(N):
         th, th1, th2, th3 = (float(angle[k][i]) for k in range(4))
@@ -53,8 +53,7 @@ def oracle(design: dict, motor: dict, angle, torque, dt: float, *, u_max=48.0, s
         acc["Ee"] += (R * I + kt * w) * I * dt
         acc["Ee_pos"] += max(Pe, 0.0) * dt
         acc["I2"] += (kt * I) ** 2
-        acc["ein"] += max(Pe, 0.0) + max(-Pout, 0.0)
-        acc["eout"] += max(Pout, 0.0) + max(-Pe, 0.0)
+        acc["Erotor"] += Pout * dt
         peak["Pm"] = max(peak["Pm"], abs(P))
         peak["Pe"] = max(peak["Pe"], abs(Pe))
         peak["w"] = max(peak["w"], abs(w))
@@ -75,5 +74,5 @@ def oracle(design: dict, motor: dict, angle, torque, dt: float, *, u_max=48.0, s
         **ratios,
         feasible=all(v <= 1.0 for v in ratios.values()),
         reflected_inertia_kgm2=J * n * n,
-        mean_motor_efficiency=acc["eout"] / acc["ein"],
+        mean_motor_efficiency=acc["Erotor"] / acc["Ee"],
     )

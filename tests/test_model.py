@@ -184,3 +184,12 @@ def test_time_derivatives_consistent():
     ang = np.asarray(g.angle)
     theta_g = ang[0] + np.asarray(load)[0] / 400.0
     np.testing.assert_allclose(ddt(theta_g), np.asarray(kin)[0], atol=2e-4 * np.abs(kin[0]).max())
+
+
+def test_mean_motor_efficiency_matches_paper(gait, catalog):
+    """§III-C: the EEC PEA uses its motor better than the EEC SEA (paper: 71 % vs 64 %)."""
+    pea = model.evaluate(model.Design.make(251.0, k_p=564.0, theta_eq_deg=-1.0), catalog["RE40"], gait)
+    sea = model.evaluate(model.Design.make(248.0, k_s=330.0), catalog["RE50"], gait)
+    assert float(pea.mean_motor_efficiency) > float(sea.mean_motor_efficiency)
+    assert abs(float(pea.mean_motor_efficiency) - 0.71) < 0.02
+    assert abs(float(sea.mean_motor_efficiency) - 0.64) < 0.02
