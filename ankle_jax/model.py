@@ -188,6 +188,20 @@ def metrics_of(traj: Trajectory, design: Design, motor: Motor, gait: Gait, optio
     )
 
 
+def timeseries(design: Design, motor: Motor, gait: Gait, options: ModelOptions = ModelOptions()) -> dict:
+    """Named time series of one design over the stride (material of Figs. 2–4), SI units."""
+    tr = simulate(design, motor, gait, options)
+    d = tr.drive
+    return {
+        "time_s": gait.time, "percent_gait": gait.percent, "angle_rad": tr.angle,
+        "torque_Nm": tr.torque, "spring_torque_Nm": tr.spring_torque, "load_torque_Nm": tr.load_torque,
+        "motor_speed_rad_s": d.speed, "motor_accel_rad_s2": d.accel, "shaft_torque_Nm": d.shaft_torque,
+        "current_A": d.current, "voltage_V": d.voltage,
+        "output_power_W": tr.output_power, "gearbox_power_W": d.gearbox_power,
+        "electrical_power_W": electrical_power(d, motor), "inertial_power_W": inertial_power(d, motor),
+    }
+
+
 def evaluate(design: Design, motor: Motor, gait: Gait, options: ModelOptions = ModelOptions()) -> Metrics:
     """Metrics of one design (vmap it for many)."""
     return metrics_of(simulate(design, motor, gait, options), design, motor, gait, options)

@@ -81,22 +81,8 @@ def evaluate_cmd(topology, n, ks, kp, theta_eq, motor_name, gait_src, mass, stri
         write_timeseries(timeseries, design, motor, gait, options)
 
 
-def timeseries_table(design, motor, gait, options) -> dict[str, np.ndarray]:
-    """Named time series of one design (Fig. 2–4 material), SI units."""
-    tr = model.simulate(design, motor, gait, options)
-    d = tr.drive
-    return {
-        "time_s": gait.time, "percent_gait": gait.percent, "angle_rad": tr.angle,
-        "torque_Nm": tr.torque, "spring_torque_Nm": tr.spring_torque, "load_torque_Nm": tr.load_torque,
-        "motor_speed_rad_s": d.speed, "motor_accel_rad_s2": d.accel, "shaft_torque_Nm": d.shaft_torque,
-        "current_A": d.current, "voltage_V": d.voltage,
-        "output_power_W": tr.output_power, "gearbox_power_W": d.gearbox_power,
-        "electrical_power_W": model.electrical_power(d, motor), "inertial_power_W": model.inertial_power(d, motor),
-    }
-
-
 def write_timeseries(path, design, motor, gait, options):
-    table = {k: np.asarray(v) for k, v in timeseries_table(design, motor, gait, options).items()}
+    table = {k: np.asarray(v) for k, v in model.timeseries(design, motor, gait, options).items()}
     try:
         with open(path, "w", newline="") as f:
             w = csv.writer(f)
