@@ -1,0 +1,512 @@
+"""Sweep cubes: one HDF5 file per sweep (one topology, one gait, one or more motors).
+
+Layout (format "1"):
+  /                 attrs: ankle_jax_cube = "1", topology, meta (JSON), fingerprint, tile (JSON),
+                    grid_axes (JSON), reduced_over (JSON list)
+  /motor, /n, /k_s, /k_p, /theta_eq_deg   the stored axes (those of the topology, less the
+                    reduced ones), HDF5 dimension scales with a ``units`` attribute
+  /<metric>         one dataset per metric (model.Metrics less ``valid``), float32, NaN where
+                    not computed yet; ``feasible`` is uint8 (0/1); chunked and compressed
+  /argmin_<axis>    reduced cubes only: index into /grid/<axis> of the best design over the
+                    reduced axes (-1 where not computed)
+  /grid/<axis>      the full values of every grid axis (reduced ones included)
+  /done             uint8 per work chunk (tile), written after the chunk's data and flushed
+  /refined, /pareto extra groups written by other tools (write_group)
+
+Crash safety: the writer keeps the file in HDF5 SWMR mode, so a killed writer leaves a file
+whose datasets are readable up to the last flush; ``done`` is set only after the chunk's data
+is flushed. A killed writer leaves HDF5's "open for write" superblock flag set; ``open`` then
+reads in SWMR mode, and the resuming writer (holding the cube's lock file) clears the flag,
+as h5clear would. The file opens with h5py and with xarray (engine="h5netcdf").
+"""
+
+from __future__ import annotations
+
+import builtins
+import contextlib
+import fcntl
+import json
+import math
+import os
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ankle_jax import model
+from ankle_jax.errors import InputError
+
+FORMAT = "1"
+AXES = ("motor", "n", "k_s", "k_p", "theta_eq_deg")
+UNITS = {"motor": "", "n": "1", "k_s": "N*m/rad", "k_p": "N*m/rad", "theta_eq_deg": "degree"}
+METRICS = tuple(f for f in model.Metrics._fields if f != "valid")
+METRIC_UNITS = {
+    "P_mech_peak_W": "W", "E_mech_abs_J": "J", "P_elec_peak_W": "W", "E_elec_J": "J", "E_elec_noregen_J": "J",
+    "speed_ratio": "1", "rms_torque_ratio": "1", "peak_current_ratio": "1", "voltage_ratio": "1",
+    "feasible": "1", "reflected_inertia_kgm2": "kg*m^2", "mean_motor_efficiency": "1",
+}
+_STR = h5py.string_dtype("utf-8")
+
+
+# ---------------------------------------------------------------------------------------------
+# HDF5 crash recovery (superblock v2/v3 consistency flags, as h5clear -s does)
+
+def _lookup3(data: bytes, initval: int = 0) -> int:
+    """Bob Jenkins' lookup3 hashlittle, the checksum of HDF5's superblock."""
+    m = 0xFFFFFFFF
+
+    def rot(x, k):
+        return ((x << k) | (x >> (32 - k))) & m
+
+    n = len(data)
+    a = b = c = (0xDEADBEEF + n + initval) & m
+    i = 0
+    while n > 12:
+        a = (a + int.from_bytes(data[i:i + 4], "little")) & m
+        b = (b + int.from_bytes(data[i + 4:i + 8], "little")) & m
+        c = (c + int.from_bytes(data[i + 8:i + 12], "little")) & m
+        a = (a - c) & m; a ^= rot(c, 4); c = (c + b) & m  # noqa: E702
+        b = (b - a) & m; b ^= rot(a, 6); a = (a + c) & m  # noqa: E702
+        c = (c - b) & m; c ^= rot(b, 8); b = (b + a) & m  # noqa: E702
+        a = (a - c) & m; a ^= rot(c, 16); c = (c + b) & m  # noqa: E702
+        b = (b - a) & m; b ^= rot(a, 19); a = (a + c) & m  # noqa: E702
+        c = (c - b) & m; c ^= rot(b, 4); b = (b + a) & m  # noqa: E702
+        n -= 12
+        i += 12
+    if n == 0:
+        return c
+    tail = data[i:i + n] + bytes(12 - n)
+    a = (a + int.from_bytes(tail[0:4], "little")) & m
+    b = (b + int.from_bytes(tail[4:8], "little")) & m
+    c = (c + int.from_bytes(tail[8:12], "little")) & m
+    c ^= b; c = (c - rot(b, 14)) & m  # noqa: E702
+    a ^= c; a = (a - rot(c, 11)) & m  # noqa: E702
+    b ^= a; b = (b - rot(a, 25)) & m  # noqa: E702
+    c ^= b; c = (c - rot(b, 16)) & m  # noqa: E702
+    a ^= c; a = (a - rot(c, 4)) & m  # noqa: E702
+    b ^= a; b = (b - rot(a, 14)) & m  # noqa: E702
+    c ^= b; c = (c - rot(b, 24)) & m  # noqa: E702
+    return c
+
+
+def _clear_write_flags(path) -> bool:
+    """Clear the 'open for write' flags a killed writer leaves; True if they were set."""
+    with builtins.open(path, "r+b") as f:
+        buf = bytearray(f.read(48))
+        if buf[:8] != b"\x89HDF\r\n\x1a\n" or buf[8] not in (2, 3) or buf[11] == 0:
+            return False
+        if int.from_bytes(buf[44:48], "little") != _lookup3(bytes(buf[:44])):
+            return False  # not the layout we know (e.g. 4-byte offsets): leave it alone
+        buf[11] = 0
+        buf[44:48] = _lookup3(bytes(buf[:44])).to_bytes(4, "little")
+        f.seek(0)
+        f.write(buf)
+    return True
+
+
+@contextlib.contextmanager
+def writer_lock(path):
+    """Exclusive lock on ``<path>.lock`` for the whole write session (one writer per cube)."""
+    lock = Path(str(path) + ".lock")
+    try:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as e:
+        raise InputError(f"output: cannot write next to {path}: {e.strerror}") from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise InputError(f"output: {path} is being written by another sweep") from None
+        yield
+    finally:
+        os.close(fd)
+        with contextlib.suppress(OSError):
+            lock.unlink()
+
+
+def _h5open(path, mode="r"):
+    """h5py.File, reading a killed writer's file (consistency flags set) in SWMR mode."""
+    try:
+        return h5py.File(path, mode)
+    except OSError as e:
+        if mode == "r" and "already open for write" in str(e):
+            return h5py.File(path, "r", libver="latest", swmr=True)
+        raise
+
+
+# ---------------------------------------------------------------------------------------------
+# geometry shared by reader and writer
+
+def tile_grid(grid_shape, tile):
+    """Number of tiles along each grid axis."""
+    return tuple(-(-s // t) for s, t in zip(grid_shape, tile))
+
+
+def tile_slices(chunk_id: int, grid_shape, tile) -> tuple[slice, ...]:
+    """Slices (over the full grid axes) of work chunk ``chunk_id`` (C order over the tiles)."""
+    pos = np.unravel_index(int(chunk_id), tile_grid(grid_shape, tile))
+    return tuple(slice(int(p) * t, min((int(p) + 1) * t, s)) for p, t, s in zip(pos, tile, grid_shape))
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        x = float(x)
+        return x if math.isfinite(x) else ("inf" if x > 0 else "-inf" if x < 0 else "nan")
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def dumps(x) -> str:
+    return json.dumps(_jsonable(x), sort_keys=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# reading
+
+class Cube:
+    """Read-only view of a sweep cube (see module docstring). Use ``cube.open(path)``."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        if not self.path.exists():
+            raise InputError(f"cube: {path}: no such file")
+        try:
+            self._f = _h5open(self.path)
+        except OSError as e:
+            raise InputError(f"cube: {path}: not a readable HDF5 file ({str(e).split('(')[0].strip()})") from None
+        try:
+            f = self._f
+            if f.attrs.get("ankle_jax_cube") != FORMAT:
+                raise InputError(f"cube: {path}: not an ankle-jax cube (no ankle_jax_cube={FORMAT!r} attribute)")
+            self.topology = str(f.attrs["topology"])
+            self.meta = json.loads(f.attrs["meta"])
+            self.fingerprint = str(f.attrs["fingerprint"])
+            self.grid_axes = tuple(json.loads(f.attrs["grid_axes"]))
+            self.tile = tuple(json.loads(f.attrs["tile"]))
+            self.reduced_over = tuple(json.loads(f.attrs["reduced_over"]))
+            self.grid = {a: _read_axis(f["grid"][a]) for a in self.grid_axes}
+            self.axes = {a: self.grid[a] for a in self.grid_axes if a not in self.reduced_over}
+            self.metric_names = tuple(m for m in METRICS if m in f)
+            self._done = f["done"][...].astype(bool)
+            self.grid_shape = tuple(len(self.grid[a]) for a in self.grid_axes)
+            for name in self.metric_names:
+                if f[name].shape != self.shape:
+                    raise InputError(f"cube: {path}: dataset {name!r} has shape {f[name].shape}, expected {self.shape}")
+        except InputError:
+            self._f.close()
+            raise
+        except (KeyError, ValueError, TypeError, OSError) as e:
+            self._f.close()
+            raise InputError(f"cube: {path}: corrupted or incomplete cube ({type(e).__name__}: {e})") from None
+
+    # -- basics
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return tuple(len(v) for v in self.axes.values())
+
+    @property
+    def complete(self) -> bool:
+        return bool(self._done.all())
+
+    @property
+    def done(self) -> np.ndarray:
+        return self._done.copy()
+
+    @property
+    def regen(self) -> bool:
+        return bool(self.meta.get("regen", True))
+
+    def close(self):
+        self._f.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __getitem__(self, name) -> h5py.Dataset:
+        return self._f[name]
+
+    # -- rebuilding the model inputs
+    def gait(self):
+        from ankle_jax import gait as gait_mod
+
+        g = self.meta["gait"]
+        out = gait_mod.load(g["source"], mass=g["mass"], stride_time=g.get("stride_time_arg"),
+                            harmonics=g["harmonics"], samples=g["samples"])
+        if out.sha256 != g["sha256"]:
+            raise InputError(f"cube: gait {g['source']!r} changed since the sweep (sha256 differs)")
+        return out
+
+    def catalog(self):
+        import jax
+        import jax.numpy as jnp
+
+        from ankle_jax import motor as motor_mod
+
+        names = tuple(self.meta["motors"]["names"])
+        entries = tuple(self.meta["motors"]["entries"])
+        motors = [motor_mod.motor_from_table(n, e) for n, e in zip(names, entries)]
+        stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *motors)
+        return motor_mod.Catalog(names, stacked, entries)
+
+    def options(self) -> model.ModelOptions:
+        return model.ModelOptions(**self.meta["options"])
+
+    # -- iteration
+    def _chunk_storage_slices(self, cid):
+        sl = tile_slices(cid, self.grid_shape, self.tile)
+        return tuple(s for a, s in zip(self.grid_axes, sl) if a not in self.reduced_over)
+
+    def iter_blocks(self, names, *, block_cells: int = 1 << 22):
+        """Yield (flat_index int64, {name: 1-D array}) over the finished cells, each once.
+
+        Blocks are whole work chunks, merged until about ``block_cells`` cells.
+        """
+        names = tuple(names)
+        for n in names:
+            if n not in self._f:
+                raise InputError(f"cube: no dataset {n!r} in {self.path}")
+        idx_parts, val_parts, count = [], {n: [] for n in names}, 0
+        for cid in np.flatnonzero(self._done):
+            sl = self._chunk_storage_slices(cid)
+            sub = tuple(s.stop - s.start for s in sl)
+            grids = np.meshgrid(*[np.arange(s.start, s.stop) for s in sl], indexing="ij")
+            idx_parts.append(np.ravel_multi_index([g.ravel() for g in grids], self.shape).astype(np.int64))
+            for n in names:
+                val_parts[n].append(np.asarray(self._f[n][sl]).reshape(-1))
+            count += int(np.prod(sub))
+            if count >= block_cells:
+                yield np.concatenate(idx_parts), {n: np.concatenate(v) for n, v in val_parts.items()}
+                idx_parts, val_parts, count = [], {n: [] for n in names}, 0
+        if idx_parts:
+            yield np.concatenate(idx_parts), {n: np.concatenate(v) for n, v in val_parts.items()}
+
+    def designs(self, flat_index) -> dict:
+        """Design parameters of cells (flat indices in storage order); reduced axes: the argmin."""
+        flat = np.asarray(flat_index, dtype=np.int64).reshape(-1)
+        coords = np.unravel_index(flat, self.shape) if flat.size else tuple(np.zeros(0, int) for _ in self.shape)
+        by_axis = dict(zip(self.axes, coords))
+        out = {}
+        for a in AXES:
+            if a in by_axis:
+                out[a] = self.axes[a][by_axis[a]]
+            elif a in self.reduced_over:
+                idx = _gather(self._f[f"argmin_{a}"], coords)
+                vals = self.grid[a]
+                out[a] = np.where(idx >= 0, vals[np.clip(idx, 0, len(vals) - 1)], np.nan) if a != "motor" else vals[idx]
+            else:
+                out[a] = np.full(flat.size, _DEFAULT[a], dtype=np.float64)
+        return out
+
+
+_DEFAULT = {"n": np.nan, "k_s": np.inf, "k_p": 0.0, "theta_eq_deg": 0.0}
+
+
+def _read_axis(ds):
+    v = ds[...]
+    if v.dtype.kind in "OS":
+        return np.asarray([x.decode() if isinstance(x, bytes) else str(x) for x in v], dtype=np.str_)
+    return np.asarray(v, dtype=np.float64)
+
+
+def _gather(ds, coords):
+    """ds[coords] for point coordinates, in bounded memory."""
+    if ds.size <= 1 << 24:
+        return np.asarray(ds[...])[coords]
+    return np.asarray([ds[tuple(int(c[i]) for c in coords)] for i in range(len(coords[0]))])
+
+
+def open(path) -> Cube:  # noqa: A001  (the contract's name)
+    """Open a cube read-only; InputError for missing, unreadable, foreign or corrupted files."""
+    return Cube(path)
+
+
+# ---------------------------------------------------------------------------------------------
+# writing
+
+class CubeWriter:
+    """Create or resume a cube; ``write_chunk`` stores one finished chunk then marks it done."""
+
+    def __init__(self, f: h5py.File, grid_shape, tile, grid_axes, reduced_over):
+        self._f = f
+        self.grid_shape, self.tile = tuple(grid_shape), tuple(tile)
+        self.grid_axes, self.reduced_over = tuple(grid_axes), tuple(reduced_over)
+        self.done = f["done"][...].astype(bool)
+
+    @classmethod
+    def create(cls, path, *, topology: str, grid: dict, tile, reduced_over=(), meta: dict, fingerprint: str,
+               metrics=METRICS, compression: str = "lzf") -> "CubeWriter":
+        """New cube at ``path`` (the caller removed or renamed any old file). ``grid``: full axes, storage order."""
+        grid_axes = tuple(grid)
+        grid_shape = tuple(len(v) for v in grid.values())
+        axes = [a for a in grid_axes if a not in reduced_over]
+        shape = tuple(len(grid[a]) for a in axes)
+        chunks = tuple(1 if a == "motor" else min(t, s) for a, t, s in zip(grid_axes, tile, grid_shape)
+                       if a not in reduced_over) or None
+        comp = dict(compression=None if compression == "none" else compression,
+                    shuffle=compression != "none")
+        if compression == "gzip":
+            comp["compression_opts"] = 1
+        f = h5py.File(path, "w", libver="latest")
+        try:
+            f.attrs.update(ankle_jax_cube=FORMAT, topology=topology, meta=dumps(meta), fingerprint=fingerprint,
+                           tile=json.dumps(list(map(int, tile))), grid_axes=json.dumps(list(grid_axes)),
+                           reduced_over=json.dumps(list(reduced_over)))
+            g = f.create_group("grid")
+            for a, v in grid.items():
+                g.create_dataset(a, data=_axis_data(v))
+            scales = []
+            for a in axes:
+                ds = f.create_dataset(a, data=_axis_data(grid[a]))
+                ds.attrs["units"] = UNITS[a]
+                if a == "k_s":
+                    ds.attrs["comment"] = "inf = rigid (no series spring)"
+                ds.make_scale(a)
+                scales.append(ds)
+            names = list(metrics) + [f"argmin_{a}" for a in reduced_over]
+            for name in names:
+                if name == "feasible":
+                    dt, fill = np.uint8, 0
+                elif name.startswith("argmin_"):
+                    dt, fill = np.int32, -1
+                else:
+                    dt, fill = np.float32, np.nan
+                ds = f.create_dataset(name, shape=shape, dtype=dt, chunks=chunks if shape else None,
+                                      fillvalue=fill, **(comp if shape else {}))
+                ds.attrs["units"] = METRIC_UNITS.get(name, "1")
+                if name.startswith("argmin_"):
+                    ds.attrs["comment"] = f"index into /grid/{name[7:]} of the best design over the reduced axes"
+                for i, s in enumerate(scales):
+                    ds.dims[i].attach_scale(s)
+            n_chunks = int(np.prod(tile_grid(grid_shape, tile)))
+            d = f.create_dataset("done", shape=(n_chunks,), dtype=np.uint8, fillvalue=0,
+                                 chunks=(min(n_chunks, 1 << 16),))
+            d.attrs["comment"] = "1 where the work chunk (tile) is written; C order over the tiles"
+            f.swmr_mode = True
+        except BaseException:
+            f.close()
+            raise
+        return cls(f, grid_shape, tile, grid_axes, reduced_over)
+
+    @classmethod
+    def resume(cls, path) -> "CubeWriter":
+        """Reopen an existing cube for writing (clearing a killed writer's flags)."""
+        _clear_write_flags(path)
+        f = h5py.File(path, "r+", libver="latest")
+        try:
+            w = cls(f, [len(f["grid"][a]) for a in json.loads(f.attrs["grid_axes"])], json.loads(f.attrs["tile"]),
+                    json.loads(f.attrs["grid_axes"]), json.loads(f.attrs["reduced_over"]))
+            f.swmr_mode = True
+        except BaseException:
+            f.close()
+            raise
+        return w
+
+    def chunk_slices(self, cid):
+        sl = tile_slices(cid, self.grid_shape, self.tile)
+        return tuple(s for a, s in zip(self.grid_axes, sl) if a not in self.reduced_over)
+
+    def write_chunk(self, cid: int, arrays: dict):
+        """Store one chunk (arrays shaped like its storage slab), flush, then mark it done, flush."""
+        sl = self.chunk_slices(cid)
+        for name, v in arrays.items():
+            self._f[name][sl] = v
+        self._f.flush()
+        self._f["done"][int(cid)] = 1
+        self._f.flush()
+        self.done[int(cid)] = True
+
+    def close(self):
+        self._f.close()
+
+
+def _axis_data(v):
+    v = np.asarray(v)
+    if v.dtype.kind in "US":
+        return np.asarray([str(x) for x in v], dtype=object).astype(_STR)
+    return v.astype(np.float64)
+
+
+# ---------------------------------------------------------------------------------------------
+# extra groups ("refined", "pareto")
+
+def _check_cube(path):
+    with Cube(path):
+        pass
+
+
+def write_group(path, name: str, arrays: dict, attrs: dict) -> None:
+    """(Re)write the top-level group ``name`` of an existing cube; the metrics are not touched."""
+    if name in AXES or name in METRICS or name in ("grid", "done") or name.startswith("argmin_") or "/" in name:
+        raise InputError(f"cube group: {name!r} is reserved")
+    _check_cube(path)
+    with writer_lock(path):
+        _clear_write_flags(path)
+        try:
+            f = h5py.File(path, "r+")
+        except OSError as e:
+            raise InputError(f"cube: {path}: cannot open for writing ({str(e).split('(')[0].strip()})") from None
+        with f:
+            _write_group(f, name, arrays, attrs)
+
+
+def _write_group(f, name, arrays, attrs):
+    if name in f:
+        del f[name]
+    g = f.create_group(name)
+    for k, v in arrays.items():
+        v = np.asarray(v)
+        if v.dtype.kind in "UO":
+            v = np.asarray([str(x) for x in v.reshape(-1)], dtype=object).astype(_STR).reshape(v.shape)
+        g.create_dataset(k, data=v)
+    json_keys = []
+    for k, v in attrs.items():
+        if isinstance(v, (dict, list, tuple)) and not (
+                isinstance(v, (list, tuple)) and all(isinstance(x, str) for x in v) and v):
+            g.attrs[k] = dumps(v)
+            json_keys.append(k)
+        else:
+            g.attrs[k] = v
+    g.attrs["_json_attrs"] = json.dumps(json_keys)
+
+
+def read_group(path, name: str):
+    """(arrays, attrs) of an extra group, or None when the cube has no such group."""
+    with Cube(path) as c:
+        f = c._f
+        if name not in f or not isinstance(f[name], h5py.Group):
+            return None
+        g = f[name]
+        arrays = {}
+        for k, ds in g.items():
+            v = ds[...]
+            if v.dtype.kind in "OS":
+                v = np.asarray([x.decode() if isinstance(x, bytes) else str(x) for x in v.reshape(-1)],
+                               dtype=np.str_).reshape(v.shape)
+            arrays[k] = v
+        json_keys = set(json.loads(g.attrs.get("_json_attrs", "[]")))
+        attrs = {}
+        for k, v in g.attrs.items():
+            if k == "_json_attrs":
+                continue
+            if k in json_keys:
+                v = json.loads(v)
+            elif isinstance(v, np.ndarray):
+                v = [x.decode() if isinstance(x, bytes) else x for x in v.tolist()]
+            elif isinstance(v, bytes):
+                v = v.decode()
+            elif isinstance(v, np.generic):
+                v = v.item()
+            attrs[k] = v
+        return arrays, attrs
