@@ -300,9 +300,9 @@ def internal_axes(spec: Spec) -> dict:
 def _decode(origin, tile, arr: _Arrays):
     """Spring parameters of a tile's configurations, (C,) each, C = prod(tile); clipped at the edges."""
     ts, tp, tq = tile
-    i = jnp.minimum(origin[0] + jnp.arange(ts), arr.compliance.shape[0] - 1)
-    j = jnp.minimum(origin[1] + jnp.arange(tp), arr.k_p.shape[0] - 1)
-    k = jnp.minimum(origin[2] + jnp.arange(tq), arr.theta.shape[0] - 1)
+    i = jnp.minimum(origin[0] + jnp.arange(ts, dtype=origin.dtype), arr.compliance.shape[0] - 1)
+    j = jnp.minimum(origin[1] + jnp.arange(tp, dtype=origin.dtype), arr.k_p.shape[0] - 1)
+    k = jnp.minimum(origin[2] + jnp.arange(tq, dtype=origin.dtype), arr.theta.shape[0] - 1)
     ii, jj, kk = (x.reshape(-1) for x in jnp.meshgrid(i, j, k, indexing="ij"))
     return arr.compliance[ii], arr.k_p[jj], arr.theta[kk]
 
@@ -343,7 +343,7 @@ def _peaks(a, b, p, q, n, dt):
     A scan over the samples with a (B, G) carry: the reductions run along the major axis,
     which XLA vectorizes (about 9x faster than reducing the minor axis of a (B, G, N) array).
     """
-    ninv = 1.0 / n
+    n, ninv = n[None, :], (1.0 / n)[None, :]
 
     def step(carry, x):
         at, bt, pt, qt = x
@@ -354,7 +354,7 @@ def _peaks(a, b, p, q, n, dt):
         return (jnp.maximum(ci, jnp.abs(cur)), jnp.maximum(cu, jnp.abs(volt)), jnp.maximum(cp, jnp.abs(pel)),
                 ce + jnp.maximum(pel, 0.0)), None
 
-    zero = jnp.zeros((a.shape[0], n.shape[0]), a.dtype)
+    zero = jnp.zeros((a.shape[0], n.shape[1]), a.dtype)
     (i_pk, u_pk, p_pk, e_pos), _ = jax.lax.scan(step, (zero, zero, zero, zero), (a.T, b.T, p.T, q.T), unroll=8)
     return i_pk, u_pk, p_pk, e_pos * dt
 
