@@ -634,18 +634,22 @@ def run(spec: Spec, path, *, overwrite: bool = False, progress=None, kernel: str
         if max_chunks is not None:
             todo = todo[:max_chunks]
         cells_per_chunk = spec.cells / plan.n_chunks
-        old_term = signal.getsignal(signal.SIGTERM)
+        stop = []  # set by SIGINT/SIGTERM; checked between chunks so a signal never lands mid-write
 
-        def on_term(signum, frame):
-            raise KeyboardInterrupt
+        def on_signal(signum, frame):
+            stop.append(signum)
 
+        handlers = {}
+        if threading_main():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                handlers[sig] = signal.signal(sig, on_signal)
         t0 = time.perf_counter()
         done_before = int(writer.done.sum())
         try:
-            if threading_main():
-                signal.signal(signal.SIGTERM, on_term)
             pending = None
             for cid in todo + [None]:
+                if stop:
+                    break
                 nxt = (cid, plan.fn(chunk_origin(plan, cid))) if cid is not None else None  # async dispatch
                 if pending is not None:
                     pcid, raw = pending
@@ -653,13 +657,17 @@ def run(spec: Spec, path, *, overwrite: bool = False, progress=None, kernel: str
                     if progress is not None:
                         progress(int(writer.done.sum()) * cells_per_chunk, spec.cells)
                 pending = nxt
-        except KeyboardInterrupt:
-            writer.close()
-            raise Interrupted(f"interrupted: {int(writer.done.sum())} of {plan.n_chunks} chunks are in {path}; "
-                              f"rerun the same command to resume") from None
+        except BaseException:
+            writer.close()  # everything flushed so far stays valid
+            raise
         finally:
-            if threading_main():
-                signal.signal(signal.SIGTERM, old_term)
+            for sig, h in handlers.items():
+                signal.signal(sig, h)
+        if stop:
+            writer.close()
+        if stop:
+            raise Interrupted(f"interrupted: {int(writer.done.sum())} of {plan.n_chunks} chunks are in {path}; "
+                              f"rerun the same command to resume")
         elapsed = time.perf_counter() - t0
         complete = bool(writer.done.all())
         n_done = int(writer.done.sum())
