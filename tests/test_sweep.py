@@ -222,7 +222,7 @@ def _interrupt(cmd, sig, path, min_done):
                 except Exception:
                     pass
             time.sleep(0.02)
-        assert p.poll() is None, "sweep finished before it could be interrupted"
+        assert p.poll() is None, f"sweep finished before it could be interrupted: {p.communicate()[1].decode()}"
         p.send_signal(sig)
         out, err = p.communicate(timeout=60)
     finally:
