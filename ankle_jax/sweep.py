@@ -49,7 +49,10 @@ SPRING_AXES = ("k_s", "k_p", "theta_eq_deg")
 _AXIS_OF = {"n": "n", "compliance": "k_s", "k_p": "k_p", "theta_eq": "theta_eq_deg"}
 #: Sweep default: fewer samples than evaluate's 1000 (Table II moves < 0.2 % in E_elec at 400).
 DEFAULT_SAMPLES = 400
-DEFAULT_CHUNK_CELLS = 1 << 16
+DEFAULT_CHUNK_CELLS = 1 << 18
+#: Largest work chunk (a chunk holds every motor and n, and the whole of each reduced axis):
+#: keeps the peak memory of a sweep bounded (~1 GB at this size) whatever the grid size.
+MAX_CHUNK_CELLS = 1 << 21
 
 
 # ---------------------------------------------------------------------------------------------
@@ -236,11 +239,16 @@ def spec_from_dict(doc: dict, *, base_dir: Path | None = None) -> Spec:
     run_doc = doc.get("run", {})
     _check_keys("run", run_doc, _RUN_KEYS)
     chunk_cells = run_doc.get("chunk_cells", DEFAULT_CHUNK_CELLS)
-    if isinstance(chunk_cells, bool) or not isinstance(chunk_cells, int) or chunk_cells < 1:
-        raise InputError(f"run.chunk_cells: must be an integer >= 1, got {chunk_cells!r}")
+    if isinstance(chunk_cells, bool) or not isinstance(chunk_cells, int) or not 1 <= chunk_cells <= MAX_CHUNK_CELLS:
+        raise InputError(f"run.chunk_cells: must be an integer in [1, {MAX_CHUNK_CELLS}], got {chunk_cells!r}")
     compression = run_doc.get("compression", "lzf")
     if compression not in ("lzf", "gzip", "none"):
         raise InputError(f"run.compression: one of lzf, gzip, none, got {compression!r}")
+    per_chunk = len(motors) * len(axes["n"]) * int(np.prod([len(axes[a]) for a in reduce]))
+    if per_chunk > MAX_CHUNK_CELLS:
+        what = f"motors x n x {' x '.join(reduce)}" if reduce else "motors x n"
+        raise InputError(f"{'reduce' if reduce else 'axes.n'}: one work chunk ({what}) would hold {per_chunk} cells, "
+                         f"more than {MAX_CHUNK_CELLS} (bounded memory); use fewer values or reduce over fewer axes")
     return Spec(topology=topology, axes=axes, motors=tuple(motors), motors_files=tuple(motors_files), gait=gait,
                 options=options, regen=regen, reduce=tuple(a for a in axes if a in reduce),
                 chunk_cells=chunk_cells, compression=compression, source=doc)
@@ -340,23 +348,42 @@ def _motor_signals(load, kin, motor, dt, options):
 def _peaks(a, b, p, q, n, dt):
     """max|I|, max|U|, max|U I| and ∑ max(U I, 0) dt for I = n a + b/n, U = n p + q/n; (B, N) -> (B, G).
 
-    A scan over the samples with a (B, G) carry: the reductions run along the major axis,
-    which XLA vectorizes (about 9x faster than reducing the minor axis of a (B, G, N) array).
+    Works with x = n²: n I = x a + b and n U = x p + q are one multiply-add per sample, and
+    n² U I their product; the 1/n, 1/n² factors are applied once after the reductions. A scan
+    over the samples with (B, G) carries keeps the reductions on the major axis, which XLA
+    vectorizes (about 9x faster than reducing the minor axis of a (B, G, N) array).
     """
-    n, ninv = n[None, :], (1.0 / n)[None, :]
+    x = (n * n)[None, :]
 
-    def step(carry, x):
-        at, bt, pt, qt = x
-        cur = at[:, None] * n + bt[:, None] * ninv
-        volt = pt[:, None] * n + qt[:, None] * ninv
-        pel = cur * volt
+    def step(carry, s):
+        at, bt, pt, qt = s
+        cur = at[:, None] * x + bt[:, None]  # n I
+        volt = pt[:, None] * x + qt[:, None]  # n U
+        pel = cur * volt  # n² U I
         ci, cu, cp, ce = carry
         return (jnp.maximum(ci, jnp.abs(cur)), jnp.maximum(cu, jnp.abs(volt)), jnp.maximum(cp, jnp.abs(pel)),
                 ce + jnp.maximum(pel, 0.0)), None
 
-    zero = jnp.zeros((a.shape[0], n.shape[1]), a.dtype)
+    zero = jnp.zeros((a.shape[0], n.shape[0]), a.dtype)
     (i_pk, u_pk, p_pk, e_pos), _ = jax.lax.scan(step, (zero, zero, zero, zero), (a.T, b.T, p.T, q.T), unroll=8)
-    return i_pk, u_pk, p_pk, e_pos * dt
+    ninv = (1.0 / n)[None, :]
+    xinv = ninv * ninv
+    return i_pk * ninv, u_pk * ninv, p_pk * xinv, e_pos * xinv * dt
+
+
+PEAK_ROWS = 512  # rows per scan block: keeps the (rows, G) carries in cache for big chunks
+
+
+def _peaks_blocked(rows, n, dt):
+    """``_peaks`` over blocks of PEAK_ROWS rows (lax.map), padding the last block."""
+    B = rows[0].shape[0]
+    if B <= PEAK_ROWS:
+        return _peaks(*rows, n, dt)
+    nb = -(-B // PEAK_ROWS)
+    pad = nb * PEAK_ROWS - B
+    blocks = [jnp.pad(r, ((0, pad), (0, 0))).reshape(nb, PEAK_ROWS, -1) for r in rows]
+    out = jax.lax.map(lambda blk: _peaks(*blk, n, dt), blocks)
+    return tuple(o.reshape(nb * PEAK_ROWS, -1)[:B] for o in out)
 
 
 def fast_tile(origin, tile, arr: _Arrays, options) -> model.Metrics:
@@ -368,7 +395,7 @@ def fast_tile(origin, tile, arr: _Arrays, options) -> model.Metrics:
     M, C = s["A"].shape
     G = arr.n.shape[0]
     flat = [x.reshape(M * C, -1) for x in sig]
-    i_pk, u_pk, p_pk, e_pos = (x.reshape(M, C, G) for x in _peaks(*flat, arr.n, arr.dt))
+    i_pk, u_pk, p_pk, e_pos = (x.reshape(M, C, G) for x in _peaks_blocked(flat, arr.n, arr.dt))
     mot = jax.tree_util.tree_map(lambda x: x[:, None, None], arr.motor)  # (M, 1, 1)
     s = {k: v[:, :, None] for k, v in s.items()}  # (M, C, 1)
     n = arr.n[None, None, :]

@@ -1,0 +1,224 @@
+"""Sweep throughput and peak memory: (a) plain NumPy broadcasting, (b) vmap(model.evaluate), (c) the fast path.
+
+Each method runs in its own subprocess (so its peak RSS is its own) on the same grid, after
+one warm-up chunk (compilation excluded for the JAX kernels). Optionally also times the
+end-to-end CLI sweeps of the acceptance list (1e8 cells, all metrics; 1e9 cells reduced over
+k_p and θ_eq). Results go to benchmarks/results/<name>.json.
+
+    PYTHONPATH=$PWD python3 benchmarks/sweep_bench.py                    # (a), (b), (c) only, ~1 min
+    PYTHONPATH=$PWD python3 benchmarks/sweep_bench.py --e2e 1e8 --e2e 1e9r  # + the end-to-end runs
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+
+#: The comparison grid (sea_ups, both motors): 2 x 40 x 10 x 20 x 13 = 208,000 cells.
+GRID = {"topology": "sea_ups", "gait": {"samples": 400},
+        "axes": {"n": {"logspace": [50, 800, 40]}, "k_s": {"logspace": [100, 2000, 9], "rigid": True},
+                 "k_p": {"linspace": [0, 1500, 20]}, "theta_eq_deg": {"linspace": [-10, 10, 13]}}}
+
+#: End-to-end CLI sweeps (TOML text): the acceptance list's 1e8 full and 1e9 reduced grids.
+E2E = {
+    "1e8": """topology = "sea_ups"
+[gait]
+samples = 400
+[axes]
+n = {logspace = [50, 800, 100]}
+k_s = {logspace = [100, 2000, 24], rigid = true}
+k_p = {linspace = [0, 1500, 100]}
+theta_eq_deg = {linspace = [-10, 10, 200]}
+""",  # 2 x 100 x 25 x 100 x 200 = 1.0e8 cells, all metrics stored
+    "1e9r": """topology = "sea_ups"
+reduce = ["k_p", "theta_eq_deg"]
+[gait]
+samples = 400
+[axes]
+n = {logspace = [50, 800, 100]}
+k_s = {logspace = [100, 2000, 49], rigid = true}
+k_p = {linspace = [0, 1500, 500]}
+theta_eq_deg = {linspace = [-10, 10, 20]}
+[run]
+chunk_cells = 2000000
+""",  # 2 x 100 x 50 x 500 x 20 = 1.0e9 cells, min over k_p and θ_eq kept
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# (a) the model as a plain NumPy broadcasting program, float64, as peers write it
+
+def numpy_metrics(n, compliance, k_p, theta, mot: dict, angle, torque, dt, u_max=48.0, s=0.01):
+    """All metrics for cells (1-D arrays), broadcasting (cells, samples) arrays; eqs. 1-13."""
+    n, c, kp, th = (np.asarray(v, dtype=np.float64)[:, None] for v in (n, compliance, k_p, theta))
+    x = angle[0][None, :] - th
+    r = np.sqrt(x * x + s * s)
+    f0, f1 = 0.5 * kp * (x + r), 0.5 * kp * (1.0 + x / r)
+    f2 = 0.5 * kp * s * s / r**3
+    f3 = -3.0 * f2 * x / (r * r)
+    t1, t2, t3 = angle[1][None, :], angle[2][None, :], angle[3][None, :]
+    tl0 = torque[0] + f0
+    tl1 = torque[1] + f1 * t1
+    tl2 = torque[2] + f2 * t1 * t1 + f1 * t2
+    tl3 = torque[3] + f3 * t1**3 + 3.0 * f2 * t1 * t2 + f1 * t3
+    w, acc, jerk = n * (t1 + c * tl1), n * (t2 + c * tl2), n * (t3 + c * tl3)
+    p_mech = tl0 * w / n
+    C = np.where(p_mech > 0, 1.0 / mot["eta_tr"], mot["eta_tr"])
+    J = mot["J_m"] + mot["J_tr"]
+    cur = (J * acc + C * tl0 / n + mot["nu"] * w) / mot["k_t"]
+    rate = (J * jerk + C * tl1 / n + mot["nu"] * acc) / mot["k_t"]
+    volt = mot["L"] * rate + mot["R"] * cur + mot["k_t"] * w
+    p_el = volt * cur
+    e_el = np.sum((mot["R"] * cur + mot["k_t"] * w) * cur, axis=1) * dt
+    ratios = [np.max(np.abs(w), axis=1) / mot["speed_max"],
+              np.sqrt(np.mean((mot["k_t"] * cur) ** 2, axis=1)) / mot["torque_cont"],
+              np.max(np.abs(cur), axis=1) / mot["current_max"], np.max(np.abs(volt), axis=1) / u_max]
+    return dict(
+        P_mech_peak_W=np.max(np.abs(p_mech), axis=1), E_mech_abs_J=np.sum(np.abs(p_mech), axis=1) * dt,
+        P_elec_peak_W=np.max(np.abs(p_el), axis=1), E_elec_J=e_el,
+        E_elec_noregen_J=np.sum(np.maximum(p_el, 0.0), axis=1) * dt,
+        speed_ratio=ratios[0], rms_torque_ratio=ratios[1], peak_current_ratio=ratios[2], voltage_ratio=ratios[3],
+        feasible=np.all(np.stack(ratios) <= 1.0, axis=0), reflected_inertia_kgm2=J * n[:, 0] ** 2,
+        mean_motor_efficiency=np.sum((mot["k_t"] * cur - mot["nu"] * w) * w, axis=1) * dt / e_el,
+    )
+
+
+def run_numpy(spec, gait, catalog, batch=2048):
+    import itertools
+
+    from ankle_jax import sweep
+
+    ax = sweep.internal_axes(spec)
+    angle, torque, dt = np.asarray(gait.angle), np.asarray(gait.torque), float(gait.dt)
+    motors = {m: {k: float(v) for k, v in vars(catalog[m]).items()} for m in spec.motors}
+    ks = ax["k_s"]
+    comp = np.where(np.isinf(ks), 0.0, 1.0 / ks)
+    cells = [(m, n, c, kp, np.deg2rad(th)) for m, n, c, kp, th in
+             itertools.product(spec.motors, ax["n"], comp, ax["k_p"], ax["theta_eq_deg"])]  # as peers do
+    out = {}
+    t0 = time.perf_counter()
+    for start in range(0, len(cells), batch):
+        part = cells[start:start + batch]
+        for m in spec.motors:
+            sel = [x for x in part if x[0] == m]
+            if not sel:
+                continue
+            cols = np.asarray([x[1:] for x in sel], dtype=np.float64).T
+            res = numpy_metrics(*cols, motors[m], angle, torque, dt, u_max=spec.options.u_max,
+                                s=spec.options.smoothing)
+            for k, v in res.items():
+                out.setdefault(k, []).append(v)
+    return time.perf_counter() - t0, len(cells), {k: np.concatenate(v) for k, v in out.items()}
+
+
+def run_jax(spec, gait, catalog, kernel):
+    import jax
+
+    from ankle_jax import sweep
+
+    plan = sweep.make_plan(spec, gait, catalog, kernel=kernel)
+    jax.block_until_ready(plan.fn(sweep.chunk_origin(plan, 0)))  # compile
+    t0 = time.perf_counter()
+    outs = [sweep.compute_chunk(plan, c) for c in range(plan.n_chunks)]
+    return time.perf_counter() - t0, spec.cells, outs
+
+
+def child(method: str, out_path: str):
+    from ankle_jax import gait as gait_mod
+    from ankle_jax import motor as motor_mod
+    from ankle_jax import sweep
+
+    spec = sweep.spec_from_dict(GRID)
+    gait = gait_mod.load(samples=spec.gait["samples"])
+    catalog = motor_mod.load_catalog()
+    if method == "numpy":
+        secs, cells, res = run_numpy(spec, gait, catalog)
+        sample = {k: float(v[0]) for k, v in res.items() if k != "feasible"}
+    else:
+        secs, cells, res = run_jax(spec, gait, catalog, method)
+        sample = {k: float(np.asarray(v).reshape(-1)[0]) for k, v in res[0].items() if k != "feasible"}
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    Path(out_path).write_text(json.dumps(dict(method=method, seconds=secs, cells=cells, rate=cells / secs,
+                                              peak_rss_MB=rss, first_cell=sample)))
+
+
+def e2e(name: str, workdir: Path) -> dict:
+    cfg = workdir / f"{name}.toml"
+    cfg.write_text(E2E[name])
+    out = workdir / f"{name}.h5"
+    cmd = [sys.executable, "-m", "ankle_jax", "sweep", str(cfg), "-o", str(out), "--overwrite", "--quiet"]
+    t0 = time.perf_counter()
+    r = subprocess.run(["/usr/bin/time", "-v", *cmd], capture_output=True, text=True, env=_env())
+    wall = time.perf_counter() - t0
+    rss = next((float(line.split()[-1]) / 1024.0 for line in r.stderr.splitlines() if "Maximum resident" in line), None)
+    size = out.stat().st_size / 1e6 if out.exists() else None
+    if out.exists():
+        out.unlink()
+    return dict(name=name, returncode=r.returncode, wall_s=wall, peak_rss_MB=rss, file_MB=size,
+                stdout=r.stdout.strip()[-400:], stderr=r.stderr.strip().splitlines()[:2])
+
+
+def _env():
+    return {**os.environ, "PYTHONPATH": str(ROOT)}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--child", help=argparse.SUPPRESS)
+    ap.add_argument("--out", help=argparse.SUPPRESS)
+    ap.add_argument("--methods", default="numpy,reference,fast")
+    ap.add_argument("--e2e", action="append", default=[], choices=sorted(E2E))
+    ap.add_argument("--workdir", default=None, help="Where the end-to-end cubes go (deleted after).")
+    ap.add_argument("--name", default=None, help="Results file name (default: timestamp).")
+    args = ap.parse_args()
+    if args.child:
+        return child(args.child, args.out)
+    results = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for m in args.methods.split(","):
+            out = Path(tmp) / f"{m}.json"
+            r = subprocess.run([sys.executable, __file__, "--child", m, "--out", str(out)], env=_env())
+            if r.returncode == 0:
+                results[m] = json.loads(out.read_text())
+                print(f"{m:10s} {results[m]['rate']:12.4g} cells/s  peak RSS {results[m]['peak_rss_MB']:.0f} MB",
+                      flush=True)
+        work = Path(args.workdir or tmp)
+        work.mkdir(parents=True, exist_ok=True)
+        ends = []
+        for name in args.e2e:
+            ends.append(e2e(name, work))
+            print(json.dumps(ends[-1]), flush=True)
+    ratios = {}
+    if "fast" in results:
+        for m in ("numpy", "reference"):
+            if m in results:
+                ratios[f"fast_over_{m}"] = results["fast"]["rate"] / results[m]["rate"]
+    doc = dict(
+        created=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        machine=dict(platform=platform.platform(), cpus=os.cpu_count(), load_avg=os.getloadavg(),
+                     note="2-core CPU shared with other jobs unless stated"),
+        grid=GRID, methods=results, ratios=ratios, end_to_end=ends,
+    )
+    (HERE / "results").mkdir(exist_ok=True)
+    name = args.name or datetime.datetime.now().strftime("%Y%m%dT%H%M%S")
+    path = HERE / "results" / f"{name}.json"
+    path.write_text(json.dumps(doc, indent=2) + "\n")
+    print("ratios", json.dumps(ratios), "->", path)
+
+
+if __name__ == "__main__":
+    main()
