@@ -50,12 +50,12 @@ reduce = ["k_p", "theta_eq_deg"]
 samples = 400
 [axes]
 n = {logspace = [50, 800, 100]}
-k_s = {logspace = [100, 2000, 49], rigid = true}
-k_p = {linspace = [0, 1500, 500]}
-theta_eq_deg = {linspace = [-10, 10, 20]}
+k_s = {logspace = [100, 2000, 499], rigid = true}
+k_p = {linspace = [0, 1500, 100]}
+theta_eq_deg = {linspace = [-10, 10, 100]}
 [run]
 chunk_cells = 2000000
-""",  # 2 x 100 x 50 x 500 x 20 = 1.0e9 cells, min over k_p and θ_eq kept
+""",  # 2 x 100 x 500 x 100 x 100 = 1.0e9 cells, min over k_p and θ_eq kept (1e5-cell cube)
 }
 
 

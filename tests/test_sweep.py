@@ -147,6 +147,27 @@ def test_cube_equals_evaluate_on_random_cells(small_cube, g400, catalog):
                     np.testing.assert_allclose(float(got), float(getattr(want, k)), rtol=2e-4, atol=1e-6, err_msg=k)
 
 
+def test_cube_equals_evaluate_command(small_cube, tmp_path):
+    """The literal acceptance check: a random cell against `ankle-jax evaluate --json`."""
+    path, _ = small_cube
+    with cube.open(path) as c:
+        rng = np.random.default_rng(5)
+        coords = tuple(int(rng.integers(s)) for s in c.shape)
+        d = c.designs([np.ravel_multi_index(coords, c.shape)])
+        stored = {k: c[k][coords] for k in METRICS}
+    ks = d["k_s"][0]
+    r = run("evaluate", "--topology", "sea_ups", "--n", repr(float(d["n"][0])), "--ks", "inf" if np.isinf(ks) else repr(float(ks)),
+            "--kp", repr(float(d["k_p"][0])), "--theta-eq", repr(float(d["theta_eq_deg"][0])), "--motor", str(d["motor"][0]),
+            "--samples", "400", "--json", tmp_path / "e.json")
+    assert r.exit_code == 0, r.output
+    want = json.loads((tmp_path / "e.json").read_text())
+    for k in METRICS:
+        if k == "feasible":
+            assert bool(stored[k]) == want[k]
+        else:
+            np.testing.assert_allclose(float(stored[k]), want[k], rtol=2e-4, atol=1e-6, err_msg=k)
+
+
 def test_cube_opens_as_labelled_arrays(small_cube):
     import h5py
     import xarray as xr
