@@ -191,7 +191,7 @@ def spec_from_dict(doc: dict, *, base_dir: Path | None = None) -> Spec:
     if not isinstance(motors_files, list) or not all(isinstance(x, str) for x in motors_files):
         raise InputError("motors_files: must be a list of paths")
     if base_dir is not None:
-        motors_files = [str(Path(base_dir, p)) if not Path(p).is_absolute() else p for p in motors_files]
+        motors_files = [str(Path(base_dir, p).resolve()) for p in motors_files]  # relative to the config file
     catalog = motor_mod.load_catalog(*motors_files)
     motors = doc.get("motors", list(catalog.names))
     if not isinstance(motors, list) or not motors or not all(isinstance(m, str) for m in motors):
@@ -208,7 +208,7 @@ def spec_from_dict(doc: dict, *, base_dir: Path | None = None) -> Spec:
     if not isinstance(src, str):
         raise InputError("gait.source: must be a built-in name or a CSV path")
     if base_dir is not None and src not in gait_mod.BUILTIN and not Path(src).is_absolute():
-        src = str(Path(base_dir, src))
+        src = str(Path(base_dir, src).resolve())
     gait = dict(source=src, mass=_number("gait.mass", g.get("mass", gait_mod.DEFAULT_MASS)),
                 stride_time=None if g.get("stride_time") is None else _number("gait.stride_time", g["stride_time"]),
                 harmonics=g.get("harmonics", gait_mod.DEFAULT_HARMONICS), samples=g.get("samples", DEFAULT_SAMPLES))
@@ -624,8 +624,9 @@ def run(spec: Spec, path, *, overwrite: bool = False, progress=None, kernel: str
         max_chunks: int | None = None) -> dict:
     """Sweep ``spec`` into the cube at ``path``, resuming a matching cube; returns a summary.
 
-    ``progress(done_cells, total_cells)`` is called after each chunk. A KeyboardInterrupt (or
-    SIGTERM) closes the cube cleanly with every finished chunk and raises ``Interrupted``.
+    ``progress(done_cells, total_cells)`` is called after each chunk. SIGINT (Ctrl-C) or SIGTERM
+    stops between chunks, closes the cube cleanly with every finished chunk and raises
+    ``Interrupted``; rerunning resumes.
     """
     path = Path(path)
     _check_output(path)
@@ -660,7 +661,13 @@ def run(spec: Spec, path, *, overwrite: bool = False, progress=None, kernel: str
         todo = [int(c) for c in np.flatnonzero(~writer.done)]
         if max_chunks is not None:
             todo = todo[:max_chunks]
-        cells_per_chunk = spec.cells / plan.n_chunks
+        grid_shape = [len(v) for v in plan.grid.values()]
+
+        def cells_of(cid):
+            return int(np.prod([s.stop - s.start for s in cube.tile_slices(cid, grid_shape, plan.cube_tile)]))
+
+        done_cells = sum(cells_of(c) for c in np.flatnonzero(writer.done))
+        done_before = done_cells
         stop = []  # set by SIGINT/SIGTERM; checked between chunks so a signal never lands mid-write
 
         def on_signal(signum, frame):
@@ -671,7 +678,6 @@ def run(spec: Spec, path, *, overwrite: bool = False, progress=None, kernel: str
             for sig in (signal.SIGINT, signal.SIGTERM):
                 handlers[sig] = signal.signal(sig, on_signal)
         t0 = time.perf_counter()
-        done_before = int(writer.done.sum())
         try:
             pending = None
             for cid in todo + [None]:
@@ -681,8 +687,9 @@ def run(spec: Spec, path, *, overwrite: bool = False, progress=None, kernel: str
                 if pending is not None:
                     pcid, raw = pending
                     writer.write_chunk(pcid, _finish(plan, pcid, jax.device_get(raw)))
+                    done_cells += cells_of(pcid)
                     if progress is not None:
-                        progress(int(writer.done.sum()) * cells_per_chunk, spec.cells)
+                        progress(done_cells, spec.cells)
                 pending = nxt
         except BaseException:
             writer.close()  # everything flushed so far stays valid
@@ -692,14 +699,12 @@ def run(spec: Spec, path, *, overwrite: bool = False, progress=None, kernel: str
                 signal.signal(sig, h)
         if stop:
             writer.close()
-        if stop:
             raise Interrupted(f"interrupted: {int(writer.done.sum())} of {plan.n_chunks} chunks are in {path}; "
                               f"rerun the same command to resume")
         elapsed = time.perf_counter() - t0
         complete = bool(writer.done.all())
-        n_done = int(writer.done.sum())
         writer.close()
-    computed = (n_done - done_before) * cells_per_chunk
+    computed = done_cells - done_before
     return dict(path=str(path), topology=spec.topology, cells=spec.cells, chunks=plan.n_chunks,
                 computed_cells=computed, seconds=elapsed, complete=complete,
                 rate=computed / elapsed if elapsed > 0 else float("nan"))
