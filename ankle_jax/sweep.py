@@ -345,7 +345,7 @@ def _motor_signals(load, kin, motor, dt, options):
     return (a, b, p, q), sums
 
 
-def _peaks(a, b, p, q, n, dt):
+def _peaks(a, b, p, q, n, dt, full=True):
     """max|I|, max|U|, max|U I| and ∑ max(U I, 0) dt for I = n a + b/n, U = n p + q/n; (B, N) -> (B, G).
 
     Works with x = n²: n I = x a + b and n U = x p + q are one multiply-add per sample, and
@@ -359,35 +359,58 @@ def _peaks(a, b, p, q, n, dt):
         at, bt, pt, qt = s
         cur = at[:, None] * x + bt[:, None]  # n I
         volt = pt[:, None] * x + qt[:, None]  # n U
+        if not full:  # the constraints only (reduced sweeps pick the argmin first)
+            return (jnp.maximum(carry[0], jnp.abs(cur)), jnp.maximum(carry[1], jnp.abs(volt))), None
         pel = cur * volt  # n² U I
         ci, cu, cp, ce = carry
         return (jnp.maximum(ci, jnp.abs(cur)), jnp.maximum(cu, jnp.abs(volt)), jnp.maximum(cp, jnp.abs(pel)),
                 ce + jnp.maximum(pel, 0.0)), None
 
     zero = jnp.zeros((a.shape[0], n.shape[0]), a.dtype)
-    (i_pk, u_pk, p_pk, e_pos), _ = jax.lax.scan(step, (zero, zero, zero, zero), (a.T, b.T, p.T, q.T), unroll=8)
+    carry, _ = jax.lax.scan(step, (zero,) * (4 if full else 2), (a.T, b.T, p.T, q.T), unroll=8)
     ninv = (1.0 / n)[None, :]
     xinv = ninv * ninv
+    if not full:
+        return carry[0] * ninv, carry[1] * ninv, None, None
+    i_pk, u_pk, p_pk, e_pos = carry
     return i_pk * ninv, u_pk * ninv, p_pk * xinv, e_pos * xinv * dt
+
+
+def electrical_peaks(a, b, p, q, n, dt):
+    """max|U I| and ∑ max(U I, 0) dt of single cells: rows (K, N) with their gear ratio n (K,)."""
+    x = (n * n)[:, None]
+    pel = (a * x + b) * (p * x + q)  # n² U I
+    xinv = 1.0 / (n * n)
+    return jnp.max(jnp.abs(pel), axis=1) * xinv, jnp.sum(jnp.maximum(pel, 0.0), axis=1) * xinv * dt
 
 
 PEAK_ROWS = 512  # rows per scan block: keeps the (rows, G) carries in cache for big chunks
 
 
-def _peaks_blocked(rows, n, dt):
+def _peaks_blocked(rows, n, dt, full=True):
     """``_peaks`` over blocks of PEAK_ROWS rows (lax.map), padding the last block."""
     B = rows[0].shape[0]
     if B <= PEAK_ROWS:
-        return _peaks(*rows, n, dt)
+        return _peaks(*rows, n, dt, full)
     nb = -(-B // PEAK_ROWS)
     pad = nb * PEAK_ROWS - B
     blocks = [jnp.pad(r, ((0, pad), (0, 0))).reshape(nb, PEAK_ROWS, -1) for r in rows]
-    out = jax.lax.map(lambda blk: _peaks(*blk, n, dt), blocks)
-    return tuple(o.reshape(nb * PEAK_ROWS, -1)[:B] for o in out)
+    out = jax.lax.map(lambda blk: tuple(o for o in _peaks(*blk, n, dt, full) if o is not None), blocks)
+    out = tuple(o.reshape(nb * PEAK_ROWS, -1)[:B] for o in out)
+    return out if full else (*out, None, None)
 
 
 def fast_tile(origin, tile, arr: _Arrays, options) -> model.Metrics:
     """Fast path: metrics of a tile, each (M, G, C)."""
+    return _fast_parts(origin, tile, arr, options, True)[0]
+
+
+def _fast_parts(origin, tile, arr: _Arrays, options, full: bool):
+    """Fast path metrics (M, G, C) and the rows a, b, p, q (M*C, N) they came from.
+
+    ``full=False`` leaves P_elec_peak_W and E_elec_noregen_J as NaN (not needed to choose
+    the argmin of E_elec among feasible designs; computed afterwards for the argmin only).
+    """
     compliance, k_p, theta = _decode(origin, tile, arr)
     load, kin = jax.vmap(_spring_signals, in_axes=(0, 0, 0, None, None))(compliance, k_p, theta, arr, options)
     per_config = jax.vmap(_motor_signals, in_axes=(0, 0, None, None, None))
@@ -395,7 +418,10 @@ def fast_tile(origin, tile, arr: _Arrays, options) -> model.Metrics:
     M, C = s["A"].shape
     G = arr.n.shape[0]
     flat = [x.reshape(M * C, -1) for x in sig]
-    i_pk, u_pk, p_pk, e_pos = (x.reshape(M, C, G) for x in _peaks_blocked(flat, arr.n, arr.dt))
+    i_pk, u_pk, p_pk, e_pos = (None if x is None else x.reshape(M, C, G)
+                               for x in _peaks_blocked(flat, arr.n, arr.dt, full))
+    if not full:
+        p_pk = e_pos = jnp.full((M, C, G), jnp.nan, i_pk.dtype)
     mot = jax.tree_util.tree_map(lambda x: x[:, None, None], arr.motor)  # (M, 1, 1)
     s = {k: v[:, :, None] for k, v in s.items()}  # (M, C, 1)
     n = arr.n[None, None, :]
@@ -424,7 +450,7 @@ def fast_tile(origin, tile, arr: _Arrays, options) -> model.Metrics:
         mean_motor_efficiency=(n2 * s["rot2"] + s["rot0"]) / e_elec,
         valid=valid,
     )
-    return jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 1, 2), m)
+    return jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 1, 2), m), flat
 
 
 def reference_tile(origin, tile, arr: _Arrays, options) -> model.Metrics:
@@ -517,13 +543,30 @@ def make_plan(spec: Spec, gait, catalog, *, kernel: str = "fast", dtype=jnp.floa
     reduce_dims = tuple(dim_of[a] for a in spec.reduce)
     objective = spec.objective
 
+    # Reduced E_elec sweeps need only the constraint peaks to pick the argmin; the electrical
+    # peak and positive part are then computed for the kept designs only (~1.8x less work).
+    lazy = kernel == "fast" and bool(reduce_dims) and objective == "E_elec_J"
+    configs = int(np.prod(tile))
+
     @jax.jit
     def fn(origin):
-        m = tile_fn(origin, tile, arr, options)._asdict()
+        if lazy:
+            met, rows = _fast_parts(origin, tile, arr, options, False)
+            m = met._asdict()
+        else:
+            m = tile_fn(origin, tile, arr, options)._asdict()
         m.pop("valid")
         m = {k: v.reshape(v.shape[:2] + tile) for k, v in m.items()}  # (M, G, ts, tp, tq)
         if reduce_dims:
+            if lazy:  # carry each cell's indices through the argmin
+                shape = m[objective].shape
+                m.update({f"_i{d}": jax.lax.broadcasted_iota(jnp.int32, shape, d) for d in range(5)})
             m, idx = _reduce(m, reduce_dims, objective)
+            if lazy:
+                im, ig, i_s, ip, iq = (m.pop(f"_i{d}") for d in range(5))
+                row = (im * configs + (i_s * tile[1] + ip) * tile[2] + iq).reshape(-1)
+                pk, ep = electrical_peaks(*(r[row] for r in rows), arr.n[ig.reshape(-1)], arr.dt)
+                m["P_elec_peak_W"], m["E_elec_noregen_J"] = pk.reshape(im.shape), ep.reshape(im.shape)
             m.update({f"argmin_{a}": idx[d].astype(jnp.int32) for a, d in zip(spec.reduce, reduce_dims)})
         return m
 

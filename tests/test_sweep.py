@@ -200,6 +200,12 @@ def test_reduced_sweep_is_min_over_feasible(small_cube, tmp_path):
         anyf = np.isfinite(score).any(-1)
         want = np.where(anyf, score.min(-1), e.reshape(2, 12, 5, -1).min(-1))
         np.testing.assert_allclose(c["E_elec_J"][...], want, rtol=1e-6)
+        # every metric is the full cube's at the argmin (the electrical peak and positive part
+        # are computed afterwards for the argmin only: float32 summation order differs)
+        j_all = np.argmin(np.where(anyf[..., None], score, e.reshape(2, 12, 5, -1)), axis=-1)
+        for k in METRICS:
+            at = np.take_along_axis(full[k][...].reshape(2, 12, 5, -1), j_all[..., None], -1)[..., 0]
+            np.testing.assert_allclose(c[k][...], at, rtol=1e-5, err_msg=k)
         np.testing.assert_array_equal(c["feasible"][...].astype(bool), anyf)
         d = c.designs(np.arange(int(np.prod(c.shape))))
         j = np.argmin(np.where(anyf[..., None], score, e.reshape(2, 12, 5, -1)), axis=-1).reshape(-1)
