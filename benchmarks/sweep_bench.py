@@ -28,9 +28,9 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 
-#: The comparison grid (sea_ups, both motors): 2 x 40 x 10 x 20 x 13 = 208,000 cells.
+#: The comparison grid (sea_ups, both motors): 2 x 100 x 10 x 20 x 13 = 520,000 cells.
 GRID = {"topology": "sea_ups", "gait": {"samples": 400},
-        "axes": {"n": {"logspace": [50, 800, 40]}, "k_s": {"logspace": [100, 2000, 9], "rigid": True},
+        "axes": {"n": {"logspace": [50, 800, 100]}, "k_s": {"logspace": [100, 2000, 9], "rigid": True},
                  "k_p": {"linspace": [0, 1500, 20]}, "theta_eq_deg": {"linspace": [-10, 10, 13]}}}
 
 #: End-to-end CLI sweeps (TOML text): the acceptance list's 1e8 full and 1e9 reduced grids.
@@ -132,9 +132,11 @@ def run_jax(spec, gait, catalog, kernel):
 
     plan = sweep.make_plan(spec, gait, catalog, kernel=kernel)
     jax.block_until_ready(plan.fn(sweep.chunk_origin(plan, 0)))  # compile
-    t0 = time.perf_counter()
-    outs = [sweep.compute_chunk(plan, c) for c in range(plan.n_chunks)]
-    return time.perf_counter() - t0, spec.cells, outs
+    t0, reps = time.perf_counter(), 0
+    while reps == 0 or time.perf_counter() - t0 < 2.0:  # at least 2 s, whole grids
+        outs = [sweep.compute_chunk(plan, c) for c in range(plan.n_chunks)]
+        reps += 1
+    return (time.perf_counter() - t0) / reps, spec.cells, outs
 
 
 def child(method: str, out_path: str):
