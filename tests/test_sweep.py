@@ -224,7 +224,7 @@ n = {logspace = [50, 800, 40]}
 k_p = {linspace = [0, 1500, 151]}
 theta_eq_deg = {linspace = [-10, 10, 41]}
 [run]
-chunk_cells = 1600
+chunk_cells = 800
 """
 
 
