@@ -173,11 +173,13 @@ def _natural(design: model.Design) -> jax.Array:
 def to_unit(z_nat, lo, hi):
     """Unit-box coordinates of natural parameters (..., 4)."""
     z = jnp.concatenate([jnp.log(z_nat[..., :1]), z_nat[..., 1:]], axis=-1)
+    lo, hi = jnp.broadcast_to(lo, z.shape), jnp.broadcast_to(hi, z.shape)  # explicit: batches of rows
     return (z - lo) / (hi - lo)
 
 
 def from_unit(u, z_nat0, mask, lo, hi) -> model.Design:
     """Design of unit coordinates ``u``; parameters outside ``mask`` keep ``z_nat0`` exactly."""
+    lo, hi = jnp.broadcast_to(lo, u.shape), jnp.broadcast_to(hi, u.shape)
     z = lo + u * (hi - lo)
     z = jnp.concatenate([jnp.exp(z[..., :1]), z[..., 1:]], axis=-1)
     z = jnp.where(mask, z, z_nat0)
@@ -362,7 +364,8 @@ class RefineResult(NamedTuple):
 # --------------------------------------------------------------------------- the optimizer
 
 
-def _lagrangian_parts(u, z0, mask, lo, hi, motor, gait, options, objective: Objective, tau, scales):
+def smoothed_problem(u, z0, mask, lo, hi, motor, gait, options, objective: Objective, tau, scales):
+    """Smoothed objective f, constraints g = r − 1 (≤ 0 feasible, 4,) and true-max g of unit coordinates u."""
     design = from_unit(u, z0, mask, lo, hi)
     traj = model.simulate(design, motor, gait, options)
     sm = smooth_metrics(traj, design, motor, gait, options, tau, scales)
@@ -374,18 +377,19 @@ def _lagrangian_parts(u, z0, mask, lo, hi, motor, gait, options, objective: Obje
 def _optimize_one(u0, z0, mask, lo, hi, motor, scales, gait, options, objective, ropts: RefineOptions):
     """Augmented Lagrangian with Adam inner loops for one start (vmapped by ``_optimize``)."""
     taus = jnp.asarray(ropts.taus())
-    f_scale = jnp.abs(_lagrangian_parts(u0, z0, mask, lo, hi, motor, gait, options, objective, taus[0], scales)[0])
+    f_scale = jnp.abs(smoothed_problem(u0, z0, mask, lo, hi, motor, gait, options, objective, taus[0], scales)[0])
     f_scale = jnp.maximum(f_scale, 1e-12)
     target = 1.0 - ropts.margin
     lr0, lr1 = ropts.learning_rate
-    opt = optax.adam(optax.exponential_decay(lr0, ropts.iterations, lr1 / lr0))
+    decay = (lr1 / lr0) ** (1.0 / ropts.iterations)
+    opt = optax.adam(lambda count: lr0 * decay ** jnp.asarray(count, u0.dtype))  # geometric lr0 -> lr1
     fmask = mask.astype(u0.dtype)
 
     def lagrangian(u, lam, rho, tau):
-        f, g, peak = _lagrangian_parts(u, z0, mask, lo, hi, motor, gait, options, objective, tau, scales)
+        f, g, peak = smoothed_problem(u, z0, mask, lo, hi, motor, gait, options, objective, tau, scales)
         g = g + (1.0 - target)
         pen = jnp.sum(jnp.square(jnp.maximum(0.0, lam + rho * g)) - lam * lam) / (2.0 * rho)
-        return f / f_scale + pen, (f, g, jnp.max(peak + (1.0 - target)))
+        return f / f_scale + pen, (f, g, jnp.max(peak))  # history: the true r − 1, whatever the target
 
     grad_fn = jax.value_and_grad(lagrangian, has_aux=True)
 
@@ -395,7 +399,8 @@ def _optimize_one(u0, z0, mask, lo, hi, motor, scales, gait, options, objective,
         better = (viol <= 0.0) & (f < best_f)
         best_u = jnp.where(better, u, best_u)
         best_f = jnp.where(better, f, best_f)
-        upd, state = opt.update(grad * fmask, state, u)
+        with jax.numpy_dtype_promotion("standard"):  # optax's bias correction raises a float to an int count
+            upd, state = opt.update(grad * fmask, state, u)
         u = jnp.where(mask, jnp.clip(u + upd, 0.0, 1.0), u)  # projection onto the box
         return (u, state, lam, rho, tau, best_u, best_f), (f, viol)
 
@@ -413,7 +418,7 @@ def _optimize_one(u0, z0, mask, lo, hi, motor, scales, gait, options, objective,
     carry0 = (u0, opt.init(u0), lam0, jnp.asarray(ropts.penalty, u0.dtype), jnp.asarray(jnp.inf, u0.dtype),
               u0, jnp.asarray(jnp.inf, u0.dtype))
     (u, _, lam, _, _, best_u, _), (f_hist, v_hist) = jax.lax.scan(round_, carry0, taus)
-    f_end, g_end, peak_end = _lagrangian_parts(u, z0, mask, lo, hi, motor, gait, options, objective, taus[-1], scales)
+    f_end, g_end, peak_end = smoothed_problem(u, z0, mask, lo, hi, motor, gait, options, objective, taus[-1], scales)
     return Run(u, best_u, f_hist.reshape(-1), v_hist.reshape(-1), lam, jnp.max(g_end - peak_end))
 
 
