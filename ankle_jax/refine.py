@@ -262,21 +262,20 @@ def smooth_metrics(traj: model.Trajectory, design: model.Design, motor: Motor, g
     p_out = model.motor_output_power(d, motor)
     e_mech, e_elec = tau * scales.power_mech, tau * scales.power_elec
     ratios = smooth_constraints(traj, motor, options, tau)
-    e_in = jnp.sum(smooth_relu(p_elec, e_elec) + smooth_relu(-p_out, e_elec))
-    e_out = jnp.sum(smooth_relu(p_out, e_elec) + smooth_relu(-p_elec, e_elec))
+    # eq. (13) without the L·İ·I term, which integrates to 0 over a periodic stride (motor.py)
+    energy = jnp.sum((motor.R * d.current + motor.k_t * d.speed) * d.current) * dt
     return dict(
         P_mech_peak_W=scales.power_mech * smooth_max_abs(p_mech / scales.power_mech, tau),
         E_mech_abs_J=jnp.sum(smooth_abs(p_mech, e_mech)) * dt,
         P_elec_peak_W=scales.power_elec * smooth_max_abs(p_elec / scales.power_elec, tau),
-        # eq. (13) without the L·İ·I term, which integrates to 0 over a periodic stride (motor.py)
-        E_elec_J=jnp.sum((motor.R * d.current + motor.k_t * d.speed) * d.current) * dt,
+        E_elec_J=energy,
         E_elec_noregen_J=jnp.sum(smooth_relu(p_elec, e_elec)) * dt,
         speed_ratio=ratios[0],
         rms_torque_ratio=ratios[1],
         peak_current_ratio=ratios[2],
         voltage_ratio=ratios[3],
         reflected_inertia_kgm2=motor.inertia * design.n * design.n,
-        mean_motor_efficiency=e_out / e_in,
+        mean_motor_efficiency=jnp.sum(p_out) * dt / energy,  # net rotor work / net electrical energy (smooth)
     )
 
 
