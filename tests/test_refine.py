@@ -247,3 +247,113 @@ def test_bounds_parsing():
     for bad in ("n=0:100", "k_p=5:1", "x=1:2", "n=1", "n=a:b", "theta_eq_deg=-1:inf"):
         with pytest.raises(InputError, match="bounds"):
             rf.Bounds.parse(bad)
+
+
+# ----------------------------------------------------------------- CLI on small cubes
+
+
+@pytest.fixture(scope="module")
+def small_cubes(tmp_path_factory):
+    from ankle_jax import sweep
+
+    d = tmp_path_factory.mktemp("cubes")
+    out = {}
+    for topo, axes in (("pea", {"n": {"logspace": [50, 800, 6]}, "k_p": {"linspace": [0, 1500, 6]},
+                                "theta_eq_deg": {"linspace": [-10, 10, 6]}}),
+                       ("sea", {"n": {"logspace": [50, 800, 8]}, "k_s": {"logspace": [100, 2000, 8], "rigid": True}})):
+        spec = sweep.spec_from_dict({"topology": topo, "axes": axes, "motors": ["RE40", "RE50"],
+                                     "gait": {"samples": 400}})
+        # sweep's committed kernel (5ffe77e) trips the strict promotion checks; not what this file tests
+        with jax.numpy_dtype_promotion("standard"), jax.numpy_rank_promotion("allow"):
+            sweep.run(spec, d / f"{topo}.h5")
+        out[topo] = d / f"{topo}.h5"
+    return out
+
+
+def run_cli(*args):
+    from click.testing import CliRunner
+
+    from ankle_jax.cli import main
+
+    return CliRunner().invoke(main, ["refine", *map(str, args)])
+
+
+def check_group(path, objective):
+    from ankle_jax import cube
+
+    arrays, attrs = cube.read_group(path, "refined")
+    with cube.open(path) as c:
+        g, cat, opts = c.gait(), c.catalog(), c.options()
+        rows = len(arrays["motor"])
+        assert rows > 0 and attrs["objective"] == objective
+        for k in ("n", "k_s", "k_p", "theta_eq_deg", "start_flat_index", "start_objective", "objective",
+                  "improvement", *c.metric_names):
+            assert arrays[k].shape == (rows,), k
+        assert arrays["objective_history"].shape[0] == rows and arrays["max_violation_history"].shape[0] == rows
+        assert arrays["objective_history"].shape == arrays["max_violation_history"].shape
+        o = rf.Objective.of(objective)
+        for i in range(rows):  # each reported design, independently re-evaluated
+            d = model.Design.make(arrays["n"][i], k_s=arrays["k_s"][i], k_p=arrays["k_p"][i],
+                                  theta_eq_deg=arrays["theta_eq_deg"][i])
+            m = model.evaluate(d, cat[str(arrays["motor"][i])], g, opts)
+            assert bool(m.feasible)
+            np.testing.assert_allclose(float(o.value(m)), arrays["objective"][i], rtol=1e-9)
+        # never worse than the best feasible grid cell of its motor
+        for mi, name in enumerate(c.axes["motor"]):
+            sel = arrays["motor"] == name
+            feas = np.asarray(c["feasible"][mi]).astype(bool)
+            if feas.any() and sel.any():
+                grid_best = float(np.min(np.asarray(o.value({k: np.asarray(c[k][mi], np.float64)
+                                                             for k, _ in o.terms}))[feas]))
+                assert arrays["objective"][sel].min() <= grid_best * (1 + 1e-5), name
+    return arrays, attrs
+
+
+def test_cli_refine_writes_feasible_rows(small_cubes):
+    r = run_cli(small_cubes["pea"], "--top", 3, "--rounds", 6, "--steps", 30)
+    assert r.exit_code == 0, r.output
+    assert "RE40" in r.output and "written to" in r.output
+    arrays, attrs = check_group(small_cubes["pea"], "E_elec_J")
+    assert np.all(arrays["improvement"][arrays["start_feasible"]] >= 0)
+    assert attrs["top"] == 3 and attrs["free"] == ["n", "k_p", "theta_eq"]
+    assert np.all(np.isinf(arrays["k_s"]))
+    assert arrays["objective_history"].shape[1] == 6 * 30
+
+
+def test_cli_refine_weights_gear_ratios_nearly_feasible(small_cubes):
+    path = small_cubes["sea"]
+    r = run_cli(path, "--top", 2, "--nearly-feasible", "--weights", "E_elec_J=1,P_elec_peak_W=0.01",
+                "--gear-ratios", "150,200,230,250,270,300", "--rounds", 6, "--steps", 30)
+    assert r.exit_code == 0, r.output
+    arrays, attrs = check_group(path, "E_elec_J=1,P_elec_peak_W=0.01")
+    assert set(arrays["n"]) <= {150.0, 200.0, 230.0, 250.0, 270.0, 300.0}
+    assert attrs["nearly_feasible"] is True and attrs["gear_ratios"][0] == 150.0
+
+
+@pytest.mark.parametrize("args, word", [
+    (["--objective", "E_elec"], "objective"),
+    (["--objective", "E_elec_J", "--weights", "E_elec_J=1"], "--weights"),
+    (["--integer-n", "--gear-ratios", "100"], "--gear-ratios"),
+    (["--gear-ratios", "100,x"], "--gear-ratios"),
+    (["--top", "0"], "--top"),
+    (["--bounds", "n=9:1"], "bounds"),
+])
+def test_cli_refine_bad_input_leaves_the_cube_alone(small_cubes, args, word):
+    from ankle_jax import cube
+
+    path = small_cubes["pea"]
+    before = cube.read_group(path, "refined")
+    r = run_cli(path, *args)
+    assert r.exit_code == 2 and r.output.count("\n") == 1 and word in r.output, r.output
+    after = cube.read_group(path, "refined")
+    assert (before is None) == (after is None)
+    if before is not None:
+        assert before[1]["created"] == after[1]["created"]
+
+
+def test_cli_refine_missing_and_foreign_files(tmp_path):
+    r = run_cli(tmp_path / "nope.h5")
+    assert r.exit_code == 2 and "no such file" in r.output
+    (tmp_path / "x.h5").write_text("not hdf5")
+    r = run_cli(tmp_path / "x.h5")
+    assert r.exit_code == 2 and r.output.startswith("error: cube")

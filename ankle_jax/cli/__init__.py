@@ -50,6 +50,7 @@ def main():
 #: Subcommand modules of ankle_jax.cli, each exporting COMMANDS; one per line.
 MODULES = (
     "evaluate",
+    "refine",
 )
 
 
