@@ -301,7 +301,7 @@ class RefineOptions:
     penalty_growth: float = 3.0
     penalty_max: float = 1e5
     switch_width: float = 0.5
-    margin: float = 0.0
+    margin: float = 2e-4  # covers the smoothed-vs-hard switch gap of the ratios (~1e-4 at 0.5 W)
     bisection: int = 30
 
     def __post_init__(self):
@@ -455,7 +455,9 @@ def _masks(free, count) -> np.ndarray:
     if isinstance(free, str):
         return np.broadcast_to(free_mask(free), (count, 4)).copy()
     if isinstance(free, (tuple, list)) and all(isinstance(f, str) for f in free):
-        if all(f in model.FREE for f in free) and len(free) == count:
+        if all(f in model.FREE for f in free):
+            if len(free) != count:
+                raise InputError(f"free: need one topology per start ({count}), got {len(free)}")
             return np.stack([free_mask(f) for f in free])
         unknown = [f for f in free if f not in PARAMS]
         if unknown:
