@@ -263,9 +263,7 @@ def small_cubes(tmp_path_factory):
                        ("sea", {"n": {"logspace": [50, 800, 8]}, "k_s": {"logspace": [100, 2000, 8], "rigid": True}})):
         spec = sweep.spec_from_dict({"topology": topo, "axes": axes, "motors": ["RE40", "RE50"],
                                      "gait": {"samples": 400}})
-        # sweep's committed kernel (5ffe77e) trips the strict promotion checks; not what this file tests
-        with jax.numpy_dtype_promotion("standard"), jax.numpy_rank_promotion("allow"):
-            sweep.run(spec, d / f"{topo}.h5")
+        sweep.run(spec, d / f"{topo}.h5")
         out[topo] = d / f"{topo}.h5"
     return out
 
@@ -318,6 +316,12 @@ def test_cli_refine_writes_feasible_rows(small_cubes):
     assert attrs["top"] == 3 and attrs["free"] == ["n", "k_p", "theta_eq"]
     assert np.all(np.isinf(arrays["k_s"]))
     assert arrays["objective_history"].shape[1] == 6 * 30
+    from click.testing import CliRunner
+
+    from ankle_jax.cli import main
+
+    shown = CliRunner().invoke(main, ["best", str(small_cubes["pea"]), "--top", "1"])
+    assert shown.exit_code == 0 and "refined (E_elec_J)" in shown.output, shown.output
 
 
 def test_cli_refine_weights_gear_ratios_nearly_feasible(small_cubes):
