@@ -516,7 +516,8 @@ def _stage(z0, mask, lo, hi, motors, scales, gait, smooth_opts, exact_opts, obje
     return chosen, metrics, feasible, source, run
 
 
-def _neighbours(n: np.ndarray, gear_ratios, integer_n: bool) -> tuple[np.ndarray, np.ndarray]:
+def _neighbours(n: np.ndarray, gear_ratios) -> tuple[np.ndarray, np.ndarray]:
+    """The admissible gear ratios just below and just above n (integers without a list)."""
     if gear_ratios is not None:
         g = np.unique(np.asarray(gear_ratios, float))
         i = np.clip(np.searchsorted(g, n), 0, len(g) - 1)
@@ -571,7 +572,7 @@ def refine(
     f_hist, v_hist = np.asarray(run.objective_history), np.asarray(run.max_violation_history)
     if integer_n or gear_ratios is not None:
         n_cont = np.asarray(chosen.n)
-        below, above = _neighbours(n_cont, gear_ratios, integer_n)
+        below, above = _neighbours(n_cont, gear_ratios)
         best = None
         for n_fix in (below, above):
             z_fix = np.asarray(_natural(chosen)).copy()
