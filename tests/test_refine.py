@@ -186,6 +186,15 @@ def test_refine_pea_beats_the_grid(g400, catalog):
     assert np.all(np.isfinite(res.objective_history)) and np.all(np.isfinite(res.max_violation_history))
     # the run ends on (or inside) the constraint set
     assert np.all(res.max_violation_history[feas, -1] < 1e-3)
+    # a brute-force local grid around the optimum finds nothing feasible better by > 0.2 %
+    i = int(np.nanargmin(res.objective))
+    c = {k: float(v[i]) for k, v in res.design.items()}
+    axes = np.meshgrid(c["n"] * np.geomspace(0.98, 1.02, 7), np.clip(c["k_p"] + np.linspace(-20, 20, 7), 0, 1500),
+                       np.clip(c["theta_eq_deg"] + np.linspace(-0.4, 0.4, 7), -10, 10), indexing="ij")
+    local = model.evaluate_many(model.Design.make(axes[0].ravel(), k_p=axes[1].ravel(), theta_eq_deg=axes[2].ravel()),
+                                motor, g400)
+    assert local.feasible.any()
+    assert np.min(local.E_elec_J[local.feasible]) >= best * (1 - 0.002)
 
 
 def test_never_reports_an_infeasible_design(g400, catalog):
