@@ -370,3 +370,15 @@ def test_cli_refine_missing_and_foreign_files(tmp_path):
     (tmp_path / "x.h5").write_text("not hdf5")
     r = run_cli(tmp_path / "x.h5")
     assert r.exit_code == 2 and r.output.startswith("error: cube")
+
+
+def test_cli_refine_without_feasible_cells(tmp_path):
+    from ankle_jax import cube, sweep
+
+    spec = sweep.spec_from_dict({"topology": "pea", "motors": ["RE40"], "gait": {"samples": 400},
+                                 "model": {"u_max": 1.0},  # nothing is feasible at 1 V
+                                 "axes": {"n": [100, 200], "k_p": [0, 500], "theta_eq_deg": [0]}})
+    sweep.run(spec, tmp_path / "none.h5")
+    r = run_cli(tmp_path / "none.h5")
+    assert r.exit_code == 2 and "no feasible finished cell" in r.output and "--nearly-feasible" in r.output
+    assert cube.read_group(tmp_path / "none.h5", "refined") is None
