@@ -347,6 +347,7 @@ class RefineResult(NamedTuple):
     source: np.ndarray  # which candidate was kept: end, best-iterate, bisection, start, none
     objective_history: np.ndarray  # (B, iterations)
     max_violation_history: np.ndarray  # (B, iterations)
+    smooth_gap: np.ndarray  # (B,) final max_j (smoothed − true-max ratio), ≤ τ_end·log(2N)
     objective_name: str
 
     def select(self, rows) -> "RefineResult":
@@ -356,7 +357,7 @@ class RefineResult(NamedTuple):
             metrics={k: take(v) for k, v in self.metrics.items()},
             **{f: take(getattr(self, f)) for f in ("feasible", "objective", "start_objective", "start_feasible",
                                                    "improvement", "source", "objective_history",
-                                                   "max_violation_history")},
+                                                   "max_violation_history", "smooth_gap")},
         )
 
 
@@ -570,6 +571,7 @@ def refine(
     chosen, metrics, feasible, source, run = _stage(z0, mask, lo, hi, motors, scales, gait, smooth_opts,
                                                     model_options, objective, options, start_exact)
     f_hist, v_hist = np.asarray(run.objective_history), np.asarray(run.max_violation_history)
+    gap = np.asarray(run.smooth_gap)
     if integer_n or gear_ratios is not None:
         n_cont = np.asarray(chosen.n)
         below, above = _neighbours(n_cont, gear_ratios)
@@ -601,6 +603,7 @@ def refine(
         chosen, metrics, feasible, source, run2 = best[0]
         f_hist = np.concatenate([f_hist, np.asarray(run2.objective_history)], axis=1)
         v_hist = np.concatenate([v_hist, np.asarray(run2.max_violation_history)], axis=1)
+        gap = np.asarray(run2.smooth_gap)
     obj = np.asarray(objective.value(metrics))
     start_obj = np.asarray(objective.value(start_exact))
     improvement = np.where(feasible, (start_obj - obj) / np.maximum(np.abs(start_obj), 1e-300), np.nan)
@@ -615,5 +618,6 @@ def refine(
         source=np.asarray(source),
         objective_history=f_hist,
         max_violation_history=v_hist,
+        smooth_gap=gap,
         objective_name=objective.label,
     )

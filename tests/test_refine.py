@@ -186,6 +186,8 @@ def test_refine_pea_beats_the_grid(g400, catalog):
     assert np.all(np.isfinite(res.objective_history)) and np.all(np.isfinite(res.max_violation_history))
     # the run ends on (or inside) the constraint set
     assert np.all(res.max_violation_history[feas, -1] < 1e-3)
+    bound = FAST.taus()[-1] * math.log(2 * g400.samples)
+    assert np.all((res.smooth_gap > -1e-12) & (res.smooth_gap <= bound + 1e-12))  # the smooth max's bound
     # a brute-force local grid around the optimum finds nothing feasible better by > 0.2 %
     i = int(np.nanargmin(res.objective))
     c = {k: float(v[i]) for k, v in res.design.items()}

@@ -163,7 +163,7 @@ def refine_cmd(cube_path, top, objective, weights, nearly_feasible, slack, integ
            for m in metric_names},
         "start_flat_index": flat[keep].astype(np.int64),
         "start_objective": out.start_objective, "objective": out.objective, "improvement": out.improvement,
-        "start_feasible": out.start_feasible, "source": out.source.astype(np.str_),
+        "start_feasible": out.start_feasible, "source": out.source.astype(np.str_), "smooth_gap": out.smooth_gap,
         "objective_history": out.objective_history, "max_violation_history": out.max_violation_history,
     }
     taus = options.taus()
