@@ -138,6 +138,33 @@ def timing(gait, catalog, top, repeats=2):
                 reported=int(res.feasible.sum()), cpu_count=os.cpu_count())
 
 
+def cli_timing(samples, top, workdir):
+    """The real path: one coarse cube (8 per axis, both motors) per topology, then `ankle-jax refine`
+    on each (a separate command per cube, each compiling once). Times the refine commands only."""
+    from click.testing import CliRunner
+
+    from ankle_jax import sweep
+    from ankle_jax.cli import main as cli
+
+    out = {}
+    for topology in ("sea", "pea", "sea_ups"):
+        axes = {"n": {"logspace": [50, 800, 8]}}
+        if topology in ("sea", "sea_ups"):
+            axes["k_s"] = {"logspace": [100, 2000, 8]}
+        if topology in ("pea", "sea_ups"):
+            axes["k_p"] = {"linspace": [0, 1500, 8]}
+            axes["theta_eq_deg"] = {"linspace": [-10, 10, 8]}
+        path = os.path.join(workdir, f"bench_{topology}.h5")
+        spec = sweep.spec_from_dict({"topology": topology, "axes": axes, "motors": ["RE40", "RE50"],
+                                     "gait": {"samples": samples}})
+        sweep.run(spec, path, overwrite=True)
+        t0 = time.perf_counter()
+        r = CliRunner().invoke(cli, ["refine", path, "--top", str(top), "--nearly-feasible"])
+        out[topology] = dict(seconds=time.perf_counter() - t0, exit_code=r.exit_code,
+                             summary=r.output.splitlines()[0] if r.output else "")
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--samples", type=int, default=gait_mod.DEFAULT_SAMPLES)
@@ -145,6 +172,8 @@ def main():
     ap.add_argument("--top", type=int, default=32)
     ap.add_argument("--json", default=None)
     ap.add_argument("--skip-cases", action="store_true")
+    ap.add_argument("--cli", action="store_true", help="Also time the CLI on three coarse cubes (written to --workdir).")
+    ap.add_argument("--workdir", default="/tmp")
     args = ap.parse_args()
     gait = gait_mod.load(samples=args.samples, harmonics=args.harmonics)
     catalog = motor_mod.load_catalog()
@@ -168,6 +197,13 @@ def main():
     t = report["timing"]
     print(f"timing: {t['starts']} starts (3 topologies × 2 motors × {args.top}) in {t['seconds_first_call']:.1f} s "
           f"(first call, with compilation), {t['seconds_warm']:.1f} s warm; {report['machine']}")
+    if args.cli:
+        report["cli"] = cli_timing(args.samples, args.top, args.workdir)
+        total = sum(v["seconds"] for v in report["cli"].values())
+        for k, v in report["cli"].items():
+            print(f"cli {k:8s} {v['seconds']:5.1f} s  {v['summary']}")
+        print(f"cli total {total:.1f} s for 3 cubes × 2 motors × ({args.top} feasible + {args.top} nearly feasible) "
+              f"starts at most")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(report, f, indent=2, default=float)

@@ -384,3 +384,37 @@ def test_cli_refine_without_feasible_cells(tmp_path):
     r = run_cli(tmp_path / "none.h5")
     assert r.exit_code == 2 and "no feasible finished cell" in r.output and "--nearly-feasible" in r.output
     assert cube.read_group(tmp_path / "none.h5", "refined") is None
+
+
+def test_float32_fast_path_matches_float64(g400, catalog):
+    """The optimizer's float32 arithmetic against float64 on random designs: values and directional
+    derivatives of the smoothed objective and constraints."""
+    motor = catalog["RE50"]
+    obj = rf.Objective.of("E_elec_J=1,P_elec_peak_W=0.01")
+    options = model.ModelOptions(switch_width=0.5)
+    lo, hi = (jnp.asarray(a) for a in rf.Bounds().box())
+    designs = special_designs(g400)
+    mask = jnp.ones(4, bool)
+
+    def problem(dtype):
+        c = lambda t: jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), t)  # noqa: E731
+        args = c((lo, hi, motor, g400, rf.Scales(jnp.asarray(200.0), jnp.asarray(500.0))))
+
+        def fg(u, z0):
+            f, gg, _ = rf.smoothed_problem(u, z0, mask, args[0], args[1], args[2], args[3], options, obj,
+                                           jnp.asarray(1e-3, dtype), args[4])
+            return jnp.concatenate([f[None], gg])
+
+        direction = jnp.asarray([0.3, -0.5, 0.7, 0.4], dtype)  # a directional derivative: one cheap jvp
+        return jax.jit(jax.vmap(lambda u, z: jax.jvp(lambda v: fg(v, z), (u,), (direction,)))), c
+
+    z0 = rf._natural(designs)
+    u = jnp.clip(rf.to_unit(z0, lo, hi), 0.0, 1.0)
+    f64, _ = problem(jnp.float64)
+    f32, c32 = problem(jnp.float32)
+    (v64, j64), (v32, j32) = f64(u, z0), f32(c32(u), c32(z0))
+    assert v32.dtype == jnp.float32 and j32.dtype == jnp.float32
+    np.testing.assert_allclose(np.asarray(v32, np.float64), np.asarray(v64), rtol=2e-5, atol=1e-6)
+    scale = np.max(np.abs(np.asarray(j64)), axis=-1, keepdims=True)
+    assert np.all(np.abs(np.asarray(j32, np.float64) - np.asarray(j64)) <= 1e-3 * scale + 1e-6)
+    assert np.all(np.abs(np.asarray(j64)) > 0)  # non-trivial derivatives
