@@ -351,6 +351,7 @@ def test_cli_refine_weights_gear_ratios_nearly_feasible(small_cubes):
     (["--integer-n", "--gear-ratios", "100"], "--gear-ratios"),
     (["--gear-ratios", "100,x"], "--gear-ratios"),
     (["--top", "0"], "--top"),
+    (["--steps", "0"], "--steps"),
     (["--bounds", "n=9:1"], "bounds"),
 ])
 def test_cli_refine_bad_input_leaves_the_cube_alone(small_cubes, args, word):

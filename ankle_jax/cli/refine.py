@@ -119,8 +119,9 @@ def _fmt(v):
 def refine_cmd(cube_path, top, objective, weights, nearly_feasible, slack, integer_n, gear_ratios, bounds_spec,
                rounds, steps):
     """Refine the best cells of CUBE with gradients; results go into its 'refined' group."""
-    if top < 1:
-        raise InputError(f"--top: must be >= 1, got {top}")
+    for flag, v in (("--top", top), ("--rounds", rounds), ("--steps", steps)):
+        if v < 1:
+            raise InputError(f"{flag}: must be >= 1, got {v}")
     if objective is not None and weights is not None:
         raise InputError("--weights: give either --objective or --weights, not both")
     if integer_n and gear_ratios is not None:
