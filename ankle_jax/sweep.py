@@ -191,7 +191,7 @@ def spec_from_dict(doc: dict, *, base_dir: Path | None = None) -> Spec:
     if not isinstance(motors_files, list) or not all(isinstance(x, str) for x in motors_files):
         raise InputError("motors_files: must be a list of paths")
     if base_dir is not None:
-        motors_files = [str(Path(base_dir, p)) if not Path(p).is_absolute() else p for p in motors_files]
+        motors_files = [str(Path(base_dir, p).resolve()) for p in motors_files]  # relative to the config file
     catalog = motor_mod.load_catalog(*motors_files)
     motors = doc.get("motors", list(catalog.names))
     if not isinstance(motors, list) or not motors or not all(isinstance(m, str) for m in motors):
@@ -208,7 +208,7 @@ def spec_from_dict(doc: dict, *, base_dir: Path | None = None) -> Spec:
     if not isinstance(src, str):
         raise InputError("gait.source: must be a built-in name or a CSV path")
     if base_dir is not None and src not in gait_mod.BUILTIN and not Path(src).is_absolute():
-        src = str(Path(base_dir, src))
+        src = str(Path(base_dir, src).resolve())
     gait = dict(source=src, mass=_number("gait.mass", g.get("mass", gait_mod.DEFAULT_MASS)),
                 stride_time=None if g.get("stride_time") is None else _number("gait.stride_time", g["stride_time"]),
                 harmonics=g.get("harmonics", gait_mod.DEFAULT_HARMONICS), samples=g.get("samples", DEFAULT_SAMPLES))
@@ -345,7 +345,7 @@ def _motor_signals(load, kin, motor, dt, options):
     return (a, b, p, q), sums
 
 
-def _peaks(a, b, p, q, n, dt):
+def _peaks(a, b, p, q, n, dt, full=True):
     """max|I|, max|U|, max|U I| and ∑ max(U I, 0) dt for I = n a + b/n, U = n p + q/n; (B, N) -> (B, G).
 
     Works with x = n²: n I = x a + b and n U = x p + q are one multiply-add per sample, and
@@ -359,35 +359,58 @@ def _peaks(a, b, p, q, n, dt):
         at, bt, pt, qt = s
         cur = at[:, None] * x + bt[:, None]  # n I
         volt = pt[:, None] * x + qt[:, None]  # n U
+        if not full:  # the constraints only (reduced sweeps pick the argmin first)
+            return (jnp.maximum(carry[0], jnp.abs(cur)), jnp.maximum(carry[1], jnp.abs(volt))), None
         pel = cur * volt  # n² U I
         ci, cu, cp, ce = carry
         return (jnp.maximum(ci, jnp.abs(cur)), jnp.maximum(cu, jnp.abs(volt)), jnp.maximum(cp, jnp.abs(pel)),
                 ce + jnp.maximum(pel, 0.0)), None
 
     zero = jnp.zeros((a.shape[0], n.shape[0]), a.dtype)
-    (i_pk, u_pk, p_pk, e_pos), _ = jax.lax.scan(step, (zero, zero, zero, zero), (a.T, b.T, p.T, q.T), unroll=8)
+    carry, _ = jax.lax.scan(step, (zero,) * (4 if full else 2), (a.T, b.T, p.T, q.T), unroll=8)
     ninv = (1.0 / n)[None, :]
     xinv = ninv * ninv
+    if not full:
+        return carry[0] * ninv, carry[1] * ninv, None, None
+    i_pk, u_pk, p_pk, e_pos = carry
     return i_pk * ninv, u_pk * ninv, p_pk * xinv, e_pos * xinv * dt
+
+
+def electrical_peaks(a, b, p, q, n, dt):
+    """max|U I| and ∑ max(U I, 0) dt of single cells: rows (K, N) with their gear ratio n (K,)."""
+    x = (n * n)[:, None]
+    pel = (a * x + b) * (p * x + q)  # n² U I
+    xinv = 1.0 / (n * n)
+    return jnp.max(jnp.abs(pel), axis=1) * xinv, jnp.sum(jnp.maximum(pel, 0.0), axis=1) * xinv * dt
 
 
 PEAK_ROWS = 512  # rows per scan block: keeps the (rows, G) carries in cache for big chunks
 
 
-def _peaks_blocked(rows, n, dt):
+def _peaks_blocked(rows, n, dt, full=True):
     """``_peaks`` over blocks of PEAK_ROWS rows (lax.map), padding the last block."""
     B = rows[0].shape[0]
     if B <= PEAK_ROWS:
-        return _peaks(*rows, n, dt)
+        return _peaks(*rows, n, dt, full)
     nb = -(-B // PEAK_ROWS)
     pad = nb * PEAK_ROWS - B
     blocks = [jnp.pad(r, ((0, pad), (0, 0))).reshape(nb, PEAK_ROWS, -1) for r in rows]
-    out = jax.lax.map(lambda blk: _peaks(*blk, n, dt), blocks)
-    return tuple(o.reshape(nb * PEAK_ROWS, -1)[:B] for o in out)
+    out = jax.lax.map(lambda blk: tuple(o for o in _peaks(*blk, n, dt, full) if o is not None), blocks)
+    out = tuple(o.reshape(nb * PEAK_ROWS, -1)[:B] for o in out)
+    return out if full else (*out, None, None)
 
 
 def fast_tile(origin, tile, arr: _Arrays, options) -> model.Metrics:
     """Fast path: metrics of a tile, each (M, G, C)."""
+    return _fast_parts(origin, tile, arr, options, True)[0]
+
+
+def _fast_parts(origin, tile, arr: _Arrays, options, full: bool):
+    """Fast path metrics (M, G, C) and the rows a, b, p, q (M*C, N) they came from.
+
+    ``full=False`` leaves P_elec_peak_W and E_elec_noregen_J as NaN (not needed to choose
+    the argmin of E_elec among feasible designs; computed afterwards for the argmin only).
+    """
     compliance, k_p, theta = _decode(origin, tile, arr)
     load, kin = jax.vmap(_spring_signals, in_axes=(0, 0, 0, None, None))(compliance, k_p, theta, arr, options)
     per_config = jax.vmap(_motor_signals, in_axes=(0, 0, None, None, None))
@@ -395,7 +418,10 @@ def fast_tile(origin, tile, arr: _Arrays, options) -> model.Metrics:
     M, C = s["A"].shape
     G = arr.n.shape[0]
     flat = [x.reshape(M * C, -1) for x in sig]
-    i_pk, u_pk, p_pk, e_pos = (x.reshape(M, C, G) for x in _peaks_blocked(flat, arr.n, arr.dt))
+    i_pk, u_pk, p_pk, e_pos = (None if x is None else x.reshape(M, C, G)
+                               for x in _peaks_blocked(flat, arr.n, arr.dt, full))
+    if not full:
+        p_pk = e_pos = jnp.full((M, C, G), jnp.nan, i_pk.dtype)
     mot = jax.tree_util.tree_map(lambda x: x[:, None, None], arr.motor)  # (M, 1, 1)
     s = {k: v[:, :, None] for k, v in s.items()}  # (M, C, 1)
     n = arr.n[None, None, :]
@@ -424,7 +450,7 @@ def fast_tile(origin, tile, arr: _Arrays, options) -> model.Metrics:
         mean_motor_efficiency=(n2 * s["rot2"] + s["rot0"]) / e_elec,
         valid=valid,
     )
-    return jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 1, 2), m)
+    return jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 1, 2), m), flat
 
 
 def reference_tile(origin, tile, arr: _Arrays, options) -> model.Metrics:
@@ -517,13 +543,30 @@ def make_plan(spec: Spec, gait, catalog, *, kernel: str = "fast", dtype=jnp.floa
     reduce_dims = tuple(dim_of[a] for a in spec.reduce)
     objective = spec.objective
 
+    # Reduced E_elec sweeps need only the constraint peaks to pick the argmin; the electrical
+    # peak and positive part are then computed for the kept designs only (~1.8x less work).
+    lazy = kernel == "fast" and bool(reduce_dims) and objective == "E_elec_J"
+    configs = int(np.prod(tile))
+
     @jax.jit
     def fn(origin):
-        m = tile_fn(origin, tile, arr, options)._asdict()
+        if lazy:
+            met, rows = _fast_parts(origin, tile, arr, options, False)
+            m = met._asdict()
+        else:
+            m = tile_fn(origin, tile, arr, options)._asdict()
         m.pop("valid")
         m = {k: v.reshape(v.shape[:2] + tile) for k, v in m.items()}  # (M, G, ts, tp, tq)
         if reduce_dims:
+            if lazy:  # carry each cell's indices through the argmin
+                shape = m[objective].shape
+                m.update({f"_i{d}": jax.lax.broadcasted_iota(jnp.int32, shape, d) for d in range(5)})
             m, idx = _reduce(m, reduce_dims, objective)
+            if lazy:
+                im, ig, i_s, ip, iq = (m.pop(f"_i{d}") for d in range(5))
+                row = (im * configs + (i_s * tile[1] + ip) * tile[2] + iq).reshape(-1)
+                pk, ep = electrical_peaks(*(r[row] for r in rows), arr.n[ig.reshape(-1)], arr.dt)
+                m["P_elec_peak_W"], m["E_elec_noregen_J"] = pk.reshape(im.shape), ep.reshape(im.shape)
             m.update({f"argmin_{a}": idx[d].astype(jnp.int32) for a, d in zip(spec.reduce, reduce_dims)})
         return m
 
@@ -624,8 +667,9 @@ def run(spec: Spec, path, *, overwrite: bool = False, progress=None, kernel: str
         max_chunks: int | None = None) -> dict:
     """Sweep ``spec`` into the cube at ``path``, resuming a matching cube; returns a summary.
 
-    ``progress(done_cells, total_cells)`` is called after each chunk. A KeyboardInterrupt (or
-    SIGTERM) closes the cube cleanly with every finished chunk and raises ``Interrupted``.
+    ``progress(done_cells, total_cells)`` is called after each chunk. SIGINT (Ctrl-C) or SIGTERM
+    stops between chunks, closes the cube cleanly with every finished chunk and raises
+    ``Interrupted``; rerunning resumes.
     """
     path = Path(path)
     _check_output(path)
@@ -660,7 +704,13 @@ def run(spec: Spec, path, *, overwrite: bool = False, progress=None, kernel: str
         todo = [int(c) for c in np.flatnonzero(~writer.done)]
         if max_chunks is not None:
             todo = todo[:max_chunks]
-        cells_per_chunk = spec.cells / plan.n_chunks
+        grid_shape = [len(v) for v in plan.grid.values()]
+
+        def cells_of(cid):
+            return int(np.prod([s.stop - s.start for s in cube.tile_slices(cid, grid_shape, plan.cube_tile)]))
+
+        done_cells = sum(cells_of(c) for c in np.flatnonzero(writer.done))
+        done_before = done_cells
         stop = []  # set by SIGINT/SIGTERM; checked between chunks so a signal never lands mid-write
 
         def on_signal(signum, frame):
@@ -671,7 +721,6 @@ def run(spec: Spec, path, *, overwrite: bool = False, progress=None, kernel: str
             for sig in (signal.SIGINT, signal.SIGTERM):
                 handlers[sig] = signal.signal(sig, on_signal)
         t0 = time.perf_counter()
-        done_before = int(writer.done.sum())
         try:
             pending = None
             for cid in todo + [None]:
@@ -681,8 +730,9 @@ def run(spec: Spec, path, *, overwrite: bool = False, progress=None, kernel: str
                 if pending is not None:
                     pcid, raw = pending
                     writer.write_chunk(pcid, _finish(plan, pcid, jax.device_get(raw)))
+                    done_cells += cells_of(pcid)
                     if progress is not None:
-                        progress(int(writer.done.sum()) * cells_per_chunk, spec.cells)
+                        progress(done_cells, spec.cells)
                 pending = nxt
         except BaseException:
             writer.close()  # everything flushed so far stays valid
@@ -692,14 +742,12 @@ def run(spec: Spec, path, *, overwrite: bool = False, progress=None, kernel: str
                 signal.signal(sig, h)
         if stop:
             writer.close()
-        if stop:
             raise Interrupted(f"interrupted: {int(writer.done.sum())} of {plan.n_chunks} chunks are in {path}; "
                               f"rerun the same command to resume")
         elapsed = time.perf_counter() - t0
         complete = bool(writer.done.all())
-        n_done = int(writer.done.sum())
         writer.close()
-    computed = (n_done - done_before) * cells_per_chunk
+    computed = done_cells - done_before
     return dict(path=str(path), topology=spec.topology, cells=spec.cells, chunks=plan.n_chunks,
                 computed_cells=computed, seconds=elapsed, complete=complete,
                 rate=computed / elapsed if elapsed > 0 else float("nan"))

@@ -147,6 +147,27 @@ def test_cube_equals_evaluate_on_random_cells(small_cube, g400, catalog):
                     np.testing.assert_allclose(float(got), float(getattr(want, k)), rtol=2e-4, atol=1e-6, err_msg=k)
 
 
+def test_cube_equals_evaluate_command(small_cube, tmp_path):
+    """The literal acceptance check: a random cell against `ankle-jax evaluate --json`."""
+    path, _ = small_cube
+    with cube.open(path) as c:
+        rng = np.random.default_rng(5)
+        coords = tuple(int(rng.integers(s)) for s in c.shape)
+        d = c.designs([np.ravel_multi_index(coords, c.shape)])
+        stored = {k: c[k][coords] for k in METRICS}
+    ks = d["k_s"][0]
+    r = run("evaluate", "--topology", "sea_ups", "--n", repr(float(d["n"][0])), "--ks", "inf" if np.isinf(ks) else repr(float(ks)),
+            "--kp", repr(float(d["k_p"][0])), "--theta-eq", repr(float(d["theta_eq_deg"][0])), "--motor", str(d["motor"][0]),
+            "--samples", "400", "--json", tmp_path / "e.json")
+    assert r.exit_code == 0, r.output
+    want = json.loads((tmp_path / "e.json").read_text())
+    for k in METRICS:
+        if k == "feasible":
+            assert bool(stored[k]) == want[k]
+        else:
+            np.testing.assert_allclose(float(stored[k]), want[k], rtol=2e-4, atol=1e-6, err_msg=k)
+
+
 def test_cube_opens_as_labelled_arrays(small_cube):
     import h5py
     import xarray as xr
@@ -179,6 +200,12 @@ def test_reduced_sweep_is_min_over_feasible(small_cube, tmp_path):
         anyf = np.isfinite(score).any(-1)
         want = np.where(anyf, score.min(-1), e.reshape(2, 12, 5, -1).min(-1))
         np.testing.assert_allclose(c["E_elec_J"][...], want, rtol=1e-6)
+        # every metric is the full cube's at the argmin (the electrical peak and positive part
+        # are computed afterwards for the argmin only: float32 summation order differs)
+        j_all = np.argmin(np.where(anyf[..., None], score, e.reshape(2, 12, 5, -1)), axis=-1)
+        for k in METRICS:
+            at = np.take_along_axis(full[k][...].reshape(2, 12, 5, -1), j_all[..., None], -1)[..., 0]
+            np.testing.assert_allclose(c[k][...], at, rtol=1e-5, err_msg=k)
         np.testing.assert_array_equal(c["feasible"][...].astype(bool), anyf)
         d = c.designs(np.arange(int(np.prod(c.shape))))
         j = np.argmin(np.where(anyf[..., None], score, e.reshape(2, 12, 5, -1)), axis=-1).reshape(-1)
