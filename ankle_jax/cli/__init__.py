@@ -51,6 +51,7 @@ def main():
 MODULES = (
     "evaluate",
     "sweep",
+    "refine",
 )
 
 
