@@ -277,8 +277,11 @@ def pareto_front(values, objectives, *, senses=None, background=None, title: str
                        rasterized=True)
         if k == 2:
             order = np.argsort(values[:, i], kind="stable")
-            ax.plot(values[order, i], values[order, j], "o-", color="tab:red", ms=3, lw=1, label="Pareto front")
-            ax.legend(loc="upper right", frameon=False)
+            both_min = senses is None or tuple(senses) == ("min", "min")
+            if both_min:  # the boundary of the dominated region
+                ax.plot(values[order, i], values[order, j], drawstyle="steps-post", color="tab:red", lw=0.8)
+            ax.plot(values[order, i], values[order, j], "o", color="tab:red", ms=3.5, label="Pareto front")
+            ax.legend(loc="upper right", frameon=True, framealpha=0.9, markerscale=2)
         else:
             c = [m for m in range(k) if m not in (i, j)][0]
             sc = ax.scatter(values[:, i], values[:, j], c=values[:, c], s=8, cmap="viridis")
@@ -400,7 +403,7 @@ def _tick_formatter(values):
         v = values[i]
         if isinstance(v, str) or np.asarray(v).dtype.kind in "US":
             return str(v)
-        return "rigid" if np.isinf(v) else f"{float(v):.3g}"
+        return "rigid" if np.isinf(v) else f"{float(v):.4g}"
     return FuncFormatter(fmt)
 
 

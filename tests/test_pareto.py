@@ -102,3 +102,103 @@ def test_parse_objectives():
                       ("E_elec_J,n:up", "sense"), ("n,n", "twice")):
         with pytest.raises(InputError, match=word):
             pareto.parse_objectives(bad)
+
+
+# --- cubes: CLI, stored group, bad input ---------------------------------------------------------
+
+import json  # noqa: E402
+
+from click.testing import CliRunner  # noqa: E402
+
+from ankle_jax import cube as cube_mod  # noqa: E402
+from ankle_jax.cli import main  # noqa: E402
+
+from cubes import infeasible, make  # noqa: E402
+
+
+def run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args], catch_exceptions=False)
+
+
+@pytest.fixture(scope="module")
+def pea_cube(tmp_path_factory):
+    return make(tmp_path_factory.mktemp("pareto") / "pea.h5")
+
+
+def test_cli_front_is_exact_and_stored(pea_cube, tmp_path):
+    out = tmp_path / "front.json"
+    r = run("pareto", pea_cube, "--objectives", "E_elec_J,P_elec_peak_W,k_p:max", "--json", out)
+    assert r.exit_code == 0, r.output
+    data = json.loads(out.read_text())
+    assert data["senses"] == ["min", "min", "max"]
+    # brute force over every feasible cell of the cube
+    with cube_mod.open(pea_cube) as c:
+        vals = {k: np.asarray(c[k][...]).reshape(-1) for k in ("E_elec_J", "P_elec_peak_W", "feasible")}
+        kp = c.designs(np.arange(int(np.prod(c.shape))))["k_p"]
+    feas = np.flatnonzero(vals["feasible"].astype(bool))
+    F = np.stack([vals["E_elec_J"], vals["P_elec_peak_W"], kp], axis=1)[feas].astype(np.float64)
+    ref = first_per_vector(F, brute_force(F, ("min", "min", "max")))
+    got = sorted(d["flat_index"] for d in data["designs"])
+    assert got == sorted(feas[ref].tolist())
+    arrays, attrs = cube_mod.read_group(pea_cube, "pareto")
+    assert list(attrs["objectives"]) == ["E_elec_J", "P_elec_peak_W", "k_p"] and list(attrs["senses"])[2] == "max"
+    assert sorted(arrays["flat_index"].tolist()) == got
+    for k in ("motor", "n", "k_s", "k_p", "theta_eq_deg", "E_elec_J", "P_elec_peak_W"):
+        assert k in arrays
+    # a derived objective (peak motor speed) works too
+    r = run("pareto", pea_cube, "--objectives", "E_elec_J,motor_speed_peak_rpm", "--no-store")
+    assert r.exit_code == 0, r.output
+
+
+@pytest.mark.parametrize("args, words", [
+    (("--objectives", "E_elec_J,bogus"), "unknown objective 'bogus'"),
+    (("--objectives", "E_elec_J"), "2 to 4"),
+    (("--objectives", "E_elec_J,n:sideways"), "sense"),
+])
+def test_cli_bad_objectives(pea_cube, args, words):
+    r = run("pareto", pea_cube, *args)
+    assert r.exit_code == 2
+    assert words in r.output and len(r.output.strip().splitlines()) == 1
+
+
+def test_cli_no_feasible_design(tmp_path):
+    path = infeasible(tmp_path / "none.h5")
+    r = run("pareto", path)
+    assert r.exit_code == 2 and "no feasible design" in r.output and len(r.output.strip().splitlines()) == 1
+    assert cube_mod.read_group(path, "pareto") is None  # nothing written
+    r = run("pareto", tmp_path / "missing.h5")
+    assert r.exit_code == 2 and len(r.output.strip().splitlines()) == 1
+
+
+# --- pymoo ---------------------------------------------------------------------------------------
+
+def test_pymoo_problem_matches_model_and_sweep_front():
+    pytest.importorskip("pymoo")
+    from pymoo.algorithms.moo.nsga2 import NSGA2
+    from pymoo.indicators.hv import HV
+    from pymoo.optimize import minimize
+
+    from ankle_jax import gait as gait_mod, model, motor, pymoo_problem as pp
+
+    g = gait_mod.load(samples=200)
+    mot = motor.load_catalog()["RE40"]
+    prob = pp.problem("pea", mot, g, objectives=("E_elec_J", "P_elec_peak_W"))
+    # the vectorized F, G equal per-design model.evaluate in float64
+    rng = np.random.default_rng(0)
+    lo, hi = pp.bounds("pea")
+    X = lo + (hi - lo) * rng.random((7, 3))
+    out = prob.evaluate(X, return_values_of=["F", "G"])
+    for i, x in enumerate(X):
+        m = model.evaluate(model.Design.make(10 ** x[0], k_p=x[1], theta_eq_deg=x[2]), mot, g)
+        np.testing.assert_allclose(out[0][i], [float(m.E_elec_J), float(m.P_elec_peak_W)], rtol=1e-9)
+        np.testing.assert_allclose(out[1][i], [float(getattr(m, c)) - 1 for c in model.CONSTRAINTS], rtol=1e-9)
+    res = minimize(prob, NSGA2(pop_size=40), ("n_gen", 30), seed=1, verbose=False)
+    assert res.F is not None and np.all(res.G <= 0)
+    # the sweep's exact front on a grid of the same space
+    axes = [np.linspace(lo[0], hi[0], 40), np.linspace(lo[1], hi[1], 31), np.linspace(lo[2], hi[2], 9)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    F, G = pp.evaluate_designs(grid, "pea", mot, g)
+    f = pareto.front(F[np.all(G <= 0, axis=1)])
+    ref = np.max(np.concatenate([f.values, res.F]), axis=0) * 1.05
+    hv_grid, hv_nsga = HV(ref_point=ref)(f.values), HV(ref_point=ref)(res.F)
+    assert hv_nsga > 0.85 * hv_grid  # NSGA-II finds a front as good as the grid's (continuous, may be better)

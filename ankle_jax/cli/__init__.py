@@ -51,6 +51,8 @@ def main():
 MODULES = (
     "evaluate",
     "sweep",
+    "pareto",
+    "plot",
 )
 
 

@@ -1,0 +1,161 @@
+"""A cube's design report: every figure (PNG + PDF) and one self-contained HTML page.
+
+The page lists the best feasible designs per motor (re-scored in float64, as ``ankle-jax best``),
+the exact Pareto front (``pareto.cube_front``; the stored 'pareto' group when it matches), the
+refined designs when the cube has them, and the figures: the feasibility region, the front, and
+Figs. 2–4 of the best design of the smallest motor with a feasible design. It links only to
+files it wrote into the output directory (relative names), so the directory can be moved.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import html
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ankle_jax import cube as cube_mod
+from ankle_jax import model, pareto
+from ankle_jax.errors import InputError
+
+#: at most this many feasible points drawn behind the front
+BACKGROUND_POINTS = 20000
+
+
+def _background(c, names, senses) -> np.ndarray:
+    """A bounded, evenly strided sample of the feasible designs' objective values."""
+    total = int(np.prod(c.shape))
+    stride = max(1, total // (4 * BACKGROUND_POINTS))
+    parts = []
+    for _, vals in pareto.objective_blocks(c, names):
+        parts.append(vals[::stride])
+    if not parts:
+        return np.empty((0, len(names)))
+    pts = np.concatenate(parts)
+    return pts[:: max(1, len(pts) // BACKGROUND_POINTS)]
+
+
+def _fmt(v) -> str:
+    if isinstance(v, (bool, np.bool_)):
+        return "yes" if v else "no"
+    if isinstance(v, str):
+        return html.escape(v)
+    v = float(v)
+    if math.isinf(v):
+        return "rigid" if v > 0 else "-inf"
+    return "–" if math.isnan(v) else f"{v:.4g}"
+
+
+def _table_html(rows: list[dict], cols: list[str]) -> str:
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in cols)
+    body = "".join("<tr>" + "".join(f"<td>{_fmt(r.get(c, float('nan')))}</td>" for c in cols) + "</tr>"
+                   for r in rows)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def build(cube_path, outdir, *, objectives: str = "E_elec_J,P_elec_peak_W", top: int = 5) -> dict:
+    """Write the report into ``outdir``; returns {'html': path, 'files': [every file written]}."""
+    from ankle_jax import plots
+    from ankle_jax.cli.pareto import stored_front
+    from ankle_jax.cli.sweep import best_of
+
+    names, senses = pareto.parse_objectives(objectives)
+    out = Path(outdir)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"-o: {out} exists and is not a directory")
+    with cube_mod.open(cube_path) as c:
+        pareto.check_objectives_in_cube(c, names)
+        best = best_of(cube_path, top)
+        if best["smallest_feasible_motor"] is None:
+            raise InputError(f"{cube_path}: no feasible design in the cube")
+        table = stored_front(cube_path, names, senses)
+        if table is None:
+            table = pareto.front_table(c, names, pareto.cube_front(c, names, senses))
+        background = _background(c, names, senses)
+        gait, catalog, options = c.gait(), c.catalog(), c.options()
+        topology = c.topology
+        axes = {k: len(v) for k, v in c.axes.items()}
+        x = "n" if "n" in c.axes else next(iter(c.axes))
+        from ankle_jax.cli.plot import default_y
+
+        y = default_y(c, x)
+        objective = best["objective"]
+        sl = plots.feasibility_slice(c, x, y, objective if objective in c.metric_names else "E_elec_J")
+    out.mkdir(parents=True, exist_ok=True)
+    files: list[Path] = []
+    figs = []  # (title, png name, pdf name)
+    label = topology.upper().replace("_", "+")
+
+    def add(fig, stem, caption):
+        paths = plots.save(fig, out / stem)
+        files.extend(paths)
+        figs.append((caption, paths[0].name, paths[1].name))
+
+    add(plots.feasibility(sl, title=f"{label} feasible region"), "feasibility",
+        f"Feasible region over {x} × {y} ({', '.join(sl['minimized_over']) or 'no other axes'} minimized over); "
+        f"infeasible cells shaded by the binding constraint; ★ the optimum.")
+    values = np.stack([np.asarray(table[o], dtype=np.float64) for o in names], axis=1)
+    add(plots.pareto_front(values, names, senses=senses, background=background,
+                           title=f"{label} Pareto front, {len(values)} designs"), "pareto",
+        "Exact Pareto front of the feasible designs (grey: a sample of all feasible designs).")
+    motor_name = best["smallest_feasible_motor"]
+    r = best["motors"][motor_name][0]
+    params = {k: r[k] for k in ("n", "k_s", "k_p", "theta_eq_deg")}
+    design = model.Design.make(r["n"], k_s=r["k_s"], k_p=r["k_p"], theta_eq_deg=r["theta_eq_deg"])
+    motor = catalog[motor_name]
+    title = plots.design_title(topology, motor_name, params)
+    add(plots.power_flows(design, motor, gait, options, title=title), "power",
+        f"Fig. 2: power flows of the best design ({title}).")
+    add(plots.efficiency_map(design, motor, gait, options, title=title), "efficiency",
+        "Fig. 3: motor efficiency map with the operating points with and without drivetrain inertia.")
+    add(plots.torque_angle(design, motor, gait, options, topology=topology, title=title), "torque_angle",
+        "Fig. 4: torque-angle characteristic with the spring characteristic.")
+
+    design_cols = ["n", "k_s", "k_p", "theta_eq_deg"]
+    metric_cols = ["E_elec_J", "E_elec_noregen_J", "E_mech_abs_J", "P_elec_peak_W", "P_mech_peak_W",
+                   "rms_torque_ratio", "speed_ratio", "peak_current_ratio", "voltage_ratio",
+                   "reflected_inertia_kgm2", "mean_motor_efficiency"]
+    sections = []
+    for m, rows in best["motors"].items():
+        flag = " (smallest motor with a feasible design)" if m == motor_name else ""
+        sections.append(f"<h3>{html.escape(m)}{flag}</h3>" + (_table_html(rows, design_cols + metric_cols)
+                                                                if rows else "<p>no feasible design</p>"))
+    count = len(table["flat_index"])
+    order = np.argsort(np.asarray(table[names[0]], dtype=np.float64), kind="stable")
+    prow = [{k: (table[k][i]) for k in table} for i in order]
+    refined = ""
+    if best["refined"]:
+        refined = "<h2>Refined designs</h2>" + _table_html(best["refined"], ["motor", *design_cols, "objective",
+                                                                            "start_objective", "improvement"])
+    fig_html = "".join(f'<figure><img src="{png}" alt="{html.escape(cap)}"><figcaption>{html.escape(cap)} '
+                       f'(<a href="{pdf}">PDF</a>)</figcaption></figure>' for cap, png, pdf in figs)
+    page = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>ankle-jax report: {html.escape(Path(cube_path).name)}</title>
+<style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}}
+table{{border-collapse:collapse;font-size:0.85em;margin:0.5em 0}}td,th{{border:1px solid #ccc;padding:2px 6px;
+text-align:right}}figure{{margin:1.5em 0}}img{{max-width:100%}}figcaption{{font-size:0.9em;color:#444}}</style>
+</head><body>
+<h1>ankle-jax design report</h1>
+<p>Cube <code>{html.escape(str(cube_path))}</code>: topology {html.escape(label)}, {best['cells']} cells
+{'' if best['complete'] else '(INCOMPLETE) '}over {html.escape(', '.join(f'{k} ({v})' for k, v in axes.items()))};
+gait {html.escape(str(gait.source))} ({gait.mass:g} kg, {gait.harmonics} harmonics, {gait.samples} samples);
+objective {html.escape(objective)}, regeneration {'on' if best['regen'] else 'off'}.
+Generated {_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}.</p>
+<h2>Best feasible designs per motor (float64 re-scored)</h2>
+{''.join(sections)}
+{refined}
+<h2>Pareto front ({count} designs; {html.escape(', '.join(f'{s} {o}' for o, s in zip(names, senses)))})</h2>
+{_table_html(prow, ['motor', *design_cols, *[o for o in names if o not in design_cols]])}
+<h2>Figures</h2>
+{fig_html}
+</body></html>
+"""
+    page_path = out / "index.html"
+    tmp = out / ".index.html.tmp"
+    tmp.write_text(page, encoding="utf-8")
+    tmp.replace(page_path)
+    files.append(page_path)
+    return {"html": page_path, "files": files}
+
