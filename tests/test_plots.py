@@ -1,0 +1,144 @@
+"""Every figure renders headless (Agg), is not blank, has labelled axes, and writes PNG + PDF."""
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.image as mpimg  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from click.testing import CliRunner  # noqa: E402
+
+from ankle_jax import cube as cube_mod  # noqa: E402
+from ankle_jax import model, plots  # noqa: E402
+from ankle_jax.cli import main  # noqa: E402
+
+from cubes import make  # noqa: E402
+
+
+def run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args], catch_exceptions=False)
+
+
+def check_png(path):
+    img = mpimg.imread(path)[..., :3]
+    assert img.shape[0] > 300 and img.shape[1] > 300
+    nonwhite = np.mean(np.any(img < 0.95, axis=-1))
+    assert nonwhite > 0.05, f"{path} looks blank ({nonwhite:.3f} non-white)"
+    assert np.std(img) > 0.05
+
+
+def check_axes(fig):
+    axes = [a for a in fig.axes if a.get_visible() and a.get_label() != "<colorbar>"]
+    assert axes
+    for a in axes:
+        assert a.get_xlabel() and a.get_ylabel(), "unlabelled axis"
+        assert a.has_data() or a.images or a.collections
+
+
+def check(fig, tmp_path, name):
+    check_axes(fig)
+    png, pdf = plots.save(fig, tmp_path / name)
+    check_png(png)
+    assert pdf.read_bytes()[:4] == b"%PDF"
+
+
+@pytest.fixture(scope="module")
+def pea_cube(tmp_path_factory):
+    return make(tmp_path_factory.mktemp("plots") / "pea.h5")
+
+
+DESIGNS = {
+    "pea": ("RE40", dict(n=251.0, k_p=564.0, theta_eq_deg=-1.0)),
+    "sea": ("RE50", dict(n=248.0, k_s=330.0)),
+    "sea_ups": ("RE40", dict(n=246.0, k_s=2000.0, k_p=590.0, theta_eq_deg=-1.0)),
+}
+
+
+@pytest.mark.parametrize("topology", list(DESIGNS))
+def test_design_figures(topology, gait, catalog, tmp_path):
+    motor_name, p = DESIGNS[topology]
+    d = model.Design.make(p["n"], k_s=p.get("k_s", np.inf), k_p=p.get("k_p", 0.0),
+                          theta_eq_deg=p.get("theta_eq_deg", 0.0))
+    mot = catalog[motor_name]
+    title = plots.design_title(topology, motor_name, p)
+    check(plots.power_flows(d, mot, gait, title=title), tmp_path, "power")
+    fig = plots.efficiency_map(d, mot, gait, title=title)
+    assert "catalog" in fig.axes[0].get_title()
+    check(fig, tmp_path, "eff")
+    fig = plots.torque_angle(d, mot, gait, topology=topology, title=title)
+    assert fig.axes[0].get_legend() is not None  # the spring characteristic is drawn and labelled
+    check(fig, tmp_path, "ta")
+
+
+def test_efficiency_map_is_physical(catalog):
+    """Map efficiency: in (0, 1) motoring and generating, 0 when plugging (both powers flow in)."""
+    mot = catalog["RE40"]
+    k_t, nu, r = (float(getattr(mot, a)) for a in ("k_t", "nu", "R"))
+    w, t = np.array([300.0, -300.0, -10.0]), np.array([0.1, 0.1, 1.0])
+    eta = plots.efficiency(w, t, mot)
+    pm, pe = plots.motor_powers(w, t, mot)
+    i = (t + nu * w) / k_t
+    np.testing.assert_allclose(pe, (r * i + k_t * w) * i)
+    assert pm[0] > 0 and pe[0] > pm[0] and np.isclose(eta[0], pm[0] / pe[0]) and eta[0] < 1  # motoring
+    assert pm[1] < 0 and pe[1] < 0 and np.isclose(eta[1], pe[1] / pm[1]) and 0 < eta[1] < 1  # generating
+    assert pm[2] < 0 and pe[2] > 0 and eta[2] == 0.0  # plugging
+
+
+def test_pareto_figures(tmp_path):
+    rng = np.random.default_rng(0)
+    for k in (2, 3, 4):
+        v = rng.random((30, k))
+        check(plots.pareto_front(v, ["E_elec_J", "P_elec_peak_W", "n", "k_s"][:k], background=rng.random((200, k))),
+              tmp_path, f"p{k}")
+
+
+def test_feasibility_slice_and_figure(pea_cube, tmp_path):
+    with cube_mod.open(pea_cube) as c:
+        sl = plots.feasibility_slice(c, "n", "k_p", "E_elec_J", {"motor": "RE40"})
+        # reference: brute force over the stored arrays
+        e = np.asarray(c["E_elec_J"][...], dtype=np.float64)[0]
+        f = np.asarray(c["feasible"][...]).astype(bool)[0]
+        ratios = np.stack([np.asarray(c[k][...], dtype=np.float64)[0] for k in model.CONSTRAINTS], axis=-1)
+    want = np.min(np.where(f, e, np.inf), axis=2)  # over theta_eq
+    np.testing.assert_array_equal(sl["best"], want)
+    worst = np.max(ratios, axis=-1)
+    j = np.argmin(worst, axis=2)
+    bind = np.argmax(np.take_along_axis(ratios, j[..., None, None], axis=2)[:, :, 0], axis=-1)
+    infeasible = ~np.isfinite(want)
+    assert infeasible.any() and (~infeasible).any()
+    np.testing.assert_array_equal(sl["binding"][infeasible], bind[infeasible])
+    check(plots.feasibility(sl, title="PEA"), tmp_path, "feas")
+
+
+def test_plot_cli(pea_cube, tmp_path):
+    cases = [
+        ("feasibility", pea_cube, "--x", "n", "--y", "k_p", "--fix", "motor=RE50"),
+        ("feasibility", pea_cube, "--x", "theta_eq_deg", "--y", "motor"),
+        ("pareto", pea_cube, "--objectives", "E_elec_J,P_elec_peak_W,reflected_inertia_kgm2"),
+        ("power", "--topology", "pea", "--n", "251", "--kp", "564", "--theta-eq", "-1", "--samples", "300"),
+        ("efficiency", "--topology", "sea", "--n", "248", "--ks", "330", "--motor", "RE50", "--samples", "300"),
+        ("torque-angle", "--topology", "sea", "--n", "248", "--ks", "330", "--motor", "RE50", "--samples", "300"),
+    ]
+    for i, args in enumerate(cases):
+        r = run("plot", *args, "-o", tmp_path / f"fig{i}.png")
+        assert r.exit_code == 0, (args, r.output)
+        check_png(tmp_path / f"fig{i}.png")
+        assert (tmp_path / f"fig{i}.pdf").exists()
+
+
+@pytest.mark.parametrize("args, words", [
+    (("feasibility", "{cube}", "--x", "k_s"), "axis 'k_s' is not in the cube"),
+    (("feasibility", "{cube}", "--x", "n", "--y", "n"), "two different axes"),
+    (("feasibility", "{cube}", "--fix", "k_s=100"), "axis 'k_s' is not in the cube"),
+    (("feasibility", "{cube}", "--fix", "motor=RE99"), "motor 'RE99'"),
+    (("feasibility", "{cube}", "--objective", "bogus"), "metric 'bogus'"),
+    (("pareto", "{cube}", "--objectives", "E_elec_J,nope"), "unknown objective 'nope'"),
+    (("power", "--topology", "pea", "--n", "-3"), "--n"),
+    (("efficiency", "--topology", "sea", "--n", "200", "--motor", "RE99"), "unknown motor"),
+])
+def test_plot_cli_bad_input(pea_cube, tmp_path, args, words):
+    args = [a.format(cube=pea_cube) for a in args]
+    r = run("plot", *args, "-o", tmp_path / "x")
+    assert r.exit_code == 2, r.output
+    assert words in r.output and len(r.output.strip().splitlines()) == 1
+    assert not (tmp_path / "x.png").exists()
