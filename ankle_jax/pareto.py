@@ -102,10 +102,19 @@ def _dominated_kernel(a, b):
 _ROWS, _COLS = 1024, 16384  # kernel tile; b is padded to a power of two (few compilations)
 
 
+def _sum_key(g: np.ndarray, nan_as: float) -> np.ndarray:
+    """Row sums: a strict dominator's (rounded) sum is never larger (fl. addition is monotone)."""
+    with np.errstate(invalid="ignore"):
+        key = np.sum(g, axis=1)
+    return np.where(np.isnan(key), nan_as, key)  # +inf−inf mixes: compare against everything
+
+
 def dominated_by(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Mask over rows of ``a``: strictly dominated by some row of ``b`` (both minimization form, float64).
 
-    Padding rows of ``b`` are +inf, which never strictly dominate anything.
+    Rows are visited in order of their sum, and each tile of ``a`` is compared only with the
+    rows of ``b`` whose sum is not larger than the tile's largest (the only possible
+    dominators). Padding rows of ``b`` are +inf, which never strictly dominate anything.
     """
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
@@ -113,18 +122,27 @@ def dominated_by(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     if len(a) == 0 or len(b) == 0:
         return out
     k = a.shape[1]
-    for c in range(0, len(b), _COLS):
-        bc = b[c:c + _COLS]
-        cols = max(128, 1 << (len(bc) - 1).bit_length())
-        bp = np.full((cols, k), np.inf)
-        bp[:len(bc)] = bc
-        bj = jnp.asarray(bp)
-        rows = min(_ROWS, max(128, 1 << (len(a) - 1).bit_length()))
-        for s in range(0, len(a), rows):
-            part = a[s:s + rows]
-            ap = np.zeros((rows, k))
-            ap[:len(part)] = part
-            out[s:s + rows] |= np.asarray(_dominated_kernel(jnp.asarray(ap), bj))[:len(part)]
+    ka = _sum_key(a, np.inf)
+    oa = np.argsort(ka, kind="stable")
+    a, ka = a[oa], ka[oa]
+    kb = _sum_key(b, -np.inf)
+    ob = np.argsort(kb, kind="stable")
+    b, kb = b[ob], kb[ob]
+    rows = min(_ROWS, max(128, 1 << (len(a) - 1).bit_length()))
+    res = np.zeros(len(a), dtype=bool)
+    for s in range(0, len(a), rows):
+        part = a[s:s + rows]
+        ap = np.zeros((rows, k))
+        ap[:len(part)] = part
+        aj = jnp.asarray(ap)
+        limit = int(np.searchsorted(kb, ka[s:s + rows].max(), side="right"))
+        for c in range(0, limit, _COLS):
+            bc = b[c:min(c + _COLS, limit)]
+            cols = max(128, 1 << (len(bc) - 1).bit_length())
+            bp = np.full((cols, k), np.inf)
+            bp[:len(bc)] = bc
+            res[s:s + rows] |= np.asarray(_dominated_kernel(aj, jnp.asarray(bp)))[:len(part)]
+    out[oa] = res
     return out
 
 
@@ -242,9 +260,12 @@ def _grid_filter(g: np.ndarray, others: np.ndarray, *, passes: int = 3) -> np.nd
         width = np.where(hi > lo, (hi - lo) / bins, 1.0)
 
         def cell(y):
-            with np.errstate(invalid="ignore"):
-                b = np.clip(np.floor((y - lo) / width), 0, bins - 1)
-            return np.ravel_multi_index(tuple(b.astype(np.int64).T), (bins,) * k)
+            idx = np.zeros(len(y), dtype=np.int64)
+            for j in range(k):
+                with np.errstate(invalid="ignore"):
+                    b = np.clip((y[:, j] - lo[j]) / width[j], 0, bins - 1)  # truncation = floor for b >= 0
+                idx = idx * bins + b.astype(np.int64)
+            return idx
 
         occ = np.zeros(bins ** k, dtype=bool)
         occ[cell(x)] = True
