@@ -350,6 +350,8 @@ def check_objectives_in_cube(cube, objectives) -> None:
     """One-line InputError for objectives the cube cannot provide."""
     for o in objectives:
         if o in AXES:
+            if o not in cube.axes and o not in cube.reduced_over:
+                raise InputError(f"--objectives: axis {o!r} is not in the cube (axes: {', '.join(cube.axes)})")
             continue
         m = "speed_ratio" if o == "motor_speed_peak_rpm" else o
         if m not in cube.metric_names:

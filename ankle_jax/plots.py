@@ -86,6 +86,13 @@ def _table(design, motor, gait, options):
     return {k: np.asarray(v, dtype=np.float64) for k, v in model.timeseries(design, motor, gait, options).items()}
 
 
+def _edge(color):
+    """An outline so a line stays visible on any background."""
+    from matplotlib import patheffects
+
+    return [patheffects.withStroke(linewidth=3.2, foreground=color)]
+
+
 # ---------------------------------------------------------------------------------------------
 # Fig. 2: power flows
 
@@ -177,9 +184,7 @@ def efficiency_map(design, motor, gait, options=model.ModelOptions(), *, title: 
     mesh = ax.contourf(W * RPM, T, 100 * eta, levels=levels, cmap="viridis")
     cb = fig.colorbar(mesh, ax=ax, pad=0.02)
     cb.set_label("motor efficiency [%]")
-    from matplotlib import patheffects
-
-    edge = [patheffects.withStroke(linewidth=2.6, foreground="k")]
+    edge = _edge("k")
     ax.plot(speed * RPM, with_inertia, color="#3fa9ff", lw=1.4, path_effects=edge, label="with inertia: T_m + J·θ̈_m")
     ax.plot(speed * RPM, shaft, color="#66ff33", lw=1.4, path_effects=edge, label="without inertia: T_m (shaft)")
     for s in (-1, 1):
@@ -224,23 +229,29 @@ def torque_angle(design, motor, gait, options=model.ModelOptions(), *, topology:
 
         ts = springs.parallel_torque(np.stack([np.deg2rad(grid)] + [np.zeros_like(grid)] * 3), k_p,
                                      np.deg2rad(th_eq), kind=options.parallel, smoothing=options.smoothing)[0]
-        ax.plot(grid, np.asarray(ts), color="tab:red", lw=1.6,
+        ax.plot(grid, np.asarray(ts), color="tab:red", lw=1.8, zorder=5, path_effects=_edge("w"),
                 label=f"parallel spring k_p = {k_p:.0f} N·m/rad, θ_eq = {th_eq:+.1f}°")
         drawn = True
     comp = float(design.compliance)
     if "compliance" in model.FREE[topology] and comp > 0:
+        # the series spring carries the gearbox load T_l = T + T_s (eq. 1): −T_l = k_s·(θ − θ_g)
+        load = -t["load_torque_Nm"]
+        if drawn:
+            ax.plot(ang, load, color="0.25", lw=1.0, ls=":", zorder=4, label="through the series spring −T_l = −(T + T_s)")
         k_s = 1.0 / comp
         pct = t["percent_gait"]
         stance = (pct > 40) & (pct < 62)
         i = np.flatnonzero(stance)[np.argmin(np.abs(t["motor_speed_rad_s"][stance]))]
         slope = k_s * math.pi / 180.0  # N·m per degree
-        lo, hi = max(ang[i] - 8, ang.min()), min(ang[i] + 4, ang.max() + 2)
-        ax.plot([lo, hi], [moment[i] + slope * (lo - ang[i]), moment[i] + slope * (hi - ang[i])], color="tab:red",
-                lw=1.6, ls="-" if not drawn else "--",
+        span = min(10.0, 70.0 / slope)  # at most ±70 N·m of spring line around the point
+        lo, hi = max(ang[i] - span, ang.min()), min(ang[i] + 0.4 * span, ang.max() + 2)
+        ax.plot([lo, hi], [load[i] + slope * (lo - ang[i]), load[i] + slope * (hi - ang[i])], color="tab:red",
+                lw=1.8, ls="-" if not drawn else "--", zorder=5, path_effects=_edge("w"),
                 label=f"series spring k_s = {k_s:.0f} N·m/rad (at {pct[i]:.0f} % GC, slowest motor)")
+        ax.plot(ang[i], load[i], "o", color="tab:red", ms=4, zorder=6)
         drawn = True
     ax.axhline(0.0, color="k", lw=0.6)
-    ax.set_ylim(min(moment.min(), 0) - 10, moment.max() * 1.15)
+    ax.set_ylim(min(moment.min(), float(np.min(-t["load_torque_Nm"])) if drawn else 0.0, 0.0) - 10, moment.max() * 1.15)
     ax.set_xlabel("ankle angle θ [°] (dorsiflexion +)")
     ax.set_ylabel("ankle moment −T [N·m] (plantarflexion +)")
     ax.set_title(title or "torque-angle characteristic")

@@ -154,6 +154,7 @@ def test_cli_front_is_exact_and_stored(pea_cube, tmp_path):
     (("--objectives", "E_elec_J,bogus"), "unknown objective 'bogus'"),
     (("--objectives", "E_elec_J"), "2 to 4"),
     (("--objectives", "E_elec_J,n:sideways"), "sense"),
+    (("--objectives", "E_elec_J,k_s"), "axis 'k_s' is not in the cube"),
 ])
 def test_cli_bad_objectives(pea_cube, args, words):
     r = run("pareto", pea_cube, *args)

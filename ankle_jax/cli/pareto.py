@@ -16,13 +16,15 @@ DEFAULT_OBJECTIVES = "E_elec_J,P_elec_peak_W"
 
 
 def compute(path, objectives: str, duplicates: str = "first"):
-    """(names, senses, table) of a cube's exact front; InputError for bad objectives or no feasible design."""
+    """(names, senses, table, info) of a cube's exact front; InputError for bad objectives or no feasible design.
+
+    info: cells (of the cube) and complete (False while a sweep is unfinished: finished cells only)."""
     names, senses = pareto.parse_objectives(objectives)
     with cube_mod.open(path) as c:
         front = pareto.cube_front(c, names, senses, duplicates=duplicates)
         table = pareto.front_table(c, names, front)
-        cells = int(np.prod(c.shape))
-    return names, senses, table, cells
+        info = {"cells": int(np.prod(c.shape)), "complete": c.complete}
+    return names, senses, table, info
 
 
 def stored_front(path, names, senses):
@@ -71,9 +73,10 @@ def pareto_cmd(cube_path, objectives, duplicates, limit, no_store, json_path):
     """Exact Pareto front of a cube's feasible designs (streamed; works on 1e9-cell cubes)."""
     if limit < 0:
         raise InputError(f"--limit: must be >= 0, got {limit}")
-    names, senses, table, cells = compute(cube_path, objectives, duplicates)
+    names, senses, table, info = compute(cube_path, objectives, duplicates)
     count = len(table["flat_index"])
-    click.echo(f"{cube_path}: {count} Pareto-optimal feasible designs of {cells} cells; "
+    note = "" if info["complete"] else " (INCOMPLETE cube: finished cells only)"
+    click.echo(f"{cube_path}: {count} Pareto-optimal feasible designs of {info['cells']} cells{note}; "
                + ", ".join(f"{s} {o}" for o, s in zip(names, senses)) + " (stored values)")
     for line in format_table(table, names, limit=limit):
         click.echo("  " + line)
