@@ -25,16 +25,18 @@ BACKGROUND_POINTS = 20000
 
 
 def _background(c, names, senses) -> np.ndarray:
-    """A bounded, evenly strided sample of the feasible designs' objective values."""
-    total = int(np.prod(c.shape))
-    stride = max(1, total // (4 * BACKGROUND_POINTS))
-    parts = []
+    """An evenly strided sample (≤ 2·BACKGROUND_POINTS) of the feasible designs' objective values.
+
+    The stride doubles whenever the sample outgrows its budget, so memory stays bounded."""
+    stride, offset = 1, 0
+    sample = np.empty((0, len(names)))
     for _, vals in pareto.objective_blocks(c, names):
-        parts.append(vals[::stride])
-    if not parts:
-        return np.empty((0, len(names)))
-    pts = np.concatenate(parts)
-    return pts[:: max(1, len(pts) // BACKGROUND_POINTS)]
+        take = vals[(-offset) % stride::stride]
+        offset = (offset + len(vals)) % stride
+        sample = np.concatenate([sample, take])
+        while len(sample) > 2 * BACKGROUND_POINTS:
+            sample, stride = sample[::2], stride * 2
+    return sample
 
 
 def _fmt(v) -> str:

@@ -123,19 +123,18 @@ def _design_figure(kind, topology, n, ks, kp, theta_eq, motor_name, gait_src, ma
     _written(plots.save(fig, stem))
 
 
-def _make_design_cmd(kind, doc):
-    @plot_group.command(kind)
+def _make_design_cmd(kind, short, fig):
+    @plot_group.command(kind, help=f"{short[0].upper()}{short[1:]} (the paper's Fig. {fig}) for one design.", short_help=f"Fig. {fig}: {short}")
     @design_options
     @output_option
     def cmd(**kw):
         _design_figure(kind, **kw)
 
-    cmd.help = doc
     return cmd
 
 
-_make_design_cmd("power", "The paper's Fig. 2: power flows over the gait cycle for one design.")
-_make_design_cmd("efficiency", "The paper's Fig. 3: four-quadrant motor efficiency map with the operating points.")
-_make_design_cmd("torque-angle", "The paper's Fig. 4: ankle torque-angle plot with the spring characteristic.")
+_make_design_cmd("power", "power flows over the gait cycle", 2)
+_make_design_cmd("efficiency", "four-quadrant motor efficiency map with the operating points", 3)
+_make_design_cmd("torque-angle", "ankle torque-angle plot with the spring characteristic", 4)
 
 COMMANDS = (plot_group,)
