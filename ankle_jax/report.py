@@ -149,7 +149,9 @@ Generated {_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}.</
 {''.join(sections)}
 {refined}
 <h2>Pareto front ({count} designs; {html.escape(', '.join(f'{s} {o}' for o, s in zip(names, senses)))})</h2>
+<details{' open' if count <= 50 else ''}><summary>{count} rows, sorted by {html.escape(names[0])}</summary>
 {_table_html(prow, ['motor', *design_cols, *[o for o in names if o not in design_cols]])}
+</details>
 <h2>Figures</h2>
 {fig_html}
 </body></html>
