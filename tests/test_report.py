@@ -67,6 +67,10 @@ def test_report_bad_input(pea_cube, tmp_path):
     r = run("report", none, "-o", tmp_path / "b")
     assert r.exit_code == 2 and "no feasible design" in r.output and len(r.output.strip().splitlines()) == 1
     assert not (tmp_path / "b").exists()
+    for args in (("plot", "feasibility", none), ("plot", "pareto", none)):  # the plots say so too
+        r = run(*args, "-o", tmp_path / "fig")
+        assert r.exit_code == 2 and "no feasible design" in r.output and len(r.output.strip().splitlines()) == 1
+    assert not (tmp_path / "fig.png").exists()
     (tmp_path / "file").write_text("x")
     r = run("report", pea_cube, "-o", tmp_path / "file")
     assert r.exit_code == 2 and "not a directory" in r.output
