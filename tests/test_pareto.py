@@ -203,3 +203,12 @@ def test_pymoo_problem_matches_model_and_sweep_front():
     ref = np.max(np.concatenate([f.values, res.F]), axis=0) * 1.05
     hv_grid, hv_nsga = HV(ref_point=ref)(f.values), HV(ref_point=ref)(res.F)
     assert hv_nsga > 0.85 * hv_grid  # NSGA-II finds a front as good as the grid's (continuous, may be better)
+
+
+def test_cube_front_independent_of_block_size(pea_cube):
+    """Many small blocks (per-block fronts merged) give the same front as one block."""
+    names, senses = ("E_elec_J", "P_elec_peak_W", "reflected_inertia_kgm2"), ("min", "min", "min")
+    with cube_mod.open(pea_cube) as c:
+        one = pareto.cube_front(c, names, senses, block_cells=1 << 24)
+        many = pareto.cube_front(c, names, senses, block_cells=300)
+    assert np.array_equal(one.index, many.index) and np.array_equal(one.values, many.values)
