@@ -52,6 +52,8 @@ MODULES = (
     "evaluate",
     "sweep",
     "refine",
+    "pareto",
+    "plot",
 )
 
 
