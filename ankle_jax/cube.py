@@ -90,7 +90,7 @@ def _lookup3(data: bytes, initval: int = 0) -> int:
 
 
 def _clear_write_flags(path) -> bool:
-    """Clear the 'open for write' flags a killed writer leaves; True if they were set."""
+    """Clear the 'open for write' flags a killed writer leaves (and a stale end of allocation); True if set."""
     with builtins.open(path, "r+b") as f:
         buf = bytearray(f.read(48))
         if buf[:8] != b"\x89HDF\r\n\x1a\n" or buf[8] not in (2, 3) or buf[11] == 0:
@@ -98,6 +98,12 @@ def _clear_write_flags(path) -> bool:
         if int.from_bytes(buf[44:48], "little") != _lookup3(bytes(buf[:44])):
             return False  # not the layout we know (e.g. 4-byte offsets): leave it alone
         buf[11] = 0
+        # A SWMR writer killed between flushes can leave metadata beyond the recorded end of
+        # allocation; raise it to the file's size, as `h5clear --increment` does.
+        eoa = int.from_bytes(buf[28:36], "little")
+        size = os.fstat(f.fileno()).st_size
+        if size > eoa:
+            buf[28:36] = size.to_bytes(8, "little")
         buf[44:48] = _lookup3(bytes(buf[:44])).to_bytes(4, "little")
         f.seek(0)
         f.write(buf)
@@ -346,18 +352,20 @@ class CubeWriter:
 
     @classmethod
     def create(cls, path, *, topology: str, grid: dict, tile, reduced_over=(), meta: dict, fingerprint: str,
-               metrics=METRICS, compression: str = "lzf") -> "CubeWriter":
-        """New cube at ``path`` (the caller removed or renamed any old file). ``grid``: full axes, storage order."""
+               metrics=METRICS, compression: str = "lzf", shards: str | None = None) -> "CubeWriter":
+        """New cube at ``path`` (the caller removed or renamed any old file). ``grid``: full axes, storage order.
+
+        With ``shards`` (a directory, relative to the cube's or absolute) every metric is an HDF5
+        virtual dataset over one shard file per work chunk (``shard_name``), written by whoever
+        computes the chunk; unwritten shards read as the fill value, and ``done`` says which exist.
+        """
         grid_axes = tuple(grid)
         grid_shape = tuple(len(v) for v in grid.values())
         axes = [a for a in grid_axes if a not in reduced_over]
         shape = tuple(len(grid[a]) for a in axes)
         chunks = tuple(1 if a == "motor" else min(t, s) for a, t, s in zip(grid_axes, tile, grid_shape)
                        if a not in reduced_over) or None
-        comp = dict(compression=None if compression == "none" else compression,
-                    shuffle=compression != "none")
-        if compression == "gzip":
-            comp["compression_opts"] = 1
+        comp = _compression(compression)
         f = h5py.File(path, "w", libver="latest")
         try:
             f.attrs.update(ankle_jax_cube=FORMAT, topology=topology, meta=dumps(meta), fingerprint=fingerprint,
@@ -382,8 +390,11 @@ class CubeWriter:
                     dt, fill = np.int32, -1
                 else:
                     dt, fill = np.float32, np.nan
-                ds = f.create_dataset(name, shape=shape, dtype=dt, chunks=chunks if shape else None,
-                                      fillvalue=fill, **(comp if shape else {}))
+                if shards is None:
+                    ds = f.create_dataset(name, shape=shape, dtype=dt, chunks=chunks if shape else None,
+                                          fillvalue=fill, **(comp if shape else {}))
+                else:
+                    ds = _virtual(f, name, shape, dt, fill, shards, grid_shape, tile, grid_axes, reduced_over)
                 ds.attrs["units"] = METRIC_UNITS.get(name, "1")
                 if name.startswith("argmin_"):
                     ds.attrs["comment"] = f"index into /grid/{name[7:]} of the best design over the reduced axes"
@@ -417,10 +428,13 @@ class CubeWriter:
         sl = tile_slices(cid, self.grid_shape, self.tile)
         return tuple(s for a, s in zip(self.grid_axes, sl) if a not in self.reduced_over)
 
-    def write_chunk(self, cid: int, arrays: dict):
-        """Store one chunk (arrays shaped like its storage slab), flush, then mark it done, flush."""
+    def write_chunk(self, cid: int, arrays: dict | None):
+        """Store one chunk (arrays shaped like its storage slab), flush, then mark it done, flush.
+
+        ``arrays`` None: the chunk's shard file is already complete (sharded cubes); only mark it.
+        """
         sl = self.chunk_slices(cid)
-        for name, v in arrays.items():
+        for name, v in (arrays or {}).items():
             self._f[name][sl] = v
         self._f.flush()
         self._f["done"][int(cid)] = 1
@@ -429,6 +443,41 @@ class CubeWriter:
 
     def close(self):
         self._f.close()
+
+
+def shard_name(cid: int) -> str:
+    """File name of work chunk ``cid``'s shard in a sharded cube."""
+    return f"chunk_{int(cid):07d}.h5"
+
+
+def _compression(compression: str) -> dict:
+    """h5py filter keywords for the sweep's ``compression`` setting (lzf, gzip level 1, none)."""
+    comp = dict(compression=None if compression == "none" else compression, shuffle=compression != "none")
+    if compression == "gzip":
+        comp["compression_opts"] = 1
+    return comp
+
+
+def write_shard(path, arrays: dict, compression: str = "lzf") -> None:
+    """Write one chunk's arrays as a shard file, atomically (temp file, then rename)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with h5py.File(tmp, "w") as f:
+        for name, v in arrays.items():
+            f.create_dataset(name, data=v, **(_compression(compression) if np.ndim(v) else {}))
+    os.replace(tmp, path)
+
+
+def _virtual(f, name, shape, dt, fill, shards, grid_shape, tile, grid_axes, reduced_over):
+    """A virtual dataset assembling ``name`` from every chunk's shard (missing shards read as fill)."""
+    layout = h5py.VirtualLayout(shape=shape, dtype=dt)
+    kept = [i for i, a in enumerate(grid_axes) if a not in reduced_over]
+    for cid in range(int(np.prod(tile_grid(grid_shape, tile)))):
+        sl = tile_slices(cid, grid_shape, tile)
+        sl = tuple(sl[i] for i in kept)
+        slab = tuple(x.stop - x.start for x in sl)
+        layout[sl] = h5py.VirtualSource(str(Path(shards) / shard_name(cid)), name, shape=slab)
+    return f.create_virtual_dataset(name, layout, fillvalue=fill)
 
 
 def _axis_data(v):
