@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from pathlib import Path
 from typing import NamedTuple
 
@@ -25,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ankle_jax.errors import InputError
+from ankle_jax.errors import InputError, read_toml
 
 RPM = 2.0 * math.pi / 60.0
 
@@ -128,13 +127,7 @@ def load_catalog(*paths: str | Path) -> Catalog:
 
     tables: dict[str, dict] = {}
     for p in (data_path("motors.toml"), *paths):
-        try:
-            with open(p, "rb") as f:
-                doc = tomllib.load(f)
-        except OSError as e:
-            raise InputError(f"motor catalog: cannot read {p}: {e.strerror}") from None
-        except tomllib.TOMLDecodeError as e:
-            raise InputError(f"motor catalog: {p} is not valid TOML: {e}") from None
+        doc = read_toml(p, "motor catalog")
         for name, table in doc.items():
             if not isinstance(table, dict):
                 raise InputError(f"motor catalog: {p}: {name!r} is not a [motor] table")
