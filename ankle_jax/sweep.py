@@ -31,7 +31,6 @@ import os
 import signal
 import sys
 import time
-import tomllib
 from pathlib import Path
 
 import jax
@@ -41,7 +40,7 @@ import numpy as np
 from ankle_jax import __version__, cube, model, springs
 from ankle_jax import gait as gait_mod
 from ankle_jax import motor as motor_mod
-from ankle_jax.errors import InputError
+from ankle_jax.errors import InputError, read_toml
 from ankle_jax.motor import efficiency_factor
 
 SPRING_AXES = ("k_s", "k_p", "theta_eq_deg")
@@ -256,14 +255,7 @@ def spec_from_dict(doc: dict, *, base_dir: Path | None = None) -> Spec:
 
 def load_spec(path) -> Spec:
     """Read and validate a sweep TOML file."""
-    try:
-        with open(path, "rb") as f:
-            doc = tomllib.load(f)
-    except OSError as e:
-        raise InputError(f"config: cannot read {path}: {e.strerror}") from None
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(f"config: {path} is not valid TOML: {e}") from None
-    return spec_from_dict(doc, base_dir=Path(path).parent)
+    return spec_from_dict(read_toml(path, "config"), base_dir=Path(path).parent)
 
 
 #: The built-in default grids (the paper's ranges, >= 1e7 cells per topology with both motors).
@@ -503,6 +495,9 @@ class Plan:
     n_chunks: int
     fn: object  # jitted origin -> dict of arrays
     kernel: str
+    gait: object = None  # what the plan was built from, so a remote worker can rebuild it
+    catalog: object = None
+    shard_dir: str | None = None  # absolute; set by run for sharded cubes (chunk writers write there)
 
 
 def _reduce(metrics: dict, reduce_dims: tuple[int, ...], objective: str):
@@ -570,7 +565,7 @@ def make_plan(spec: Spec, gait, catalog, *, kernel: str = "fast", dtype=jnp.floa
             m.update({f"argmin_{a}": idx[d].astype(jnp.int32) for a, d in zip(spec.reduce, reduce_dims)})
         return m
 
-    return Plan(spec, grid, tile, cube_tile, n_chunks, fn, kernel)
+    return Plan(spec, grid, tile, cube_tile, n_chunks, fn, kernel, gait, catalog)
 
 
 def chunk_origin(plan: Plan, cid: int) -> np.ndarray:
@@ -620,6 +615,7 @@ def identity(spec: Spec, gait, catalog, plan: Plan) -> dict:
         "motors": {"names": list(sub.names), "entries": list(sub.entries)},
         "reduction": list(spec.reduce),
         "chunking": list(plan.tile),
+        "layout": "shards" if plan.shard_dir else "contiguous",
     }
     return {k: hashlib.sha256(cube.dumps(v).encode()).hexdigest()[:16] for k, v in parts.items()}
 
@@ -663,13 +659,45 @@ class Interrupted(Exception):
     pass
 
 
+def _shard_dir(shards, path: Path) -> str:
+    d = Path(shards)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"--shards: cannot create directory {d}: {e.strerror}") from None
+    if not os.access(d, os.W_OK):
+        raise InputError(f"--shards: cannot write to {d}")
+    return str(d.resolve())
+
+
+def in_process(plan: Plan, todo: list[int]):
+    """The default chunk source: computes here, dispatching the next chunk before storing the last."""
+    pending = None
+    for cid in todo + [None]:
+        nxt = (cid, plan.fn(chunk_origin(plan, cid))) if cid is not None else None  # async dispatch
+        if pending is not None:
+            pcid, raw = pending
+            yield pcid, _finish(plan, pcid, jax.device_get(raw))
+        pending = nxt
+
+
+def plan_key(plan: Plan) -> str:
+    """The sweep's fingerprint (what a cube must match to be resumed), e.g. to key remote caches."""
+    return _fingerprint(identity(plan.spec, plan.gait, plan.catalog, plan))
+
+
 def run(spec: Spec, path, *, overwrite: bool = False, progress=None, kernel: str = "fast",
-        max_chunks: int | None = None) -> dict:
+        max_chunks: int | None = None, source=None, shards=None) -> dict:
     """Sweep ``spec`` into the cube at ``path``, resuming a matching cube; returns a summary.
 
     ``progress(done_cells, total_cells)`` is called after each chunk. SIGINT (Ctrl-C) or SIGTERM
     stops between chunks, closes the cube cleanly with every finished chunk and raises
-    ``Interrupted``; rerunning resumes.
+    ``Interrupted``; rerunning resumes. ``source(plan, todo)`` yields ``(chunk id, arrays)`` in
+    any order (default ``in_process``; ``dask_sweep.chunk_source`` farms them to a cluster):
+    whoever computes, this process is the only writer of the cube. With ``shards`` (a
+    directory) each chunk goes to its own shard file there (written by whoever computed it; a
+    source yields None for a chunk whose shard it wrote) and the cube's metrics are HDF5
+    virtual datasets over the shards, so the cube writer moves no bulk data.
     """
     path = Path(path)
     _check_output(path)
@@ -677,6 +705,8 @@ def run(spec: Spec, path, *, overwrite: bool = False, progress=None, kernel: str
     gait = gait_mod.load(spec.gait["source"], mass=spec.gait["mass"], stride_time=spec.gait["stride_time"],
                          harmonics=spec.gait["harmonics"], samples=spec.gait["samples"])
     plan = make_plan(spec, gait, catalog, kernel=kernel)
+    if shards is not None:
+        plan.shard_dir = _shard_dir(shards, path)
     meta = metadata(spec, gait, catalog, plan)
     fp = _fingerprint(meta["identity"])
     with cube.writer_lock(path):
@@ -699,7 +729,9 @@ def run(spec: Spec, path, *, overwrite: bool = False, progress=None, kernel: str
             tmp = path.with_name(f".{path.name}.new")
             writer = cube.CubeWriter.create(tmp, topology=spec.topology, grid=plan.grid, tile=plan.cube_tile,
                                             reduced_over=spec.reduce, meta=meta, fingerprint=fp,
-                                            compression=spec.compression)
+                                            compression=spec.compression,
+                                            shards=os.path.relpath(plan.shard_dir, path.resolve().parent)
+                                            if plan.shard_dir else None)
             os.replace(tmp, path)  # the old file is replaced only by a valid new cube
         todo = [int(c) for c in np.flatnonzero(~writer.done)]
         if max_chunks is not None:
@@ -721,23 +753,23 @@ def run(spec: Spec, path, *, overwrite: bool = False, progress=None, kernel: str
             for sig in (signal.SIGINT, signal.SIGTERM):
                 handlers[sig] = signal.signal(sig, on_signal)
         t0 = time.perf_counter()
+        chunks = (source or in_process)(plan, todo)
         try:
-            pending = None
-            for cid in todo + [None]:
+            for cid, arrays in chunks if todo and not stop else ():
+                if plan.shard_dir and arrays is not None:
+                    cube.write_shard(Path(plan.shard_dir) / cube.shard_name(cid), arrays, spec.compression)
+                    arrays = None
+                writer.write_chunk(cid, arrays)
+                done_cells += cells_of(cid)
+                if progress is not None:
+                    progress(done_cells, spec.cells)
                 if stop:
                     break
-                nxt = (cid, plan.fn(chunk_origin(plan, cid))) if cid is not None else None  # async dispatch
-                if pending is not None:
-                    pcid, raw = pending
-                    writer.write_chunk(pcid, _finish(plan, pcid, jax.device_get(raw)))
-                    done_cells += cells_of(pcid)
-                    if progress is not None:
-                        progress(done_cells, spec.cells)
-                pending = nxt
         except BaseException:
             writer.close()  # everything flushed so far stays valid
             raise
         finally:
+            chunks.close()  # drop work in flight
             for sig, h in handlers.items():
                 signal.signal(sig, h)
         if stop:

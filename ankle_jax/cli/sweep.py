@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
 import time
@@ -38,15 +39,16 @@ def _progress_runner(label: str, total: int, quiet: bool):
     return bar, progress
 
 
-def _run_one(spec, output, overwrite, quiet, kernel="fast"):
+def _run_one(spec, output, overwrite, quiet, kernel="fast", source=None, shards=None):
     label = f"{spec.topology} {spec.cells:.3g} cells"
     bar, progress = _progress_runner(label, spec.cells, quiet)
     try:
         if bar is not None:
             with bar:
-                res = sweep.run(spec, output, overwrite=overwrite, progress=progress, kernel=kernel)
+                res = sweep.run(spec, output, overwrite=overwrite, progress=progress, kernel=kernel, source=source,
+                                shards=shards)
         else:
-            res = sweep.run(spec, output, overwrite=overwrite, kernel=kernel)
+            res = sweep.run(spec, output, overwrite=overwrite, kernel=kernel, source=source, shards=shards)
     except sweep.Interrupted as e:
         click.echo(f"\n{e}", err=True)
         sys.exit(130)
@@ -67,13 +69,50 @@ def _run_one(spec, output, overwrite, quiet, kernel="fast"):
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @click.option("--kernel", type=click.Choice(["fast", "reference"]), default="fast", hidden=True,
               help="Kernel (reference: vmap of model.evaluate; for checks and benchmarks).")
-def sweep_cmd(config, output, topologies, overwrite, quiet, kernel):
+@click.option("--scheduler", metavar="tcp://HOST:PORT",
+              help="Run the chunks on an existing Dask scheduler (this process stays the only writer).")
+@click.option("--cluster", metavar="local:N", help="Run the chunks on a Dask LocalCluster of N worker processes.")
+@click.option("--shards", type=click.Path(file_okay=False),
+              help="With CONFIG: each chunk is written to its own shard file in this directory (shared storage "
+                   "for Dask workers) and the cube is an HDF5 virtual dataset over them.")
+def sweep_cmd(config, output, topologies, overwrite, quiet, kernel, scheduler, cluster, shards):
     """Evaluate every cell of a grid over (motor, n, k_s, k_p, θ_eq) into an HDF5 cube.
 
     CONFIG is a TOML grid spec (see docs/sweep.md). Without it, the built-in default grids
     (the paper's ranges, >= 1e7 cells per topology, both catalog motors) run for sea, pea and
     sea_ups, one cube each. Rerunning the same command resumes an interrupted sweep.
+    With --scheduler or --cluster the chunks run on Dask workers (pip install 'ankle-jax[dask]').
     """
+    if shards and config is None:
+        raise InputError("--shards: only with CONFIG (one sweep, one shard directory)")
+    if cluster:
+        from ankle_jax.dask_sweep import parse_cluster
+
+        parse_cluster(cluster)  # fail before anything starts
+    with _chunk_source(scheduler, cluster) as source:
+        _sweep(config, output, topologies, overwrite, quiet, kernel, source, shards)
+
+
+@contextlib.contextmanager
+def _chunk_source(scheduler, cluster):
+    """None (in process) or a Dask chunk source, with its client and cluster closed afterwards."""
+    if not (scheduler or cluster):
+        yield None
+        return
+    try:
+        from ankle_jax import dask_sweep
+    except ImportError:
+        raise InputError("--scheduler/--cluster: Dask is not installed (pip install 'ankle-jax[dask]')") from None
+    client, local = dask_sweep.client_for(scheduler=scheduler, cluster=cluster)
+    try:
+        yield dask_sweep.chunk_source(client)
+    finally:
+        client.close()
+        if local is not None:
+            local.close()
+
+
+def _sweep(config, output, topologies, overwrite, quiet, kernel, source, shards):
     if config is not None:
         if topologies:
             raise InputError("--topology: only without CONFIG (the config names its topology)")
@@ -81,7 +120,7 @@ def sweep_cmd(config, output, topologies, overwrite, quiet, kernel):
         out = Path(output) if output else Path(DEFAULT_DIR) / f"sweep_{spec.topology}.h5"
         if not output:
             out.parent.mkdir(parents=True, exist_ok=True)
-        _run_one(spec, out, overwrite, quiet, kernel)
+        _run_one(spec, out, overwrite, quiet, kernel, source, shards)
         return
     outdir = Path(output or DEFAULT_DIR)
     if outdir.suffix == ".h5":
@@ -93,7 +132,7 @@ def sweep_cmd(config, output, topologies, overwrite, quiet, kernel):
     for topo in topologies or ELASTIC:
         spec = sweep.default_spec(topo)
         click.echo(f"default grid {topo}: {spec.cells:.3g} cells -> {outdir / f'sweep_{topo}.h5'}", err=True)
-        _run_one(spec, outdir / f"sweep_{topo}.h5", overwrite, quiet, kernel)
+        _run_one(spec, outdir / f"sweep_{topo}.h5", overwrite, quiet, kernel, source)
 
 
 # ---------------------------------------------------------------------------------------------
