@@ -28,6 +28,7 @@ import fcntl
 import json
 import math
 import os
+import time
 from pathlib import Path
 
 import h5py
@@ -131,13 +132,26 @@ def writer_lock(path):
 
 
 def _h5open(path, mode="r"):
-    """h5py.File, reading a killed writer's file (consistency flags set) in SWMR mode."""
+    """h5py.File for reading, without HDF5's file lock (so a reader never blocks the writer, which
+    is always in SWMR mode); a killed writer's file (consistency flags set) is read in SWMR mode."""
     try:
-        return h5py.File(path, mode)
+        return h5py.File(path, mode, locking=False)
     except OSError as e:
         if mode == "r" and "already open for write" in str(e):
-            return h5py.File(path, "r", libver="latest", swmr=True)
+            return h5py.File(path, "r", libver="latest", swmr=True, locking=False)
         raise
+
+
+def _h5write(path, **kw):
+    """h5py.File(path, "r+"), waiting up to 10 s for other programs' HDF5 read locks to go."""
+    deadline = time.monotonic() + 10.0
+    while True:
+        try:
+            return h5py.File(path, "r+", **kw)
+        except OSError as e:
+            if "unable to lock file" not in str(e) or time.monotonic() > deadline:
+                raise
+            time.sleep(0.05)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -414,7 +428,7 @@ class CubeWriter:
     def resume(cls, path) -> "CubeWriter":
         """Reopen an existing cube for writing (clearing a killed writer's flags)."""
         _clear_write_flags(path)
-        f = h5py.File(path, "r+", libver="latest")
+        f = _h5write(path, libver="latest")
         try:
             w = cls(f, [len(f["grid"][a]) for a in json.loads(f.attrs["grid_axes"])], json.loads(f.attrs["tile"]),
                     json.loads(f.attrs["grid_axes"]), json.loads(f.attrs["reduced_over"]))
@@ -503,7 +517,7 @@ def write_group(path, name: str, arrays: dict, attrs: dict) -> None:
     with writer_lock(path):
         _clear_write_flags(path)
         try:
-            f = h5py.File(path, "r+")
+            f = _h5write(path)
         except OSError as e:
             raise InputError(f"cube: {path}: cannot open for writing ({str(e).split('(')[0].strip()})") from None
         with f:
