@@ -128,6 +128,11 @@ def electrical_power(d: Drive, motor: Motor):
     return d.voltage * d.current
 
 
+def electrical_energy(d: Drive, motor: Motor, dt):
+    """E_elec of eq. (13), J: ∫(R·I + k_t·θ̇_m)·I dt; ∫L·İ·I dt = 0 over a periodic stride (motor.py)."""
+    return jnp.sum((motor.R * d.current + motor.k_t * d.speed) * d.current) * dt
+
+
 def inertial_power(d: Drive, motor: Motor):
     """Power into the reflected drivetrain inertia, (J_m + J_tr)·θ̈_m·θ̇_m, W (Fig. 2)."""
     return motor.inertia * d.accel * d.speed
@@ -159,8 +164,7 @@ def metrics_of(traj: Trajectory, design: Design, motor: Motor, gait: Gait, optio
     d, dt = traj.drive, gait.dt
     p_mech = d.gearbox_power
     p_elec = electrical_power(d, motor)
-    # ∫ L·İ·I dt = 0 over a periodic stride (module note in motor.py): energy without L.
-    e_elec = jnp.sum((motor.R * d.current + motor.k_t * d.speed) * d.current) * dt
+    e_elec = electrical_energy(d, motor, dt)
     # Paper §III-C "actual efficiency": net rotor work over net electrical energy per stride.
     e_rotor = jnp.sum(motor_output_power(d, motor)) * dt
     ratios = (

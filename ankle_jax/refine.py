@@ -262,8 +262,7 @@ def smooth_metrics(traj: model.Trajectory, design: model.Design, motor: Motor, g
     p_out = model.motor_output_power(d, motor)
     e_mech, e_elec = tau * scales.power_mech, tau * scales.power_elec
     ratios = smooth_constraints(traj, motor, options, tau)
-    # eq. (13) without the L·İ·I term, which integrates to 0 over a periodic stride (motor.py)
-    energy = jnp.sum((motor.R * d.current + motor.k_t * d.speed) * d.current) * dt
+    energy = model.electrical_energy(d, motor, dt)
     return dict(
         P_mech_peak_W=scales.power_mech * smooth_max_abs(p_mech / scales.power_mech, tau),
         E_mech_abs_J=jnp.sum(smooth_abs(p_mech, e_mech)) * dt,
