@@ -78,7 +78,7 @@ def _run_one(spec, output, overwrite, quiet, kernel="fast", source=None, shards=
 def sweep_cmd(config, output, topologies, overwrite, quiet, kernel, scheduler, cluster, shards):
     """Evaluate every cell of a grid over (motor, n, k_s, k_p, θ_eq) into an HDF5 cube.
 
-    CONFIG is a TOML grid spec (see docs/sweep.md). Without it, the built-in default grids
+    CONFIG is a TOML grid spec (see the README, "Grid specification"). Without it, the built-in default grids
     (the paper's ranges, >= 1e7 cells per topology, both catalog motors) run for sea, pea and
     sea_ups, one cube each. Rerunning the same command resumes an interrupted sweep.
     With --scheduler or --cluster the chunks run on Dask workers (pip install 'ankle-jax[dask]').
