@@ -21,9 +21,9 @@ from distributed import Client, LocalCluster, WorkerPlugin, as_completed
 from ankle_jax import cube, sweep
 from ankle_jax.errors import InputError
 
-#: XLA's CPU thread pools, sized per worker so that N workers share the cores without
-#: oversubscription (set before JAX initializes its CPU backend in the worker process).
 def xla_env(threads: int) -> dict:
+    """Environment sizing XLA's CPU thread pools to ``threads``, so that N workers share the cores
+    without oversubscription (it must be set before JAX starts in the worker process)."""
     flags = f"--xla_cpu_multi_thread_eigen={'true' if threads > 1 else 'false'} intra_op_parallelism_threads={threads}"
     return {"XLA_FLAGS": flags, "OMP_NUM_THREADS": str(threads), "OPENBLAS_NUM_THREADS": str(threads),
             "MKL_NUM_THREADS": str(threads)}
@@ -74,7 +74,6 @@ class PinCores(WorkerPlugin):
             return
         mine = set(cores[i * k:(i + 1) * k]) or set(cores)
         os.sched_setaffinity(0, mine)
-
 
 
 def parse_cluster(value: str) -> int:
@@ -128,14 +127,21 @@ def chunk_source(client, *, window_per_worker: int = 2):
             return client.submit(compute_remote, *args, cid, plan.shard_dir, key=f"ankle-jax-{key[:12]}-{cid}",
                                  pure=False)
 
-        first = [submit(c) for _, c in zip(range(window), pending)]
-        stream = as_completed(first)
-        for fut in stream:
-            cid, arrays = fut.result()
-            fut.release()
-            nxt = next(pending, None)
-            if nxt is not None:
-                stream.add(submit(nxt))
-            yield cid, arrays
+        inflight = {submit(c) for _, c in zip(range(window), pending)}
+        stream = as_completed(list(inflight))
+        try:
+            for fut in stream:
+                cid, arrays = fut.result()
+                inflight.discard(fut)
+                fut.release()
+                nxt = next(pending, None)
+                if nxt is not None:
+                    new = submit(nxt)
+                    inflight.add(new)
+                    stream.add(new)
+                yield cid, arrays
+        finally:  # interrupted (or done): nothing left running for this sweep
+            if inflight:
+                client.cancel(list(inflight))
 
     return source
