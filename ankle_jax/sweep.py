@@ -24,12 +24,10 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
-import functools
 import hashlib
 import math
 import os
 import signal
-import sys
 import time
 from pathlib import Path
 

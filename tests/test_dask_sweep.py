@@ -2,11 +2,8 @@
 
 import os
 import signal
-import threading
-import time
 
 import h5py
-import numpy as np
 import pytest
 
 distributed = pytest.importorskip("distributed")

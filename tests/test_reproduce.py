@@ -1,7 +1,6 @@
 """Table II reproduced within the acceptance tolerances of issue 2 (runs the real command)."""
 
 import json
-import math
 
 import pytest
 from click.testing import CliRunner

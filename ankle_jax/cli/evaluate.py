@@ -10,8 +10,8 @@ import click
 import numpy as np
 
 from ankle_jax import model, reproduce as repro
-from ankle_jax.cli.common import (gait_options, jsonable, load_catalog, load_gait, make_options, model_options,
-                                  write_json)
+from ankle_jax.cli.common import (check_design, design_options, gait_options, jsonable, load_catalog, load_gait,
+                                  make_options, model_options, write_json)
 from ankle_jax.errors import InputError
 
 UNITS = {
@@ -21,30 +21,8 @@ UNITS = {
 }
 
 
-def check_design(topology, n, ks, kp, theta_eq):
-    """Boundary checks for one design, in catalog units; the message names the option."""
-    if not (math.isfinite(n) and n > 0):
-        raise InputError(f"--n: gear ratio must be a finite number > 0, got {n}")
-    if math.isnan(ks) or ks <= 0:
-        raise InputError(f"--ks: series stiffness must be > 0 N·m/rad (inf for rigid), got {ks}")
-    if not (math.isfinite(kp) and kp >= 0):
-        raise InputError(f"--kp: parallel stiffness must be a finite number >= 0, got {kp}")
-    if not math.isfinite(theta_eq):
-        raise InputError(f"--theta-eq: must be a finite angle in degrees, got {theta_eq}")
-    free = model.FREE[topology]
-    if "compliance" not in free and math.isfinite(ks):
-        raise InputError(f"--ks: topology {topology} has no series spring (leave --ks at inf)")
-    if "k_p" not in free and kp != 0:
-        raise InputError(f"--kp: topology {topology} has no parallel spring (leave --kp at 0)")
-
-
 @click.command("evaluate")
-@click.option("--topology", type=click.Choice(model.TOPOLOGIES), default="sea", show_default=True)
-@click.option("--n", "n", type=float, required=True, help="Gear ratio.")
-@click.option("--ks", type=float, default=math.inf, show_default=True, help="Series stiffness, N·m/rad (inf = rigid).")
-@click.option("--kp", type=float, default=0.0, show_default=True, help="Parallel stiffness, N·m/rad.")
-@click.option("--theta-eq", type=float, default=0.0, show_default=True, help="Parallel spring equilibrium angle, deg.")
-@click.option("--motor", "motor_name", default="RE40", show_default=True, help="Motor name from the catalog.")
+@design_options
 @gait_options
 @model_options
 @click.option("--no-regen", is_flag=True, help="Battery energy counts only positive electrical power.")

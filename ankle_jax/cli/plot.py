@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import click
@@ -10,8 +9,8 @@ import numpy as np
 
 from ankle_jax import cube as cube_mod
 from ankle_jax import model, pareto
-from ankle_jax.cli.common import gait_options, load_catalog, load_gait, make_options, model_options
-from ankle_jax.cli.evaluate import check_design
+from ankle_jax.cli.common import (check_design, design_options, gait_options, load_catalog, load_gait, make_options,
+                                  model_options)
 from ankle_jax.errors import InputError
 
 
@@ -87,20 +86,9 @@ def pareto_plot_cmd(cube_path, objectives, output):
     _written(plots.save(plots.pareto_front(values, names, senses=senses, title=title), stem))
 
 
-def design_options(f):
-    opts = [
-        click.option("--topology", type=click.Choice(model.TOPOLOGIES), default="sea", show_default=True),
-        click.option("--n", "n", type=float, required=True, help="Gear ratio."),
-        click.option("--ks", type=float, default=math.inf, show_default=True,
-                     help="Series stiffness, N·m/rad (inf = rigid)."),
-        click.option("--kp", type=float, default=0.0, show_default=True, help="Parallel stiffness, N·m/rad."),
-        click.option("--theta-eq", type=float, default=0.0, show_default=True,
-                     help="Parallel spring equilibrium angle, deg."),
-        click.option("--motor", "motor_name", default="RE40", show_default=True, help="Motor name from the catalog."),
-    ]
-    for o in reversed(opts):
-        f = o(f)
-    return gait_options(model_options(f))
+def design_figure_options(f):
+    """One design plus the gait and model options."""
+    return design_options(gait_options(model_options(f)))
 
 
 def _design_figure(kind, topology, n, ks, kp, theta_eq, motor_name, gait_src, mass, stride_time, harmonics, samples,
@@ -125,7 +113,7 @@ def _design_figure(kind, topology, n, ks, kp, theta_eq, motor_name, gait_src, ma
 
 def _make_design_cmd(kind, short, fig):
     @plot_group.command(kind, help=f"{short[0].upper()}{short[1:]} (the paper's Fig. {fig}) for one design.", short_help=f"Fig. {fig}: {short}")
-    @design_options
+    @design_figure_options
     @output_option
     def cmd(**kw):
         _design_figure(kind, **kw)

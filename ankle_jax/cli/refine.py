@@ -15,7 +15,6 @@ import time
 
 import click
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ankle_jax import __version__, cube, model, refine as rf
