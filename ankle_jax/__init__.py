@@ -1,12 +1,92 @@
-"""ankle-jax: JAX design-space explorer for the actuators of active ankle prostheses.
+"""ankle-jax: a JAX design-space explorer for the actuators of active ankle prostheses.
 
 Physics: T. Verstraten et al., "On the electrical energy consumption of active ankle
-prostheses with series and parallel elastic elements" (see ../shared/seed and the README).
-Float64 is enabled for the oracle-grade paths; sweeps cast to float32 explicitly.
+prostheses with series and parallel elastic elements" (equation numbers in the docstrings are
+the paper's). Importing the package changes no global state: the float64 paths (``evaluate``,
+re-scoring, refinement's exact check, Table II) run in a thread-local float64 context of their
+own, and the sweep kernels compute in float32.
+
+The public API, one name per line; the modules behind it are importable too
+(``ankle_jax.model``, ``ankle_jax.grid``, ``ankle_jax.pareto``, ``ankle_jax.plots``, ...).
 """
 
-import jax
+from ankle_jax import quantities as quantities
+from ankle_jax._precision import float64 as float64
+from ankle_jax._version import __version__ as __version__
+from ankle_jax.catalog import Catalog as Catalog
+from ankle_jax.catalog import load_catalog as load_catalog
+from ankle_jax.cube import Cube as Cube
+from ankle_jax.cube import open as open_cube
+from ankle_jax.errors import DifferentSweepError as DifferentSweepError
+from ankle_jax.errors import InputError as InputError
+from ankle_jax.gait import Gait as Gait
+from ankle_jax.gait import load as load_gait
+from ankle_jax.grid import GridSpec as GridSpec
+from ankle_jax.model import Design as Design
+from ankle_jax.model import Metrics as Metrics
+from ankle_jax.model import ModelOptions as ModelOptions
+from ankle_jax.model import evaluate as evaluate
+from ankle_jax.model import evaluate_many as evaluate_many
+from ankle_jax.model import timeseries as timeseries
+from ankle_jax.motor import Motor as Motor
+from ankle_jax.pareto import Front as Front
+from ankle_jax.refinement import Bounds as Bounds
+from ankle_jax.refinement import Objective as Objective
+from ankle_jax.refinement import RefineOptions as RefineOptions
+from ankle_jax.refinement import RefineResult as RefineResult
+from ankle_jax.refinement import refine as refine
+from ankle_jax.report_html import ReportFiles as ReportFiles
+from ankle_jax.report_html import report as report
+from ankle_jax.reproduce import reproduce as reproduce_table2
+from ankle_jax.workflows import BestDesigns as BestDesigns
+from ankle_jax.workflows import Interrupted as Interrupted
+from ankle_jax.workflows import ParetoFront as ParetoFront
+from ankle_jax.workflows import RefinedCube as RefinedCube
+from ankle_jax.workflows import SweepResult as SweepResult
+from ankle_jax.workflows import best_designs as best_designs
+from ankle_jax.workflows import feasibility_slice as feasibility_slice
+from ankle_jax.workflows import pareto_front as pareto_front
+from ankle_jax.workflows import refine_cube as refine_cube
+from ankle_jax.workflows import sweep as sweep
+from ankle_jax.workflows import sweep_dataset as sweep_dataset
 
-jax.config.update("jax_enable_x64", True)
-
-__version__ = "0.1.0"
+__all__ = [
+    "BestDesigns",
+    "Bounds",
+    "Catalog",
+    "Cube",
+    "Design",
+    "DifferentSweepError",
+    "Front",
+    "Gait",
+    "GridSpec",
+    "InputError",
+    "Interrupted",
+    "Metrics",
+    "ModelOptions",
+    "Motor",
+    "Objective",
+    "ParetoFront",
+    "RefineOptions",
+    "RefineResult",
+    "RefinedCube",
+    "ReportFiles",
+    "SweepResult",
+    "best_designs",
+    "evaluate",
+    "evaluate_many",
+    "feasibility_slice",
+    "float64",
+    "load_catalog",
+    "load_gait",
+    "open_cube",
+    "pareto_front",
+    "quantities",
+    "refine",
+    "refine_cube",
+    "report",
+    "reproduce_table2",
+    "sweep",
+    "sweep_dataset",
+    "timeseries",
+]

@@ -5,7 +5,7 @@ Layout (format "1"):
                     grid_axes (JSON), reduced_over (JSON list)
   /motor, /n, /k_s, /k_p, /theta_eq_deg   the stored axes (those of the topology, less the
                     reduced ones), HDF5 dimension scales with a ``units`` attribute
-  /<metric>         one dataset per metric (model.Metrics less ``valid``), float32, NaN where
+  /<metric>         one dataset per metric (``quantities.METRICS``), float32, NaN where
                     not computed yet; ``feasible`` is uint8 (0/1); chunked and compressed
   /argmin_<axis>    reduced cubes only: index into /grid/<axis> of the best design over the
                     reduced axes (-1 where not computed)
@@ -22,171 +22,23 @@ as h5clear would. The file opens with h5py and with xarray (engine="h5netcdf").
 
 from __future__ import annotations
 
-import builtins
-import contextlib
-import fcntl
 import json
-import math
 import os
-import time
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-from ankle_jax import model
+from ankle_jax import _hdf5, catalog as catalog_mod, gait as gait_mod, model, quantities
+from ankle_jax._json import dumps
 from ankle_jax.errors import InputError
+from ankle_jax.grid._tiles import storage_slices, tile_grid
 
 FORMAT = "1"
-AXES = ("motor", "n", "k_s", "k_p", "theta_eq_deg")
-UNITS = {"motor": "", "n": "1", "k_s": "N*m/rad", "k_p": "N*m/rad", "theta_eq_deg": "degree"}
-METRICS = tuple(f for f in model.Metrics._fields if f != "valid")
-METRIC_UNITS = {
-    "P_mech_peak_W": "W", "E_mech_abs_J": "J", "P_elec_peak_W": "W", "E_elec_J": "J", "E_elec_noregen_J": "J",
-    "speed_ratio": "1", "rms_torque_ratio": "1", "peak_current_ratio": "1", "voltage_ratio": "1",
-    "feasible": "1", "reflected_inertia_kgm2": "kg*m^2", "mean_motor_efficiency": "1",
-}
+AXES = ("motor", *(q.name for q in quantities.AXES))
+METRICS = quantities.METRIC_NAMES
+writer_lock = _hdf5.writer_lock
 _STR = h5py.string_dtype("utf-8")
-
-
-# ---------------------------------------------------------------------------------------------
-# HDF5 crash recovery (superblock v2/v3 consistency flags, as h5clear -s does)
-
-def _lookup3(data: bytes, initval: int = 0) -> int:
-    """Bob Jenkins' lookup3 hashlittle, the checksum of HDF5's superblock."""
-    m = 0xFFFFFFFF
-
-    def rot(x, k):
-        return ((x << k) | (x >> (32 - k))) & m
-
-    n = len(data)
-    a = b = c = (0xDEADBEEF + n + initval) & m
-    i = 0
-    while n > 12:
-        a = (a + int.from_bytes(data[i:i + 4], "little")) & m
-        b = (b + int.from_bytes(data[i + 4:i + 8], "little")) & m
-        c = (c + int.from_bytes(data[i + 8:i + 12], "little")) & m
-        a = (a - c) & m; a ^= rot(c, 4); c = (c + b) & m  # noqa: E702
-        b = (b - a) & m; b ^= rot(a, 6); a = (a + c) & m  # noqa: E702
-        c = (c - b) & m; c ^= rot(b, 8); b = (b + a) & m  # noqa: E702
-        a = (a - c) & m; a ^= rot(c, 16); c = (c + b) & m  # noqa: E702
-        b = (b - a) & m; b ^= rot(a, 19); a = (a + c) & m  # noqa: E702
-        c = (c - b) & m; c ^= rot(b, 4); b = (b + a) & m  # noqa: E702
-        n -= 12
-        i += 12
-    if n == 0:
-        return c
-    tail = data[i:i + n] + bytes(12 - n)
-    a = (a + int.from_bytes(tail[0:4], "little")) & m
-    b = (b + int.from_bytes(tail[4:8], "little")) & m
-    c = (c + int.from_bytes(tail[8:12], "little")) & m
-    c ^= b; c = (c - rot(b, 14)) & m  # noqa: E702
-    a ^= c; a = (a - rot(c, 11)) & m  # noqa: E702
-    b ^= a; b = (b - rot(a, 25)) & m  # noqa: E702
-    c ^= b; c = (c - rot(b, 16)) & m  # noqa: E702
-    a ^= c; a = (a - rot(c, 4)) & m  # noqa: E702
-    b ^= a; b = (b - rot(a, 14)) & m  # noqa: E702
-    c ^= b; c = (c - rot(b, 24)) & m  # noqa: E702
-    return c
-
-
-def _clear_write_flags(path) -> bool:
-    """Clear the 'open for write' flags a killed writer leaves (and a stale end of allocation); True if set."""
-    with builtins.open(path, "r+b") as f:
-        buf = bytearray(f.read(48))
-        if buf[:8] != b"\x89HDF\r\n\x1a\n" or buf[8] not in (2, 3) or buf[11] == 0:
-            return False
-        if int.from_bytes(buf[44:48], "little") != _lookup3(bytes(buf[:44])):
-            return False  # not the layout we know (e.g. 4-byte offsets): leave it alone
-        buf[11] = 0
-        # A SWMR writer killed between flushes can leave metadata beyond the recorded end of
-        # allocation; raise it to the file's size, as `h5clear --increment` does.
-        eoa = int.from_bytes(buf[28:36], "little")
-        size = os.fstat(f.fileno()).st_size
-        if size > eoa:
-            buf[28:36] = size.to_bytes(8, "little")
-        buf[44:48] = _lookup3(bytes(buf[:44])).to_bytes(4, "little")
-        f.seek(0)
-        f.write(buf)
-    return True
-
-
-@contextlib.contextmanager
-def writer_lock(path):
-    """Exclusive lock on ``<path>.lock`` for the whole write session (one writer per cube)."""
-    lock = Path(str(path) + ".lock")
-    try:
-        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
-    except OSError as e:
-        raise InputError(f"output: cannot write next to {path}: {e.strerror}") from None
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            raise InputError(f"output: {path} is being written by another sweep") from None
-        yield
-    finally:
-        os.close(fd)
-        with contextlib.suppress(OSError):
-            lock.unlink()
-
-
-def _h5open(path, mode="r"):
-    """h5py.File for reading, without HDF5's file lock (so a reader never blocks the writer, which
-    is always in SWMR mode); a killed writer's file (consistency flags set) is read in SWMR mode."""
-    try:
-        return h5py.File(path, mode, locking=False)
-    except OSError as e:
-        if mode == "r" and "already open for write" in str(e):
-            return h5py.File(path, "r", libver="latest", swmr=True, locking=False)
-        raise
-
-
-def _h5write(path, **kw):
-    """h5py.File(path, "r+"), waiting up to 10 s for other programs' HDF5 read locks to go."""
-    deadline = time.monotonic() + 10.0
-    while True:
-        try:
-            return h5py.File(path, "r+", **kw)
-        except OSError as e:
-            if "unable to lock file" not in str(e) or time.monotonic() > deadline:
-                raise
-            time.sleep(0.05)
-
-
-# ---------------------------------------------------------------------------------------------
-# geometry shared by reader and writer
-
-def tile_grid(grid_shape, tile):
-    """Number of tiles along each grid axis."""
-    return tuple(-(-s // t) for s, t in zip(grid_shape, tile))
-
-
-def tile_slices(chunk_id: int, grid_shape, tile) -> tuple[slice, ...]:
-    """Slices (over the full grid axes) of work chunk ``chunk_id`` (C order over the tiles)."""
-    pos = np.unravel_index(int(chunk_id), tile_grid(grid_shape, tile))
-    return tuple(slice(int(p) * t, min((int(p) + 1) * t, s)) for p, t, s in zip(pos, tile, grid_shape))
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        x = float(x)
-        return x if math.isfinite(x) else ("inf" if x > 0 else "-inf" if x < 0 else "nan")
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return x
-
-
-def dumps(x) -> str:
-    return json.dumps(_jsonable(x), sort_keys=True)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -200,7 +52,7 @@ class Cube:
         if not self.path.exists():
             raise InputError(f"cube: {path}: no such file")
         try:
-            self._f = _h5open(self.path)
+            self._f = _hdf5.h5open(self.path)
         except OSError as e:
             raise InputError(f"cube: {path}: not a readable HDF5 file ({str(e).split('(')[0].strip()})") from None
         try:
@@ -259,8 +111,6 @@ class Cube:
 
     # -- rebuilding the model inputs
     def gait(self):
-        from ankle_jax import gait as gait_mod
-
         g = self.meta["gait"]
         out = gait_mod.load(g["source"], mass=g["mass"], stride_time=g.get("stride_time_arg"),
                             harmonics=g["harmonics"], samples=g["samples"])
@@ -269,24 +119,15 @@ class Cube:
         return out
 
     def catalog(self):
-        import jax
-        import jax.numpy as jnp
-
-        from ankle_jax import motor as motor_mod
-
-        names = tuple(self.meta["motors"]["names"])
-        entries = tuple(self.meta["motors"]["entries"])
-        motors = [motor_mod.motor_from_table(n, e) for n, e in zip(names, entries)]
-        stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *motors)
-        return motor_mod.Catalog(names, stacked, entries)
+        names, entries = self.meta["motors"]["names"], self.meta["motors"]["entries"]
+        return catalog_mod.from_tables(dict(zip(names, entries)))
 
     def options(self) -> model.ModelOptions:
         return model.ModelOptions(**self.meta["options"])
 
     # -- iteration
     def _chunk_storage_slices(self, cid):
-        sl = tile_slices(cid, self.grid_shape, self.tile)
-        return tuple(s for a, s in zip(self.grid_axes, sl) if a not in self.reduced_over)
+        return storage_slices(cid, self.grid_shape, self.tile, self.grid_axes, self.reduced_over)
 
     def iter_blocks(self, names, *, block_cells: int = 1 << 22):
         """Yield (flat_index int64, {name: 1-D array}) over the finished cells, each once.
@@ -326,11 +167,8 @@ class Cube:
                 vals = self.grid[a]
                 out[a] = np.where(idx >= 0, vals[np.clip(idx, 0, len(vals) - 1)], np.nan) if a != "motor" else vals[idx]
             else:
-                out[a] = np.full(flat.size, _DEFAULT[a], dtype=np.float64)
+                out[a] = np.full(flat.size, model.ABSENT[a], dtype=np.float64)
         return out
-
-
-_DEFAULT = {"n": np.nan, "k_s": np.inf, "k_p": 0.0, "theta_eq_deg": 0.0}
 
 
 def _read_axis(ds):
@@ -347,7 +185,7 @@ def _gather(ds, coords):
     return np.asarray([ds[tuple(int(c[i]) for c in coords)] for i in range(len(coords[0]))])
 
 
-def open(path) -> Cube:  # noqa: A001  (the contract's name)
+def open(path) -> Cube:  # noqa: A001  (as builtins.open: the cube module's reader)
     """Open a cube read-only; InputError for missing, unreadable, foreign or corrupted files."""
     return Cube(path)
 
@@ -391,7 +229,7 @@ class CubeWriter:
             scales = []
             for a in axes:
                 ds = f.create_dataset(a, data=_axis_data(grid[a]))
-                ds.attrs["units"] = UNITS[a]
+                ds.attrs["units"] = quantities.get(a).storage_unit
                 if a == "k_s":
                     ds.attrs["comment"] = "inf = rigid (no series spring)"
                 ds.make_scale(a)
@@ -409,7 +247,7 @@ class CubeWriter:
                                           fillvalue=fill, **(comp if shape else {}))
                 else:
                     ds = _virtual(f, name, shape, dt, fill, shards, grid_shape, tile, grid_axes, reduced_over)
-                ds.attrs["units"] = METRIC_UNITS.get(name, "1")
+                ds.attrs["units"] = quantities.get(name).storage_unit if name in METRICS else "1"
                 if name.startswith("argmin_"):
                     ds.attrs["comment"] = f"index into /grid/{name[7:]} of the best design over the reduced axes"
                 for i, s in enumerate(scales):
@@ -427,8 +265,8 @@ class CubeWriter:
     @classmethod
     def resume(cls, path) -> "CubeWriter":
         """Reopen an existing cube for writing (clearing a killed writer's flags)."""
-        _clear_write_flags(path)
-        f = _h5write(path, libver="latest")
+        _hdf5.clear_write_flags(path)
+        f = _hdf5.h5write(path, libver="latest")
         try:
             w = cls(f, [len(f["grid"][a]) for a in json.loads(f.attrs["grid_axes"])], json.loads(f.attrs["tile"]),
                     json.loads(f.attrs["grid_axes"]), json.loads(f.attrs["reduced_over"]))
@@ -439,8 +277,7 @@ class CubeWriter:
         return w
 
     def chunk_slices(self, cid):
-        sl = tile_slices(cid, self.grid_shape, self.tile)
-        return tuple(s for a, s in zip(self.grid_axes, sl) if a not in self.reduced_over)
+        return storage_slices(cid, self.grid_shape, self.tile, self.grid_axes, self.reduced_over)
 
     def write_chunk(self, cid: int, arrays: dict | None):
         """Store one chunk (arrays shaped like its storage slab), flush, then mark it done, flush.
@@ -485,10 +322,8 @@ def write_shard(path, arrays: dict, compression: str = "lzf") -> None:
 def _virtual(f, name, shape, dt, fill, shards, grid_shape, tile, grid_axes, reduced_over):
     """A virtual dataset assembling ``name`` from every chunk's shard (missing shards read as fill)."""
     layout = h5py.VirtualLayout(shape=shape, dtype=dt)
-    kept = [i for i, a in enumerate(grid_axes) if a not in reduced_over]
     for cid in range(int(np.prod(tile_grid(grid_shape, tile)))):
-        sl = tile_slices(cid, grid_shape, tile)
-        sl = tuple(sl[i] for i in kept)
+        sl = storage_slices(cid, grid_shape, tile, grid_axes, reduced_over)
         slab = tuple(x.stop - x.start for x in sl)
         layout[sl] = h5py.VirtualSource(str(Path(shards) / shard_name(cid)), name, shape=slab)
     return f.create_virtual_dataset(name, layout, fillvalue=fill)
@@ -515,9 +350,9 @@ def write_group(path, name: str, arrays: dict, attrs: dict) -> None:
         raise InputError(f"cube group: {name!r} is reserved")
     _check_cube(path)
     with writer_lock(path):
-        _clear_write_flags(path)
+        _hdf5.clear_write_flags(path)
         try:
-            f = _h5write(path)
+            f = _hdf5.h5write(path)
         except OSError as e:
             raise InputError(f"cube: {path}: cannot open for writing ({str(e).split('(')[0].strip()})") from None
         with f:

@@ -1,6 +1,6 @@
 """Distributed sweeps on Dask: workers compute chunks, the client stays the single HDF5 writer.
 
-The grid is split into the sweep's own chunks (``sweep.compute_chunk``). Each task carries the
+The grid is split into the sweep's own chunks (``grid.compute_chunk``). Each task carries the
 spec, gait and catalog (small, picklable); a worker builds and compiles the plan once per sweep
 and caches it, so every later chunk on that worker reuses the compiled kernel. Results come
 back as NumPy arrays and the client writes them with the in-process writer (resume, progress
@@ -13,13 +13,16 @@ cube's ``done`` mask is only set after a chunk's data is on disk.
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Iterator
 
 from distributed import Client, LocalCluster, WorkerPlugin, as_completed
 
-from ankle_jax import cube, sweep
+from ankle_jax import cube, grid
 from ankle_jax.errors import InputError
+from ankle_jax.workflows._sweep import plan_key
+
 
 def xla_env(threads: int) -> dict:
     """Environment sizing XLA's CPU thread pools to ``threads``, so that N workers share the cores
@@ -37,14 +40,14 @@ def _plan_on_worker(key: str, spec, gait, catalog, kernel: str):
     plan = _PLANS.get(key)
     if plan is None:
         _PLANS.clear()  # one sweep at a time per worker keeps memory bounded
-        plan = _PLANS[key] = sweep.make_plan(spec, gait, catalog, kernel=kernel)
+        plan = _PLANS[key] = grid.make_plan(spec, gait, catalog, kernel=kernel)
     return plan
 
 
 def compute_remote(key: str, spec, gait, catalog, kernel: str, cid: int, shard_dir: str | None = None):
     """Dask task: one chunk, as NumPy arrays; or, for a sharded cube, written to its shard file
     on shared storage (the worker's own h5py file; nothing HDF5 crosses a process) and None."""
-    arrays = sweep.compute_chunk(_plan_on_worker(key, spec, gait, catalog, kernel), cid)
+    arrays = grid.compute_chunk(_plan_on_worker(key, spec, gait, catalog, kernel), cid)
     if shard_dir is None:
         return cid, arrays
     cube.write_shard(os.path.join(shard_dir, cube.shard_name(cid)), arrays, spec.compression)
@@ -80,7 +83,7 @@ def parse_cluster(value: str) -> int:
     """``local:N`` -> N worker processes."""
     kind, _, n = value.partition(":")
     if kind != "local" or not n.isdigit() or int(n) < 1:
-        raise InputError(f"--cluster: expected local:N with N >= 1, got {value!r}")
+        raise InputError("cluster", f"expected local:N with N >= 1, got {value!r}")
     return int(n)
 
 
@@ -96,7 +99,7 @@ def local_cluster(workers: int, *, cores: int | None = None):
 def client_for(*, scheduler: str | None = None, cluster: str | None = None):
     """(client, cluster-to-close or None) for ``--scheduler ADDRESS`` or ``--cluster local:N``."""
     if scheduler and cluster:
-        raise InputError("--scheduler and --cluster: give one, not both")
+        raise InputError("cluster", "give a scheduler or a cluster, not both")
     if cluster:
         n = parse_cluster(cluster)
         lc = local_cluster(n)
@@ -106,18 +109,18 @@ def client_for(*, scheduler: str | None = None, cluster: str | None = None):
     try:
         client = Client(scheduler, timeout="10s")
     except (OSError, TimeoutError) as e:
-        raise InputError(f"--scheduler: cannot connect to {scheduler}: {e}") from None
+        raise InputError("scheduler", f"cannot connect to {scheduler}: {e}") from None
     return client, None
 
 
 def chunk_source(client, *, window_per_worker: int = 2):
-    """A chunk source for ``sweep.run``: farms chunks to the cluster, yields them as they complete.
+    """A chunk source for ``ankle_jax.sweep``: farms chunks to the cluster, yields them as they complete.
 
     At most ``window_per_worker`` chunks per worker are in flight, so results never pile up
     in memory faster than the single writer stores them.
     """
     def source(plan, todo: list[int]) -> Iterator[tuple[int, dict]]:
-        key = sweep.plan_key(plan)
+        key = plan_key(plan)
         spec_f, gait_f, cat_f = client.scatter([plan.spec, plan.gait, plan.catalog], broadcast=True)
         args = (key, spec_f, gait_f, cat_f, plan.kernel)
         pending = iter(todo)
@@ -145,3 +148,15 @@ def chunk_source(client, *, window_per_worker: int = 2):
                 client.cancel(list(inflight))
 
     return source
+
+
+@contextlib.contextmanager
+def chunk_source_for(*, scheduler: str | None = None, cluster: str | None = None):
+    """Context: the chunk source of ``client_for(...)``, closing the client and any local cluster after."""
+    client, local = client_for(scheduler=scheduler, cluster=cluster)
+    try:
+        yield chunk_source(client)
+    finally:
+        client.close()
+        if local is not None:
+            local.close()

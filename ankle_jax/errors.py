@@ -1,11 +1,30 @@
-"""The one exception type for bad input at the boundary (files, CLI).
+"""The exception types for bad input at the boundary (files, public API, CLI).
 
-Jitted code never raises: it returns violation ratios and validity flags instead.
+Jitted code never raises: it returns violation ratios and validity flags instead. Library
+errors name the library's field (``model.u_max``, ``objectives[1]``, ``gait.mass``); the CLI
+maps those names to its flags.
 """
+
+from __future__ import annotations
 
 
 class InputError(ValueError):
-    """Bad user input; the message is one line and names the offending field."""
+    """Bad user input: a one-line message that names the offending field.
+
+    ``InputError(field, message)`` reads ``"field: message"``; ``field`` is kept so that a
+    front end (the CLI) can name its own option for it instead.
+    """
+
+    def __init__(self, field: str, message: str | None = None):
+        if message is None:  # a whole message, no separate field
+            field, message = "", field
+        self.field = field
+        self.message = message
+        super().__init__(f"{field}: {message}" if field else message)
+
+
+class DifferentSweepError(InputError):
+    """The output cube holds another sweep (refused unless the caller asks to overwrite)."""
 
 
 def read_toml(path, field: str) -> dict:
@@ -16,6 +35,6 @@ def read_toml(path, field: str) -> dict:
         with open(path, "rb") as f:
             return tomllib.load(f)
     except OSError as e:
-        raise InputError(f"{field}: cannot read {path}: {e.strerror}") from None
+        raise InputError(field, f"cannot read {path}: {e.strerror}") from None
     except tomllib.TOMLDecodeError as e:
-        raise InputError(f"{field}: {path} is not valid TOML: {e}") from None
+        raise InputError(field, f"{path} is not valid TOML: {e}") from None

@@ -5,9 +5,9 @@ derivatives (the SEA needs T̈ for the motor acceleration, eq. 14, and T⃛ for 
 eq. 7). Raw gait tables are too coarse and noisy to differentiate, so a stride is fitted
 by a truncated Fourier series (least squares, any sample times) and evaluated analytically
 on a uniform grid of ``samples`` points per stride. The number of harmonics is the
-smoothing; the README tabulates how Table II moves with it.
+smoothing; the docs (gait data) tabulate how Table II moves with it.
 
-Sign frame (NOTES.md): θ dorsiflexion positive; the CSV moment is plantarflexor positive,
+Sign frame (docs: the model): θ dorsiflexion positive; the CSV moment is plantarflexor positive,
 so the torque the actuator applies to the foot is ``T = -moment`` (negative in stance).
 """
 
@@ -24,19 +24,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ankle_jax._data import data_path
+from ankle_jax._precision import in_float64
 from ankle_jax.errors import InputError
-
-
-
-def data_path(fname: str) -> Path:
-    """Path of a file shipped in the project's ``data/`` (packaged as ``ankle_jax.data``)."""
-    local = Path(__file__).resolve().parents[1] / "data" / fname  # a source checkout
-    if local.exists():
-        return local
-    from importlib.resources import files
-
-    return Path(str(files("ankle_jax.data").joinpath(fname)))
-
 
 #: Built-in datasets: name -> (file, stride time in s if the file is in percent of gait).
 BUILTIN = {
@@ -139,6 +129,7 @@ def _column(cols: dict[str, np.ndarray], name: str, *options: str) -> tuple[str,
     raise InputError(f"{name}: missing column {' or '.join(repr(o) for o in options)}")
 
 
+@in_float64
 def from_table(
     text: str,
     *,
@@ -148,18 +139,18 @@ def from_table(
     harmonics: int = DEFAULT_HARMONICS,
     samples: int = DEFAULT_SAMPLES,
 ) -> Gait:
-    """Parse a gait CSV (documented in the README) and fit one stride.
+    """Parse a gait CSV (format in the docs, gait data) and fit one stride.
 
     ``percent_gait`` rows need ``stride_time``; ``time_s`` rows give it as last − first time
     unless ``stride_time`` is set. A row at exactly one stride after the first closes the
     cycle and is dropped (same phase as the first).
     """
     if not (math.isfinite(mass) and mass > 0):
-        raise InputError(f"mass: must be > 0 kg, got {mass}")
+        raise InputError("gait.mass", f"must be > 0 kg, got {mass}")
     if harmonics < 1:
-        raise InputError(f"harmonics: must be >= 1, got {harmonics}")
+        raise InputError("gait.harmonics", f"must be >= 1, got {harmonics}")
     if samples < 8 * harmonics:
-        raise InputError(f"samples: must be >= 8 x harmonics ({8 * harmonics}), got {samples}")
+        raise InputError("gait.samples", f"must be >= 8 x harmonics ({8 * harmonics}), got {samples}")
     cols = _read_table(text, name)
     tcol, t = _column(cols, name, "time_s", "percent_gait")
     _, angle_deg = _column(cols, name, "ankle_angle_deg")
@@ -169,10 +160,10 @@ def from_table(
     if np.any(np.diff(t) <= 0):
         raise InputError(f"{name}: column '{tcol}' is not strictly increasing")
     if stride_time is not None and not (math.isfinite(stride_time) and stride_time > 0):
-        raise InputError(f"stride_time: must be > 0 s, got {stride_time}")
+        raise InputError("gait.stride_time", f"must be > 0 s, got {stride_time}")
     if tcol == "percent_gait":
         if stride_time is None:
-            raise InputError(f"{name}: 'percent_gait' needs a stride time (--stride-time)")
+            raise InputError("gait.stride_time", f"{name}: 'percent_gait' rows need a stride time")
         t = (t - t[0]) / 100.0 * stride_time
     else:
         t = t - t[0]
@@ -182,7 +173,7 @@ def from_table(
         raise InputError(f"{name}: rows extend beyond one stride of {stride_time} s")
     t, angle_deg, moment = t[keep], angle_deg[keep], moment[keep]
     if 2 * harmonics + 1 > t.size:
-        raise InputError(f"harmonics: {harmonics} needs at least {2 * harmonics + 1} samples per stride, got {t.size}")
+        raise InputError("gait.harmonics", f"{harmonics} needs at least {2 * harmonics + 1} samples per stride, got {t.size}")
     torque = -(moment * mass if mcol.endswith("per_kg") else moment)  # plantarflexor + -> dorsiflexion + frame
     fa = FourierSeries.fit(t, np.deg2rad(angle_deg), stride_time, harmonics)
     ft = FourierSeries.fit(t, torque, stride_time, harmonics)
@@ -198,6 +189,7 @@ def from_table(
     )
 
 
+@in_float64
 def load(
     path_or_name: str | Path = DEFAULT_GAIT,
     *,
@@ -217,7 +209,7 @@ def load(
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"gait: cannot read {path}: {e.strerror if isinstance(e, OSError) else e}") from None
+        raise InputError("gait", f"cannot read {path}: {e.strerror if isinstance(e, OSError) else e}") from None
     return from_table(
         text, name=key, mass=mass, stride_time=stride_time, harmonics=harmonics, samples=samples
     )

@@ -16,7 +16,11 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ankle_jax import springs
+import numpy as np
+
+from ankle_jax import quantities, springs
+from ankle_jax._precision import in_float64
+from ankle_jax.errors import InputError
 from ankle_jax.gait import Gait
 from ankle_jax.motor import Drive, Motor, drive
 
@@ -28,6 +32,16 @@ FREE = {
     "pea": ("n", "k_p", "theta_eq"),
     "sea_ups": ("n", "compliance", "k_p", "theta_eq"),
 }
+#: Design parameter (SI, as in ``Design``) -> grid axis (catalog units), the one map between them.
+AXIS_OF = {"n": "n", "compliance": "k_s", "k_p": "k_p", "theta_eq": "theta_eq_deg"}
+PARAM_OF = {a: p for p, a in AXIS_OF.items()}
+#: Axis values of the parameters a topology does not free (rigid: no series, no parallel spring).
+ABSENT = {"k_s": math.inf, "k_p": 0.0, "theta_eq_deg": 0.0}
+
+
+def free_axes(topology: str) -> tuple[str, ...]:
+    """The grid axes a topology frees, in ``Design`` order."""
+    return tuple(AXIS_OF[p] for p in FREE[topology])
 
 
 @jax.tree_util.register_dataclass
@@ -44,8 +58,9 @@ class Design:
     theta_eq: jax.Array
 
     @classmethod
+    @in_float64
     def make(cls, n, *, k_s=math.inf, k_p=0.0, theta_eq_deg=0.0, dtype=jnp.float64) -> "Design":
-        """Convenience constructor in catalog units (k_s in N·m/rad, ``inf`` = rigid; θ_eq in degrees)."""
+        """Constructor in catalog units (k_s in N·m/rad, ``inf`` = rigid; θ_eq in degrees); float64 by default."""
         n, k_s, k_p, th = jnp.broadcast_arrays(*(jnp.asarray(v, dtype) for v in (n, k_s, k_p, theta_eq_deg)))
         return cls(
             n=n,
@@ -53,6 +68,19 @@ class Design:
             k_p=k_p,
             theta_eq=jnp.deg2rad(th),
         )
+
+    @classmethod
+    def from_axes(cls, axes: dict, *, dtype=jnp.float64) -> "Design":
+        """``make`` from a mapping of axis values (n required; absent axes as ``ABSENT``)."""
+        return cls.make(axes["n"], **{a: axes.get(a, v) for a, v in ABSENT.items()}, dtype=dtype)
+
+    def to_axes(self) -> dict[str, np.ndarray]:
+        """The inverse of ``make``: NumPy arrays n, k_s (inf = rigid), k_p, theta_eq_deg."""
+        c = np.asarray(self.compliance)
+        with np.errstate(divide="ignore"):
+            k_s = np.where(c > 0, 1.0 / np.where(c > 0, c, 1.0), np.inf)
+        return dict(n=np.asarray(self.n), k_s=k_s, k_p=np.asarray(self.k_p),
+                    theta_eq_deg=np.rad2deg(np.asarray(self.theta_eq)))
 
     def astype(self, dtype) -> "Design":
         return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), self)
@@ -72,6 +100,16 @@ class ModelOptions:
     parallel: str = springs.UNIDIRECTIONAL
     switch_width: float = 0.0
 
+    def __post_init__(self):
+        for name, ok in (("u_max", lambda v: v > 0), ("smoothing", lambda v: v > 0),
+                         ("switch_width", lambda v: v >= 0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and ok(v)):
+                bound = ">= 0" if name == "switch_width" else "> 0"
+                raise InputError(f"model.{name}", f"must be a finite number {bound}, got {v!r}")
+        if self.parallel not in springs.PARALLEL_KINDS:
+            raise InputError("model.parallel", f"one of {', '.join(springs.PARALLEL_KINDS)}, got {self.parallel!r}")
+
 
 class Trajectory(NamedTuple):
     """Time series of one design over one stride, each (N,)."""
@@ -84,25 +122,30 @@ class Trajectory(NamedTuple):
     drive: Drive
 
 
-class Metrics(NamedTuple):
-    """Per-design results; field names are the JSON keys of ``ankle-jax evaluate``."""
+Metrics = NamedTuple("Metrics", [(name, jax.Array) for name in quantities.METRIC_NAMES] + [("valid", jax.Array)])
+Metrics.__doc__ = """Per-design results: the ``quantities.METRICS`` (names are the JSON keys of ``ankle-jax
+evaluate``) and ``valid`` (the design is inside the model's domain)."""
 
-    P_mech_peak_W: jax.Array
-    E_mech_abs_J: jax.Array
-    P_elec_peak_W: jax.Array
-    E_elec_J: jax.Array
-    E_elec_noregen_J: jax.Array
-    speed_ratio: jax.Array
-    rms_torque_ratio: jax.Array
-    peak_current_ratio: jax.Array
-    voltage_ratio: jax.Array
-    feasible: jax.Array
-    reflected_inertia_kgm2: jax.Array
-    mean_motor_efficiency: jax.Array
-    valid: jax.Array
+CONSTRAINTS = quantities.CONSTRAINTS
 
 
-CONSTRAINTS = ("speed_ratio", "rms_torque_ratio", "peak_current_ratio", "voltage_ratio")
+def _peak_ratio(x, limit):
+    return jnp.max(jnp.abs(x)) / limit
+
+
+def constraint_ratios(d: Drive, motor: Motor, options: "ModelOptions", peak=_peak_ratio):
+    """Constraint ratios of eqs. (8)–(11) in ``CONSTRAINTS`` order, (4,); feasible iff all ≤ 1.
+
+    Peak speed / max speed, RMS motor torque k_t·I / continuous torque (eq. 9), peak current /
+    max current, peak |U| / supply voltage. ``peak(signal, limit)`` is the maximum of
+    |signal| / limit; refinement passes a smooth upper bound of it.
+    """
+    return jnp.stack([
+        peak(d.speed, motor.speed_max),
+        jnp.sqrt(jnp.mean(jnp.square(motor.k_t * d.current))) / motor.torque_cont,
+        peak(d.current, motor.current_max),
+        peak(d.voltage, options.u_max),
+    ])
 
 
 def simulate(design: Design, motor: Motor, gait: Gait, options: ModelOptions = ModelOptions()) -> Trajectory:
@@ -167,14 +210,9 @@ def metrics_of(traj: Trajectory, design: Design, motor: Motor, gait: Gait, optio
     e_elec = electrical_energy(d, motor, dt)
     # Paper §III-C "actual efficiency": net rotor work over net electrical energy per stride.
     e_rotor = jnp.sum(motor_output_power(d, motor)) * dt
-    ratios = (
-        jnp.max(jnp.abs(d.speed)) / motor.speed_max,
-        jnp.sqrt(jnp.mean(jnp.square(motor.k_t * d.current))) / motor.torque_cont,
-        jnp.max(jnp.abs(d.current)) / motor.current_max,
-        jnp.max(jnp.abs(d.voltage)) / options.u_max,
-    )
+    ratios = constraint_ratios(d, motor, options)
     valid = is_valid(design)
-    feasible = valid & jnp.all(jnp.stack([r <= 1.0 for r in ratios]))
+    feasible = valid & jnp.all(ratios <= 1.0)
     return Metrics(
         P_mech_peak_W=jnp.max(jnp.abs(p_mech)),
         E_mech_abs_J=jnp.sum(jnp.abs(p_mech)) * dt,
@@ -192,6 +230,7 @@ def metrics_of(traj: Trajectory, design: Design, motor: Motor, gait: Gait, optio
     )
 
 
+@in_float64
 def timeseries(design: Design, motor: Motor, gait: Gait, options: ModelOptions = ModelOptions()) -> dict:
     """Named time series of one design over the stride (material of Figs. 2–4), SI units."""
     tr = simulate(design, motor, gait, options)
@@ -206,8 +245,10 @@ def timeseries(design: Design, motor: Motor, gait: Gait, options: ModelOptions =
     }
 
 
+@in_float64
 def evaluate(design: Design, motor: Motor, gait: Gait, options: ModelOptions = ModelOptions()) -> Metrics:
-    """Metrics of one design (vmap it for many)."""
+    """Metrics of one design (vmap it for many). Called eagerly it runs in float64; under a
+    caller's jit/vmap its dtype follows the inputs."""
     return metrics_of(simulate(design, motor, gait, options), design, motor, gait, options)
 
 
@@ -219,14 +260,13 @@ evaluate_batch = jax.jit(_evaluate_batch, static_argnums=3)
 evaluate_batch.__doc__ = "jit(vmap(evaluate)) over a batch of designs (leading axis) for one motor."
 
 
+@in_float64
 def evaluate_many(design: Design, motor: Motor, gait: Gait, options: ModelOptions = ModelOptions(), *, chunk: int = 4096) -> Metrics:
     """``evaluate_batch`` over any number of designs (1-D leaves), in fixed-size chunks.
 
     The last chunk is padded by repeating its final design, so one compilation serves all.
     Returns NumPy arrays.
     """
-    import numpy as np
-
     total = int(jnp.size(design.n))
     out = []
     for start in range(0, total, chunk):

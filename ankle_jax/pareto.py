@@ -11,8 +11,9 @@ each other. ``duplicates="first"`` (the default) keeps one representative per di
 objective vector, the one with the lowest flat index; ``duplicates="all"`` keeps every copy.
 Rows with a NaN objective are not designs (they are dropped); ±inf compares as usual.
 
-Objectives (``OBJECTIVES``) are stored metrics, cube axes (gear ratio, stiffnesses as "spring
-size") and derived quantities (peak motor speed = speed_ratio·speed_max of the motor).
+Objectives (``OBJECTIVES``, from ``quantities``) are stored metrics, cube axes (gear ratio,
+stiffnesses as "spring size") and derived quantities (peak motor speed). Fronts of a cube are
+``ankle_jax.pareto_front`` (workflows); this module works on arrays.
 """
 
 from __future__ import annotations
@@ -23,55 +24,37 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ankle_jax import quantities
+from ankle_jax._precision import in_float64
 from ankle_jax.errors import InputError
 
-#: objective -> (default sense, unit, label for plots and tables)
-OBJECTIVES = {
-    "E_elec_J": ("min", "J", "electrical energy per stride"),
-    "E_elec_noregen_J": ("min", "J", "electrical energy per stride, no regeneration"),
-    "E_mech_abs_J": ("min", "J", "absolute mechanical energy per stride"),
-    "P_elec_peak_W": ("min", "W", "peak electrical power"),
-    "P_mech_peak_W": ("min", "W", "peak mechanical power"),
-    "reflected_inertia_kgm2": ("min", "kg·m²", "reflected inertia"),
-    "motor_speed_peak_rpm": ("min", "rpm", "peak motor speed"),
-    "speed_ratio": ("min", "", "peak speed / max speed"),
-    "rms_torque_ratio": ("min", "", "RMS torque / continuous torque"),
-    "peak_current_ratio": ("min", "", "peak current / max current"),
-    "voltage_ratio": ("min", "", "peak voltage / supply voltage"),
-    "mean_motor_efficiency": ("max", "", "mean motor efficiency"),
-    "n": ("min", "", "gear ratio"),
-    "k_s": ("max", "N·m/rad", "series stiffness"),  # stiffer = smaller spring for the same torque
-    "k_p": ("min", "N·m/rad", "parallel stiffness"),
-    "theta_eq_deg": ("min", "°", "parallel spring equilibrium angle"),
-}
-AXES = ("n", "k_s", "k_p", "theta_eq_deg")
+#: Objectives a front can use (stored metrics, derived quantities, design axes): ``quantities``.
+OBJECTIVES = quantities.OBJECTIVES
 SENSES = ("min", "max")
 DUPLICATES = ("first", "all")
 
 
-def label(name: str) -> str:
-    """Axis label with unit, e.g. 'E_elec_J [J]'."""
-    unit = OBJECTIVES.get(name, (None, ""))[1]
-    return f"{name} [{unit}]" if unit else name
-
-
 def parse_objectives(spec: str | Iterable[str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    """'E_elec_J,k_s:max' -> (names, senses); unknown names or senses raise a one-line InputError."""
+    """'E_elec_J,k_s:max' -> (names, senses); unknown names or senses raise a one-line InputError.
+
+    Senses default to the quantity's (``quantities.Quantity.sense``).
+    """
     items = [s.strip() for s in (spec.split(",") if isinstance(spec, str) else spec) if s.strip()]
     names, senses = [], []
-    for item in items:
+    for i, item in enumerate(items):
+        field = f"objectives[{i}]"
         name, _, sense = item.partition(":")
         if name not in OBJECTIVES:
-            raise InputError(f"--objectives: unknown objective {name!r} (choose from {', '.join(OBJECTIVES)})")
-        sense = sense or OBJECTIVES[name][0]
+            raise InputError(field, f"unknown objective {name!r} (choose from {', '.join(OBJECTIVES)})")
+        sense = sense or quantities.get(name).sense
         if sense not in SENSES:
-            raise InputError(f"--objectives: sense of {name} must be 'min' or 'max', got {sense!r}")
+            raise InputError(field, f"sense of {name} must be 'min' or 'max', got {sense!r}")
         if name in names:
-            raise InputError(f"--objectives: {name} given twice")
+            raise InputError(field, f"{name} given twice")
         names.append(name)
         senses.append(sense)
     if not 2 <= len(names) <= 4:
-        raise InputError(f"--objectives: give 2 to 4 objectives, got {len(names)}")
+        raise InputError("objectives", f"give 2 to 4 objectives, got {len(names)}")
     return tuple(names), tuple(senses)
 
 
@@ -109,6 +92,7 @@ def _sum_key(g: np.ndarray, nan_as: float) -> np.ndarray:
     return np.where(np.isnan(key), nan_as, key)  # +inf−inf mixes: compare against everything
 
 
+@in_float64
 def dominated_by(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Mask over rows of ``a``: strictly dominated by some row of ``b`` (both minimization form, float64).
 
@@ -203,6 +187,7 @@ def _first_of_duplicates(index: np.ndarray, g: np.ndarray) -> np.ndarray:
     return mask
 
 
+@in_float64
 def nondominated(values, senses=None, *, duplicates: str = "first", index=None) -> np.ndarray:
     """Boolean mask of the exact Pareto front of ``values`` (N, k); senses default to all 'min'.
 
@@ -280,6 +265,7 @@ def _grid_filter(g: np.ndarray, others: np.ndarray, *, passes: int = 3) -> np.nd
     return alive
 
 
+@in_float64
 def front_of_blocks(blocks: Iterable[tuple[np.ndarray, np.ndarray]], senses, *, duplicates: str = "first") -> Front:
     """Exact front over a stream of (flat_index (b,), values (b, k)) blocks; memory ~ one block + the front."""
     senses = tuple(senses)
@@ -320,6 +306,7 @@ def front_of_blocks(blocks: Iterable[tuple[np.ndarray, np.ndarray]], senses, *, 
     return Front(f_idx, values)
 
 
+@in_float64
 def front(values, senses=None, *, index=None, duplicates: str = "first", block: int = 1 << 20) -> Front:
     """``front_of_blocks`` over an in-memory array, cut into blocks of ``block`` rows."""
     values = np.asarray(values, dtype=np.float64)
@@ -327,78 +314,3 @@ def front(values, senses=None, *, index=None, duplicates: str = "first", block: 
     index = np.arange(len(values), dtype=np.int64) if index is None else np.asarray(index, dtype=np.int64)
     blocks = ((index[s:s + block], values[s:s + block]) for s in range(0, len(values), block))
     return front_of_blocks(blocks, senses, duplicates=duplicates)
-
-
-# ---------------------------------------------------------------------------------------------
-# Cubes: objective columns from stored metrics, axes, and derived quantities.
-
-RPM = 60.0 / (2.0 * np.pi)
-
-
-def needed_metrics(objectives) -> tuple[str, ...]:
-    """Stored metrics to read for the objectives (feasible always)."""
-    need = ["feasible"]
-    for o in objectives:
-        if o == "motor_speed_peak_rpm":
-            need.append("speed_ratio")
-        elif o not in AXES:
-            need.append(o)
-    return tuple(dict.fromkeys(need))
-
-
-def check_objectives_in_cube(cube, objectives) -> None:
-    """One-line InputError for objectives the cube cannot provide."""
-    for o in objectives:
-        if o in AXES:
-            if o not in cube.axes and o not in cube.reduced_over:
-                raise InputError(f"--objectives: axis {o!r} is not in the cube (axes: {', '.join(cube.axes)})")
-            continue
-        m = "speed_ratio" if o == "motor_speed_peak_rpm" else o
-        if m not in cube.metric_names:
-            raise InputError(f"--objectives: metric {m!r} is not stored in {cube.path}")
-
-
-def objective_blocks(cube, objectives, *, block_cells: int = 1 << 21) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-    """(flat_index, values (b, k)) over the cube's feasible cells, one block at a time."""
-    check_objectives_in_cube(cube, objectives)
-    need_design = any(o in AXES or o == "motor_speed_peak_rpm" for o in objectives)
-    speed_max = None
-    if "motor_speed_peak_rpm" in objectives:
-        cat = cube.catalog()
-        speed_max = {name: float(cat[name].speed_max) * RPM for name in cat.names}
-    for index, vals in cube.iter_blocks(needed_metrics(objectives), block_cells=block_cells):
-        feas = np.asarray(vals["feasible"]).astype(bool)
-        if not feas.any():
-            continue
-        index = np.asarray(index)[feas]
-        des = cube.designs(index) if need_design else None
-        cols = []
-        for o in objectives:
-            if o in AXES:
-                cols.append(np.asarray(des[o], dtype=np.float64))
-            elif o == "motor_speed_peak_rpm":
-                smax = np.array([speed_max[str(m)] for m in des["motor"]])
-                cols.append(np.asarray(vals["speed_ratio"], dtype=np.float64)[feas] * smax)
-            else:
-                cols.append(np.asarray(vals[o], dtype=np.float64)[feas])
-        yield index, np.stack(cols, axis=1)
-
-
-def cube_front(cube, objectives, senses, *, duplicates: str = "first", block_cells: int = 1 << 21) -> Front:
-    """Exact front of a cube's feasible designs; InputError when the cube has no feasible design."""
-    f = front_of_blocks(objective_blocks(cube, objectives, block_cells=block_cells), senses, duplicates=duplicates)
-    if len(f.index) == 0:
-        raise InputError(f"{cube.path}: no feasible design in the cube")
-    return f
-
-
-def front_table(cube, objectives, f: Front) -> dict[str, np.ndarray]:
-    """The 'pareto' group's columns: flat_index, the design (motor, n, k_s, k_p, theta_eq_deg), each objective."""
-    des = cube.designs(f.index)
-    table = {"flat_index": np.asarray(f.index, dtype=np.int64)}
-    for k in ("motor", "n", "k_s", "k_p", "theta_eq_deg"):
-        table[k] = np.asarray(des[k]).astype(str) if k == "motor" else np.asarray(des[k], dtype=np.float64)
-    for j, o in enumerate(objectives):
-        if o not in table:
-            table[o] = f.values[:, j]
-    return table

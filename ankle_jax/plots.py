@@ -1,4 +1,7 @@
-"""Figures for papers and design reviews (matplotlib, Agg: headless, PNG and PDF).
+"""Figures for papers and design reviews (matplotlib figures; PNG and PDF files).
+
+Every function returns a ``matplotlib.figure.Figure`` made without pyplot, so importing this
+module never touches the backend (Jupyter keeps its inline figures); ``save`` writes files.
 
 Design figures, from ``model.simulate`` through ``model.timeseries``:
   ``power_flows``   the paper's Fig. 2: required output power T·θ̇, mechanical power at the
@@ -10,37 +13,35 @@ Design figures, from ``model.simulate`` through ``model.timeseries``:
   ``torque_angle``  the paper's Fig. 4: ankle moment against angle with the parallel (eq. 2) or
                     series spring characteristic overlaid.
 Array/cube figures: ``pareto_front`` (2-D, or pairwise projections coloured by the remaining
-objective) and ``feasibility`` (a 2-D slice of a cube; other axes fixed or minimized over;
-infeasible cells shaded by the binding constraint, i.e. the largest ratio).
+objective) and ``feasibility`` (a ``feasibility_slice`` of a cube: other axes fixed or
+minimized over; infeasible cells shaded by the binding constraint, i.e. the largest ratio).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 
 import matplotlib
+import numpy as np
+from matplotlib.colors import ListedColormap
+from matplotlib.figure import Figure
+from matplotlib.patches import Patch
+from matplotlib.ticker import FuncFormatter, MaxNLocator
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.colors import ListedColormap  # noqa: E402
-from matplotlib.patches import Patch  # noqa: E402
-from matplotlib.ticker import FuncFormatter, MaxNLocator  # noqa: E402
+from ankle_jax import model, quantities, springs
+from ankle_jax._precision import float64, in_float64
+from ankle_jax.errors import InputError
 
-from ankle_jax import model  # noqa: E402
-from ankle_jax import pareto as pareto_mod  # noqa: E402
-from ankle_jax.errors import InputError  # noqa: E402
-
-RPM = 60.0 / (2.0 * math.pi)
+RPM = quantities.RAD_S_TO_RPM
 STYLE = {"font.size": 9, "axes.titlesize": 9, "axes.labelsize": 9, "legend.fontsize": 8,
          "xtick.labelsize": 8, "ytick.labelsize": 8, "figure.dpi": 100, "savefig.dpi": 200,
          "axes.grid": True, "grid.alpha": 0.3}
 #: binding-constraint shades (light, so the objective's colormap stands out)
 CONSTRAINT_COLORS = {"speed_ratio": "#f4c7c3", "rms_torque_ratio": "#c9daf8", "peak_current_ratio": "#fce8b2",
                      "voltage_ratio": "#d9d2e9"}
-CONSTRAINT_LABELS = {"speed_ratio": "speed limit", "rms_torque_ratio": "RMS (continuous) torque",
-                     "peak_current_ratio": "peak current", "voltage_ratio": "supply voltage"}
+CONSTRAINT_LABELS = {c: quantities.get(c).limit for c in quantities.CONSTRAINTS}
 AXIS_LABELS = {"n": "gear ratio n", "k_s": "series stiffness k_s [N·m/rad]", "k_p": "parallel stiffness k_p [N·m/rad]",
                "theta_eq_deg": "equilibrium angle θ_eq [°]", "motor": "motor"}
 
@@ -52,21 +53,21 @@ def save(fig, stem) -> list[Path]:
     paths = [stem.with_suffix(".png"), stem.with_suffix(".pdf")]
     for p in paths:
         fig.savefig(p, bbox_inches="tight")
-    plt.close(fig)
     return paths
 
 
 def _figure(w=7.0, h=4.0, **kw):
-    return plt.subplots(figsize=(w, h), **kw)
+    fig = Figure(figsize=(w, h))
+    return fig, fig.subplots(**kw)
 
 
 def styled(f):
-    """Run a figure function under the house style (paper-size fonts), leaving global rcParams alone."""
-    import functools
+    """Run a figure function under the house style (paper-size fonts), leaving global rcParams alone,
+    with the model in float64 (as ``evaluate``)."""
 
     @functools.wraps(f)
     def wrapper(*args, **kwargs):
-        with plt.rc_context(STYLE):
+        with matplotlib.rc_context(STYLE), float64():
             return f(*args, **kwargs)
     return wrapper
 
@@ -138,6 +139,7 @@ def efficiency(speed, torque, motor):
     return np.nan_to_num(eta)
 
 
+@in_float64
 def motor_efficiencies(design, motor, gait, options=model.ModelOptions()) -> dict[str, float]:
     """Mean motor efficiency over a stride by four definitions (operating points with inertia).
 
@@ -225,8 +227,6 @@ def torque_angle(design, motor, gait, options=model.ModelOptions(), *, topology:
     k_p, th_eq = float(design.k_p), float(np.rad2deg(design.theta_eq))
     drawn = False
     if "k_p" in model.FREE[topology] and k_p > 0:
-        from ankle_jax import springs
-
         ts = springs.parallel_torque(np.stack([np.deg2rad(grid)] + [np.zeros_like(grid)] * 3), k_p,
                                      np.deg2rad(th_eq), kind=options.parallel, smoothing=options.smoothing)[0]
         ax.plot(grid, np.asarray(ts), color="tab:red", lw=1.8, zorder=5, path_effects=_edge("w"),
@@ -297,9 +297,9 @@ def pareto_front(values, objectives, *, senses=None, background=None, title: str
             c = [m for m in range(k) if m not in (i, j)][0]
             sc = ax.scatter(values[:, i], values[:, j], c=values[:, c], s=8, cmap="viridis")
             cb = fig.colorbar(sc, ax=ax, pad=0.02)
-            cb.set_label(pareto_mod.label(objectives[c]))
-        ax.set_xlabel(pareto_mod.label(objectives[i]))
-        ax.set_ylabel(pareto_mod.label(objectives[j]))
+            cb.set_label(quantities.label(objectives[c]))
+        ax.set_xlabel(quantities.label(objectives[i]))
+        ax.set_ylabel(quantities.label(objectives[j]))
     sense_txt = ""
     if senses is not None:
         sense_txt = " (" + ", ".join(f"{s} {o}" for o, s in zip(objectives, senses)) + ")"
@@ -310,101 +310,6 @@ def pareto_front(values, objectives, *, senses=None, background=None, title: str
 
 # ---------------------------------------------------------------------------------------------
 # Feasibility regions of a cube
-
-def parse_fix(items) -> dict[str, str]:
-    """['k_p=564', 'motor=RE40'] -> {'k_p': '564', 'motor': 'RE40'}."""
-    out = {}
-    for it in items:
-        name, eq, value = it.partition("=")
-        if not eq or not name.strip():
-            raise InputError(f"--fix: expected AXIS=VALUE, got {it!r}")
-        out[name.strip()] = value.strip()
-    return out
-
-
-def _axis_index(cube, name, value: str) -> int:
-    vals = cube.axes[name]
-    if name == "motor":
-        if value not in list(vals):
-            raise InputError(f"--fix: motor {value!r} is not in the cube (motors: {', '.join(map(str, vals))})")
-        return list(vals).index(value)
-    try:
-        v = float(value)
-    except ValueError:
-        raise InputError(f"--fix: {name}={value!r} is not a number") from None
-    if math.isinf(v):
-        hit = np.flatnonzero(np.isinf(vals))
-        if not hit.size:
-            raise InputError(f"--fix: {name} has no rigid (inf) value in the cube")
-        return int(hit[0])
-    finite = np.where(np.isfinite(vals), vals, np.nan)
-    return int(np.nanargmin(np.abs(finite - v)))
-
-
-def feasibility_slice(cube, x: str, y: str, objective: str = "E_elec_J", fix: dict | None = None, *,
-                      block_cells: int = 1 << 21) -> dict:
-    """A 2-D slice of a cube: per (x, y) cell the best feasible objective over the other axes
-    (fixed ones held at the nearest grid value), and for cells without a feasible design the
-    binding constraint of the least-violating design (the largest ratio). Streams over blocks."""
-    fix = dict(fix or {})
-    names = list(cube.axes)
-    for a in (x, y):
-        if a not in cube.axes:
-            raise InputError(f"--x/--y: axis {a!r} is not in the cube (axes: {', '.join(names)})")
-    if x == y:
-        raise InputError("--x/--y: choose two different axes")
-    for a in fix:
-        if a not in cube.axes:
-            raise InputError(f"--fix: axis {a!r} is not in the cube (axes: {', '.join(names)})")
-        if a in (x, y):
-            raise InputError(f"--fix: {a} is a plotted axis")
-    if objective not in cube.metric_names:
-        raise InputError(f"--objective: metric {objective!r} is not stored in the cube")
-    fixed = {a: _axis_index(cube, a, v) for a, v in fix.items()}
-    ix, iy = names.index(x), names.index(y)
-    nx, ny = len(cube.axes[x]), len(cube.axes[y])
-    best = np.full(nx * ny, np.inf)
-    arg = np.full(nx * ny, -1, dtype=np.int64)
-    viol = np.full(nx * ny, np.inf)
-    binding = np.full(nx * ny, -1, dtype=np.int64)
-    cons = [c for c in model.CONSTRAINTS if c in cube.metric_names]
-    for idx, vals in cube.iter_blocks([objective, "feasible", *cons], block_cells=block_cells):
-        coords = np.unravel_index(idx, cube.shape)
-        keep = np.ones(len(idx), dtype=bool)
-        for a, i in fixed.items():
-            keep &= coords[names.index(a)] == i
-        if not keep.any():
-            continue
-        cell = (coords[ix] * ny + coords[iy])[keep]
-        sub = idx[keep]
-        obj = np.asarray(vals[objective], dtype=np.float64)[keep]
-        feas = np.asarray(vals["feasible"]).astype(bool)[keep] & np.isfinite(obj)
-        # best feasible per cell: sort by (cell, objective), first of each cell
-        f_cell, f_obj, f_idx = cell[feas], obj[feas], sub[feas]
-        if f_cell.size:
-            o = np.lexsort((f_obj, f_cell))
-            first = np.ones(o.size, dtype=bool)
-            first[1:] = f_cell[o][1:] != f_cell[o][:-1]
-            c, v, i = f_cell[o][first], f_obj[o][first], f_idx[o][first]
-            better = v < best[c]
-            best[c[better]], arg[c[better]] = v[better], i[better]
-        ratios = np.stack([np.asarray(vals[n], dtype=np.float64)[keep] for n in cons], axis=1)
-        ratios = np.where(np.isnan(ratios), np.inf, ratios)
-        worst = np.max(ratios, axis=1)
-        o = np.lexsort((worst, cell))
-        first = np.ones(o.size, dtype=bool)
-        first[1:] = cell[o][1:] != cell[o][:-1]
-        c, w, b = cell[o][first], worst[o][first], np.argmax(ratios[o][first], axis=1)
-        better = w < viol[c]
-        viol[c[better]], binding[c[better]] = w[better], b[better]
-    if not np.isfinite(best).any():
-        raise InputError(f"{cube.path}: no feasible design in this slice")
-    return {"x": x, "y": y, "objective": objective, "fix": fix, "constraints": cons,
-            "x_values": cube.axes[x], "y_values": cube.axes[y],
-            "best": best.reshape(nx, ny), "best_flat_index": arg.reshape(nx, ny),
-            "binding": binding.reshape(nx, ny), "max_ratio": viol.reshape(nx, ny),
-            "minimized_over": [a for a in names if a not in (x, y) and a not in fixed]}
-
 
 def _tick_formatter(values):
     def fmt(pos, _):
@@ -434,7 +339,7 @@ def feasibility(sl: dict, *, title: str = ""):
     feas = np.where(np.isfinite(best), best, np.nan)
     im = ax.imshow(feas.T, origin="lower", cmap="viridis", aspect="auto", extent=ext, interpolation="nearest")
     cb = fig.colorbar(im, ax=ax, pad=0.02)
-    cb.set_label(pareto_mod.label(sl["objective"]) + " (feasible)")
+    cb.set_label(quantities.label(sl["objective"]) + " (feasible)")
     i, j = np.unravel_index(np.nanargmin(feas), feas.shape)
     ax.plot(i, j, marker="*", ms=14, color="tab:red", mec="w", mew=1.0, ls="none",
             label=f"optimum {sl['objective']} = {best[i, j]:.4g}")

@@ -5,7 +5,7 @@ the gear ratio and the series stiffness searched in log10 (as the sweep grids sp
 x = (log10 n, log10 k_s, k_p, θ_eq_deg) restricted to the free ones. ``evaluate`` returns
 F (objectives in minimization form: 'max' objectives negated) and G = constraint ratio − 1
 for the four motor constraints (eqs. 8–11; G ≤ 0 is feasible, pymoo's convention), both
-from ``model.evaluate_many`` in float64. Objectives are those of ``pareto.OBJECTIVES``.
+from ``model.evaluate_many`` in float64. Objectives are those of ``quantities.OBJECTIVES``.
 
 pymoo is an optional extra (``pip install ankle-jax[pymoo]``); ``evaluate_designs`` works
 without it.
@@ -17,18 +17,18 @@ import math
 
 import numpy as np
 
-from ankle_jax import model, pareto, reproduce
+from ankle_jax import model, quantities, reproduce
+from ankle_jax._precision import in_float64
 from ankle_jax.errors import InputError
 
-_AXIS_OF = {"n": "n", "compliance": "k_s", "k_p": "k_p", "theta_eq": "theta_eq_deg"}
-LOG_AXES = ("n", "k_s")
+LOG_AXES = reproduce.LOG_AXES
 
 
 def variables(topology: str) -> tuple[str, ...]:
     """Decision variables (axis names) of a topology, in order."""
     if topology not in model.TOPOLOGIES:
-        raise InputError(f"topology: unknown topology {topology!r} (one of {', '.join(model.TOPOLOGIES)})")
-    return tuple(_AXIS_OF[f] for f in model.FREE[topology])
+        raise InputError("topology", f"unknown topology {topology!r} (one of {', '.join(model.TOPOLOGIES)})")
+    return model.free_axes(topology)
 
 
 def bounds(topology: str, ranges: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -47,23 +47,23 @@ def bounds(topology: str, ranges: dict | None = None) -> tuple[np.ndarray, np.nd
 def designs_of(X, topology: str) -> dict[str, np.ndarray]:
     """Search-space points (N, d) -> catalog-unit design columns n, k_s, k_p, theta_eq_deg."""
     X = np.atleast_2d(np.asarray(X, dtype=np.float64))
-    cols = {"n": np.ones(len(X)), "k_s": np.full(len(X), np.inf), "k_p": np.zeros(len(X)),
-            "theta_eq_deg": np.zeros(len(X))}
+    cols = {"n": np.ones(len(X)), **{a: np.full(len(X), v) for a, v in model.ABSENT.items()}}
     for j, v in enumerate(variables(topology)):
         cols[v] = 10.0 ** X[:, j] if v in LOG_AXES else X[:, j]
     return cols
 
 
+@in_float64
 def evaluate_designs(X, topology: str, motor, gait, options=model.ModelOptions(), *, objectives=("E_elec_J",
                      "P_elec_peak_W"), senses=None):
     """(F, G) of search-space points X (N, d): F (N, k) minimization form, G (N, 4) = ratios − 1."""
-    senses = tuple(senses) if senses is not None else tuple(pareto.OBJECTIVES[o][0] for o in objectives)
-    for o in objectives:
-        if o not in pareto.OBJECTIVES:
-            raise InputError(f"objectives: unknown objective {o!r}")
+    for i, o in enumerate(objectives):
+        if o not in quantities.OBJECTIVES:
+            raise InputError(f"objectives[{i}]", f"unknown objective {o!r}")
+    senses = tuple(senses) if senses is not None else tuple(quantities.get(o).sense for o in objectives)
     cols = designs_of(X, topology)
     count = len(cols["n"])
-    design = model.Design.make(cols["n"], k_s=cols["k_s"], k_p=cols["k_p"], theta_eq_deg=cols["theta_eq_deg"])
+    design = model.Design.from_axes(cols)
     chunk = max(64, 1 << (count - 1).bit_length())  # powers of two: few compilations
     m = model.evaluate_many(design, motor, gait, options, chunk=chunk)
     F = np.empty((count, len(objectives)))
@@ -71,7 +71,7 @@ def evaluate_designs(X, topology: str, motor, gait, options=model.ModelOptions()
         if o in cols:
             v = cols[o]
         elif o == "motor_speed_peak_rpm":
-            v = np.asarray(m.speed_ratio) * float(motor.speed_max) * pareto.RPM
+            v = np.asarray(m.speed_ratio) * float(motor.speed_max) * quantities.RAD_S_TO_RPM
         else:
             v = np.asarray(getattr(m, o), dtype=np.float64)
         F[:, j] = -v if s == "max" else v

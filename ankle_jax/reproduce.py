@@ -18,10 +18,11 @@ import math
 import numpy as np
 
 from ankle_jax import model
+from ankle_jax._precision import in_float64
+from ankle_jax.catalog import Catalog
 from ankle_jax.gait import Gait
-from ankle_jax.motor import Catalog
 
-#: Search ranges (the paper gives only "a reasonable range"; k_s ≤ 2000 N·m/rad per NOTES.md).
+#: Search ranges (the paper gives only "a reasonable range"; k_s ≤ 2000 N·m/rad, docs: the model).
 RANGES = {
     "n": (50.0, 800.0),
     "k_s": (100.0, 2000.0),
@@ -43,7 +44,6 @@ PAPER = {
     ("sea_ups", "eec"): dict(motor="RE40", k_s=2000, k_p=590, theta_eq_deg=-1, n=246, P_mech_peak_W=220, P_elec_peak_W=463, E_mech_abs_J=20.3, E_elec_J=35.5),
 }
 QUANTITIES = ("n", "k_s", "k_p", "theta_eq_deg", "P_mech_peak_W", "P_elec_peak_W", "E_mech_abs_J", "E_elec_J")
-_AXES_OF = {"n": "n", "compliance": "k_s", "k_p": "k_p", "theta_eq": "theta_eq_deg"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,12 +56,7 @@ class Optimum:
 
 
 def _design(params: dict) -> model.Design:
-    return model.Design.make(
-        params.get("n", 1.0),
-        k_s=params.get("k_s", math.inf),
-        k_p=params.get("k_p", 0.0),
-        theta_eq_deg=params.get("theta_eq_deg", 0.0),
-    )
+    return model.Design.from_axes({"n": 1.0, **params})
 
 
 def _axis(name, lo, hi, points):
@@ -99,10 +94,7 @@ def zoom_search(objective, axes: dict, fixed: dict, *, points=(16, 9, 9, 9)) -> 
     return best
 
 
-def _free_axes(topology: str) -> list[str]:
-    return [_AXES_OF[f] for f in model.FREE[topology]]
-
-
+@in_float64
 def optimize(topology: str, criterion: str, motor_name: str, catalog: Catalog, gait: Gait,
              options: model.ModelOptions = model.ModelOptions(), *, regen: bool = True) -> Optimum | None:
     """One cell column of Table II. Returns None when EEC finds no feasible design for this motor."""
@@ -116,7 +108,7 @@ def optimize(topology: str, criterion: str, motor_name: str, catalog: Catalog, g
         m = metrics(params)
         return getattr(m, energy), m.feasible
 
-    free = _free_axes(topology)
+    free = list(model.free_axes(topology))
     if criterion == "eec":
         params = zoom_search(eec, {k: RANGES[k] for k in free}, {})
         if not params:
@@ -134,6 +126,7 @@ def optimize(topology: str, criterion: str, motor_name: str, catalog: Catalog, g
     return Optimum(topology, criterion, motor_name, params, {k: float(v) for k, v in m._asdict().items()})
 
 
+@in_float64
 def reproduce(catalog: Catalog, gait: Gait, options: model.ModelOptions = model.ModelOptions(), *, regen: bool = True):
     """All of Table II. Returns (optima keyed like PAPER, rows for the JSON)."""
     optima = {}
@@ -153,10 +146,9 @@ def reproduce(catalog: Catalog, gait: Gait, options: model.ModelOptions = model.
 def value_of(opt: Optimum, quantity: str) -> float:
     if quantity in opt.metrics:
         return opt.metrics[quantity]
-    defaults = {"k_s": math.inf, "k_p": 0.0, "theta_eq_deg": math.nan}
     if quantity == "theta_eq_deg" and opt.params.get("k_p", 0.0) == 0.0:
         return math.nan  # N/A without a parallel spring
-    return opt.params.get(quantity, defaults.get(quantity, math.nan))
+    return opt.params.get(quantity, model.ABSENT.get(quantity, math.nan))
 
 
 def table_rows(optima: dict) -> list[dict]:

@@ -1,16 +1,18 @@
-"""``ankle-jax`` command line: one subcommand per phase, each in its own module.
+"""``ankle-jax`` command line: parse, call the library, print. One module per command.
 
 Bad input is reported as one line on stderr with exit status 2 (``InputError`` from the
-boundary code), never as a traceback.
+library, its field mapped to the command's flag), never as a traceback.
 """
 
 from __future__ import annotations
 
+import importlib
 import sys
 
 import click
 
-from ankle_jax import __version__
+from ankle_jax._precision import float64
+from ankle_jax._version import __version__
 from ankle_jax.errors import InputError
 
 
@@ -19,7 +21,8 @@ class Group(click.Group):
 
     def main(self, args=None, prog_name=None, **extra):
         try:
-            return super().main(args, prog_name, standalone_mode=False, **extra)
+            with float64():  # the CLI's process is ours: every path as the library's float64 API
+                return super().main(args, prog_name, standalone_mode=False, **extra)
         except click.exceptions.Exit as e:
             sys.exit(e.exit_code)
         except click.Abort:
@@ -47,22 +50,18 @@ def main():
     """Design-space explorer for active ankle prosthesis actuators (motor, gear ratio, springs)."""
 
 
-#: Subcommand modules of ankle_jax.cli, each exporting COMMANDS; one per line.
+#: Command modules of ankle_jax.cli, each exporting COMMANDS; one per line.
 MODULES = (
     "evaluate",
+    "reproduce",
     "sweep",
+    "best",
     "refine",
     "pareto",
     "plot",
+    "report",
 )
 
-
-def _register():
-    import importlib
-
-    for name in MODULES:
-        for cmd in importlib.import_module(f"ankle_jax.cli.{name}").COMMANDS:
-            main.add_command(cmd)
-
-
-_register()
+for _name in MODULES:
+    for _cmd in importlib.import_module(f"ankle_jax.cli.{_name}").COMMANDS:
+        main.add_command(_cmd)

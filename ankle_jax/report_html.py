@@ -1,10 +1,11 @@
 """A cube's design report: every figure (PNG + PDF) and one self-contained HTML page.
 
-The page lists the best feasible designs per motor (re-scored in float64, as ``ankle-jax best``),
-the exact Pareto front (``pareto.cube_front``; the stored 'pareto' group when it matches), the
-refined designs when the cube has them, and the figures: the feasibility region, the front, and
-Figs. 2–4 of the best design of the smallest motor with a feasible design. It links only to
-files it wrote into the output directory (relative names), so the directory can be moved.
+The page lists the best feasible designs per motor (re-scored in float64, as ``best_designs``),
+the exact Pareto front (the stored 'pareto' group when it matches), the refined designs when
+the cube has them, and the figures: the feasibility region, the front, and Figs. 2–4 of the
+best design of the smallest motor with a feasible design. What it shows is gathered by
+``workflows.report_contents``; this module draws and writes. It links only to files it wrote
+into the output directory (relative names), so the directory can be moved.
 """
 
 from __future__ import annotations
@@ -13,31 +14,20 @@ import datetime as _dt
 import html
 import math
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
-from ankle_jax import cube as cube_mod
-from ankle_jax import model, pareto
+from ankle_jax import model, plots
 from ankle_jax.errors import InputError
-
-#: at most this many feasible points drawn behind the front
-BACKGROUND_POINTS = 20000
+from ankle_jax.workflows import report_contents
 
 
-def _background(c, names, senses) -> np.ndarray:
-    """An evenly strided sample (≤ 2·BACKGROUND_POINTS) of the feasible designs' objective values.
+class ReportFiles(NamedTuple):
+    """The page and every file ``report`` wrote."""
 
-    The stride doubles whenever the sample outgrows its budget, so memory stays bounded."""
-    stride, offset = 1, 0
-    sample = np.empty((0, len(names)))
-    for _, vals in pareto.objective_blocks(c, names):
-        take = vals[(-offset) % stride::stride]
-        offset = (offset + len(vals)) % stride
-        sample = np.concatenate([sample, take])
-        while len(sample) > 2 * BACKGROUND_POINTS:
-            sample, stride = sample[::2], stride * 2
-    return sample
-
+    html: Path
+    files: list
 
 def _fmt(v) -> str:
     if isinstance(v, (bool, np.bool_)):
@@ -57,34 +47,15 @@ def _table_html(rows: list[dict], cols: list[str]) -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
-def build(cube_path, outdir, *, objectives: str = "E_elec_J,P_elec_peak_W", top: int = 5) -> dict:
-    """Write the report into ``outdir``; returns {'html': path, 'files': [every file written]}."""
-    from ankle_jax import plots
-    from ankle_jax.cli.pareto import stored_front
-    from ankle_jax.cli.sweep import best_of
-
-    names, senses = pareto.parse_objectives(objectives)
+def report(cube_path, outdir, *, objectives: str = "E_elec_J,P_elec_peak_W", top: int = 5) -> ReportFiles:
+    """Write a cube's figures (PNG + PDF) and ``index.html`` into ``outdir``."""
     out = Path(outdir)
     if out.exists() and not out.is_dir():
-        raise InputError(f"-o: {out} exists and is not a directory")
-    with cube_mod.open(cube_path) as c:
-        pareto.check_objectives_in_cube(c, names)
-        best = best_of(cube_path, top)
-        if best["smallest_feasible_motor"] is None:
-            raise InputError(f"{cube_path}: no feasible design in the cube")
-        table = stored_front(cube_path, names, senses)
-        if table is None:
-            table = pareto.front_table(c, names, pareto.cube_front(c, names, senses))
-        background = _background(c, names, senses)
-        gait, catalog, options = c.gait(), c.catalog(), c.options()
-        topology = c.topology
-        axes = {k: len(v) for k, v in c.axes.items()}
-        x = "n" if "n" in c.axes else next(iter(c.axes))
-        from ankle_jax.cli.plot import default_y
-
-        y = default_y(c, x)
-        objective = best["objective"]
-        sl = plots.feasibility_slice(c, x, y, objective if objective in c.metric_names else "E_elec_J")
+        raise InputError("outdir", f"{out} exists and is not a directory")
+    rc = report_contents(cube_path, objectives=objectives, top=top)
+    best, names, senses, table, sl = rc.best, rc.objectives, rc.senses, rc.front, rc.feasibility
+    gait, catalog, options, topology, axes = rc.gait, rc.catalog, rc.options, rc.topology, rc.axes
+    x, y, objective, background = sl["x"], sl["y"], best.objective, rc.background
     out.mkdir(parents=True, exist_ok=True)
     files: list[Path] = []
     figs = []  # (title, png name, pdf name)
@@ -102,10 +73,10 @@ def build(cube_path, outdir, *, objectives: str = "E_elec_J,P_elec_peak_W", top:
     add(plots.pareto_front(values, names, senses=senses, background=background,
                            title=f"{label} Pareto front, {len(values)} designs"), "pareto",
         "Exact Pareto front of the feasible designs (grey: a sample of all feasible designs).")
-    motor_name = best["smallest_feasible_motor"]
-    r = best["motors"][motor_name][0]
-    params = {k: r[k] for k in ("n", "k_s", "k_p", "theta_eq_deg")}
-    design = model.Design.make(r["n"], k_s=r["k_s"], k_p=r["k_p"], theta_eq_deg=r["theta_eq_deg"])
+    motor_name = best.smallest_feasible_motor
+    r = best.motors[motor_name][0]
+    params = {k: r[k] for k in model.PARAM_OF}
+    design = model.Design.from_axes(params)
     motor = catalog[motor_name]
     title = plots.design_title(topology, motor_name, params)
     add(plots.power_flows(design, motor, gait, options, title=title), "power",
@@ -115,12 +86,12 @@ def build(cube_path, outdir, *, objectives: str = "E_elec_J,P_elec_peak_W", top:
     add(plots.torque_angle(design, motor, gait, options, topology=topology, title=title), "torque_angle",
         "Fig. 4: torque-angle characteristic with the spring characteristic.")
 
-    design_cols = ["n", "k_s", "k_p", "theta_eq_deg"]
+    design_cols = list(model.PARAM_OF)
     metric_cols = ["E_elec_J", "E_elec_noregen_J", "E_mech_abs_J", "P_elec_peak_W", "P_mech_peak_W",
                    "rms_torque_ratio", "speed_ratio", "peak_current_ratio", "voltage_ratio",
                    "reflected_inertia_kgm2", "mean_motor_efficiency"]
     sections = []
-    for m, rows in best["motors"].items():
+    for m, rows in best.motors.items():
         flag = " (smallest motor with a feasible design)" if m == motor_name else ""
         sections.append(f"<h3>{html.escape(m)}{flag}</h3>" + (_table_html(rows, design_cols + metric_cols)
                                                                 if rows else "<p>no feasible design</p>"))
@@ -128,8 +99,8 @@ def build(cube_path, outdir, *, objectives: str = "E_elec_J,P_elec_peak_W", top:
     order = np.argsort(np.asarray(table[names[0]], dtype=np.float64), kind="stable")
     prow = [{k: (table[k][i]) for k in table} for i in order]
     refined = ""
-    if best["refined"]:
-        refined = "<h2>Refined designs</h2>" + _table_html(best["refined"], ["motor", *design_cols, "objective",
+    if best.refined:
+        refined = "<h2>Refined designs</h2>" + _table_html(best.refined, ["motor", *design_cols, "objective",
                                                                             "start_objective", "improvement"])
     fig_html = "".join(f'<figure><img src="{png}" alt="{html.escape(cap)}"><figcaption>{html.escape(cap)} '
                        f'(<a href="{pdf}">PDF</a>)</figcaption></figure>' for cap, png, pdf in figs)
@@ -140,10 +111,10 @@ table{{border-collapse:collapse;font-size:0.85em;margin:0.5em 0}}td,th{{border:1
 text-align:right}}figure{{margin:1.5em 0}}img{{max-width:100%}}figcaption{{font-size:0.9em;color:#444}}</style>
 </head><body>
 <h1>ankle-jax design report</h1>
-<p>Cube <code>{html.escape(str(cube_path))}</code>: topology {html.escape(label)}, {best['cells']} cells
-{'' if best['complete'] else '(INCOMPLETE) '}over {html.escape(', '.join(f'{k} ({v})' for k, v in axes.items()))};
+<p>Cube <code>{html.escape(str(cube_path))}</code>: topology {html.escape(label)}, {best.cells} cells
+{'' if best.complete else '(INCOMPLETE) '}over {html.escape(', '.join(f'{k} ({v})' for k, v in axes.items()))};
 gait {html.escape(str(gait.source))} ({gait.mass:g} kg, {gait.harmonics} harmonics, {gait.samples} samples);
-objective {html.escape(objective)}, regeneration {'on' if best['regen'] else 'off'}.
+objective {html.escape(objective)}, regeneration {'on' if best.regen else 'off'}.
 Generated {_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}.</p>
 <h2>Best feasible designs per motor (float64 re-scored)</h2>
 {''.join(sections)}
@@ -161,5 +132,5 @@ Generated {_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}.</
     tmp.write_text(page, encoding="utf-8")
     tmp.replace(page_path)
     files.append(page_path)
-    return {"html": page_path, "files": files}
+    return ReportFiles(page_path, files)
 

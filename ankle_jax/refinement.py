@@ -1,4 +1,4 @@
-"""Gradient refinement of grid cells: continuous design optimization with optax (issue 4).
+"""Gradient refinement of designs: continuous optimization with optax.
 
 A grid is only as good as its spacing. ``refine`` takes starting designs (the best cells of a
 cube) and optimizes the free design parameters — gear ratio n, series compliance 1/k_s,
@@ -34,6 +34,7 @@ exactly feasible one kept.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import NamedTuple
 
@@ -42,16 +43,18 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from ankle_jax import model
+from ankle_jax import model, quantities
+from ankle_jax._precision import in_float64
 from ankle_jax.errors import InputError
 from ankle_jax.gait import Gait
 from ankle_jax.motor import Motor
 
-PARAMS = ("n", "compliance", "k_p", "theta_eq")
-#: Metrics that can be objectives (all of model.Metrics but the flags).
-OBJECTIVE_METRICS = tuple(f for f in model.Metrics._fields if f not in ("feasible", "valid"))
+#: The design parameters, in ``Design`` order (the optimizer's coordinates).
+PARAMS = tuple(model.AXIS_OF)
+#: Metrics that can be objectives.
+OBJECTIVE_METRICS = quantities.OBJECTIVE_METRICS
 #: Metrics where larger is better: a single-metric objective on them is maximized.
-MAXIMIZE = ("mean_motor_efficiency",)
+MAXIMIZE = tuple(m for m in OBJECTIVE_METRICS if quantities.get(m).sense == "max")
 DEFAULT_OBJECTIVE = "E_elec_J"
 
 
@@ -165,7 +168,7 @@ class Bounds:
         return lo, hi
 
 
-def _natural(design: model.Design) -> jax.Array:
+def natural(design: model.Design) -> jax.Array:
     """z coordinates (..., 4) without the log: (n, 1/k_s, k_p, θ_eq)."""
     return jnp.stack([design.n, design.compliance, design.k_p, design.theta_eq], axis=-1)
 
@@ -227,25 +230,7 @@ class Scales(NamedTuple):
 def smooth_constraints(traj: model.Trajectory, motor: Motor, options: model.ModelOptions, tau):
     """Smoothed constraint ratios of eqs. (8)–(11), shape (4,), each ≥ its exact counterpart
     on the same signals by at most τ·log(2N) (the RMS of eq. 9 is smooth as it stands)."""
-    d = traj.drive
-    rms = jnp.sqrt(jnp.mean(jnp.square(motor.k_t * d.current)))
-    return jnp.stack([
-        smooth_max_abs(d.speed / motor.speed_max, tau),
-        rms / motor.torque_cont,
-        smooth_max_abs(d.current / motor.current_max, tau),
-        smooth_max_abs(d.voltage / options.u_max, tau),
-    ])
-
-
-def peak_constraints(traj: model.Trajectory, motor: Motor, options: model.ModelOptions):
-    """The same four ratios with the true maximum (for histories and feasibility tracking)."""
-    d = traj.drive
-    return jnp.stack([
-        jnp.max(jnp.abs(d.speed)) / motor.speed_max,
-        jnp.sqrt(jnp.mean(jnp.square(motor.k_t * d.current))) / motor.torque_cont,
-        jnp.max(jnp.abs(d.current)) / motor.current_max,
-        jnp.max(jnp.abs(d.voltage)) / options.u_max,
-    ])
+    return model.constraint_ratios(traj.drive, motor, options, peak=lambda x, limit: smooth_max_abs(x / limit, tau))
 
 
 def smooth_metrics(traj: model.Trajectory, design: model.Design, motor: Motor, gait: Gait,
@@ -374,7 +359,7 @@ def smoothed_problem(u, z0, mask, lo, hi, motor, gait, options, objective: Objec
     traj = model.simulate(design, motor, gait, options)
     sm = smooth_metrics(traj, design, motor, gait, options, tau, scales)
     g = jnp.stack([sm[c] for c in model.CONSTRAINTS]) - 1.0
-    peak = peak_constraints(traj, motor, options) - 1.0
+    peak = model.constraint_ratios(traj.drive, motor, options) - 1.0
     return objective.value(sm), g, peak
 
 
@@ -441,6 +426,7 @@ def _exact_impl(design, motors, gait, options):
 _exact = jax.jit(_exact_impl, static_argnums=3)
 
 
+@in_float64
 def exact_metrics(design: model.Design, motors: Motor, gait: Gait, options: model.ModelOptions) -> dict:
     """Exact float64 metrics of a batch of designs, each with its own motor (NumPy dict)."""
     m = _exact(design.astype(jnp.float64), motors.astype(jnp.float64), gait, options)
@@ -472,19 +458,28 @@ def _masks(free, count) -> np.ndarray:
     return np.broadcast_to(mask, (count, 4)).copy()
 
 
-def _design_dict(design: model.Design) -> dict:
-    c = np.asarray(design.compliance)
-    with np.errstate(divide="ignore"):
-        k_s = np.where(c > 0, 1.0 / np.where(c > 0, c, 1.0), np.inf)
-    return dict(n=np.asarray(design.n), k_s=k_s, k_p=np.asarray(design.k_p),
-                theta_eq_deg=np.rad2deg(np.asarray(design.theta_eq)))
+class _Stage(NamedTuple):
+    """One optimization over all rows, with the exact choice per row."""
+
+    chosen: model.Design  # NumPy leaves
+    metrics: dict  # exact float64 metrics of the chosen designs
+    feasible: np.ndarray
+    source: np.ndarray  # which candidate was kept per row
+    run: Run
+
+    def value(self, objective: "Objective") -> np.ndarray:
+        """Exact objective per row, inf where infeasible."""
+        return np.where(self.feasible, np.asarray(objective.value(self.metrics)), np.inf)
+
+    def where(self, take: np.ndarray, other: "_Stage") -> "_Stage":
+        """Rows of ``self`` where ``take``, else of ``other``."""
+        def pick(a, b):
+            a, b = np.asarray(a), np.asarray(b)
+            return np.where(take.reshape((-1,) + (1,) * (a.ndim - 1)), a, b)
+        return jax.tree_util.tree_map(pick, self, other)
 
 
-def _rows(design: model.Design, rows) -> model.Design:
-    return jax.tree_util.tree_map(lambda x: jnp.asarray(x)[rows], design)
-
-
-def _stage(z0, mask, lo, hi, motors, scales, gait, smooth_opts, exact_opts, objective, ropts, start_exact):
+def _stage(z0, mask, lo, hi, motors, scales, gait, smooth_opts, exact_opts, objective, ropts, start_exact) -> _Stage:
     """One optimization over all rows, then the exact choice among the candidates per row."""
     u0 = np.clip(np.asarray(to_unit(z0, lo, hi)), 0.0, 1.0)
     u0 = np.where(mask, u0, 0.0)  # fixed parameters are not read from u (log of k_p=0 etc.)
@@ -523,7 +518,7 @@ def _stage(z0, mask, lo, hi, motors, scales, gait, smooth_opts, exact_opts, obje
     metrics = {m: np.stack([ev[k][m] for k in names])[pick, rows] for m in ev["end"]}
     feasible = np.isfinite(obj[pick, rows])
     source = np.where(feasible, np.asarray(names)[pick], "none")
-    return chosen, metrics, feasible, source, run
+    return _Stage(chosen, metrics, feasible, source, run)
 
 
 def _neighbours(n: np.ndarray, gear_ratios) -> tuple[np.ndarray, np.ndarray]:
@@ -537,6 +532,7 @@ def _neighbours(n: np.ndarray, gear_ratios) -> tuple[np.ndarray, np.ndarray]:
     return np.floor(n), np.ceil(n)
 
 
+@in_float64
 def refine(
     starts: model.Design,
     motors: Motor,
@@ -563,12 +559,11 @@ def refine(
     if gear_ratios is not None:
         gear_ratios = np.asarray(gear_ratios, float)
         if gear_ratios.size == 0 or not np.all(np.isfinite(gear_ratios) & (gear_ratios > 0)):
-            raise InputError("gear-ratios: need a list of finite ratios > 0")
-    starts = starts.astype(jnp.float64)
+            raise InputError("gear_ratios", "need a list of finite ratios > 0")
     count = int(np.size(starts.n))
     if count == 0:
-        raise InputError("starts: no starting designs")
-    starts = jax.tree_util.tree_map(lambda x: jnp.reshape(x, (count,)), starts)
+        raise InputError("starts", "no starting designs")
+    starts = jax.tree_util.tree_map(lambda x: jnp.reshape(x, (count,)), starts.astype(jnp.float64))
     motors = _broadcast_motors(motors, count).astype(jnp.float64)
     mask = _masks(free, count)
     lo, hi = (jnp.asarray(a) for a in bounds.box())
@@ -576,57 +571,36 @@ def refine(
     start_exact = exact_metrics(starts, motors, gait, model_options)
     scales = Scales(jnp.maximum(jnp.asarray(start_exact["P_mech_peak_W"]), 1.0),
                     jnp.maximum(jnp.asarray(start_exact["P_elec_peak_W"]), 1.0))
-    z0 = _natural(starts)
-    chosen, metrics, feasible, source, run = _stage(z0, mask, lo, hi, motors, scales, gait, smooth_opts,
-                                                    model_options, objective, options, start_exact)
-    f_hist, v_hist = np.asarray(run.objective_history), np.asarray(run.max_violation_history)
-    gap = np.asarray(run.smooth_gap)
-    if integer_n or gear_ratios is not None:
-        n_cont = np.asarray(chosen.n)
-        below, above = _neighbours(n_cont, gear_ratios)
+    stage = functools.partial(_stage, lo=lo, hi=hi, motors=motors, scales=scales, gait=gait, smooth_opts=smooth_opts,
+                              exact_opts=model_options, objective=objective, ropts=options)
+    result = stage(natural(starts), mask, start_exact=start_exact)
+    runs = [result.run]
+    if integer_n or gear_ratios is not None:  # re-optimize the rest at the admissible n below and above
+        fixed_mask = mask.copy()
+        fixed_mask[:, 0] = False
         best = None
-        for n_fix in (below, above):
-            z_fix = np.asarray(_natural(chosen)).copy()
+        for n_fix in _neighbours(np.asarray(result.chosen.n), gear_ratios):
+            z_fix = np.asarray(natural(result.chosen)).copy()
             z_fix[:, 0] = n_fix
-            z_fix = jnp.asarray(z_fix)
-            m_fix = mask.copy()
-            m_fix[:, 0] = False
-            fixed = model.Design(n=z_fix[:, 0], compliance=z_fix[:, 1], k_p=z_fix[:, 2], theta_eq=z_fix[:, 3])
-            fixed_exact = exact_metrics(fixed, motors, gait, model_options)
-            out = _stage(z_fix, m_fix, lo, hi, motors, scales, gait, smooth_opts, model_options, objective,
-                         options, fixed_exact)
-            val = np.where(out[2], np.asarray(objective.value(out[1])), np.inf)
-            if best is None:
-                best = (out, val)
-            else:
-                take = val < best[1]
-                merged = (
-                    jax.tree_util.tree_map(lambda a, b: np.where(take, np.asarray(a), np.asarray(b)), out[0], best[0][0]),
-                    {k: np.where(take, out[1][k], best[0][1][k]) for k in out[1]},
-                    np.where(take, out[2], best[0][2]),
-                    np.where(take, out[3], best[0][3]),
-                    jax.tree_util.tree_map(lambda a, b: np.where(take.reshape((-1,) + (1,) * (np.ndim(a) - 1)), a, b),
-                                           out[4], best[0][4]),
-                )
-                best = (merged, np.minimum(val, best[1]))
-        chosen, metrics, feasible, source, run2 = best[0]
-        f_hist = np.concatenate([f_hist, np.asarray(run2.objective_history)], axis=1)
-        v_hist = np.concatenate([v_hist, np.asarray(run2.max_violation_history)], axis=1)
-        gap = np.asarray(run2.smooth_gap)
-    obj = np.asarray(objective.value(metrics))
+            fixed = model.Design(*(jnp.asarray(z_fix[:, i]) for i in range(4)))
+            out = stage(jnp.asarray(z_fix), fixed_mask, start_exact=exact_metrics(fixed, motors, gait, model_options))
+            best = out if best is None else out.where(out.value(objective) < best.value(objective), best)
+        result = best
+        runs.append(best.run)
+    obj = np.asarray(objective.value(result.metrics))
     start_obj = np.asarray(objective.value(start_exact))
-    improvement = np.where(feasible, (start_obj - obj) / np.maximum(np.abs(start_obj), 1e-300), np.nan)
+    feasible = np.asarray(result.feasible, bool)
     return RefineResult(
-        design=_design_dict(chosen),
-        metrics=metrics,
-        feasible=np.asarray(feasible, bool),
+        design=result.chosen.to_axes(),
+        metrics=result.metrics,
+        feasible=feasible,
         objective=np.where(feasible, obj, np.nan),
         start_objective=start_obj,
         start_feasible=np.asarray(start_exact["feasible"], bool),
-        improvement=improvement,
-        source=np.asarray(source),
-        objective_history=f_hist,
-        max_violation_history=v_hist,
-        smooth_gap=gap,
+        improvement=np.where(feasible, (start_obj - obj) / np.maximum(np.abs(start_obj), 1e-300), np.nan),
+        source=np.asarray(result.source),
+        objective_history=np.concatenate([np.asarray(r.objective_history) for r in runs], axis=1),
+        max_violation_history=np.concatenate([np.asarray(r.max_violation_history) for r in runs], axis=1),
+        smooth_gap=np.asarray(runs[-1].smooth_gap),
         objective_name=objective.label,
     )

@@ -1,0 +1,122 @@
+"""HDF5 plumbing of cubes: crash recovery (superblock flags, as h5clear does), locks, opening.
+
+A killed SWMR writer leaves HDF5's "open for write" superblock flag set (and possibly a stale
+end of allocation); ``clear_write_flags`` clears both as ``h5clear -s --increment`` would.
+Readers never take HDF5's file lock, so a reader never blocks the one writer; writers hold
+``writer_lock`` (a lock file beside the cube) for their whole session.
+"""
+
+from __future__ import annotations
+
+import builtins
+import contextlib
+import fcntl
+import os
+import time
+from pathlib import Path
+
+import h5py
+
+from ankle_jax.errors import InputError
+
+
+def _lookup3(data: bytes, initval: int = 0) -> int:
+    """Bob Jenkins' lookup3 hashlittle, the checksum of HDF5's superblock."""
+    m = 0xFFFFFFFF
+
+    def rot(x, k):
+        return ((x << k) | (x >> (32 - k))) & m
+
+    n = len(data)
+    a = b = c = (0xDEADBEEF + n + initval) & m
+    i = 0
+    while n > 12:
+        a = (a + int.from_bytes(data[i:i + 4], "little")) & m
+        b = (b + int.from_bytes(data[i + 4:i + 8], "little")) & m
+        c = (c + int.from_bytes(data[i + 8:i + 12], "little")) & m
+        a = (a - c) & m; a ^= rot(c, 4); c = (c + b) & m  # noqa: E702
+        b = (b - a) & m; b ^= rot(a, 6); a = (a + c) & m  # noqa: E702
+        c = (c - b) & m; c ^= rot(b, 8); b = (b + a) & m  # noqa: E702
+        a = (a - c) & m; a ^= rot(c, 16); c = (c + b) & m  # noqa: E702
+        b = (b - a) & m; b ^= rot(a, 19); a = (a + c) & m  # noqa: E702
+        c = (c - b) & m; c ^= rot(b, 4); b = (b + a) & m  # noqa: E702
+        n -= 12
+        i += 12
+    if n == 0:
+        return c
+    tail = data[i:i + n] + bytes(12 - n)
+    a = (a + int.from_bytes(tail[0:4], "little")) & m
+    b = (b + int.from_bytes(tail[4:8], "little")) & m
+    c = (c + int.from_bytes(tail[8:12], "little")) & m
+    c ^= b; c = (c - rot(b, 14)) & m  # noqa: E702
+    a ^= c; a = (a - rot(c, 11)) & m  # noqa: E702
+    b ^= a; b = (b - rot(a, 25)) & m  # noqa: E702
+    c ^= b; c = (c - rot(b, 16)) & m  # noqa: E702
+    a ^= c; a = (a - rot(c, 4)) & m  # noqa: E702
+    b ^= a; b = (b - rot(a, 14)) & m  # noqa: E702
+    c ^= b; c = (c - rot(b, 24)) & m  # noqa: E702
+    return c
+
+
+def clear_write_flags(path) -> bool:
+    """Clear the 'open for write' flags a killed writer leaves (and a stale end of allocation); True if set."""
+    with builtins.open(path, "r+b") as f:
+        buf = bytearray(f.read(48))
+        if buf[:8] != b"\x89HDF\r\n\x1a\n" or buf[8] not in (2, 3) or buf[11] == 0:
+            return False
+        if int.from_bytes(buf[44:48], "little") != _lookup3(bytes(buf[:44])):
+            return False  # not the layout we know (e.g. 4-byte offsets): leave it alone
+        buf[11] = 0
+        # A SWMR writer killed between flushes can leave metadata beyond the recorded end of
+        # allocation; raise it to the file's size, as `h5clear --increment` does.
+        eoa = int.from_bytes(buf[28:36], "little")
+        size = os.fstat(f.fileno()).st_size
+        if size > eoa:
+            buf[28:36] = size.to_bytes(8, "little")
+        buf[44:48] = _lookup3(bytes(buf[:44])).to_bytes(4, "little")
+        f.seek(0)
+        f.write(buf)
+    return True
+
+
+@contextlib.contextmanager
+def writer_lock(path):
+    """Exclusive lock on ``<path>.lock`` for the whole write session (one writer per cube)."""
+    lock = Path(str(path) + ".lock")
+    try:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as e:
+        raise InputError("output", f"cannot write next to {path}: {e.strerror}") from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise InputError("output", f"{path} is being written by another sweep") from None
+        yield
+    finally:
+        os.close(fd)
+        with contextlib.suppress(OSError):
+            lock.unlink()
+
+
+def h5open(path, mode="r"):
+    """h5py.File for reading, without HDF5's file lock (so a reader never blocks the writer, which
+    is always in SWMR mode); a killed writer's file (consistency flags set) is read in SWMR mode."""
+    try:
+        return h5py.File(path, mode, locking=False)
+    except OSError as e:
+        if mode == "r" and "already open for write" in str(e):
+            return h5py.File(path, "r", libver="latest", swmr=True, locking=False)
+        raise
+
+
+def h5write(path, **kw):
+    """h5py.File(path, "r+"), waiting up to 10 s for other programs' HDF5 read locks to go."""
+    deadline = time.monotonic() + 10.0
+    while True:
+        try:
+            return h5py.File(path, "r+", **kw)
+        except OSError as e:
+            if "unable to lock file" not in str(e) or time.monotonic() > deadline:
+                raise
+            time.sleep(0.05)

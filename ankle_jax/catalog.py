@@ -1,0 +1,109 @@
+"""Motor catalogs (Table I): validated TOML entries stacked into one ``Motor`` pytree.
+
+A catalog is one stacked ``Motor`` (leading axis = motor, smallest rated power first) with
+its names and raw entries beside it, so sweeps ``vmap`` over motors and cubes can store the
+entries they used.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ankle_jax._data import data_path
+from ankle_jax._precision import in_float64
+from ankle_jax.errors import InputError, read_toml
+from ankle_jax.motor import Motor
+from ankle_jax.quantities import RPM_TO_RAD_S
+
+#: TOML field -> (Motor attribute, factor to SI, check, description of the check)
+_FIELDS = {
+    "rated_power_W": ("rated_power", 1.0, "pos"),
+    "torque_constant_Nm_per_A": ("k_t", 1.0, "pos"),
+    "viscous_friction_Nms_per_rad": ("nu", 1.0, "nonneg"),
+    "resistance_ohm": ("R", 1.0, "pos"),
+    "inductance_H": ("L", 1.0, "nonneg"),
+    "rotor_inertia_kgm2": ("J_m", 1.0, "nonneg"),
+    "gearbox_inertia_kgm2": ("J_tr", 1.0, "nonneg"),
+    "max_speed_rpm": ("speed_max", RPM_TO_RAD_S, "pos"),
+    "max_continuous_torque_Nm": ("torque_cont", 1.0, "pos"),
+    "max_current_A": ("current_max", 1.0, "pos"),
+    "motor_efficiency": ("eta_m", 1.0, "eff"),
+    "gearbox_efficiency": ("eta_tr", 1.0, "eff"),
+}
+_CHECKS = {
+    "pos": (lambda v: v > 0, "must be > 0"),
+    "nonneg": (lambda v: v >= 0, "must be >= 0"),
+    "eff": (lambda v: 0 < v <= 1, "must be in (0, 1]"),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Catalog:
+    """Named motors, stacked into one ``Motor`` pytree along axis 0, smallest first."""
+
+    names: tuple[str, ...]
+    motors: Motor
+    entries: tuple[dict, ...]  # the raw TOML tables, for cube metadata
+
+    def __getitem__(self, name: str) -> Motor:
+        if name not in self.names:
+            raise InputError("motor", f"unknown motor {name!r} (catalog has {', '.join(self.names)})")
+        i = self.names.index(name)
+        return jax.tree_util.tree_map(lambda x: x[i], self.motors)
+
+    def subset(self, names) -> "Catalog":
+        for n in names:
+            self[n]  # raises on unknown names
+        idx = np.asarray([self.names.index(n) for n in names])
+        return Catalog(
+            tuple(names),
+            jax.tree_util.tree_map(lambda x: x[idx], self.motors),
+            tuple(self.entries[i] for i in idx),
+        )
+
+
+@in_float64
+def motor_from_table(name: str, table: dict) -> Motor:
+    """Validate one catalog entry; the message names the motor and the field."""
+    values = {}
+    for field, (attr, factor, check) in _FIELDS.items():
+        if field not in table:
+            raise InputError(f"motor {name}: missing field {field!r}")
+        v = table[field]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise InputError(f"motor {name}: field {field!r} must be a finite number, got {v!r}")
+        ok, what = _CHECKS[check]
+        if not ok(v):
+            raise InputError(f"motor {name}: field {field!r} {what}, got {v!r}")
+        values[attr] = jnp.asarray(float(v) * factor)
+    unknown = set(table) - set(_FIELDS) - {"part_number", "note"}
+    if unknown:
+        raise InputError(f"motor {name}: unknown field {sorted(unknown)[0]!r}")
+    return Motor(**values)
+
+
+@in_float64
+def from_tables(tables: dict[str, dict]) -> Catalog:
+    """A catalog of validated entries (name -> TOML table), ordered by rated power, then name."""
+    motors = {n: motor_from_table(n, t) for n, t in tables.items()}
+    names = tuple(sorted(motors, key=lambda n: (float(motors[n].rated_power), n)))
+    stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *(motors[n] for n in names))
+    return Catalog(names, stacked, tuple(tables[n] for n in names))
+
+
+def load_catalog(*paths: str | Path) -> Catalog:
+    """The built-in catalog (``data/motors.toml``) plus any user files; later names override."""
+    tables: dict[str, dict] = {}
+    for p in (data_path("motors.toml"), *paths):
+        doc = read_toml(p, "motor catalog")
+        for name, table in doc.items():
+            if not isinstance(table, dict):
+                raise InputError(f"motor catalog: {p}: {name!r} is not a [motor] table")
+            tables[name] = table
+    return from_tables(tables)

@@ -1,0 +1,146 @@
+"""Options shared by several commands (design, gait, model), the flag names of library fields,
+and the helpers every command uses to write JSON and show progress."""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import click
+
+from ankle_jax import gait as gait_mod
+from ankle_jax import model
+from ankle_jax.errors import InputError
+
+#: Library field -> flag, for the option groups below (a command adds its own).
+GAIT_FLAGS = {"gait": "--gait", "gait.mass": "--mass", "gait.stride_time": "--stride-time",
+              "gait.harmonics": "--harmonics", "gait.samples": "--samples"}
+MODEL_FLAGS = {"model.u_max": "--u-max", "model.smoothing": "--smoothing", "model.parallel": "--parallel",
+               "model.switch_width": "--switch-width", "motor catalog": "--motors-file"}
+DESIGN_FLAGS = {"motor": "--motor"}
+
+
+def flags(mapping: dict):
+    """Decorator: an ``InputError`` on a library field of ``mapping`` is re-raised naming the flag."""
+    def deco(f):
+        @functools.wraps(f)
+        def wrapper(*args, **kwargs):
+            try:
+                return f(*args, **kwargs)
+            except InputError as e:
+                flag = mapping.get(e.field) or mapping.get(e.field.split("[")[0])
+                if flag is None:
+                    raise
+                raise InputError(flag, e.message) from None
+        return wrapper
+    return deco
+
+
+def _stack(opts):
+    def deco(f):
+        for o in reversed(opts):
+            f = o(f)
+        return f
+    return deco
+
+
+design_options = _stack([
+    click.option("--topology", type=click.Choice(model.TOPOLOGIES), default="sea", show_default=True),
+    click.option("--n", "n", type=float, required=True, help="Gear ratio."),
+    click.option("--ks", type=float, default=math.inf, show_default=True, help="Series stiffness, N·m/rad (inf = rigid)."),
+    click.option("--kp", type=float, default=0.0, show_default=True, help="Parallel stiffness, N·m/rad."),
+    click.option("--theta-eq", type=float, default=0.0, show_default=True, help="Parallel spring equilibrium angle, deg."),
+    click.option("--motor", "motor_name", default="RE40", show_default=True, help="Motor name from the catalog."),
+])
+gait_options = _stack([
+    click.option("--gait", "gait_src", default=gait_mod.DEFAULT_GAIT, show_default=True,
+                 help="Built-in dataset (winter1991, winter2009) or a gait CSV (see the docs)."),
+    click.option("--mass", type=float, default=gait_mod.DEFAULT_MASS, show_default=True, help="Body mass, kg."),
+    click.option("--stride-time", type=float, default=None,
+                 help="Stride time, s (needed for percent_gait files; built-ins know theirs)."),
+    click.option("--harmonics", type=int, default=gait_mod.DEFAULT_HARMONICS, show_default=True,
+                 help="Fourier harmonics of the smooth stride (the smoothing)."),
+    click.option("--samples", type=int, default=gait_mod.DEFAULT_SAMPLES, show_default=True,
+                 help="Time samples per stride."),
+])
+model_options = _stack([
+    click.option("--u-max", type=float, default=48.0, show_default=True, help="Supply voltage limit, V (eq. 11)."),
+    click.option("--smoothing", type=float, default=0.01, show_default=True,
+                 help="Unidirectional spring smoothing s, rad (eq. 3 corrected)."),
+    click.option("--parallel", type=click.Choice(["unidirectional", "bidirectional"]), default="unidirectional",
+                 show_default=True, help="Parallel spring kind."),
+    click.option("--switch-width", type=float, default=0.0, show_default=True,
+                 help="Smooth gearbox efficiency switch width, W (0 = hard switch, eq. 5)."),
+    click.option("--motors-file", "motors_files", multiple=True, type=click.Path(),
+                 help="Extra motor catalog TOML (repeatable); same fields as data/motors.toml."),
+])
+
+
+def load_gait(gait_src, mass, stride_time, harmonics, samples):
+    return gait_mod.load(gait_src, mass=mass, stride_time=stride_time, harmonics=harmonics, samples=samples)
+
+
+def check_design(topology, n, ks, kp, theta_eq):
+    """Boundary checks for one design, in catalog units; the message names the option."""
+    if not (math.isfinite(n) and n > 0):
+        raise InputError("--n", f"gear ratio must be a finite number > 0, got {n}")
+    if math.isnan(ks) or ks <= 0:
+        raise InputError("--ks", f"series stiffness must be > 0 N·m/rad (inf for rigid), got {ks}")
+    if not (math.isfinite(kp) and kp >= 0):
+        raise InputError("--kp", f"parallel stiffness must be a finite number >= 0, got {kp}")
+    if not math.isfinite(theta_eq):
+        raise InputError("--theta-eq", f"must be a finite angle in degrees, got {theta_eq}")
+    free = model.FREE[topology]
+    if "compliance" not in free and math.isfinite(ks):
+        raise InputError("--ks", f"topology {topology} has no series spring (leave --ks at inf)")
+    if "k_p" not in free and kp != 0:
+        raise InputError("--kp", f"topology {topology} has no parallel spring (leave --kp at 0)")
+
+
+def write_json(path: str | os.PathLike, payload) -> None:
+    """Write JSON atomically (temp file + rename), so a failure never leaves a half file."""
+    path = Path(path)
+    if path.is_dir():
+        raise InputError("--json", f"{path} is a directory")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.")
+    except OSError as e:
+        raise InputError("--json", f"cannot write to {path.parent}: {e.strerror}") from None
+    with os.fdopen(fd, "w") as f:
+        json.dump(payload, f, indent=2, allow_nan=True)
+        f.write("\n")
+    os.replace(tmp, path)
+
+
+def jsonable(x):
+    """Floats for JSON: inf/nan become null, bools stay bools."""
+    if isinstance(x, bool):
+        return x
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def progress_bar(label: str, total: int, quiet: bool):
+    """(bar, progress callback) — a click progress bar with percent, ETA and cells/s; (None, None) if quiet."""
+    if quiet:
+        return None, None
+    bar = click.progressbar(length=int(total), label=label, show_eta=True, show_percent=True, file=sys.stderr,
+                            width=24, item_show_func=lambda r: r)
+    state = {"last": 0.0, "first": None}
+
+    def progress(done_cells, total_cells):
+        now = time.perf_counter()
+        if state["first"] is None:
+            state["first"] = (now, done_cells)
+        t1, d1 = state["first"]
+        rate = (done_cells - d1) / (now - t1) if now > t1 else float("nan")
+        bar.update(int(done_cells - state["last"]), f"{rate:.3g} cells/s" if math.isfinite(rate) else "")
+        state["last"] = done_cells
+
+    return bar, progress

@@ -1,0 +1,24 @@
+"""``ankle-jax report``: every figure of a cube plus one self-contained HTML page."""
+
+from __future__ import annotations
+
+import click
+
+from ankle_jax import report_html, workflows
+from ankle_jax.cli._options import flags
+
+
+@click.command("report")
+@click.argument("cube_path", type=click.Path())
+@click.option("-o", "--output", "outdir", type=click.Path(), required=True, help="Directory for the figures and HTML.")
+@click.option("--objectives", default=",".join(workflows.DEFAULT_OBJECTIVES), show_default=True,
+              help="Objectives of the Pareto front.")
+@click.option("--top", type=click.IntRange(min=1), default=5, show_default=True, help="Best designs listed per motor.")
+@flags({"outdir": "-o", "objectives": "--objectives", "top": "--top"})
+def report_cmd(cube_path, outdir, objectives, top):
+    """All figures of a cube plus a self-contained HTML page (best designs, Pareto table, figures)."""
+    out = report_html.report(cube_path, outdir, objectives=objectives, top=top)
+    click.echo(f"wrote {out.html} and {len(out.files) - 1} figure files")
+
+
+COMMANDS = (report_cmd,)

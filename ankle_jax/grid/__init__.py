@@ -1,0 +1,26 @@
+"""Grid sweeps as pure computation: specifications, kernels and chunk planning.
+
+Writing a sweep to a cube (resume, progress, interruption) is ``ankle_jax.sweep``
+(``workflows``); this package computes and never touches a file.
+"""
+
+from ankle_jax.grid._kernels import KERNELS as KERNELS
+from ankle_jax.grid._kernels import electrical_peaks as electrical_peaks
+from ankle_jax.grid._kernels import fast_tile as fast_tile
+from ankle_jax.grid._kernels import internal_axes as internal_axes
+from ankle_jax.grid._kernels import reference_tile as reference_tile
+from ankle_jax.grid._plan import Plan as Plan
+from ankle_jax.grid._plan import chunk_origin as chunk_origin
+from ankle_jax.grid._plan import compute_chunk as compute_chunk
+from ankle_jax.grid._plan import finish_chunk as finish_chunk
+from ankle_jax.grid._plan import make_plan as make_plan
+from ankle_jax.grid._spec import DEFAULT_CHUNK_CELLS as DEFAULT_CHUNK_CELLS
+from ankle_jax.grid._spec import DEFAULT_GRIDS as DEFAULT_GRIDS
+from ankle_jax.grid._spec import DEFAULT_SAMPLES as DEFAULT_SAMPLES
+from ankle_jax.grid._spec import MAX_CHUNK_CELLS as MAX_CHUNK_CELLS
+from ankle_jax.grid._spec import SPRING_AXES as SPRING_AXES
+from ankle_jax.grid._spec import GridSpec as GridSpec
+from ankle_jax.grid._spec import parse_axis as parse_axis
+from ankle_jax.grid._tiles import tile_grid as tile_grid
+from ankle_jax.grid._tiles import storage_slices as storage_slices
+from ankle_jax.grid._tiles import tile_slices as tile_slices

@@ -1,0 +1,157 @@
+"""Chunk planning: the pure per-chunk function of a sweep (chunk id -> NumPy arrays).
+
+A chunk is a fixed-shape tile of spring configurations (k_s, k_p, θ_eq) times all motors and
+gear ratios, decoded from the tile origin inside jit, so each topology compiles once. The
+product of the axes is never materialized. ``make_plan`` builds the jitted chunk function;
+``compute_chunk(plan, cid)`` is pure (no file access), so any process can run it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ankle_jax._precision import in_float64
+from ankle_jax.grid._kernels import KERNELS, Arrays, _fast_parts, electrical_peaks, internal_axes
+from ankle_jax.grid._spec import SPRING_AXES, GridSpec
+from ankle_jax.grid._tiles import tile_grid
+
+
+def choose_tile(spec: GridSpec) -> tuple[int, int, int]:
+    """Tile over the internal spring axes (k_s, k_p, θ_eq): ~chunk_cells cells, reduced axes whole."""
+    internal = internal_axes(spec)
+    sizes = [len(internal[a]) for a in SPRING_AXES]
+    per_config = len(spec.motors) * len(internal["n"])
+    budget = max(1, spec.chunk_cells // per_config)
+    tile = [1, 1, 1]
+    for i, a in enumerate(SPRING_AXES):
+        if a in spec.reduce:
+            tile[i] = sizes[i]
+    budget = max(1, budget // int(np.prod(tile)))
+    for i in reversed(range(3)):
+        if SPRING_AXES[i] in spec.reduce:
+            continue
+        tile[i] = max(1, min(sizes[i], budget))
+        budget = max(1, budget // tile[i])
+    return tuple(tile)
+
+
+@dataclasses.dataclass
+class Plan:
+    """Everything a chunk needs; ``compute_chunk(plan, cid)`` is pure (no file access)."""
+
+    spec: GridSpec
+    grid: dict  # cube grid axes (storage order, motor first) -> values
+    tile: tuple  # internal spring tile (ts, tp, tq)
+    cube_tile: tuple  # tile over the cube's grid axes
+    n_chunks: int
+    fn: object  # jitted origin -> dict of arrays
+    kernel: str
+    gait: object = None  # what the plan was built from, so a remote worker can rebuild it
+    catalog: object = None
+    shard_dir: str | None = None  # absolute; set by run for sharded cubes (chunk writers write there)
+
+
+def _reduce(metrics: dict, reduce_dims: tuple[int, ...], objective: str):
+    """Min of the objective among feasible designs over ``reduce_dims`` of (M, G, ts, tp, tq) arrays.
+
+    Where no design is feasible, the min over all designs (feasible stays False). Returns the
+    metrics at the argmin and the argmin's index along each reduced dim.
+    """
+    keep = [d for d in range(5) if d not in reduce_dims]
+    perm = keep + list(reduce_dims)
+
+    def flat(x):
+        x = jnp.transpose(x, perm)
+        return x.reshape(x.shape[: len(keep)] + (-1,))
+
+    obj = flat(metrics[objective])
+    feas = flat(metrics["feasible"])
+    any_feas = jnp.any(feas, axis=-1, keepdims=True)
+    score = jnp.where(feas | ~any_feas, obj, jnp.inf)
+    score = jnp.where(jnp.isnan(score), jnp.inf, score)
+    best = jnp.argmin(score, axis=-1)
+    out = {k: jnp.take_along_axis(flat(v), best[..., None], axis=-1)[..., 0] for k, v in metrics.items()}
+    sizes = [metrics[objective].shape[d] for d in reduce_dims]
+    idx = jnp.unravel_index(best, sizes)
+    return out, dict(zip(reduce_dims, idx))
+
+
+@in_float64
+def make_plan(spec: GridSpec, gait, catalog, *, kernel: str = "fast", dtype=jnp.float32) -> Plan:
+    arr = Arrays(spec, gait, catalog, dtype)
+    tile = choose_tile(spec)
+    internal = internal_axes(spec)
+    grid = {"motor": np.asarray(spec.motors, dtype=np.str_), **spec.axes}
+    itile = {"motor": len(spec.motors), "n": len(internal["n"]), **dict(zip(SPRING_AXES, tile))}
+    cube_tile = tuple(itile[a] for a in grid)
+    n_chunks = int(np.prod(tile_grid([len(v) for v in grid.values()], cube_tile)))
+    options, tile_fn = spec.options, KERNELS[kernel]
+    dim_of = {"n": 1, "k_s": 2, "k_p": 3, "theta_eq_deg": 4}
+    reduce_dims = tuple(dim_of[a] for a in spec.reduce)
+    objective = spec.objective
+
+    # Reduced E_elec sweeps need only the constraint peaks to pick the argmin; the electrical
+    # peak and positive part are then computed for the kept designs only (~1.8x less work).
+    lazy = kernel == "fast" and bool(reduce_dims) and objective == "E_elec_J"
+    configs = int(np.prod(tile))
+
+    @jax.jit
+    def fn(origin):
+        if lazy:
+            met, rows = _fast_parts(origin, tile, arr, options, False)
+            m = met._asdict()
+        else:
+            m = tile_fn(origin, tile, arr, options)._asdict()
+        m.pop("valid")
+        m = {k: v.reshape(v.shape[:2] + tile) for k, v in m.items()}  # (M, G, ts, tp, tq)
+        if reduce_dims:
+            if lazy:  # carry each cell's indices through the argmin
+                shape = m[objective].shape
+                m.update({f"_i{d}": jax.lax.broadcasted_iota(jnp.int32, shape, d) for d in range(5)})
+            m, idx = _reduce(m, reduce_dims, objective)
+            if lazy:
+                im, ig, i_s, ip, iq = (m.pop(f"_i{d}") for d in range(5))
+                row = (im * configs + (i_s * tile[1] + ip) * tile[2] + iq).reshape(-1)
+                pk, ep = electrical_peaks(*(r[row] for r in rows), arr.n[ig.reshape(-1)], arr.dt)
+                m["P_elec_peak_W"], m["E_elec_noregen_J"] = pk.reshape(im.shape), ep.reshape(im.shape)
+            m.update({f"argmin_{a}": idx[d].astype(jnp.int32) for a, d in zip(spec.reduce, reduce_dims)})
+        return m
+
+    return Plan(spec, grid, tile, cube_tile, n_chunks, fn, kernel, gait, catalog)
+
+
+def chunk_origin(plan: Plan, cid: int) -> np.ndarray:
+    internal = internal_axes(plan.spec)
+    counts = tile_grid([len(internal[a]) for a in SPRING_AXES], plan.tile)
+    pos = np.unravel_index(int(cid), counts)
+    return np.asarray([p * t for p, t in zip(pos, plan.tile)], dtype=np.int32)
+
+
+def finish_chunk(plan: Plan, cid: int, raw: dict) -> dict:
+    """Trim a tile's arrays to the grid, drop absent axes: the chunk's storage slab."""
+    internal = internal_axes(plan.spec)
+    origin = chunk_origin(plan, cid)
+    ext = [min(t, len(internal[a]) - o) for a, t, o in zip(SPRING_AXES, plan.tile, origin)]
+    present = [a for a in ("n", *SPRING_AXES) if a in plan.spec.axes and a not in plan.spec.reduce]
+    out = {}
+    for k, v in raw.items():
+        v = np.asarray(v)
+        full = v.ndim == 5
+        dims = ["motor", "n", *SPRING_AXES] if full else ["motor"] + [a for a in ("n", *SPRING_AXES)
+                                                                     if a not in plan.spec.reduce]
+        sl = tuple(slice(0, ext[SPRING_AXES.index(a)]) if a in SPRING_AXES else slice(None) for a in dims)
+        v = v[sl]
+        keep = [i for i, a in enumerate(dims) if a == "motor" or a in present]
+        v = v.reshape([v.shape[i] for i in keep])
+        out[k] = v.astype(np.uint8) if k == "feasible" else v
+    return out
+
+
+@in_float64
+def compute_chunk(plan: Plan, cid: int) -> dict:
+    """The pure per-chunk function: chunk id -> {dataset name: NumPy slab} (storage order)."""
+    return finish_chunk(plan, cid, jax.device_get(plan.fn(chunk_origin(plan, cid))))

@@ -1,0 +1,91 @@
+"""The one registry of quantities: every metric, design axis and derived objective, with its unit.
+
+Cube datasets, ``evaluate`` output, Pareto objectives, refinement objectives, plot labels and
+report tables all read their names, units, senses and labels here. Adding a metric is one
+``Quantity`` line in ``METRICS`` plus its computation in ``model.metrics_of`` (and the sweep
+kernel's closed form).
+
+Unit conversions, one constant per direction: ``RPM_TO_RAD_S`` and ``RAD_S_TO_RPM``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+RPM_TO_RAD_S = 2.0 * math.pi / 60.0
+RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
+
+
+@dataclasses.dataclass(frozen=True)
+class Quantity:
+    """A named quantity.
+
+    unit: for people (tables, axis labels; "" for ratios); storage_unit: the HDF5 ``units``
+    attribute (UDUNITS spelling, "1" for ratios); sense: "min" or "max" as an objective;
+    label: a short description; limit: for a constraint ratio, the limit it measures (the
+    design is feasible when every ratio is ≤ 1); dtype: how a cube stores it (None: not
+    stored, derived when read).
+    """
+
+    name: str
+    unit: str
+    storage_unit: str
+    sense: str
+    label: str
+    limit: str | None = None
+    dtype: str | None = "float32"
+
+    @property
+    def axis_label(self) -> str:
+        """'label [unit]' for figure axes and table headers."""
+        return f"{self.label} [{self.unit}]" if self.unit else self.label
+
+
+_Q = Quantity
+#: Per-design metrics in ``model.Metrics`` order (paper eqs. 8–13), as stored in cubes.
+METRICS = (
+    _Q("P_mech_peak_W", "W", "W", "min", "peak mechanical power"),
+    _Q("E_mech_abs_J", "J", "J", "min", "absolute mechanical energy per stride"),
+    _Q("P_elec_peak_W", "W", "W", "min", "peak electrical power"),
+    _Q("E_elec_J", "J", "J", "min", "electrical energy per stride"),
+    _Q("E_elec_noregen_J", "J", "J", "min", "electrical energy per stride, no regeneration"),
+    _Q("speed_ratio", "", "1", "min", "peak speed / max speed", limit="speed limit"),
+    _Q("rms_torque_ratio", "", "1", "min", "RMS torque / continuous torque", limit="RMS (continuous) torque"),
+    _Q("peak_current_ratio", "", "1", "min", "peak current / max current", limit="peak current"),
+    _Q("voltage_ratio", "", "1", "min", "peak voltage / supply voltage", limit="supply voltage"),
+    _Q("feasible", "", "1", "max", "all constraint ratios ≤ 1", dtype="uint8"),
+    _Q("reflected_inertia_kgm2", "kg·m²", "kg*m^2", "min", "reflected inertia"),
+    _Q("mean_motor_efficiency", "", "1", "max", "mean motor efficiency"),
+)
+#: Design axes of a grid (catalog units: k_s in N·m/rad with inf = rigid, θ_eq in degrees).
+AXES = (
+    _Q("n", "", "1", "min", "gear ratio", dtype=None),
+    _Q("k_s", "N·m/rad", "N*m/rad", "max", "series stiffness", dtype=None),  # stiffer = smaller spring
+    _Q("k_p", "N·m/rad", "N*m/rad", "min", "parallel stiffness", dtype=None),
+    _Q("theta_eq_deg", "°", "degree", "min", "parallel spring equilibrium angle", dtype=None),
+)
+#: Objectives derived from stored metrics when a cube is read.
+DERIVED = (
+    _Q("motor_speed_peak_rpm", "rpm", "rpm", "min", "peak motor speed", dtype=None),
+)
+
+REGISTRY: dict[str, Quantity] = {q.name: q for q in (*METRICS, *AXES, *DERIVED)}
+METRIC_NAMES = tuple(q.name for q in METRICS)
+#: The constraint ratios of eqs. (8)–(11), in order.
+CONSTRAINTS = tuple(q.name for q in METRICS if q.limit is not None)
+#: Metrics a refinement or Pareto front can optimize (all but the flag).
+OBJECTIVE_METRICS = tuple(q.name for q in METRICS if q.name != "feasible")
+#: Everything a Pareto front can use as an objective.
+OBJECTIVES = (*OBJECTIVE_METRICS, *(q.name for q in DERIVED), *(q.name for q in AXES))
+
+
+def get(name: str) -> Quantity:
+    """The registry entry of ``name`` (KeyError for unknown names)."""
+    return REGISTRY[name]
+
+
+def label(name: str) -> str:
+    """'name [unit]', e.g. 'E_elec_J [J]' (names as the tools print them)."""
+    q = REGISTRY.get(name)
+    return f"{name} [{q.unit}]" if q is not None and q.unit else name

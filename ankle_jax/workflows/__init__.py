@@ -1,0 +1,22 @@
+"""Workflows: what a user runs on cubes (sweeps into them, best designs, refinement, fronts, slices).
+
+Each takes a cube path (or an open cube) and returns a named result; none draws or prints.
+"""
+
+from ankle_jax.workflows._best import BestDesigns as BestDesigns
+from ankle_jax.workflows._best import best_designs as best_designs
+from ankle_jax.workflows._feasibility import default_y as default_y
+from ankle_jax.workflows._feasibility import feasibility_slice as feasibility_slice
+from ankle_jax.workflows._feasibility import parse_fix as parse_fix
+from ankle_jax.workflows._pareto import DEFAULT_OBJECTIVES as DEFAULT_OBJECTIVES
+from ankle_jax.workflows._pareto import ParetoFront as ParetoFront
+from ankle_jax.workflows._pareto import front_values as front_values
+from ankle_jax.workflows._pareto import pareto_front as pareto_front
+from ankle_jax.workflows._refine import RefinedCube as RefinedCube
+from ankle_jax.workflows._refine import refine_cube as refine_cube
+from ankle_jax.workflows._report import ReportContents as ReportContents
+from ankle_jax.workflows._report import report_contents as report_contents
+from ankle_jax.workflows._sweep import Interrupted as Interrupted
+from ankle_jax.workflows._sweep import SweepResult as SweepResult
+from ankle_jax.workflows._sweep import sweep as sweep
+from ankle_jax.workflows._sweep import sweep_dataset as sweep_dataset

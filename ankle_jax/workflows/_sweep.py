@@ -1,0 +1,292 @@
+"""Running a sweep: the single, resumable writer of a cube, and the in-memory sweep.
+
+``sweep(spec, path)`` computes the chunks of ``grid.make_plan`` (in process, or from any chunk
+source such as Dask) and is the only writer of the cube: resume, progress, interruption and
+the cube's metadata live here. ``sweep_dataset(spec)`` runs the same chunks into an
+``xarray.Dataset`` for grids that fit in memory.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import datetime as _dt
+import hashlib
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+from typing import NamedTuple
+
+import jax
+import numpy as np
+
+from ankle_jax import catalog as catalog_mod
+from ankle_jax import cube, gait as gait_mod, grid, quantities
+from ankle_jax._json import dumps
+from ankle_jax._precision import in_float64
+from ankle_jax._version import __version__
+from ankle_jax.errors import DifferentSweepError, InputError
+
+
+class Interrupted(Exception):
+    """A sweep stopped by SIGINT/SIGTERM between chunks; the cube holds every finished chunk."""
+
+
+class SweepResult(NamedTuple):
+    """Summary of one ``sweep`` call."""
+
+    path: str
+    topology: str
+    cells: int  # of the whole grid
+    chunks: int
+    computed_cells: int  # by this call (a resumed sweep computes only the missing chunks)
+    seconds: float
+    complete: bool
+
+    @property
+    def rate(self) -> float:
+        """Cells computed per second by this call."""
+        return self.computed_cells / self.seconds if self.seconds > 0 else float("nan")
+
+
+# ---------------------------------------------------------------------------------------------
+# what a cube records about its sweep
+
+def identity(spec: grid.GridSpec, gait, catalog, plan: grid.Plan) -> dict:
+    """What must match for a cube to be resumed (each part hashed separately, named on mismatch)."""
+    sub = catalog.subset(list(spec.motors))
+    parts = {
+        "topology": spec.topology,
+        "grid": {a: v for a, v in spec.axes.items()},
+        "gait": dict(source=gait.source, sha256=gait.sha256, mass=gait.mass, harmonics=gait.harmonics,
+                     samples=gait.samples, stride_time=gait.stride_time),
+        "model": dataclasses.asdict(spec.options) | {"regen": spec.regen},
+        "motors": {"names": list(sub.names), "entries": list(sub.entries)},
+        "reduction": list(spec.reduce),
+        "chunking": list(plan.tile),
+        "layout": "shards" if plan.shard_dir else "contiguous",
+    }
+    return {k: hashlib.sha256(dumps(v).encode()).hexdigest()[:16] for k, v in parts.items()}
+
+
+def metadata(spec: grid.GridSpec, gait, catalog, plan: grid.Plan) -> dict:
+    sub = catalog.subset(list(spec.motors))
+    return {
+        "gait": dict(source=gait.source, sha256=gait.sha256, mass=gait.mass, harmonics=gait.harmonics,
+                     samples=gait.samples, stride_time=gait.stride_time, stride_time_arg=spec.gait["stride_time"],
+                     smoothing=f"Fourier series, {gait.harmonics} harmonics"),
+        "options": dataclasses.asdict(spec.options),
+        "motors": {"names": list(sub.names), "entries": list(sub.entries)},
+        "regen": spec.regen,
+        "objective": spec.objective,
+        "reduce": list(spec.reduce),
+        "grid_spec": spec.source,
+        "grid": {a: v for a, v in spec.axes.items()},
+        "kernel": plan.kernel,
+        "dtype": "float32",
+        "version": __version__,
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "identity": identity(spec, gait, catalog, plan),
+    }
+
+
+def _fingerprint(ident: dict) -> str:
+    return hashlib.sha256(dumps(ident).encode()).hexdigest()
+
+
+def plan_key(plan: grid.Plan) -> str:
+    """The sweep's fingerprint (what a cube must match to be resumed), e.g. to key remote caches."""
+    return _fingerprint(identity(plan.spec, plan.gait, plan.catalog, plan))
+
+
+# ---------------------------------------------------------------------------------------------
+# the pieces of a run
+
+def plan_of(spec: grid.GridSpec, *, kernel: str = "fast") -> grid.Plan:
+    """The gait, catalog and compiled plan of a spec."""
+    catalog = catalog_mod.load_catalog(*spec.motors_files)
+    g = spec.gait
+    gait = gait_mod.load(g["source"], mass=g["mass"], stride_time=g["stride_time"], harmonics=g["harmonics"],
+                         samples=g["samples"])
+    return grid.make_plan(spec, gait, catalog, kernel=kernel)
+
+
+def in_process(plan: grid.Plan, todo: list[int]):
+    """The default chunk source: computes here, dispatching the next chunk before storing the last."""
+    pending = None
+    for cid in todo + [None]:
+        nxt = (cid, plan.fn(grid.chunk_origin(plan, cid))) if cid is not None else None  # async dispatch
+        if pending is not None:
+            pcid, raw = pending
+            yield pcid, grid.finish_chunk(plan, pcid, jax.device_get(raw))
+        pending = nxt
+
+
+def _check_output(path: Path):
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise InputError("output", f"{path} is a directory")
+    if not parent.is_dir():
+        raise InputError("output", f"directory {parent} does not exist")
+    if not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise InputError("output", f"cannot write {path}: permission denied")
+
+
+def _shard_dir(shards) -> str:
+    d = Path(shards)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError("shards", f"cannot create directory {d}: {e.strerror}") from None
+    if not os.access(d, os.W_OK):
+        raise InputError("shards", f"cannot write to {d}")
+    return str(d.resolve())
+
+
+def _open_writer(path: Path, plan: grid.Plan, meta: dict, *, overwrite: bool) -> cube.CubeWriter:
+    """Resume the matching cube at ``path``, or create a new one (replacing the old only when valid)."""
+    fp = _fingerprint(meta["identity"])
+    if path.exists() and not overwrite:
+        try:
+            with cube.open(path) as old:
+                theirs, same = old.meta.get("identity", {}), old.fingerprint == fp
+        except InputError as e:
+            raise InputError("output", f"{path} exists and is not a resumable cube ({e}); "
+                                       f"use --overwrite to replace it") from None
+        if not same:
+            diff = [k for k, v in meta["identity"].items() if theirs.get(k) != v] or ["format"]
+            raise DifferentSweepError("output", f"{path} holds a different sweep ({diff[0]} differs); "
+                                                f"use --overwrite to replace it or choose another -o")
+        return cube.CubeWriter.resume(path)
+    tmp = path.with_name(f".{path.name}.new")
+    shards = os.path.relpath(plan.shard_dir, path.resolve().parent) if plan.shard_dir else None
+    writer = cube.CubeWriter.create(tmp, topology=plan.spec.topology, grid=plan.grid, tile=plan.cube_tile,
+                                    reduced_over=plan.spec.reduce, meta=meta, fingerprint=fp,
+                                    compression=plan.spec.compression, shards=shards)
+    os.replace(tmp, path)  # the old file is replaced only by a valid new cube
+    return writer
+
+
+@contextlib.contextmanager
+def _stop_on_signals():
+    """A list that SIGINT/SIGTERM append to (checked between chunks, so a signal never lands mid-write)."""
+    stop: list[int] = []
+    handlers = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            handlers[sig] = signal.signal(sig, lambda signum, frame: stop.append(signum))
+    try:
+        yield stop
+    finally:
+        for sig, h in handlers.items():
+            signal.signal(sig, h)
+
+
+def _store(writer: cube.CubeWriter, plan: grid.Plan, chunks, stop: list, on_chunk) -> None:
+    """Write every (chunk id, arrays) of ``chunks``, stopping after the chunk in which a signal came."""
+    try:
+        for cid, arrays in chunks:
+            if plan.shard_dir and arrays is not None:
+                cube.write_shard(Path(plan.shard_dir) / cube.shard_name(cid), arrays, plan.spec.compression)
+                arrays = None
+            writer.write_chunk(cid, arrays)
+            on_chunk(cid)
+            if stop:
+                break
+    finally:
+        chunks.close()  # drop work in flight
+
+
+# ---------------------------------------------------------------------------------------------
+# entry points
+
+@in_float64
+def sweep(spec: grid.GridSpec, path, *, overwrite: bool = False, progress=None, kernel: str = "fast",
+          max_chunks: int | None = None, source=None, shards=None) -> SweepResult:
+    """Sweep ``spec`` into the cube at ``path``, resuming a matching cube.
+
+    ``progress(done_cells, total_cells)`` is called after each chunk. SIGINT (Ctrl-C) or SIGTERM
+    stops between chunks, closes the cube cleanly with every finished chunk and raises
+    ``Interrupted``; rerunning resumes. ``source(plan, todo)`` yields ``(chunk id, arrays)`` in
+    any order (default ``in_process``; ``dask_sweep.chunk_source`` farms them to a cluster):
+    whoever computes, this process is the only writer of the cube. With ``shards`` (a
+    directory) each chunk goes to its own shard file there (written by whoever computed it; a
+    source yields None for a chunk whose shard it wrote) and the cube's metrics are HDF5
+    virtual datasets over the shards, so the cube writer moves no bulk data. An existing cube
+    of another sweep raises ``DifferentSweepError`` unless ``overwrite``.
+    """
+    path = Path(path)
+    _check_output(path)
+    plan = plan_of(spec, kernel=kernel)
+    if shards is not None:
+        plan.shard_dir = _shard_dir(shards)
+    meta = metadata(spec, plan.gait, plan.catalog, plan)
+    with cube.writer_lock(path):
+        writer = _open_writer(path, plan, meta, overwrite=overwrite)
+        grid_shape = [len(v) for v in plan.grid.values()]
+        cells_of = lambda cid: int(np.prod([s.stop - s.start for s in  # noqa: E731
+                                            grid.tile_slices(cid, grid_shape, plan.cube_tile)]))
+        todo = [int(c) for c in np.flatnonzero(~writer.done)][:max_chunks]
+        done = [sum(cells_of(c) for c in np.flatnonzero(writer.done))]
+        before = done[0]
+
+        def on_chunk(cid):
+            done[0] += cells_of(cid)
+            if progress is not None:
+                progress(done[0], spec.cells)
+
+        t0 = time.perf_counter()
+        try:
+            with _stop_on_signals() as stop:
+                if todo:
+                    _store(writer, plan, (source or in_process)(plan, todo), stop, on_chunk)
+            complete = bool(writer.done.all())
+            finished = int(writer.done.sum())
+        finally:
+            writer.close()  # everything flushed so far stays valid
+        if stop:
+            raise Interrupted(f"interrupted: {finished} of {plan.n_chunks} chunks are in {path}; "
+                              f"rerun the same command to resume")
+    return SweepResult(str(path), spec.topology, spec.cells, plan.n_chunks, done[0] - before,
+                       time.perf_counter() - t0, complete)
+
+
+@in_float64
+def sweep_dataset(spec: grid.GridSpec, *, kernel: str = "fast", max_cells: int = 20_000_000):
+    """Sweep ``spec`` in memory into an ``xarray.Dataset`` (for grids that fit in memory).
+
+    Dimensions are the stored axes of a cube of the same spec (motor, then the topology's
+    axes less the reduced ones) with their units; data variables are the metrics (``feasible``
+    as bool) and, for reduced specs, ``argmin_<axis>`` (index into the ``grid_<axis>``
+    coordinate). Values equal those of ``sweep`` into a cube. Grids over ``max_cells`` cells
+    are refused (sweep them to a file).
+    """
+    import xarray as xr
+
+    if spec.cells > max_cells:
+        raise InputError("spec", f"{spec.cells} cells is more than max_cells={max_cells} for an in-memory "
+                                 f"sweep; sweep it to a cube file instead")
+    plan = plan_of(spec, kernel=kernel)
+    axes = [a for a in plan.grid if a not in spec.reduce]
+    shape = tuple(len(plan.grid[a]) for a in axes)
+    grid_shape = [len(v) for v in plan.grid.values()]
+    data: dict[str, np.ndarray] = {}
+    for cid, arrays in in_process(plan, list(range(plan.n_chunks))):
+        sl = grid.storage_slices(cid, grid_shape, plan.cube_tile, tuple(plan.grid), spec.reduce)
+        for name, v in arrays.items():
+            if name not in data:
+                fill = -1 if name.startswith("argmin_") else 0 if name == "feasible" else np.nan
+                data[name] = np.full(shape, fill, dtype=v.dtype)
+            data[name][sl] = v
+    coords = {a: (a, np.asarray(plan.grid[a]), {"units": quantities.get(a).storage_unit} if a != "motor" else {})
+              for a in axes}
+    coords.update({f"grid_{a}": (f"grid_{a}", np.asarray(plan.grid[a])) for a in spec.reduce})
+    variables = {}
+    for name, v in data.items():
+        attrs = {"units": quantities.get(name).storage_unit} if name in quantities.REGISTRY else {}
+        variables[name] = (axes, v.astype(bool) if name == "feasible" else v, attrs)
+    return xr.Dataset(variables, coords=coords,
+                      attrs={"topology": spec.topology, "objective": spec.objective,
+                             "reduced_over": list(spec.reduce), "gait": plan.gait.source})
