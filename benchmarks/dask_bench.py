@@ -4,7 +4,7 @@ Times the whole CLI command (start-up, cluster start, compilation and the cube w
 included) for: in-process; ``--cluster local:2`` (results stream back, the client writes);
 ``--cluster local:2 --shards`` (workers write shard files, the cube is a virtual view). It
 also measures the single writer's bandwidth (cells/s it can store) and the per-chunk compute
-cost, from which README's scaling estimate for N machines is derived. Results go to
+cost, from which the scaling estimate for N machines (docs/distributed.md) is derived. Results go to
 benchmarks/results/<name>.json.
 
     PYTHONPATH=$PWD python3 benchmarks/dask_bench.py [--name dask]

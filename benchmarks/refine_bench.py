@@ -1,4 +1,4 @@
-"""Acceptance numbers of issue 4 (gradient refinement); prints a report, optionally JSON.
+"""Reference numbers of the gradient refinement; prints a report, optionally JSON.
 
 1. Paper cases (SEA/RE50, PEA/RE40, SEA+UPS/RE40; ranges n 50–800, k_s 100–2000, k_p 0–1500,
    θ_eq −10..10°): refine from a deliberately coarse grid (8 values per free axis, exact float64
