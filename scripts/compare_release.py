@@ -1,0 +1,502 @@
+#!/usr/bin/env python3
+"""The outputs of this checkout are unchanged against a previous release (a refactor must change no number).
+
+    python3 scripts/compare_release.py [--ref REF] [--workdir DIR] [--keep] [--self-test] [--serial]
+
+REF (a git revision; default the 0.1.0 release) is exported with ``git archive`` into a scratch
+directory. Every command then runs twice through the CLI only, ``python3 -m ankle_jax ...``, once
+with PYTHONPATH=<the REF tree> and once with PYTHONPATH=<this checkout> (its working tree, edits
+included), each in its own output directory (the two side by side unless --serial), and the
+outputs are compared:
+
+  reproduce --json              identical JSON
+  evaluate --json --timeseries  identical JSON and CSV, for a few designs
+  sweep CONFIG -o CUBE --quiet  the README's sea_ups grid, its reduced variant and a small pea grid:
+                                every group, dataset (dtype, shape, values with NaN equal to NaN,
+                                chunking and filters) and attribute equal; the root 'meta' JSON
+                                equal except its 'created' and 'version' keys
+  best CUBES --json             identical except the cube paths
+  pareto CUBE --json --no-store identical except the cube path (2 and 3 objectives)
+  refine CUBE --top 4           on a copy of the pea cube: the 'refined' group's datasets identical,
+                                its attributes identical except 'seconds', 'created', 'version'
+
+One line per comparison, ``same`` or ``DIFFERENT: <first difference>``; exit status 0 only when
+every comparison is the same, 1 otherwise. This script imports nothing from ankle_jax: it reads
+the JSON, CSV and HDF5 files the two CLIs wrote.
+
+--self-test compares REF with a scratch copy of this checkout whose supply-voltage default is
+changed (u_max 48.0 -> 47.0); it exits 0 only when that change is detected.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import math
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tarfile
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+#: the 0.1.0 release
+DEFAULT_REF = "a76e44c1eacc97ed0242bf142eb34867242dca6b"
+
+CHECKOUT = Path(__file__).resolve().parents[1]
+
+#: the README's "Grid specification" example, its reduced variant, and a small pea grid
+README_GRID = """\
+topology = "sea_ups"
+motors = ["RE40", "RE50"]
+{reduce}
+[gait]
+samples = 400
+
+[axes]
+n = {{logspace = [50, 800, 100]}}
+k_s = {{logspace = [100, 2000, 24], rigid = true}}
+k_p = {{linspace = [0, 1500, 101]}}
+theta_eq_deg = [-10, -5, 0, 5, 10]
+"""
+GRIDS = {
+    "sea_ups": README_GRID.format(reduce=""),
+    "sea_ups_reduced": README_GRID.format(reduce='reduce = ["k_p", "theta_eq_deg"]'),
+    "pea": """\
+topology = "pea"
+motors = ["RE40", "RE50"]
+
+[gait]
+samples = 400
+
+[axes]
+n = {logspace = [50, 800, 40]}
+k_p = {linspace = [0, 1500, 31]}
+theta_eq_deg = [-10, -5, -1, 0, 5, 10]
+""",
+}
+
+DESIGNS = {
+    "pea_RE40": ["--topology", "pea", "--n", "251", "--kp", "564", "--theta-eq", "-1", "--motor", "RE40"],
+    "sea_RE50": ["--topology", "sea", "--n", "248", "--ks", "330", "--motor", "RE50"],
+    "sea_ups_RE40": ["--topology", "sea_ups", "--n", "246", "--ks", "2000", "--kp", "590", "--theta-eq", "-1"],
+}
+
+PARETO = {
+    "pea_2": ("pea", "E_elec_J,P_elec_peak_W"),
+    "sea_ups_2": ("sea_ups", "E_elec_J,P_elec_peak_W"),
+    "sea_ups_3": ("sea_ups", "E_elec_J,P_elec_peak_W,reflected_inertia_kgm2"),
+    "sea_ups_reduced_2": ("sea_ups_reduced", "E_elec_J,P_elec_peak_W"),
+}
+
+#: root 'meta' keys that differ between any two runs
+META_VOLATILE = ("created", "version")
+#: 'refined' group attributes that differ between any two runs
+REFINED_VOLATILE = ("seconds", "created", "version")
+#: dataset creation properties compared besides the values
+LAYOUT = ("chunks", "compression", "compression_opts", "shuffle", "fletcher32", "scaleoffset")
+
+
+class Failed(Exception):
+    """A command failed in one of the trees (reported as a difference)."""
+
+
+# ---------------------------------------------------------------------------------------------
+# running the two trees
+
+class Tree:
+    def __init__(self, label: str, src: Path, out: Path):
+        self.label, self.src, self.out = label, src, out
+        out.mkdir(parents=True, exist_ok=True)
+        self.env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+        self.env.update(PYTHONPATH=str(src), MPLBACKEND="Agg", PYTHONDONTWRITEBYTECODE="1")
+
+    def run(self, *args: str, timeout: float = 600) -> subprocess.CompletedProcess:
+        """``python3 -m ankle_jax ARGS`` in this tree's output directory."""
+        p = subprocess.run([sys.executable, "-m", "ankle_jax", *args], cwd=self.out, env=self.env,
+                           capture_output=True, text=True, timeout=timeout)
+        if p.returncode != 0:
+            tail = (p.stderr.strip() or p.stdout.strip()).splitlines()[-1:] or [""]
+            raise Failed(f"{self.label}: 'ankle-jax {' '.join(args)}' exited {p.returncode}: {tail[0]}")
+        return p
+
+    def check_import(self) -> str:
+        """The ankle_jax this tree's runs import must be the tree's own (not an installed copy)."""
+        p = subprocess.run([sys.executable, "-c", "import ankle_jax; print(ankle_jax.__file__)"],
+                           cwd=self.out, env=self.env, capture_output=True, text=True, timeout=120)
+        if p.returncode != 0:
+            raise SystemExit(f"{self.label}: cannot import ankle_jax from {self.src}: {p.stderr.strip()}")
+        where = Path(p.stdout.strip()).resolve()
+        if not where.is_relative_to(self.src.resolve()):
+            raise SystemExit(f"{self.label}: PYTHONPATH={self.src} imports ankle_jax from {where}")
+        return str(where)
+
+
+def export(ref: str, dest: Path) -> str:
+    """``git archive REF`` of this repository, unpacked into ``dest``; returns the commit id."""
+    sha = subprocess.run(["git", "-C", str(CHECKOUT), "rev-parse", "--verify", f"{ref}^{{commit}}"],
+                         capture_output=True, text=True)
+    if sha.returncode != 0:
+        raise SystemExit(f"--ref {ref}: not a commit of {CHECKOUT}: {sha.stderr.strip()}")
+    sha = sha.stdout.strip()
+    tar = subprocess.run(["git", "-C", str(CHECKOUT), "archive", "--format=tar", sha], capture_output=True, check=True)
+    dest.mkdir(parents=True)
+    with tarfile.open(fileobj=io.BytesIO(tar.stdout)) as t:
+        t.extractall(dest, filter="data")
+    return sha
+
+
+def mutant(dest: Path) -> str:
+    """A copy of this checkout's package and data with the u_max default 48.0 changed to 47.0."""
+    for d in ("ankle_jax", "data"):
+        shutil.copytree(CHECKOUT / d, dest / d, ignore=shutil.ignore_patterns("__pycache__"))
+    places = []
+    for f in sorted((dest / "ankle_jax").rglob("*.py")):
+        lines = f.read_text(encoding="utf-8").splitlines(keepends=True)
+        changed = False
+        for i, line in enumerate(lines):
+            if re.search(r"u[_-]max", line) and "48.0" in line:
+                lines[i] = line.replace("48.0", "47.0")
+                places.append(f"{f.relative_to(dest)}:{i + 1}")
+                changed = True
+        if changed:
+            f.write_text("".join(lines), encoding="utf-8")
+    if not places:
+        raise SystemExit("--self-test: no u_max default 48.0 found to change")
+    return ", ".join(places)
+
+
+# ---------------------------------------------------------------------------------------------
+# comparing
+
+def _same_float(a: float, b: float) -> bool:
+    return a == b or (math.isnan(a) and math.isnan(b))
+
+
+def diff_json(a, b, where: str = "") -> str | None:
+    """The first difference of two JSON values (exact: floats bit-equal, NaN equal to NaN), or None."""
+    at = where or "top level"
+    if type(a) is not type(b):
+        return f"{at}: {a!r} ({type(a).__name__}) vs {b!r} ({type(b).__name__})"
+    if isinstance(a, dict):
+        if list(a) != list(b):
+            only_a, only_b = sorted(set(a) - set(b)), sorted(set(b) - set(a))
+            if only_a or only_b:
+                return f"{at}: keys only in old {only_a}, only in new {only_b}"
+            return f"{at}: key order {list(a)} vs {list(b)}"
+        for k in a:
+            d = diff_json(a[k], b[k], f"{where}.{k}" if where else k)
+            if d:
+                return d
+        return None
+    if isinstance(a, list):
+        if len(a) != len(b):
+            return f"{at}: {len(a)} items vs {len(b)}"
+        for i, (x, y) in enumerate(zip(a, b)):
+            d = diff_json(x, y, f"{where}[{i}]")
+            if d:
+                return d
+        return None
+    if isinstance(a, float):
+        return None if _same_float(a, b) else f"{at}: {a!r} vs {b!r}"
+    return None if a == b else f"{at}: {a!r} vs {b!r}"
+
+
+def load_json(path: Path):
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
+def mask(doc, *paths: tuple):
+    """``doc`` with the values at the given key paths ('*' = every list item) replaced by '<path>'."""
+    for path in paths:
+        _mask(doc, list(path))
+    return doc
+
+
+def _mask(node, path):
+    key, rest = path[0], path[1:]
+    if key == "*":
+        items = range(len(node)) if isinstance(node, list) else []
+    else:
+        items = [key]
+    for k in items:
+        try:
+            child = node[k]
+        except (KeyError, IndexError, TypeError):
+            continue
+        if rest:
+            _mask(child, rest)
+        else:
+            node[k] = "<path>"
+
+
+def _attr(v, f: h5py.File | None = None):
+    """An HDF5 attribute as a comparable Python value; object references (dimension scales) become
+    the names of the objects they point at, compound values tuples."""
+    if isinstance(v, bytes):
+        return v.decode()
+    if isinstance(v, h5py.Reference):
+        return f"<ref {f[v].name if f is not None and v else None}>"
+    if isinstance(v, np.void) and v.dtype.names:
+        return tuple(_attr(v[k], f) for k in v.dtype.names)
+    if isinstance(v, np.ndarray):
+        if v.dtype.kind in "OV":
+            return (str(v.dtype) if v.dtype.kind == "V" else "object", v.shape,
+                    [_attr(x, f) for x in v.reshape(-1)])
+        return (str(v.dtype), v.shape, [x.decode() if isinstance(x, bytes) else x for x in v.reshape(-1).tolist()])
+    if isinstance(v, np.generic):
+        return (str(v.dtype), v.item())
+    return v
+
+
+def diff_attrs(oa, ob, where: str, *, skip=(), json_keys=()) -> str | None:
+    """First difference of the attributes of two HDF5 objects."""
+    a, b = oa.attrs, ob.attrs
+    ka, kb = set(a.keys()) - set(skip), set(b.keys()) - set(skip)
+    if ka != kb:
+        return f"{where}: attributes only in old {sorted(ka - kb)}, only in new {sorted(kb - ka)}"
+    for k in sorted(ka):
+        va, vb = _attr(a[k], oa.file), _attr(b[k], ob.file)
+        if k in json_keys:
+            d = diff_json(json.loads(va), json.loads(vb), f"{where}@{k}")
+        else:
+            d = diff_json(_plain(va), _plain(vb), f"{where}@{k}")
+        if d:
+            return d
+    return None
+
+
+def _plain(v):
+    """Tuples (from _attr) as lists, so diff_json walks them; NaN stays NaN."""
+    if isinstance(v, tuple):
+        return [_plain(x) for x in v]
+    if isinstance(v, list):
+        return [_plain(x) for x in v]
+    return v
+
+
+def diff_dataset(a: h5py.Dataset, b: h5py.Dataset, where: str) -> str | None:
+    if a.dtype != b.dtype:
+        return f"{where}: dtype {a.dtype} vs {b.dtype}"
+    if a.shape != b.shape:
+        return f"{where}: shape {a.shape} vs {b.shape}"
+    for prop in LAYOUT:
+        pa, pb = getattr(a, prop), getattr(b, prop)
+        if pa != pb:
+            return f"{where}: {prop} {pa!r} vs {pb!r}"
+    if a.is_virtual != b.is_virtual:
+        return f"{where}: virtual {a.is_virtual} vs {b.is_virtual}"
+    x, y = a[()], b[()]
+    if isinstance(x, np.ndarray) and x.dtype.kind in "fc":
+        same = np.array_equal(x, y, equal_nan=True)
+    else:
+        same = np.array_equal(x, y)
+    if not same:
+        if isinstance(x, np.ndarray) and x.shape:
+            bad = x != y
+            if x.dtype.kind in "fc":
+                bad &= ~(np.isnan(x) & np.isnan(y))
+            first = tuple(int(i) for i in np.argwhere(bad)[0])
+            return (f"{where}: {int(bad.sum())} of {x.size} values differ, first at {first}: "
+                    f"{x[first]!r} vs {y[first]!r}")
+        return f"{where}: {x!r} vs {y!r}"
+    return None
+
+
+def _members(f: h5py.File, under: str | None) -> dict[str, str]:
+    """name -> 'group' / 'dataset' of everything in the file (or below group ``under``)."""
+    out = {}
+    root = f[under] if under else f
+    root.visititems(lambda name, obj: out.__setitem__(name, "group" if isinstance(obj, h5py.Group) else "dataset"))
+    return out
+
+
+def diff_cube(pa: Path, pb: Path, *, group: str | None = None, skip_attrs=()) -> str | None:
+    """The differences of two HDF5 files (or of one group in each; ``skip_attrs`` for that group):
+    the first one in full (datasets before attributes, so a changed number comes first), then
+    how many objects differ and which; None when there is none."""
+    found: list[str] = []
+    with h5py.File(pa, "r", locking=False) as fa, h5py.File(pb, "r", locking=False) as fb:
+        if group is not None:
+            missing = [label for f, label in ((fa, "old"), (fb, "new")) if group not in f]
+            if missing:
+                return f"/{group}: missing in {' and '.join(missing)}"
+            ra, rb = fa[group], fb[group]
+        else:
+            ra, rb = fa, fb
+        prefix = f"/{group}/" if group else "/"
+        mema, memb = _members(fa, group), _members(fb, group)
+        if mema != memb:
+            only_a = sorted(set(mema) - set(memb))
+            only_b = sorted(set(memb) - set(mema))
+            kinds = sorted(k for k in set(mema) & set(memb) if mema[k] != memb[k])
+            found.append(f"{prefix}: only in old {only_a}, only in new {only_b}, kind differs {kinds}")
+        common = sorted(k for k in set(mema) & set(memb) if mema[k] == memb[k])
+        for name in common:  # the values first
+            if mema[name] == "dataset":
+                found.append(diff_dataset(ra[name], rb[name], prefix + name))
+        for name in common:
+            found.append(diff_attrs(ra[name], rb[name], prefix + name))
+        if group is not None:
+            found.append(diff_attrs(ra, rb, f"/{group}", skip=skip_attrs,
+                                    json_keys=set(json.loads(_attr(ra.attrs.get("_json_attrs", "[]"))))))
+        else:
+            found.append(diff_attrs(ra, rb, "/", skip=("meta",)))
+            ma, mb = (json.loads(_attr(r.attrs["meta"])) if "meta" in r.attrs else None for r in (ra, rb))
+            for m in (ma, mb):
+                for k in META_VOLATILE:
+                    if isinstance(m, dict):
+                        m.pop(k, None)
+            found.append(diff_json(ma, mb, "/@meta"))
+    found = [d for d in found if d]
+    if not found:
+        return None
+    if len(found) == 1:
+        return found[0]
+    names = [d.split(":", 1)[0] for d in found[1:]]
+    more = ", ".join(names[:6]) + (", ..." if len(names) > 6 else "")
+    return f"{found[0]} (and {len(names)} more: {more})"
+
+
+def diff_text(pa: Path, pb: Path) -> str | None:
+    a, b = pa.read_text(encoding="utf-8").splitlines(), pb.read_text(encoding="utf-8").splitlines()
+    for i, (x, y) in enumerate(zip(a, b)):
+        if x != y:
+            return f"{pa.name} line {i + 1}: {x[:120]!r} vs {y[:120]!r}"
+    return None if len(a) == len(b) else f"{pa.name}: {len(a)} lines vs {len(b)}"
+
+
+# ---------------------------------------------------------------------------------------------
+# the comparisons
+
+def both(old: Tree, new: Tree, *args: str, parallel: bool):
+    """Run one command in both trees (side by side when ``parallel``)."""
+    if not parallel:
+        old.run(*args)
+        new.run(*args)
+        return
+    with ThreadPoolExecutor(2) as ex:
+        for fut in [ex.submit(t.run, *args) for t in (old, new)]:
+            fut.result()
+
+
+def comparisons(old: Tree, new: Tree, parallel: bool):
+    """Yield (name, thunk) pairs; each thunk runs its commands and returns the first difference or None."""
+    run = lambda *a: both(old, new, *a, parallel=parallel)  # noqa: E731
+
+    def reproduce():
+        run("reproduce", "--json", "reproduce.json")
+        return diff_json(load_json(old.out / "reproduce.json"), load_json(new.out / "reproduce.json"))
+
+    yield "reproduce --json", reproduce
+
+    for name, args in DESIGNS.items():
+        def evaluate(name=name, args=args):
+            run("evaluate", *args, "--json", f"evaluate_{name}.json", "--timeseries", f"evaluate_{name}.csv")
+            return (diff_json(load_json(old.out / f"evaluate_{name}.json"), load_json(new.out / f"evaluate_{name}.json"))
+                    or diff_text(old.out / f"evaluate_{name}.csv", new.out / f"evaluate_{name}.csv"))
+
+        yield f"evaluate {' '.join(args)}", evaluate
+
+    for name, text in GRIDS.items():
+        def sweep(name=name, text=text):
+            for t in (old, new):
+                (t.out / f"{name}.toml").write_text(text, encoding="utf-8")
+            run("sweep", f"{name}.toml", "-o", f"{name}.h5", "--quiet")
+            return diff_cube(old.out / f"{name}.h5", new.out / f"{name}.h5")
+
+        yield f"sweep {name}.toml (cube)", sweep
+
+    cubes = [f"{name}.h5" for name in GRIDS]
+
+    def best():
+        run("best", *cubes, "--top", "5", "--json", "best.json")
+        # the cube paths may differ; nothing else may
+        a, b = (mask(load_json(t.out / "best.json"), ("cubes", "*", "path")) for t in (old, new))
+        return diff_json(a, b)
+
+    yield f"best {' '.join(cubes)} --top 5 --json", best
+
+    for name, (cube, objectives) in PARETO.items():
+        def pareto(name=name, cube=cube, objectives=objectives):
+            run("pareto", f"{cube}.h5", "--objectives", objectives, "--no-store", "--json", f"pareto_{name}.json")
+            a, b = (mask(load_json(t.out / f"pareto_{name}.json"), ("cube",)) for t in (old, new))
+            return diff_json(a, b)
+
+        yield f"pareto {cube}.h5 --objectives {objectives} --no-store --json", pareto
+
+    def refine():
+        for t in (old, new):
+            shutil.copyfile(t.out / "pea.h5", t.out / "pea_refined.h5")
+        run("refine", "pea_refined.h5", "--top", "4")
+        return diff_cube(old.out / "pea_refined.h5", new.out / "pea_refined.h5", group="refined",
+                         skip_attrs=REFINED_VOLATILE)
+
+    yield "refine pea_refined.h5 --top 4 ('refined' group)", refine
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--ref", default=DEFAULT_REF, help="git revision of the previous release (default: 0.1.0, %(default)s)")
+    ap.add_argument("--workdir", type=Path, help="keep the trees and outputs here (default: a temporary directory, removed)")
+    ap.add_argument("--keep", action="store_true", help="keep the temporary directory")
+    ap.add_argument("--self-test", action="store_true",
+                    help="compare REF with a copy of this checkout whose u_max default is 47 V: must differ")
+    ap.add_argument("--serial", action="store_true", help="run the two trees one after the other (default: side by side)")
+    args = ap.parse_args(argv)
+
+    t0 = time.perf_counter()
+    if args.workdir:
+        work = args.workdir.resolve()
+        if work.exists() and any(work.iterdir()):
+            ap.error(f"--workdir {work}: not empty")
+        work.mkdir(parents=True, exist_ok=True)
+    else:
+        work = Path(tempfile.mkdtemp(prefix="ankle-jax-compare-"))
+    try:
+        sha = export(args.ref, work / "ref_tree")
+        if args.self_test:
+            new_src = work / "mutant_tree"
+            print(f"self-test: u_max default 48.0 -> 47.0 at {mutant(new_src)}")
+        else:
+            new_src = CHECKOUT
+        old = Tree(f"ref {sha[:12]}", work / "ref_tree", work / "out_ref")
+        new = Tree("this checkout" if not args.self_test else "mutated checkout", new_src, work / "out_new")
+        print(f"old: {args.ref} = {sha} -> {old.check_import()}")
+        print(f"new: {new.label} {new_src} -> {new.check_import()}")
+        print(f"outputs in {work}", flush=True)
+        results = []
+        for name, thunk in comparisons(old, new, parallel=not args.serial):
+            t = time.perf_counter()
+            try:
+                d = thunk()
+            except Failed as e:
+                d = str(e)
+            results.append(d)
+            print(f"{name}: {'same' if d is None else 'DIFFERENT: ' + d}  ({time.perf_counter() - t:.1f} s)", flush=True)
+        different = sum(d is not None for d in results)
+        print(f"{len(results) - different} of {len(results)} same, {different} different "
+              f"({time.perf_counter() - t0:.0f} s)")
+    finally:
+        if not args.workdir and not args.keep:
+            shutil.rmtree(work, ignore_errors=True)
+        elif not args.workdir:
+            print(f"kept {work}")
+    if args.self_test:
+        ok = different > 0
+        print(f"self-test: {'the change was detected' if ok else 'the change was NOT detected'}")
+        return 0 if ok else 1
+    return 0 if different == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
