@@ -10,47 +10,44 @@ from __future__ import annotations
 
 import contextlib
 import functools
+from collections.abc import Iterator
 
 import jax
+import numpy as np
+
+try:  # the public context manager of current JAX; older releases had it in jax.experimental
+    _enable_x64 = jax.enable_x64
+except AttributeError:  # pragma: no cover
+    from jax.experimental import enable_x64 as _enable_x64
 
 
 def _traced(args, kwargs) -> bool:
-    leaves = jax.tree_util.tree_leaves((args, kwargs))
+    leaves = jax.tree_util.tree_leaves((args, kwargs), is_leaf=lambda x: isinstance(x, Iterator))
     return any(isinstance(x, jax.core.Tracer) for x in leaves)
 
 
 @contextlib.contextmanager
 def float64():
     """Context in which JAX creates and computes float64 arrays (thread-local)."""
-    with jax.enable_x64(True):
+    with _enable_x64(True):
         yield
 
 
+def to_numpy(tree):
+    """Every JAX array leaf of ``tree`` as a NumPy array (exact: the values and dtypes are kept)."""
+    return jax.tree_util.tree_map(lambda x: np.asarray(x) if isinstance(x, jax.Array) else x, tree)
+
+
 def in_float64(fn):
-    """Run ``fn`` inside ``float64()``; under a caller's jit/vmap trace it runs as traced."""
+    """Run ``fn`` inside ``float64()`` and hand back NumPy arrays, so that a caller's own arithmetic
+    on the results stays float64 outside the context; under a caller's jit/vmap trace ``fn``
+    runs as traced (no context, traced arrays out)."""
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         if _traced(args, kwargs):
             return fn(*args, **kwargs)
-        with jax.enable_x64(True):
-            return fn(*args, **kwargs)
-
-    return wrapper
-
-
-def in_float64_gen(fn):
-    """``in_float64`` for generator functions: every step of the generator runs in float64."""
-
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        gen = fn(*args, **kwargs)
-        while True:
-            with jax.enable_x64(True):
-                try:
-                    item = next(gen)
-                except StopIteration as stop:
-                    return stop.value
-            yield item
+        with _enable_x64(True):
+            return to_numpy(fn(*args, **kwargs))
 
     return wrapper

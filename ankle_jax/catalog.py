@@ -74,17 +74,17 @@ def motor_from_table(name: str, table: dict) -> Motor:
     values = {}
     for field, (attr, factor, check) in _FIELDS.items():
         if field not in table:
-            raise InputError(f"motor {name}: missing field {field!r}")
+            raise InputError("motor catalog", f"motor {name}: missing field {field!r}")
         v = table[field]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise InputError(f"motor {name}: field {field!r} must be a finite number, got {v!r}")
+            raise InputError("motor catalog", f"motor {name}: field {field!r} must be a finite number, got {v!r}")
         ok, what = _CHECKS[check]
         if not ok(v):
-            raise InputError(f"motor {name}: field {field!r} {what}, got {v!r}")
+            raise InputError("motor catalog", f"motor {name}: field {field!r} {what}, got {v!r}")
         values[attr] = jnp.asarray(float(v) * factor)
     unknown = set(table) - set(_FIELDS) - {"part_number", "note"}
     if unknown:
-        raise InputError(f"motor {name}: unknown field {sorted(unknown)[0]!r}")
+        raise InputError("motor catalog", f"motor {name}: unknown field {sorted(unknown)[0]!r}")
     return Motor(**values)
 
 
@@ -93,7 +93,7 @@ def from_tables(tables: dict[str, dict]) -> Catalog:
     """A catalog of validated entries (name -> TOML table), ordered by rated power, then name."""
     motors = {n: motor_from_table(n, t) for n, t in tables.items()}
     names = tuple(sorted(motors, key=lambda n: (float(motors[n].rated_power), n)))
-    stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *(motors[n] for n in names))
+    stacked = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *(motors[n] for n in names))
     return Catalog(names, stacked, tuple(tables[n] for n in names))
 
 
@@ -104,6 +104,6 @@ def load_catalog(*paths: str | Path) -> Catalog:
         doc = read_toml(p, "motor catalog")
         for name, table in doc.items():
             if not isinstance(table, dict):
-                raise InputError(f"motor catalog: {p}: {name!r} is not a [motor] table")
+                raise InputError("motor catalog", f"{p}: {name!r} is not a [motor] table")
             tables[name] = table
     return from_tables(tables)

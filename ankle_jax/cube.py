@@ -50,15 +50,15 @@ class Cube:
     def __init__(self, path):
         self.path = Path(path)
         if not self.path.exists():
-            raise InputError(f"cube: {path}: no such file")
+            raise InputError("cube", f"{path}: no such file")
         try:
             self._f = _hdf5.h5open(self.path)
         except OSError as e:
-            raise InputError(f"cube: {path}: not a readable HDF5 file ({str(e).split('(')[0].strip()})") from None
+            raise InputError("cube", f"{path}: not a readable HDF5 file ({str(e).split('(')[0].strip()})") from None
         try:
             f = self._f
             if f.attrs.get("ankle_jax_cube") != FORMAT:
-                raise InputError(f"cube: {path}: not an ankle-jax cube (no ankle_jax_cube={FORMAT!r} attribute)")
+                raise InputError("cube", f"{path}: not an ankle-jax cube (no ankle_jax_cube={FORMAT!r} attribute)")
             self.topology = str(f.attrs["topology"])
             self.meta = json.loads(f.attrs["meta"])
             self.fingerprint = str(f.attrs["fingerprint"])
@@ -72,13 +72,13 @@ class Cube:
             self.grid_shape = tuple(len(self.grid[a]) for a in self.grid_axes)
             for name in self.metric_names:
                 if f[name].shape != self.shape:
-                    raise InputError(f"cube: {path}: dataset {name!r} has shape {f[name].shape}, expected {self.shape}")
+                    raise InputError("cube", f"{path}: dataset {name!r} has shape {f[name].shape}, expected {self.shape}")
         except InputError:
             self._f.close()
             raise
         except (KeyError, ValueError, TypeError, OSError) as e:
             self._f.close()
-            raise InputError(f"cube: {path}: corrupted or incomplete cube ({type(e).__name__}: {e})") from None
+            raise InputError("cube", f"{path}: corrupted or incomplete cube ({type(e).__name__}: {e})") from None
 
     # -- basics
     @property
@@ -115,7 +115,7 @@ class Cube:
         out = gait_mod.load(g["source"], mass=g["mass"], stride_time=g.get("stride_time_arg"),
                             harmonics=g["harmonics"], samples=g["samples"])
         if out.sha256 != g["sha256"]:
-            raise InputError(f"cube: gait {g['source']!r} changed since the sweep (sha256 differs)")
+            raise InputError("cube", f"gait {g['source']!r} changed since the sweep (sha256 differs)")
         return out
 
     def catalog(self):
@@ -137,7 +137,7 @@ class Cube:
         names = tuple(names)
         for n in names:
             if n not in self._f:
-                raise InputError(f"cube: no dataset {n!r} in {self.path}")
+                raise InputError("cube", f"no dataset {n!r} in {self.path}")
         idx_parts, val_parts, count = [], {n: [] for n in names}, 0
         for cid in np.flatnonzero(self._done):
             sl = self._chunk_storage_slices(cid)
@@ -229,7 +229,7 @@ class CubeWriter:
             scales = []
             for a in axes:
                 ds = f.create_dataset(a, data=_axis_data(grid[a]))
-                ds.attrs["units"] = quantities.get(a).storage_unit
+                ds.attrs["units"] = "" if a == "motor" else quantities.get(a).storage_unit
                 if a == "k_s":
                     ds.attrs["comment"] = "inf = rigid (no series spring)"
                 ds.make_scale(a)
@@ -347,14 +347,14 @@ def _check_cube(path):
 def write_group(path, name: str, arrays: dict, attrs: dict) -> None:
     """(Re)write the top-level group ``name`` of an existing cube; the metrics are not touched."""
     if name in AXES or name in METRICS or name in ("grid", "done") or name.startswith("argmin_") or "/" in name:
-        raise InputError(f"cube group: {name!r} is reserved")
+        raise InputError("cube group", f"{name!r} is reserved")
     _check_cube(path)
     with writer_lock(path):
         _hdf5.clear_write_flags(path)
         try:
             f = _hdf5.h5write(path)
         except OSError as e:
-            raise InputError(f"cube: {path}: cannot open for writing ({str(e).split('(')[0].strip()})") from None
+            raise InputError("cube", f"{path}: cannot open for writing ({str(e).split('(')[0].strip()})") from None
         with f:
             _write_group(f, name, arrays, attrs)
 

@@ -103,19 +103,19 @@ class FourierSeries:
 def _read_table(text: str, name: str) -> dict[str, np.ndarray]:
     lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
-        raise InputError(f"{name}: no data rows")
+        raise InputError("gait", f"{name}: no data rows")
     reader = csv.reader(io.StringIO("\n".join(lines)))
     header = [h.strip() for h in next(reader)]
     rows = list(reader)
     cols: dict[str, list[float]] = {h: [] for h in header}
     for i, row in enumerate(rows, start=2):
         if len(row) != len(header):
-            raise InputError(f"{name}: data row {i} has {len(row)} fields, header has {len(header)}")
+            raise InputError("gait", f"{name}: data row {i} has {len(row)} fields, header has {len(header)}")
         for h, v in zip(header, row):
             try:
                 cols[h].append(float(v))
             except ValueError:
-                raise InputError(f"{name}: column '{h}' row {i}: not a number: {v.strip()!r}") from None
+                raise InputError("gait", f"{name}: column '{h}' row {i}: not a number: {v.strip()!r}") from None
     return {h: np.asarray(v, dtype=np.float64) for h, v in cols.items()}
 
 
@@ -124,9 +124,9 @@ def _column(cols: dict[str, np.ndarray], name: str, *options: str) -> tuple[str,
         if o in cols:
             v = cols[o]
             if not np.all(np.isfinite(v)):
-                raise InputError(f"{name}: column '{o}' has NaN or infinite values")
+                raise InputError("gait", f"{name}: column '{o}' has NaN or infinite values")
             return o, v
-    raise InputError(f"{name}: missing column {' or '.join(repr(o) for o in options)}")
+    raise InputError("gait", f"{name}: missing column {' or '.join(repr(o) for o in options)}")
 
 
 @in_float64
@@ -156,9 +156,9 @@ def from_table(
     _, angle_deg = _column(cols, name, "ankle_angle_deg")
     mcol, moment = _column(cols, name, "ankle_moment_Nm_per_kg", "ankle_moment_Nm")
     if t.size < MIN_ROWS:
-        raise InputError(f"{name}: {t.size} samples, need at least {MIN_ROWS}")
+        raise InputError("gait", f"{name}: {t.size} samples, need at least {MIN_ROWS}")
     if np.any(np.diff(t) <= 0):
-        raise InputError(f"{name}: column '{tcol}' is not strictly increasing")
+        raise InputError("gait", f"{name}: column '{tcol}' is not strictly increasing")
     if stride_time is not None and not (math.isfinite(stride_time) and stride_time > 0):
         raise InputError("gait.stride_time", f"must be > 0 s, got {stride_time}")
     if tcol == "percent_gait":
@@ -170,7 +170,7 @@ def from_table(
         stride_time = float(t[-1]) if stride_time is None else stride_time
     keep = t < stride_time * (1.0 - 1e-9)  # the closing row repeats the first phase
     if np.any(t > stride_time * (1.0 + 1e-9)):
-        raise InputError(f"{name}: rows extend beyond one stride of {stride_time} s")
+        raise InputError("gait", f"{name}: rows extend beyond one stride of {stride_time} s")
     t, angle_deg, moment = t[keep], angle_deg[keep], moment[keep]
     if 2 * harmonics + 1 > t.size:
         raise InputError("gait.harmonics", f"{harmonics} needs at least {2 * harmonics + 1} samples per stride, got {t.size}")

@@ -18,7 +18,7 @@ stiffnesses as "spring size") and derived quantities (peak motor speed). Fronts 
 
 from __future__ import annotations
 
-from typing import Iterable, Iterator, NamedTuple
+from typing import Iterable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -62,10 +62,10 @@ def _as_min(values, senses) -> np.ndarray:
     """Objective matrix (N, k) in minimization form (max objectives negated), float64."""
     g = np.array(values, dtype=np.float64, copy=True)
     if g.ndim != 2 or g.shape[1] != len(senses):
-        raise InputError(f"objectives: expected an (N, {len(senses)}) array, got shape {g.shape}")
+        raise InputError("objectives", f"expected an (N, {len(senses)}) array, got shape {g.shape}")
     for j, s in enumerate(senses):
         if s not in SENSES:
-            raise InputError(f"senses: must be 'min' or 'max', got {s!r}")
+            raise InputError("senses", f"must be 'min' or 'max', got {s!r}")
         if s == "max":
             g[:, j] = -g[:, j]
     return g
@@ -197,7 +197,7 @@ def nondominated(values, senses=None, *, duplicates: str = "first", index=None) 
     values = np.asarray(values)
     senses = tuple(senses) if senses is not None else ("min",) * values.shape[-1]
     if duplicates not in DUPLICATES:
-        raise InputError(f"duplicates: must be 'first' or 'all', got {duplicates!r}")
+        raise InputError("duplicates", f"must be 'first' or 'all', got {duplicates!r}")
     g = _as_min(values, senses)
     rows = np.flatnonzero(~np.any(np.isnan(g), axis=1))
     g = g[rows]
@@ -270,7 +270,7 @@ def front_of_blocks(blocks: Iterable[tuple[np.ndarray, np.ndarray]], senses, *, 
     """Exact front over a stream of (flat_index (b,), values (b, k)) blocks; memory ~ one block + the front."""
     senses = tuple(senses)
     if duplicates not in DUPLICATES:
-        raise InputError(f"duplicates: must be 'first' or 'all', got {duplicates!r}")
+        raise InputError("duplicates", f"must be 'first' or 'all', got {duplicates!r}")
     k = len(senses)
     f_idx = np.empty(0, dtype=np.int64)
     f_g = np.empty((0, k))

@@ -272,9 +272,9 @@ def pareto_front(values, objectives, *, senses=None, background=None, title: str
     values = np.asarray(values, dtype=np.float64)
     k = len(objectives)
     if values.ndim != 2 or values.shape[1] != k or not 2 <= k <= 4:
-        raise InputError(f"pareto plot: need an (m, k) front with 2 to 4 objectives, got {values.shape}")
+        raise InputError("pareto plot", f"need an (m, k) front with 2 to 4 objectives, got {values.shape}")
     if len(values) == 0:
-        raise InputError("pareto plot: the front is empty")
+        raise InputError("pareto plot", "the front is empty")
     pairs = [(i, j) for i in range(k) for j in range(i + 1, k)]
     cols = min(3, len(pairs))
     rows = math.ceil(len(pairs) / cols)

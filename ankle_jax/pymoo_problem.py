@@ -86,7 +86,7 @@ def problem(topology: str, motor, gait, options=model.ModelOptions(), *, objecti
     try:
         from pymoo.core.problem import Problem
     except ImportError:
-        raise InputError("pymoo is not installed (pip install 'ankle-jax[pymoo]')") from None
+        raise InputError("pymoo", "not installed (pip install 'ankle-jax[pymoo]')") from None
     lo, hi = bounds(topology, ranges)
 
     class DesignProblem(Problem):

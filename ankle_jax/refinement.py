@@ -85,11 +85,11 @@ class Objective:
                 try:
                     weight = float(w)
                 except ValueError:
-                    raise InputError(f"weights: {name!r} needs a number after '=', got {w.strip()!r}") from None
+                    raise InputError("weights", f"{name!r} needs a number after '=', got {w.strip()!r}") from None
                 if not sep or not name:
-                    raise InputError(f"weights: expected METRIC=WEIGHT, got {part.strip()!r}")
+                    raise InputError("weights", f"expected METRIC=WEIGHT, got {part.strip()!r}")
                 if name in weights:
-                    raise InputError(f"weights: metric {name!r} given twice")
+                    raise InputError("weights", f"metric {name!r} given twice")
                 weights[name] = weight
             return cls._checked(weights)
         return cls._checked(dict(spec))
@@ -97,14 +97,14 @@ class Objective:
     @classmethod
     def _checked(cls, weights: dict) -> "Objective":
         if not weights:
-            raise InputError("objective: no metric given")
+            raise InputError("objective", "no metric given")
         for name, w in weights.items():
             if name not in OBJECTIVE_METRICS:
-                raise InputError(f"objective: unknown metric {name!r} (choose from {', '.join(OBJECTIVE_METRICS)})")
+                raise InputError("objective", f"unknown metric {name!r} (choose from {', '.join(OBJECTIVE_METRICS)})")
             if not math.isfinite(w):
-                raise InputError(f"weights: weight of {name!r} must be finite, got {w}")
+                raise InputError("weights", f"weight of {name!r} must be finite, got {w}")
         if all(w == 0 for w in weights.values()):
-            raise InputError("weights: all weights are zero")
+            raise InputError("weights", "all weights are zero")
         return cls(tuple((k, float(v)) for k, v in weights.items()))
 
     @property
@@ -142,7 +142,7 @@ class Bounds:
             finite_hi = math.isfinite(hi) or name == "k_s"
             if not (math.isfinite(lo) and finite_hi and lo < hi) or (name in ("n", "k_s") and lo <= 0) \
                     or (name == "k_p" and lo < 0) or math.isnan(hi):
-                raise InputError(f"bounds: {name} range {lo}..{hi} is not a valid interval")
+                raise InputError("bounds", f"{name} range {lo}..{hi} is not a valid interval")
 
     @classmethod
     def parse(cls, spec: str, base: "Bounds | None" = None) -> "Bounds":
@@ -154,11 +154,11 @@ class Bounds:
             name = name.strip()
             lo, sep2, hi = rng.partition(":")
             if not sep or not sep2 or name not in ("n", "k_s", "k_p", "theta_eq_deg"):
-                raise InputError(f"bounds: expected NAME=LO:HI with NAME in n, k_s, k_p, theta_eq_deg, got {part.strip()!r}")
+                raise InputError("bounds", f"expected NAME=LO:HI with NAME in n, k_s, k_p, theta_eq_deg, got {part.strip()!r}")
             try:
                 over[name] = (float(lo), float(hi))
             except ValueError:
-                raise InputError(f"bounds: {name} needs numbers, got {rng.strip()!r}") from None
+                raise InputError("bounds", f"{name} needs numbers, got {rng.strip()!r}") from None
         return dataclasses.replace(base, **over)
 
     def box(self) -> tuple[np.ndarray, np.ndarray]:
@@ -192,7 +192,7 @@ def from_unit(u, z_nat0, mask, lo, hi) -> model.Design:
 def free_mask(topology: str) -> np.ndarray:
     """(4,) bool: which of PARAMS the topology frees (model.FREE)."""
     if topology not in model.FREE:
-        raise InputError(f"topology: unknown {topology!r} (choose from {', '.join(model.TOPOLOGIES)})")
+        raise InputError("topology", f"unknown {topology!r} (choose from {', '.join(model.TOPOLOGIES)})")
     return np.array([p in model.FREE[topology] for p in PARAMS])
 
 
@@ -293,15 +293,15 @@ class RefineOptions:
 
     def __post_init__(self):
         if self.rounds < 1 or self.steps < 1:
-            raise InputError(f"refine options: rounds and steps must be >= 1, got {self.rounds}, {self.steps}")
+            raise InputError("refine options", f"rounds and steps must be >= 1, got {self.rounds}, {self.steps}")
         for name in ("learning_rate", "tau"):
             a, b = getattr(self, name)
             if not (a > 0 and b > 0 and math.isfinite(a) and math.isfinite(b)):
-                raise InputError(f"refine options: {name} must be two positive numbers, got {a}, {b}")
+                raise InputError("refine options", f"{name} must be two positive numbers, got {a}, {b}")
         if self.dtype not in ("float32", "float64"):
-            raise InputError(f"refine options: dtype must be float32 or float64, got {self.dtype!r}")
+            raise InputError("refine options", f"dtype must be float32 or float64, got {self.dtype!r}")
         if not self.switch_width > 0:
-            raise InputError(f"refine options: switch_width must be > 0 W, got {self.switch_width}")
+            raise InputError("refine options", f"switch_width must be > 0 W, got {self.switch_width}")
 
     @property
     def iterations(self) -> int:
@@ -438,7 +438,7 @@ def _broadcast_motors(motors: Motor, count: int) -> Motor:
     if k_t.ndim == 0:
         return jax.tree_util.tree_map(lambda x: jnp.broadcast_to(jnp.asarray(x), (count,)), motors)
     if k_t.shape != (count,):
-        raise InputError(f"motors: need one motor or {count} stacked motors, got {k_t.shape[0]}")
+        raise InputError("motors", f"need one motor or {count} stacked motors, got {k_t.shape[0]}")
     return motors
 
 
@@ -448,11 +448,11 @@ def _masks(free, count) -> np.ndarray:
     if isinstance(free, (tuple, list)) and all(isinstance(f, str) for f in free):
         if all(f in model.FREE for f in free):
             if len(free) != count:
-                raise InputError(f"free: need one topology per start ({count}), got {len(free)}")
+                raise InputError("free", f"need one topology per start ({count}), got {len(free)}")
             return np.stack([free_mask(f) for f in free])
         unknown = [f for f in free if f not in PARAMS]
         if unknown:
-            raise InputError(f"free: unknown parameter {unknown[0]!r} (choose from {', '.join(PARAMS)})")
+            raise InputError("free", f"unknown parameter {unknown[0]!r} (choose from {', '.join(PARAMS)})")
         return np.broadcast_to(np.array([p in free for p in PARAMS]), (count, 4)).copy()
     mask = np.asarray(free, bool)
     return np.broadcast_to(mask, (count, 4)).copy()

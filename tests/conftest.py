@@ -1,23 +1,122 @@
-"""Test settings: strict dtype and rank promotion so silent broadcasting bugs fail loudly."""
+"""Shared fixtures for every layer's tests (one conftest).
+
+Strict dtype and rank promotion make silent broadcasting bugs fail loudly. JAX stays in its
+default precision: tests of the public API run as a user's code does; tests that do their own
+float64 array math (physics and kernel oracles) ask for the ``x64`` fixture.
+"""
+
+from __future__ import annotations
+
+import hashlib
 
 import jax
 import pytest
+from click.testing import CliRunner
 
-import ankle_jax  # noqa: F401  (enables float64)
+import ankle_jax as aj
 
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 jax.config.update("jax_numpy_rank_promotion", "raise")
 
+#: The small PEA grid most cube-reading tests use (2 motors × 24 n × 16 k_p × 4 θ_eq).
+PEA_AXES = {"n": {"logspace": [50, 800, 24]}, "k_p": {"linspace": [0, 1500, 16]}, "theta_eq_deg": [-5, -1, 0, 5]}
+#: A grid where every design over-speeds the motor: no feasible cell.
+INFEASIBLE_AXES = {"n": [780, 800], "k_p": [0, 100], "theta_eq_deg": [0]}
+
+
+@pytest.fixture
+def x64():
+    """Float64 for the test's own JAX array math (the library's API needs no such context)."""
+    with aj.float64():
+        yield
+
 
 @pytest.fixture(scope="session")
 def gait():
-    from ankle_jax import gait as g
+    return aj.load_gait()
 
-    return g.load()
+
+@pytest.fixture(scope="session")
+def g400():
+    return aj.load_gait(samples=400)
 
 
 @pytest.fixture(scope="session")
 def catalog():
-    from ankle_jax import motor
+    return aj.load_catalog()
 
-    return motor.load_catalog()
+
+class CliResult:
+    """What a command did: exit code, stdout+stderr, and the one-line error check."""
+
+    def __init__(self, result):
+        self.exit_code = result.exit_code
+        self.output = result.output
+        self.exception = result.exception
+
+    @property
+    def lines(self) -> list[str]:
+        return [ln for ln in self.output.splitlines() if ln.strip()]
+
+    def one_line_error(self, *words) -> bool:
+        """Exit 2 with exactly one line 'error: …' holding every word, and no traceback."""
+        return (self.exit_code == 2 and len(self.lines) == 1 and self.lines[0].startswith("error: ")
+                and "Traceback" not in self.output and all(w in self.output for w in words))
+
+
+@pytest.fixture(scope="session")
+def run_cli():
+    """run_cli(*args) -> CliResult: the ``ankle-jax`` command in process (arguments str()-ed)."""
+    from ankle_jax.cli import main
+
+    def run(*args) -> CliResult:
+        return CliResult(CliRunner().invoke(main, [str(a) for a in args]))
+
+    return run
+
+
+def _sweep_to(path, topology, axes, motors, samples=200, **extra):
+    spec = aj.GridSpec.from_dict({"topology": topology, "motors": list(motors), "axes": axes,
+                                  "gait": {"samples": samples}, **extra})
+    aj.sweep(spec, path)
+    return path
+
+
+@pytest.fixture(scope="session")
+def make_cube(tmp_path_factory):
+    """make_cube(topology="pea", axes=PEA_AXES, motors=("RE40", "RE50"), **spec) -> path of a finished cube.
+
+    Cubes are built once per session per arguments, through the public API; a test that
+    changes a cube copies it first (``copy_cube``).
+    """
+    cache = {}
+
+    def make(topology="pea", axes=None, motors=("RE40", "RE50"), **extra):
+        axes = PEA_AXES if axes is None else axes
+        key = hashlib.sha256(repr((topology, axes, motors, sorted(extra.items()))).encode()).hexdigest()[:12]
+        if key not in cache:
+            path = tmp_path_factory.mktemp("cubes") / f"{topology}_{key}.h5"
+            cache[key] = _sweep_to(path, topology, axes, motors, **extra)
+        return cache[key]
+
+    return make
+
+
+@pytest.fixture
+def copy_cube(tmp_path):
+    """copy_cube(path) -> a private copy of a cube in the test's tmp_path."""
+    def copy(path):
+        out = tmp_path / f"copy_{path.name}"
+        out.write_bytes(path.read_bytes())
+        return out
+    return copy
+
+
+@pytest.fixture(scope="session")
+def pea_cube(make_cube):
+    return make_cube()
+
+
+@pytest.fixture(scope="session")
+def infeasible_cube(make_cube):
+    return make_cube("pea", INFEASIBLE_AXES, ("RE40",))

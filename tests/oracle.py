@@ -1,12 +1,17 @@
-"""Float64 oracle: a straightforward per-sample evaluation of the paper's model, in plain Python.
+"""Reference implementations the fast paths are tested against.
+
+Float64 oracle: a straightforward per-sample evaluation of the paper's model, in plain Python.
 
 Written from the paper's equations (1)–(13) sample by sample with ``math``, sharing no code
 with ``ankle_jax`` beyond the gait samples it is given. Every fast path is tested against it.
+Pareto fronts: an O(N²) brute force.
 """
 
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 
 def oracle(design: dict, motor: dict, angle, torque, dt: float, *, u_max=48.0, smoothing=0.01,
@@ -76,3 +81,29 @@ def oracle(design: dict, motor: dict, angle, torque, dt: float, *, u_max=48.0, s
         reflected_inertia_kgm2=J * n * n,
         mean_motor_efficiency=acc["Erotor"] / acc["Ee"],
     )
+
+
+def brute_force(values, senses):
+    """Plain definition: i is on the front iff no j is ≤ in every objective and < in one."""
+    g = np.array(values, dtype=np.float64)
+    for j, s in enumerate(senses):
+        if s == "max":
+            g[:, j] = -g[:, j]
+    keep = np.zeros(len(g), dtype=bool)
+    for i in range(len(g)):
+        if np.isnan(g[i]).any():
+            continue
+        others = g[~np.isnan(g).any(axis=1)]
+        keep[i] = not np.any(np.all(others <= g[i], axis=1) & np.any(others < g[i], axis=1))
+    return keep
+
+
+def first_per_vector(values, mask):
+    """Of each group of identical front rows keep the lowest index."""
+    seen, out = set(), np.zeros_like(mask)
+    for i in np.flatnonzero(mask):
+        key = tuple(values[i])
+        if key not in seen:
+            seen.add(key)
+            out[i] = True
+    return out

@@ -1,7 +1,9 @@
 """Grid sweeps as pure computation: specifications, kernels and chunk planning.
 
-Writing a sweep to a cube (resume, progress, interruption) is ``ankle_jax.sweep``
-(``workflows``); this package computes and never touches a file.
+Writing a sweep to a cube (resume, progress, interruption) is the function ``ankle_jax.sweep``
+(in ``ankle_jax.workflows``); this package computes and never touches a file. The jitted chunk
+function of a plan is compiled in float64 mode (as ``compute_chunk`` calls it); call it through
+``compute_chunk`` or inside ``ankle_jax.float64()``, or it compiles a second time.
 """
 
 from ankle_jax.grid._kernels import KERNELS as KERNELS

@@ -52,7 +52,7 @@ class Plan:
     kernel: str
     gait: object = None  # what the plan was built from, so a remote worker can rebuild it
     catalog: object = None
-    shard_dir: str | None = None  # absolute; set by run for sharded cubes (chunk writers write there)
+    shard_dir: str | None = None  # absolute; set by ankle_jax.sweep for sharded cubes (chunk writers write there)
 
 
 def _reduce(metrics: dict, reduce_dims: tuple[int, ...], objective: str):

@@ -72,7 +72,7 @@ class GridSpec:
 
 def _number(field, v):
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise InputError(f"{field}: must be a number, got {v!r}")
+        raise InputError(field, f"must be a number, got {v!r}")
     return float(v)
 
 
@@ -88,33 +88,33 @@ def parse_axis(name: str, value) -> np.ndarray:
         if name == "k_s" and "rigid" in value:
             rigid = value.pop("rigid")
             if not isinstance(rigid, bool):
-                raise InputError(f"{field}.rigid: must be true or false")
+                raise InputError(f"{field}.rigid", "must be true or false")
         kinds = [k for k in value if k in ("linspace", "logspace")]
         extra = [k for k in value if k not in ("linspace", "logspace")]
         if extra or len(kinds) != 1:
-            raise InputError(f"{field}: give a list or exactly one of linspace/logspace = [lo, hi, count]"
+            raise InputError(field, "give a list or exactly one of linspace/logspace = [lo, hi, count]"
                              + (f" (unknown key {extra[0]!r})" if extra else ""))
         kind = kinds[0]
         r = value[kind]
         if not isinstance(r, list) or len(r) != 3:
-            raise InputError(f"{field}.{kind}: must be [lo, hi, count]")
+            raise InputError(f"{field}.{kind}", "must be [lo, hi, count]")
         lo, hi = _number(f"{field}.{kind} lo", r[0]), _number(f"{field}.{kind} hi", r[1])
         count = r[2]
         if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-            raise InputError(f"{field}.{kind}: count must be an integer >= 1, got {count!r}")
+            raise InputError(f"{field}.{kind}", f"count must be an integer >= 1, got {count!r}")
         if not (math.isfinite(lo) and math.isfinite(hi)):
-            raise InputError(f"{field}.{kind}: bounds must be finite numbers, got [{lo}, {hi}]")
+            raise InputError(f"{field}.{kind}", f"bounds must be finite numbers, got [{lo}, {hi}]")
         if hi < lo or (hi == lo and count > 1):
-            raise InputError(f"{field}.{kind}: bounds reversed or equal: lo={lo} must be < hi={hi}")
+            raise InputError(f"{field}.{kind}", f"bounds reversed or equal: lo={lo} must be < hi={hi}")
         if kind == "logspace" and lo <= 0:
-            raise InputError(f"{field}.logspace: bounds must be > 0, got lo={lo}")
+            raise InputError(f"{field}.logspace", f"bounds must be > 0, got lo={lo}")
         vals = (np.geomspace if kind == "logspace" else np.linspace)(lo, hi, count)
         vals = np.asarray(vals, dtype=np.float64)
         if count > 1:
             vals[0], vals[-1] = lo, hi  # exact end points (geomspace rounds them)
     elif isinstance(value, list):
         if not value:
-            raise InputError(f"{field}: empty axis")
+            raise InputError(field, "empty axis")
         out = []
         for v in value:
             if name == "k_s" and isinstance(v, str) and v.lower() in ("inf", "rigid"):
@@ -123,11 +123,11 @@ def parse_axis(name: str, value) -> np.ndarray:
                 out.append(_number(field, v))
         vals = np.asarray(out, dtype=np.float64)
     else:
-        raise InputError(f"{field}: must be a list or a {{linspace|logspace = [lo, hi, count]}} table")
+        raise InputError(field, "must be a list or a {linspace|logspace = [lo, hi, count]} table")
     if rigid:
         vals = np.concatenate([vals, [math.inf]])
     if np.any(np.isnan(vals)):
-        raise InputError(f"{field}: NaN value")
+        raise InputError(field, "NaN value")
     checks = {
         "n": (lambda v: np.isfinite(v) & (v > 0), "gear ratios must be finite and > 0"),
         "k_s": (lambda v: v > 0, "series stiffness must be > 0 (inf or 'rigid' for no spring)"),
@@ -137,9 +137,9 @@ def parse_axis(name: str, value) -> np.ndarray:
     ok, what = checks[name]
     bad = ~ok(vals)
     if bad.any():
-        raise InputError(f"{field}: {what}, got {vals[bad][0]:g}")
+        raise InputError(field, f"{what}, got {vals[bad][0]:g}")
     if len(np.unique(vals)) != len(vals):
-        raise InputError(f"{field}: repeated value")
+        raise InputError(field, "repeated value")
     return vals
 
 
@@ -151,10 +151,10 @@ _RUN_KEYS = {"chunk_cells", "compression"}
 
 def _check_keys(where, d, allowed):
     if not isinstance(d, dict):
-        raise InputError(f"{where}: must be a table")
+        raise InputError(where, "must be a table")
     for k in d:
         if k not in allowed:
-            raise InputError(f"{where}: unknown key {k!r} (known: {', '.join(sorted(allowed))})")
+            raise InputError(where, f"unknown key {k!r} (known: {', '.join(sorted(allowed))})")
 
 
 def _from_dict(doc: dict, *, base_dir: Path | None = None) -> GridSpec:
@@ -162,38 +162,38 @@ def _from_dict(doc: dict, *, base_dir: Path | None = None) -> GridSpec:
     _check_keys("sweep config", doc, _TOP_KEYS)
     topology = doc.get("topology", "sea")
     if topology not in model.TOPOLOGIES:
-        raise InputError(f"topology: unknown topology {topology!r} (one of {', '.join(model.TOPOLOGIES)})")
+        raise InputError("topology", f"unknown topology {topology!r} (one of {', '.join(model.TOPOLOGIES)})")
     free = list(model.free_axes(topology))
     axes_doc = doc.get("axes", {})
     _check_keys("axes", axes_doc, set(model.AXIS_OF.values()))
     for a in axes_doc:
         if a not in free:
-            raise InputError(f"axes.{a}: not a free parameter of topology {topology} (free: {', '.join(free)})")
+            raise InputError(f"axes.{a}", f"not a free parameter of topology {topology} (free: {', '.join(free)})")
     axes = {}
     for a in free:
         if a not in axes_doc:
-            raise InputError(f"axes.{a}: required for topology {topology}")
+            raise InputError(f"axes.{a}", f"required for topology {topology}")
         axes[a] = parse_axis(a, axes_doc[a])
     motors_files = doc.get("motors_files", [])
     if not isinstance(motors_files, list) or not all(isinstance(x, str) for x in motors_files):
-        raise InputError("motors_files: must be a list of paths")
+        raise InputError("motors_files", "must be a list of paths")
     if base_dir is not None:
         motors_files = [str(Path(base_dir, p).resolve()) for p in motors_files]  # relative to the config file
     catalog = catalog_mod.load_catalog(*motors_files)
     motors = doc.get("motors", list(catalog.names))
     if not isinstance(motors, list) or not motors or not all(isinstance(m, str) for m in motors):
-        raise InputError("motors: must be a non-empty list of catalog names")
+        raise InputError("motors", "must be a non-empty list of catalog names")
     if len(set(motors)) != len(motors):
-        raise InputError("motors: repeated motor")
+        raise InputError("motors", "repeated motor")
     for m in motors:
         if m not in catalog.names:
-            raise InputError(f"motors: unknown motor {m!r} (catalog has {', '.join(catalog.names)})")
+            raise InputError("motors", f"unknown motor {m!r} (catalog has {', '.join(catalog.names)})")
     motors = [m for m in catalog.names if m in motors]  # catalog order: smallest first
     g = doc.get("gait", {})
     _check_keys("gait", g, _GAIT_KEYS)
     src = g.get("source", gait_mod.DEFAULT_GAIT)
     if not isinstance(src, str):
-        raise InputError("gait.source: must be a built-in name or a CSV path")
+        raise InputError("gait.source", "must be a built-in name or a CSV path")
     if base_dir is not None and src not in gait_mod.BUILTIN and not Path(src).is_absolute():
         src = str(Path(base_dir, src).resolve())
     gait = dict(source=src, mass=_number("gait.mass", g.get("mass", gait_mod.DEFAULT_MASS)),
@@ -201,7 +201,7 @@ def _from_dict(doc: dict, *, base_dir: Path | None = None) -> GridSpec:
                 harmonics=g.get("harmonics", gait_mod.DEFAULT_HARMONICS), samples=g.get("samples", DEFAULT_SAMPLES))
     for k in ("harmonics", "samples"):
         if isinstance(gait[k], bool) or not isinstance(gait[k], int):
-            raise InputError(f"gait.{k}: must be an integer")
+            raise InputError(f"gait.{k}", "must be an integer")
     m = doc.get("model", {})
     _check_keys("model", m, _MODEL_KEYS)
     options = model.ModelOptions(u_max=_number("model.u_max", m.get("u_max", 48.0)),
@@ -210,27 +210,27 @@ def _from_dict(doc: dict, *, base_dir: Path | None = None) -> GridSpec:
                                  switch_width=_number("model.switch_width", m.get("switch_width", 0.0)))
     regen = doc.get("regen", True)
     if not isinstance(regen, bool):
-        raise InputError("regen: must be true or false")
+        raise InputError("regen", "must be true or false")
     reduce = doc.get("reduce", [])
     if not isinstance(reduce, list) or not all(isinstance(x, str) for x in reduce):
-        raise InputError("reduce: must be a list of axis names")
+        raise InputError("reduce", "must be a list of axis names")
     for a in reduce:
         if a not in axes:
-            raise InputError(f"reduce: {a!r} is not an axis of this sweep (axes: {', '.join(axes)})")
+            raise InputError("reduce", f"{a!r} is not an axis of this sweep (axes: {', '.join(axes)})")
     if len(set(reduce)) != len(reduce):
-        raise InputError("reduce: repeated axis")
+        raise InputError("reduce", "repeated axis")
     run_doc = doc.get("run", {})
     _check_keys("run", run_doc, _RUN_KEYS)
     chunk_cells = run_doc.get("chunk_cells", DEFAULT_CHUNK_CELLS)
     if isinstance(chunk_cells, bool) or not isinstance(chunk_cells, int) or not 1 <= chunk_cells <= MAX_CHUNK_CELLS:
-        raise InputError(f"run.chunk_cells: must be an integer in [1, {MAX_CHUNK_CELLS}], got {chunk_cells!r}")
+        raise InputError("run.chunk_cells", f"must be an integer in [1, {MAX_CHUNK_CELLS}], got {chunk_cells!r}")
     compression = run_doc.get("compression", "lzf")
     if compression not in ("lzf", "gzip", "none"):
-        raise InputError(f"run.compression: one of lzf, gzip, none, got {compression!r}")
+        raise InputError("run.compression", f"one of lzf, gzip, none, got {compression!r}")
     per_chunk = len(motors) * len(axes["n"]) * int(np.prod([len(axes[a]) for a in reduce]))
     if per_chunk > MAX_CHUNK_CELLS:
         what = f"motors x n x {' x '.join(reduce)}" if reduce else "motors x n"
-        raise InputError(f"{'reduce' if reduce else 'axes.n'}: one work chunk ({what}) would hold {per_chunk} cells, "
+        raise InputError("reduce" if reduce else "axes.n", f"one work chunk ({what}) would hold {per_chunk} cells, "
                          f"more than {MAX_CHUNK_CELLS} (bounded memory); use fewer values or reduce over fewer axes")
     return GridSpec(topology=topology, axes=axes, motors=tuple(motors), motors_files=tuple(motors_files), gait=gait,
                 options=options, regen=regen, reduce=tuple(a for a in axes if a in reduce),

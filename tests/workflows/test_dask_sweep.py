@@ -8,7 +8,8 @@ import pytest
 
 distributed = pytest.importorskip("distributed")
 
-from ankle_jax import cube, dask_sweep, sweep  # noqa: E402
+import ankle_jax as aj  # noqa: E402
+from ankle_jax import cube, dask_sweep, grid  # noqa: E402
 
 SPEC = {
     "topology": "sea_ups",
@@ -20,13 +21,13 @@ SPEC = {
 
 
 def spec():
-    return sweep.spec_from_dict(SPEC)
+    return grid.GridSpec.from_dict(SPEC)
 
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     path = tmp_path_factory.mktemp("ref") / "in_process.h5"
-    sweep.run(spec(), path)
+    aj.sweep(spec(), path)
     return path
 
 
@@ -48,8 +49,8 @@ def assert_same_cube(a, b):
 
 def test_local_cluster_equals_in_process(reference, client, tmp_path):
     out = tmp_path / "dask.h5"
-    res = sweep.run(spec(), out, source=dask_sweep.chunk_source(client))
-    assert res["complete"] and res["chunks"] > 4
+    res = aj.sweep(spec(), out, source=dask_sweep.chunk_source(client))
+    assert res.complete and res.chunks > 4
     assert_same_cube(reference, out)
     # every chunk ran on a worker process, never in the client
     assert os.getpid() not in set(client.run(os.getpid).values())
@@ -65,8 +66,8 @@ def test_lost_worker_is_retried_and_cube_complete(reference, client, tmp_path):
         if len(written) == 2:  # mid-sweep: kill one worker process outright
             os.kill(pids[0], signal.SIGKILL)
 
-    res = sweep.run(spec(), out, source=dask_sweep.chunk_source(client), progress=progress)
-    assert res["complete"]
+    res = aj.sweep(spec(), out, source=dask_sweep.chunk_source(client), progress=progress)
+    assert res.complete
     assert_same_cube(reference, out)
     client.wait_for_workers(2, timeout=60)  # the nanny restarted it
 
@@ -75,7 +76,7 @@ def test_bad_cluster_argument():
     from ankle_jax.errors import InputError
 
     for bad in ("local", "local:0", "k8s:3", "local:x"):
-        with pytest.raises(InputError, match="--cluster"):
+        with pytest.raises(InputError, match="cluster"):
             dask_sweep.parse_cluster(bad)
 
 
@@ -84,11 +85,11 @@ def test_sharded_cube_is_a_virtual_view_equal_to_in_process(reference, client, t
     out, shards = tmp_path / "cube" / "sharded.h5", tmp_path / "cube" / "shards"
     out.parent.mkdir()
     # first half in process (the client writes the shards), then resumed on the cluster
-    half = sweep.run(spec(), out, shards=shards, max_chunks=5)
-    assert not half["complete"]
-    res = sweep.run(spec(), out, shards=shards, source=dask_sweep.chunk_source(client))
-    assert res["complete"]
-    assert len(list(shards.glob("chunk_*.h5"))) == res["chunks"]
+    half = aj.sweep(spec(), out, shards=shards, max_chunks=5)
+    assert not half.complete
+    res = aj.sweep(spec(), out, shards=shards, source=dask_sweep.chunk_source(client))
+    assert res.complete
+    assert len(list(shards.glob("chunk_*.h5"))) == res.chunks
     with h5py.File(out, "r") as f:
         assert f["E_elec_J"].is_virtual
     monkeypatch.chdir(tmp_path)  # relative shard paths resolve from the cube's folder
@@ -99,5 +100,5 @@ def test_sharded_cube_is_a_virtual_view_equal_to_in_process(reference, client, t
         ref = xr.open_dataset(reference, engine="h5netcdf", phony_dims="sort")
         assert float(ds.E_elec_J.sum()) == float(ref.E_elec_J.sum())
         ref.close()
-    with pytest.raises(Exception, match="different sweep"):  # a contiguous run into it refuses
-        sweep.run(spec(), out)
+    with pytest.raises(aj.DifferentSweepError, match="different sweep"):  # a contiguous run into it refuses
+        aj.sweep(spec(), out)

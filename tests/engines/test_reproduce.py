@@ -1,20 +1,14 @@
-"""Table II reproduced within the acceptance tolerances of issue 2 (runs the real command)."""
-
-import json
+"""Table II reproduced within the acceptance tolerances of the validation page (docs/validation.md)."""
 
 import pytest
-from click.testing import CliRunner
 
-from ankle_jax.cli import main
+import ankle_jax as aj
 
 
 @pytest.fixture(scope="module")
-def rows(tmp_path_factory):
-    out = tmp_path_factory.mktemp("repro") / "table.json"
-    r = CliRunner().invoke(main, ["reproduce", "--json", str(out)], catch_exceptions=False)
-    assert r.exit_code == 0, r.output
-    data = json.loads(out.read_text())
-    return {(x["topology"], x["criterion"], x["quantity"]): x for x in data["rows"]}
+def rows(gait, catalog):
+    _, table = aj.reproduce_table2(catalog, gait)
+    return {(x["topology"], x["criterion"], x["quantity"]): x for x in table}
 
 
 def rel(x):

@@ -1,6 +1,6 @@
 """``ankle-jax report``'s page opened in a real browser (headless Chromium over the DevTools Protocol).
 
-The cube and the report are made through the CLI only. The page must render (its <h1> is there),
+The cube is the shared small PEA cube (conftest) and the report is made by ``ankle-jax report``. The page must render (its <h1> is there),
 every <img> must have loaded, and the console must stay clean: no console.error call, no uncaught
 exception, no browser log entry of level error (a failed resource load is one). A second test runs
 the same checker on a deliberately broken copy of the page, so the checker is known to catch each
@@ -21,26 +21,10 @@ import urllib.request
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
-
-from ankle_jax.cli import main
 
 WIDTH, HEIGHT = 1280, 900
 #: seconds any single wait (browser start, a CDP reply, the page load) may take
 TIMEOUT = 20.0
-
-GRID = """\
-topology = "pea"
-motors = ["RE40", "RE50"]
-
-[gait]
-samples = 200
-
-[axes]
-n = {logspace = [50, 800, 24]}
-k_p = {linspace = [0, 1500, 16]}
-theta_eq_deg = [-5, -1, 0, 5]
-"""
 
 #: what the page tells the checker: its heading, every image's state, the horizontal extent
 PAGE_STATE_JS = """(() => ({
@@ -269,17 +253,13 @@ def chromium():
 
 
 @pytest.fixture(scope="module")
-def report_dir(chromium, tmp_path_factory):
-    """A small pea cube and its report, made through the CLI only."""
-    tmp = tmp_path_factory.mktemp("browser")
-    (tmp / "grid.toml").write_text(GRID)
-    runner = CliRunner()
-    r = runner.invoke(main, ["sweep", str(tmp / "grid.toml"), "-o", str(tmp / "cube.h5"), "--quiet"])
+def report_dir(chromium, pea_cube, run_cli, tmp_path_factory):
+    """The report of the small PEA cube, made by the command."""
+    out = tmp_path_factory.mktemp("browser") / "report"
+    r = run_cli("report", pea_cube, "-o", out)
     assert r.exit_code == 0, r.output
-    r = runner.invoke(main, ["report", str(tmp / "cube.h5"), "-o", str(tmp / "report")])
-    assert r.exit_code == 0, r.output
-    assert (tmp / "report" / "index.html").is_file()
-    return tmp / "report"
+    assert (out / "index.html").is_file()
+    return out
 
 
 def test_report_page_renders_in_chromium(chromium, report_dir, tmp_path):

@@ -13,6 +13,8 @@ from ankle_jax import model, springs
 from ankle_jax.motor import Motor
 from oracle import oracle
 
+pytestmark = pytest.mark.usefixtures("x64")  # float64 array math of the tests themselves
+
 METRIC_KEYS = [f for f in model.Metrics._fields if f != "valid"]
 
 

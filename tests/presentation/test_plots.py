@@ -1,22 +1,12 @@
-"""Every figure renders headless (Agg), is not blank, has labelled axes, and writes PNG + PDF."""
+"""Every figure renders without a GUI backend, is not blank, has labelled axes, and writes PNG + PDF."""
 
-import matplotlib
+import matplotlib.image as mpimg
+import numpy as np
+import pytest
 
-matplotlib.use("Agg")
-import matplotlib.image as mpimg  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-from click.testing import CliRunner  # noqa: E402
-
-from ankle_jax import cube as cube_mod  # noqa: E402
-from ankle_jax import model, plots  # noqa: E402
-from ankle_jax.cli import main  # noqa: E402
-
-from cubes import make  # noqa: E402
-
-
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args], catch_exceptions=False)
+import ankle_jax as aj
+from ankle_jax import cube as cube_mod
+from ankle_jax import model, plots
 
 
 def check_png(path):
@@ -42,11 +32,6 @@ def check(fig, tmp_path, name):
     assert pdf.read_bytes()[:4] == b"%PDF"
 
 
-@pytest.fixture(scope="module")
-def pea_cube(tmp_path_factory):
-    return make(tmp_path_factory.mktemp("plots") / "pea.h5")
-
-
 DESIGNS = {
     "pea": ("RE40", dict(n=251.0, k_p=564.0, theta_eq_deg=-1.0)),
     "sea": ("RE50", dict(n=248.0, k_s=330.0)),
@@ -57,8 +42,7 @@ DESIGNS = {
 @pytest.mark.parametrize("topology", list(DESIGNS))
 def test_design_figures(topology, gait, catalog, tmp_path):
     motor_name, p = DESIGNS[topology]
-    d = model.Design.make(p["n"], k_s=p.get("k_s", np.inf), k_p=p.get("k_p", 0.0),
-                          theta_eq_deg=p.get("theta_eq_deg", 0.0))
+    d = aj.Design.from_axes(p)
     mot = catalog[motor_name]
     title = plots.design_title(topology, motor_name, p)
     check(plots.power_flows(d, mot, gait, title=title), tmp_path, "power")
@@ -94,7 +78,7 @@ def test_pareto_figures(tmp_path):
 
 def test_feasibility_slice_and_figure(pea_cube, tmp_path):
     with cube_mod.open(pea_cube) as c:
-        sl = plots.feasibility_slice(c, "n", "k_p", "E_elec_J", {"motor": "RE40"})
+        sl = aj.feasibility_slice(c, "n", "k_p", "E_elec_J", {"motor": "RE40"})
         # reference: brute force over the stored arrays
         e = np.asarray(c["E_elec_J"][...], dtype=np.float64)[0]
         f = np.asarray(c["feasible"][...]).astype(bool)[0]
@@ -110,7 +94,7 @@ def test_feasibility_slice_and_figure(pea_cube, tmp_path):
     check(plots.feasibility(sl, title="PEA"), tmp_path, "feas")
 
 
-def test_plot_cli(pea_cube, tmp_path):
+def test_plot_cli(pea_cube, tmp_path, run_cli):
     cases = [
         ("feasibility", pea_cube, "--x", "n", "--y", "k_p", "--fix", "motor=RE50"),
         ("feasibility", pea_cube, "--x", "theta_eq_deg", "--y", "motor"),
@@ -120,25 +104,25 @@ def test_plot_cli(pea_cube, tmp_path):
         ("torque-angle", "--topology", "sea", "--n", "248", "--ks", "330", "--motor", "RE50", "--samples", "300"),
     ]
     for i, args in enumerate(cases):
-        r = run("plot", *args, "-o", tmp_path / f"fig{i}.png")
+        r = run_cli("plot", *args, "-o", tmp_path / f"fig{i}.png")
         assert r.exit_code == 0, (args, r.output)
         check_png(tmp_path / f"fig{i}.png")
         assert (tmp_path / f"fig{i}.pdf").exists()
 
 
-@pytest.mark.parametrize("args, words", [
-    (("feasibility", "{cube}", "--x", "k_s"), "axis 'k_s' is not in the cube"),
-    (("feasibility", "{cube}", "--x", "n", "--y", "n"), "two different axes"),
-    (("feasibility", "{cube}", "--fix", "k_s=100"), "axis 'k_s' is not in the cube"),
-    (("feasibility", "{cube}", "--fix", "motor=RE99"), "motor 'RE99'"),
-    (("feasibility", "{cube}", "--objective", "bogus"), "metric 'bogus'"),
-    (("pareto", "{cube}", "--objectives", "E_elec_J,nope"), "unknown objective 'nope'"),
-    (("power", "--topology", "pea", "--n", "-3"), "--n"),
-    (("efficiency", "--topology", "sea", "--n", "200", "--motor", "RE99"), "unknown motor"),
-])
-def test_plot_cli_bad_input(pea_cube, tmp_path, args, words):
-    args = [a.format(cube=pea_cube) for a in args]
-    r = run("plot", *args, "-o", tmp_path / "x")
-    assert r.exit_code == 2, r.output
-    assert words in r.output and len(r.output.strip().splitlines()) == 1
-    assert not (tmp_path / "x.png").exists()
+def test_figures_leave_the_backend_and_pyplot_alone(gait, catalog):
+    """Importing and drawing never selects a backend or registers pyplot figures (Jupyter keeps inline)."""
+    import subprocess
+    import sys
+
+    code = ("import matplotlib, sys; before = matplotlib.get_backend() if 'matplotlib.pyplot' in sys.modules else None\n"
+            "import ankle_jax as aj\nfrom ankle_jax import plots\n"
+            "g = aj.load_gait(samples=200); m = aj.load_catalog()['RE40']\n"
+            "fig = plots.power_flows(aj.Design.make(250.0), m, g)\n"
+            "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'\n"
+            "assert matplotlib.rcParams._get_backend_or_none() is None, 'backend chosen'\n"
+            "print(type(fig).__module__)")
+    env = {k: v for k, v in __import__("os").environ.items() if k != "MPLBACKEND"}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "matplotlib.figure"

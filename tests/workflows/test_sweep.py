@@ -1,105 +1,28 @@
-"""Sweep engine: fast path vs reference and oracle, cube vs evaluate, resume after a kill, bad input, best."""
+"""Running a sweep into a cube: cube = evaluate, labelled arrays, reduction, kill and resume,
+refusals that leave files untouched, the in-memory dataset, and best designs."""
 
-import dataclasses
 import hashlib
 import json
-import math
 import os
 import signal
 import subprocess
 import sys
 import time
 
-import jax.numpy as jnp
+import h5py
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from ankle_jax import cube, model, sweep
-from ankle_jax import gait as gait_mod
-from ankle_jax.cli import main
-from oracle import oracle
+import ankle_jax as aj
+from ankle_jax import cube, grid, model
 
 METRICS = cube.METRICS
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args], catch_exceptions=False)
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def write_toml(path, text):
     path.write_text(text)
     return path
-
-
-@pytest.fixture(scope="module")
-def g400():
-    return gait_mod.load(samples=400)
-
-
-def random_spec(rng, topology, options):
-    def axis(lo, hi, count, log=False):
-        v = np.sort(rng.uniform(lo, hi, count)) if not log else np.sort(np.exp(rng.uniform(np.log(lo), np.log(hi), count)))
-        return [float(x) for x in np.unique(v)]
-
-    axes = {"n": axis(40, 900, 5, log=True)}
-    if "compliance" in model.FREE[topology]:
-        axes["k_s"] = axis(80, 3000, 3, log=True) + ["inf"]
-    if "k_p" in model.FREE[topology]:
-        axes["k_p"] = [0.0] + axis(1, 1600, 3)
-        axes["theta_eq_deg"] = axis(-12, 12, 3)
-    return sweep.spec_from_dict({"topology": topology, "axes": axes, "gait": {"samples": 400},
-                                 "model": dataclasses.asdict(options), "run": {"chunk_cells": 48}})
-
-
-OTHER = model.ModelOptions(u_max=36.0, smoothing=0.02, parallel="bidirectional", switch_width=2.0)
-
-
-@pytest.mark.parametrize("topology,options,seed", [
-    ("sea_ups", model.ModelOptions(), 7), ("sea_ups", OTHER, 8), ("sea", model.ModelOptions(), 9), ("pea", OTHER, 10),
-])
-def test_fast_path_equals_reference_float64(g400, catalog, topology, options, seed):
-    """Every metric of the fast path agrees with vmap(model.evaluate) to 1e-6 relative, on random grids."""
-    rng = np.random.default_rng(seed)
-    if True:
-        spec = random_spec(rng, topology, options)
-        fast = sweep.make_plan(spec, g400, catalog, kernel="fast", dtype=jnp.float64)
-        ref = sweep.make_plan(spec, g400, catalog, kernel="reference", dtype=jnp.float64)
-        for cid in range(fast.n_chunks):
-            a, b = sweep.compute_chunk(fast, cid), sweep.compute_chunk(ref, cid)
-            for k in METRICS:
-                if k == "feasible":
-                    near = np.zeros(a[k].shape, bool)
-                    for r in model.CONSTRAINTS:
-                        near |= np.abs(b[r] - 1.0) < 1e-6
-                    assert np.array_equal(a[k][~near], b[k][~near]), (topology, k)
-                else:
-                    np.testing.assert_allclose(a[k], b[k], rtol=1e-6, atol=1e-12, err_msg=f"{topology} {k}")
-
-
-def test_fast_path_matches_oracle_on_random_cells(g400, catalog):
-    spec = random_spec(np.random.default_rng(3), "sea_ups", model.ModelOptions())
-    plan = sweep.make_plan(spec, g400, catalog, kernel="fast", dtype=jnp.float64)
-    angle, torque = np.asarray(g400.angle), np.asarray(g400.torque)
-    rng = np.random.default_rng(4)
-    for cid in rng.choice(plan.n_chunks, 3, replace=False):
-        out = sweep.compute_chunk(plan, int(cid))
-        sl = cube.tile_slices(int(cid), [len(v) for v in plan.grid.values()], plan.cube_tile)
-        m, i, s, p, q = (int(rng.integers(x.stop - x.start)) for x in sl)
-        name = spec.motors[m]
-        mot = catalog[name]
-        ks = plan.grid["k_s"][sl[2].start + s]
-        design = dict(n=plan.grid["n"][i], compliance=0.0 if math.isinf(ks) else 1.0 / ks,
-                      k_p=plan.grid["k_p"][sl[3].start + p], theta_eq=math.radians(plan.grid["theta_eq_deg"][sl[4].start + q]))
-        want = oracle(design, {f.name: float(getattr(mot, f.name)) for f in dataclasses.fields(mot)}, angle, torque,
-                      float(g400.dt))
-        for k in METRICS:
-            got = out[k][m, i, s, p, q]
-            if k == "feasible":
-                assert bool(got) == want[k]
-            else:
-                np.testing.assert_allclose(got, want[k], rtol=1e-9, err_msg=k)
 
 
 SMALL = """
@@ -121,8 +44,8 @@ chunk_cells = 700
 def small_cube(tmp_path_factory):
     d = tmp_path_factory.mktemp("sweep")
     cfg = write_toml(d / "small.toml", SMALL)
-    r = run("sweep", cfg, "-o", d / "small.h5", "--quiet")
-    assert r.exit_code == 0, r.output
+    res = aj.sweep(grid.GridSpec.load(cfg), d / "small.h5")
+    assert res.complete and res.computed_cells == res.cells
     return d / "small.h5", cfg
 
 
@@ -147,7 +70,7 @@ def test_cube_equals_evaluate_on_random_cells(small_cube, g400, catalog):
                     np.testing.assert_allclose(float(got), float(getattr(want, k)), rtol=2e-4, atol=1e-6, err_msg=k)
 
 
-def test_cube_equals_evaluate_command(small_cube, tmp_path):
+def test_cube_equals_evaluate_command(small_cube, tmp_path, run_cli):
     """The literal acceptance check: a random cell against `ankle-jax evaluate --json`."""
     path, _ = small_cube
     with cube.open(path) as c:
@@ -156,7 +79,7 @@ def test_cube_equals_evaluate_command(small_cube, tmp_path):
         d = c.designs([np.ravel_multi_index(coords, c.shape)])
         stored = {k: c[k][coords] for k in METRICS}
     ks = d["k_s"][0]
-    r = run("evaluate", "--topology", "sea_ups", "--n", repr(float(d["n"][0])), "--ks", "inf" if np.isinf(ks) else repr(float(ks)),
+    r = run_cli("evaluate", "--topology", "sea_ups", "--n", repr(float(d["n"][0])), "--ks", "inf" if np.isinf(ks) else repr(float(ks)),
             "--kp", repr(float(d["k_p"][0])), "--theta-eq", repr(float(d["theta_eq_deg"][0])), "--motor", str(d["motor"][0]),
             "--samples", "400", "--json", tmp_path / "e.json")
     assert r.exit_code == 0, r.output
@@ -169,7 +92,6 @@ def test_cube_equals_evaluate_command(small_cube, tmp_path):
 
 
 def test_cube_opens_as_labelled_arrays(small_cube):
-    import h5py
     import xarray as xr
 
     path, _ = small_cube
@@ -188,10 +110,9 @@ def test_cube_opens_as_labelled_arrays(small_cube):
 
 def test_reduced_sweep_is_min_over_feasible(small_cube, tmp_path):
     path, cfg = small_cube
-    red = write_toml(tmp_path / "red.toml", SMALL + '\n' .join([""]) + "")
-    red.write_text(SMALL.replace('motors = ["RE40", "RE50"]', 'motors = ["RE40", "RE50"]\nreduce = ["k_p", "theta_eq_deg"]'))
-    r = run("sweep", red, "-o", tmp_path / "red.h5", "--quiet")
-    assert r.exit_code == 0, r.output
+    red = write_toml(tmp_path / "red.toml", SMALL.replace('motors = ["RE40", "RE50"]',
+                                                          'motors = ["RE40", "RE50"]\nreduce = ["k_p", "theta_eq_deg"]'))
+    aj.sweep(grid.GridSpec.load(red), tmp_path / "red.h5")
     with cube.open(path) as full, cube.open(tmp_path / "red.h5") as c:
         assert c.reduced_over == ("k_p", "theta_eq_deg") and c.shape == (2, 12, 5)
         e = full["E_elec_J"][...]
@@ -268,14 +189,11 @@ def test_kill_and_resume_equals_uninterrupted(tmp_path):
         assert 2 <= first < len(c.done)
     rc, err = _interrupt(_cli("sweep", cfg, "-o", a, "--quiet"), signal.SIGINT, a, first + 3)
     assert rc == 130 and "rerun the same command to resume" in err, err
-    import h5py
-
     with h5py.File(a, "r") as f:  # Ctrl-C closes the file cleanly: a plain HDF5 reader opens it
         assert first + 3 <= f["done"][...].sum() < f["done"].shape[0]
     r = subprocess.run(_cli("sweep", cfg, "-o", a, "--quiet"), env=_env(), capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    r = run("sweep", cfg, "-o", b, "--quiet")  # the uninterrupted sweep, in-process
-    assert r.exit_code == 0, r.output
+    aj.sweep(grid.GridSpec.load(cfg), b)  # the uninterrupted sweep, in process
     with h5py.File(a, "r") as fa, h5py.File(b, "r") as fb:
         assert fa["done"][...].all()
         for k in (*METRICS, "n", "k_p", "theta_eq_deg", "done"):
@@ -290,76 +208,27 @@ def _sha(p):
 
 def test_different_grid_refuses_unless_overwrite(small_cube, tmp_path):
     path, cfg = small_cube
+    res = aj.sweep(grid.GridSpec.load(cfg), path)  # same sweep: nothing to do
+    assert res.complete and res.computed_cells == 0
+    other = grid.GridSpec.load(write_toml(tmp_path / "o.toml", SMALL.replace("[50, 800, 12]", "[50, 800, 13]")))
     before = _sha(path)
-    r = run("sweep", cfg, "-o", path, "--quiet")  # same sweep: nothing to do, file unchanged in values
-    assert r.exit_code == 0 and "computed 0 cells" in r.output
-    other = write_toml(tmp_path / "o.toml", SMALL.replace("[50, 800, 12]", "[50, 800, 13]"))
-    before = _sha(path)
-    r = run("sweep", other, "-o", path, "--quiet")
-    assert r.exit_code == 2 and "different sweep (grid differs)" in r.output and "--overwrite" in r.output
-    assert len(r.output.strip().splitlines()) == 1 and _sha(path) == before
-    model_change = write_toml(tmp_path / "m.toml", SMALL + "[model]\nu_max = 36.0\n")
-    r = run("sweep", model_change, "-o", path, "--quiet")
-    assert r.exit_code == 2 and "model differs" in r.output and _sha(path) == before
+    with pytest.raises(aj.DifferentSweepError, match=r"different sweep \(grid differs\)"):
+        aj.sweep(other, path)
+    assert _sha(path) == before
+    model_change = grid.GridSpec.load(write_toml(tmp_path / "m.toml", SMALL + "[model]\nu_max = 36.0\n"))
+    with pytest.raises(aj.DifferentSweepError, match="model differs"):
+        aj.sweep(model_change, path)
+    assert _sha(path) == before
     copy = tmp_path / "copy.h5"
     copy.write_bytes(path.read_bytes())
-    r = run("sweep", other, "-o", copy, "--quiet", "--overwrite")
-    assert r.exit_code == 0, r.output
+    assert aj.sweep(other, copy, overwrite=True).complete
     with cube.open(copy) as c:
         assert c.shape[1] == 13 and c.complete
 
 
-BASE = """
-topology = "sea"
-[axes]
-n = {logspace = [50, 800, 4]}
-k_s = [300, "inf"]
-"""
-
-
-@pytest.mark.parametrize("case,expect", [
-    ("empty", "axes.n: empty axis"),
-    ("nan", "axes.n.linspace: bounds must be finite"),
-    ("reversed", "axes.n.linspace: bounds reversed"),
-    ("n0", "axes.n: gear ratios must be finite and > 0"),
-    ("count0", "count must be an integer >= 1"),
-    ("motor", "motors: unknown motor 'RE99'"),
-    ("topology", "topology: unknown topology 'spring'"),
-    ("notfree", "axes.k_p: not a free parameter of topology sea"),
-    ("missing", "axes.k_s: required for topology sea"),
-    ("ksneg", "axes.k_s: series stiffness must be > 0"),
-    ("unknown", "sweep config: unknown key 'axis'"),
-    ("toml", "is not valid TOML"),
-    ("reduce", "reduce: 'k_p' is not an axis"),
-])
-def test_bad_config_one_line(tmp_path, case, expect):
-    text = {
-        "empty": BASE.replace("{logspace = [50, 800, 4]}", "[]"),
-        "nan": BASE.replace("{logspace = [50, 800, 4]}", "{linspace = [nan, 800, 4]}"),
-        "reversed": BASE.replace("{logspace = [50, 800, 4]}", "{linspace = [800, 50, 4]}"),
-        "n0": BASE.replace("{logspace = [50, 800, 4]}", "[0, 100]"),
-        "count0": BASE.replace("[50, 800, 4]", "[50, 800, 0]"),
-        "motor": 'motors = ["RE99"]\n' + BASE,
-        "topology": BASE.replace('"sea"', '"spring"'),
-        "notfree": BASE + "k_p = [0, 100]\n",
-        "missing": BASE.replace('k_s = [300, "inf"]', ""),
-        "ksneg": BASE.replace('[300, "inf"]', "[-5, 300]"),
-        "unknown": "axis = 3\n" + BASE,
-        "toml": BASE + "n = [\n",
-        "reduce": 'reduce = ["k_p"]\n' + BASE,
-    }[case]
-    cfg = write_toml(tmp_path / "bad.toml", text)
-    r = run("sweep", cfg, "-o", tmp_path / "x.h5", "--quiet")
-    assert r.exit_code == 2, r.output
-    assert len(r.output.strip().splitlines()) == 1 and expect in r.output, r.output
-    assert not (tmp_path / "x.h5").exists()
-
-
 @pytest.mark.parametrize("kind", ["foreign", "corrupt", "unwritable"])
 def test_bad_output_untouched(tmp_path, kind):
-    import h5py
-
-    cfg = write_toml(tmp_path / "ok.toml", BASE)
+    spec = grid.GridSpec.from_dict({"topology": "sea", "axes": {"n": {"logspace": [50, 800, 4]}, "k_s": [300, "inf"]}})
     out = tmp_path / "x.h5"
     if kind == "foreign":
         with h5py.File(out, "w") as f:
@@ -370,34 +239,30 @@ def test_bad_output_untouched(tmp_path, kind):
         (tmp_path / "file").write_text("x")
         out = tmp_path / "file" / "x.h5"
     before = _sha(out) if out.exists() else None
-    r = run("sweep", cfg, "-o", out, "--quiet")
-    assert r.exit_code == 2 and len(r.output.strip().splitlines()) == 1 and r.output.startswith("error: output"), r.output
+    with pytest.raises(aj.InputError, match="^output: "):
+        aj.sweep(spec, out)
     if before is not None:
         assert _sha(out) == before
-        r = run("best", out)
-        assert r.exit_code == 2 and len(r.output.strip().splitlines()) == 1 and "error: cube" in r.output, r.output
+        with pytest.raises(aj.InputError, match="^cube: "):
+            aj.best_designs(out)
 
 
-@pytest.mark.parametrize("topology,motor,grid", [
+@pytest.mark.parametrize("topology,motor,axes", [
     ("pea", "RE40", '[axes]\nn = {logspace = [200, 320, 25]}\nk_p = {linspace = [450, 700, 26]}\n'
                     'theta_eq_deg = {linspace = [-4, 2, 13]}\n'),
     ("sea", "RE50", '[axes]\nn = {logspace = [200, 320, 41]}\nk_s = {logspace = [250, 450, 41]}\n'),
 ])
-def test_best_matches_reproduce(tmp_path, gait, catalog, topology, motor, grid):
-    """On a small grid around the paper's EEC optimum, `best` finds reproduce's optimum."""
+def test_best_matches_reproduce(tmp_path, gait, catalog, topology, motor, axes):
+    """On a small grid around the paper's EEC optimum, best_designs finds reproduce's optimum."""
     from ankle_jax import reproduce
 
     opt = reproduce.optimize(topology, "eec", motor, catalog, gait)
     cfg = write_toml(tmp_path / "p.toml", f'topology = "{topology}"\nmotors = ["{motor}"]\n'
-                                          f'[gait]\nsamples = {gait.samples}\n' + grid)
-    r = run("sweep", cfg, "-o", tmp_path / "p.h5", "--quiet")
-    assert r.exit_code == 0, r.output
-    r = run("best", tmp_path / "p.h5", "--top", "3", "--json", tmp_path / "b.json")
-    assert r.exit_code == 0, r.output
-    assert "smallest motor with a feasible design" in r.output
-    res = json.loads((tmp_path / "b.json").read_text())["cubes"][0]
-    assert res["smallest_feasible_motor"] == motor
-    top = res["motors"][motor][0]
+                                          f'[gait]\nsamples = {gait.samples}\n' + axes)
+    aj.sweep(grid.GridSpec.load(cfg), tmp_path / "p.h5")
+    res = aj.best_designs(tmp_path / "p.h5", 3)
+    assert res.smallest_feasible_motor == motor and len(res.motors[motor]) == 3
+    top = res.motors[motor][0]
     assert top["feasible"] is True
     assert top["E_elec_J"] == pytest.approx(opt.metrics["E_elec_J"], rel=3e-3)
     assert top["n"] == pytest.approx(opt.params["n"], rel=0.03)
@@ -407,12 +272,11 @@ def test_best_matches_reproduce(tmp_path, gait, catalog, topology, motor, grid):
     if "theta_eq_deg" in opt.params:
         assert abs(top["theta_eq_deg"] - opt.params["theta_eq_deg"]) <= 1.0
     # float64 re-score is model.evaluate itself
-    want = model.evaluate(model.Design.make(top["n"], k_s=top["k_s"] if top["k_s"] is not None else math.inf,
-                                            k_p=top["k_p"], theta_eq_deg=top["theta_eq_deg"]), catalog[motor], gait)
+    want = aj.evaluate(aj.Design.from_axes(top), catalog[motor], gait)
     assert top["E_elec_J"] == pytest.approx(float(want.E_elec_J), rel=1e-12)
 
 
-def test_best_shows_refined_group(small_cube, tmp_path):
+def test_best_shows_refined_group(small_cube, tmp_path, run_cli):
     path, _ = small_cube
     copy = tmp_path / "c.h5"
     copy.write_bytes(path.read_bytes())
@@ -420,6 +284,23 @@ def test_best_shows_refined_group(small_cube, tmp_path):
                                        "k_p": np.array([560.0]), "theta_eq_deg": np.array([-1.2]),
                                        "objective": np.array([35.1]), "start_objective": np.array([35.6]),
                                        "improvement": np.array([0.014])}, {"objective": "E_elec_J"})
-    r = run("best", copy, "--top", "1")
+    assert aj.best_designs(copy, 1).refined[0]["improvement"] == 0.014
+    r = run_cli("best", copy, "--top", "1")
     assert r.exit_code == 0, r.output
     assert "refined (E_elec_J)" in r.output and "improvement 1.40 %" in r.output
+
+
+def test_sweep_dataset_equals_the_cube(small_cube):
+    """The in-memory sweep gives the cube's values, labelled, with units."""
+    path, cfg = small_cube
+    ds = aj.sweep_dataset(grid.GridSpec.load(cfg))
+    assert ds["E_elec_J"].dims == ("motor", "n", "k_s", "k_p", "theta_eq_deg")
+    assert ds["E_elec_J"].attrs["units"] == "J" and ds["k_s"].attrs["units"] == "N*m/rad"
+    assert ds["feasible"].dtype == bool and list(ds["motor"].values) == ["RE40", "RE50"]
+    with cube.open(path) as c:
+        for k in METRICS:
+            want = c[k][...]
+            got = ds[k].values.astype(np.uint8) if k == "feasible" else ds[k].values
+            assert got.tobytes() == want.tobytes(), k
+    with pytest.raises(aj.InputError, match="max_cells"):
+        aj.sweep_dataset(grid.GridSpec.load(cfg), max_cells=10)

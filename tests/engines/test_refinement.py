@@ -1,4 +1,4 @@
-"""Gradient refinement (issue 4): smoothed problem, gradients, exact feasibility of what is reported."""
+"""Gradient refinement: smoothed problem, gradients, exact feasibility of what is reported."""
 
 import dataclasses
 import math
@@ -8,22 +8,18 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from ankle_jax import gait as gait_mod
-from ankle_jax import model, refine as rf
+from ankle_jax import model, refinement as rf
 from ankle_jax.errors import InputError
+
+pytestmark = pytest.mark.usefixtures("x64")  # float64 array math of the tests themselves
 
 FAST = rf.RefineOptions(rounds=8, steps=40)
 PAPER_BOUNDS = rf.Bounds(k_s=(100.0, 2000.0))
 
 
-@pytest.fixture(scope="module")
-def g400():
-    return gait_mod.load(samples=400)
-
-
 def unit_problem(design, mask, bounds=rf.Bounds()):
     lo, hi = (jnp.asarray(a) for a in bounds.box())
-    z0 = rf._natural(design)
+    z0 = rf.natural(design)
     return rf.to_unit(z0, lo, hi), z0, jnp.asarray(mask), lo, hi
 
 
@@ -93,7 +89,7 @@ def test_gradients_match_finite_differences(g400, catalog):
     jac_rev = jax.jit(jax.jacrev(fg))
     h = 1e-6
     for i in range(designs.n.shape[0]):
-        z0 = rf._natural(jax.tree_util.tree_map(lambda x: x[i], designs))
+        z0 = rf.natural(jax.tree_util.tree_map(lambda x: x[i], designs))
         u = rf.to_unit(z0, lo, hi)
         if i < 3:  # random: interior, a centred difference needs both sides
             u = jnp.clip(u, 0.05, 0.95)
@@ -260,133 +256,6 @@ def test_bounds_parsing():
             rf.Bounds.parse(bad)
 
 
-# ----------------------------------------------------------------- CLI on small cubes
-
-
-@pytest.fixture(scope="module")
-def small_cubes(tmp_path_factory):
-    from ankle_jax import sweep
-
-    d = tmp_path_factory.mktemp("cubes")
-    out = {}
-    for topo, axes in (("pea", {"n": {"logspace": [50, 800, 6]}, "k_p": {"linspace": [0, 1500, 6]},
-                                "theta_eq_deg": {"linspace": [-10, 10, 6]}}),
-                       ("sea", {"n": {"logspace": [50, 800, 8]}, "k_s": {"logspace": [100, 2000, 8], "rigid": True}})):
-        spec = sweep.spec_from_dict({"topology": topo, "axes": axes, "motors": ["RE40", "RE50"],
-                                     "gait": {"samples": 400}})
-        sweep.run(spec, d / f"{topo}.h5")
-        out[topo] = d / f"{topo}.h5"
-    return out
-
-
-def run_cli(*args):
-    from click.testing import CliRunner
-
-    from ankle_jax.cli import main
-
-    return CliRunner().invoke(main, ["refine", *map(str, args)])
-
-
-def check_group(path, objective):
-    from ankle_jax import cube
-
-    arrays, attrs = cube.read_group(path, "refined")
-    with cube.open(path) as c:
-        g, cat, opts = c.gait(), c.catalog(), c.options()
-        rows = len(arrays["motor"])
-        assert rows > 0 and attrs["objective"] == objective
-        for k in ("n", "k_s", "k_p", "theta_eq_deg", "start_flat_index", "start_objective", "objective",
-                  "improvement", *c.metric_names):
-            assert arrays[k].shape == (rows,), k
-        assert arrays["objective_history"].shape[0] == rows and arrays["max_violation_history"].shape[0] == rows
-        assert arrays["objective_history"].shape == arrays["max_violation_history"].shape
-        o = rf.Objective.of(objective)
-        for i in range(rows):  # each reported design, independently re-evaluated
-            d = model.Design.make(arrays["n"][i], k_s=arrays["k_s"][i], k_p=arrays["k_p"][i],
-                                  theta_eq_deg=arrays["theta_eq_deg"][i])
-            m = model.evaluate(d, cat[str(arrays["motor"][i])], g, opts)
-            assert bool(m.feasible)
-            np.testing.assert_allclose(float(o.value(m)), arrays["objective"][i], rtol=1e-9)
-        # never worse than the best feasible grid cell of its motor
-        for mi, name in enumerate(c.axes["motor"]):
-            sel = arrays["motor"] == name
-            feas = np.asarray(c["feasible"][mi]).astype(bool)
-            if feas.any() and sel.any():
-                grid_best = float(np.min(np.asarray(o.value({k: np.asarray(c[k][mi], np.float64)
-                                                             for k, _ in o.terms}))[feas]))
-                assert arrays["objective"][sel].min() <= grid_best * (1 + 1e-5), name
-    return arrays, attrs
-
-
-def test_cli_refine_writes_feasible_rows(small_cubes):
-    r = run_cli(small_cubes["pea"], "--top", 3, "--rounds", 6, "--steps", 30)
-    assert r.exit_code == 0, r.output
-    assert "RE40" in r.output and "written to" in r.output
-    arrays, attrs = check_group(small_cubes["pea"], "E_elec_J")
-    assert np.all(arrays["improvement"][arrays["start_feasible"]] >= 0)
-    assert attrs["top"] == 3 and attrs["free"] == ["n", "k_p", "theta_eq"]
-    assert np.all(np.isinf(arrays["k_s"]))
-    assert arrays["objective_history"].shape[1] == 6 * 30
-    from click.testing import CliRunner
-
-    from ankle_jax.cli import main
-
-    shown = CliRunner().invoke(main, ["best", str(small_cubes["pea"]), "--top", "1"])
-    assert shown.exit_code == 0 and "refined (E_elec_J)" in shown.output, shown.output
-
-
-def test_cli_refine_weights_gear_ratios_nearly_feasible(small_cubes):
-    path = small_cubes["sea"]
-    r = run_cli(path, "--top", 2, "--nearly-feasible", "--weights", "E_elec_J=1,P_elec_peak_W=0.01",
-                "--gear-ratios", "150,200,230,250,270,300", "--rounds", 6, "--steps", 30)
-    assert r.exit_code == 0, r.output
-    arrays, attrs = check_group(path, "E_elec_J=1,P_elec_peak_W=0.01")
-    assert set(arrays["n"]) <= {150.0, 200.0, 230.0, 250.0, 270.0, 300.0}
-    assert attrs["nearly_feasible"] is True and attrs["gear_ratios"][0] == 150.0
-
-
-@pytest.mark.parametrize("args, word", [
-    (["--objective", "E_elec"], "objective"),
-    (["--objective", "E_elec_J", "--weights", "E_elec_J=1"], "--weights"),
-    (["--integer-n", "--gear-ratios", "100"], "--gear-ratios"),
-    (["--gear-ratios", "100,x"], "--gear-ratios"),
-    (["--top", "0"], "--top"),
-    (["--steps", "0"], "--steps"),
-    (["--bounds", "n=9:1"], "bounds"),
-])
-def test_cli_refine_bad_input_leaves_the_cube_alone(small_cubes, args, word):
-    from ankle_jax import cube
-
-    path = small_cubes["pea"]
-    before = cube.read_group(path, "refined")
-    r = run_cli(path, *args)
-    assert r.exit_code == 2 and r.output.count("\n") == 1 and word in r.output, r.output
-    after = cube.read_group(path, "refined")
-    assert (before is None) == (after is None)
-    if before is not None:
-        assert before[1]["created"] == after[1]["created"]
-
-
-def test_cli_refine_missing_and_foreign_files(tmp_path):
-    r = run_cli(tmp_path / "nope.h5")
-    assert r.exit_code == 2 and "no such file" in r.output
-    (tmp_path / "x.h5").write_text("not hdf5")
-    r = run_cli(tmp_path / "x.h5")
-    assert r.exit_code == 2 and r.output.startswith("error: cube")
-
-
-def test_cli_refine_without_feasible_cells(tmp_path):
-    from ankle_jax import cube, sweep
-
-    spec = sweep.spec_from_dict({"topology": "pea", "motors": ["RE40"], "gait": {"samples": 400},
-                                 "model": {"u_max": 1.0},  # nothing is feasible at 1 V
-                                 "axes": {"n": [100, 200], "k_p": [0, 500], "theta_eq_deg": [0]}})
-    sweep.run(spec, tmp_path / "none.h5")
-    r = run_cli(tmp_path / "none.h5")
-    assert r.exit_code == 2 and "no feasible finished cell" in r.output and "--nearly-feasible" in r.output
-    assert cube.read_group(tmp_path / "none.h5", "refined") is None
-
-
 def test_float32_fast_path_matches_float64(g400, catalog):
     """The optimizer's float32 arithmetic against float64 on random designs: values and directional
     derivatives of the smoothed objective and constraints."""
@@ -409,7 +278,7 @@ def test_float32_fast_path_matches_float64(g400, catalog):
         direction = jnp.asarray([0.3, -0.5, 0.7, 0.4], dtype)  # a directional derivative: one cheap jvp
         return jax.jit(jax.vmap(lambda u, z: jax.jvp(lambda v: fg(v, z), (u,), (direction,)))), c
 
-    z0 = rf._natural(designs)
+    z0 = rf.natural(designs)
     u = jnp.clip(rf.to_unit(z0, lo, hi), 0.0, 1.0)
     f64, _ = problem(jnp.float64)
     f32, c32 = problem(jnp.float32)

@@ -5,7 +5,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import ankle_jax as aj
 from ankle_jax import model, motor
+
+pytestmark = pytest.mark.usefixtures("x64")  # float64 array math of the tests themselves
 from ankle_jax.errors import InputError
 
 GOOD = """
@@ -37,7 +40,7 @@ def test_table_one(catalog):
 def test_user_catalog_adds_motor(tmp_path):
     p = tmp_path / "m.toml"
     p.write_text(GOOD)
-    cat = motor.load_catalog(p)
+    cat = aj.load_catalog(p)
     assert cat.names == ("M1", "RE40", "RE50")
     assert float(cat["M1"].R) == 0.3
 
@@ -55,18 +58,18 @@ def test_bad_entries_name_motor_and_field(tmp_path, edit, field):
     p = tmp_path / "m.toml"
     p.write_text(GOOD.replace(*edit))
     with pytest.raises(InputError, match=rf"motor M1: .*{field}"):
-        motor.load_catalog(p)
+        aj.load_catalog(p)
 
 
 def test_unknown_motor_and_unreadable(catalog, tmp_path):
     with pytest.raises(InputError, match="unknown motor 'RE99'"):
         catalog["RE99"]
     with pytest.raises(InputError, match="cannot read"):
-        motor.load_catalog(tmp_path / "none.toml")
+        aj.load_catalog(tmp_path / "none.toml")
     bad = tmp_path / "bad.toml"
     bad.write_text("[x\n")
     with pytest.raises(InputError, match="not valid TOML"):
-        motor.load_catalog(bad)
+        aj.load_catalog(bad)
 
 
 def test_vmap_over_stacked_catalog(gait, catalog):

@@ -6,6 +6,8 @@ import pytest
 from ankle_jax import gait as gait_mod
 from ankle_jax.errors import InputError
 
+pytestmark = pytest.mark.usefixtures("x64")  # float64 array math of the tests themselves
+
 
 def test_builtin_winter1991_rigid_power_and_energy(gait):
     """Rigid actuator: peak output power ≈ 252 W and ∫|P| ≈ 35.4 J (Table II), depends on data alone."""

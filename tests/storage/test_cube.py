@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from ankle_jax import cube
+from ankle_jax.grid import tile_slices
 from ankle_jax.errors import InputError
 
 
@@ -24,7 +25,7 @@ def make(path, *, reduced=(), finish=None, tile=(2, 3, 1, 2, 5)):
     full = np.arange(np.prod(shape), dtype=np.float32).reshape(shape)
     n_chunks = len(w.done)
     for cid in range(n_chunks if finish is None else finish):
-        sl = cube.tile_slices(cid, shape, tile)
+        sl = tile_slices(cid, shape, tile)
         arrays = {}
         for name in cube.METRICS:
             v = full[sl]

@@ -3,34 +3,10 @@
 import numpy as np
 import pytest
 
+import ankle_jax as aj
 from ankle_jax import pareto
 from ankle_jax.errors import InputError
-
-
-def brute_force(values, senses):
-    """Plain definition: i is on the front iff no j is ≤ in every objective and < in one."""
-    g = np.array(values, dtype=np.float64)
-    for j, s in enumerate(senses):
-        if s == "max":
-            g[:, j] = -g[:, j]
-    keep = np.zeros(len(g), dtype=bool)
-    for i in range(len(g)):
-        if np.isnan(g[i]).any():
-            continue
-        others = g[~np.isnan(g).any(axis=1)]
-        keep[i] = not np.any(np.all(others <= g[i], axis=1) & np.any(others < g[i], axis=1))
-    return keep
-
-
-def first_per_vector(values, mask):
-    """Of each group of identical front rows keep the lowest index."""
-    seen, out = set(), np.zeros_like(mask)
-    for i in np.flatnonzero(mask):
-        key = tuple(values[i])
-        if key not in seen:
-            seen.add(key)
-            out[i] = True
-    return out
+from oracle import brute_force, first_per_vector
 
 
 def dataset(rng, n, k, kind):
@@ -104,73 +80,6 @@ def test_parse_objectives():
             pareto.parse_objectives(bad)
 
 
-# --- cubes: CLI, stored group, bad input ---------------------------------------------------------
-
-import json  # noqa: E402
-
-from click.testing import CliRunner  # noqa: E402
-
-from ankle_jax import cube as cube_mod  # noqa: E402
-from ankle_jax.cli import main  # noqa: E402
-
-from cubes import infeasible, make  # noqa: E402
-
-
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args], catch_exceptions=False)
-
-
-@pytest.fixture(scope="module")
-def pea_cube(tmp_path_factory):
-    return make(tmp_path_factory.mktemp("pareto") / "pea.h5")
-
-
-def test_cli_front_is_exact_and_stored(pea_cube, tmp_path):
-    out = tmp_path / "front.json"
-    r = run("pareto", pea_cube, "--objectives", "E_elec_J,P_elec_peak_W,k_p:max", "--json", out)
-    assert r.exit_code == 0, r.output
-    data = json.loads(out.read_text())
-    assert data["senses"] == ["min", "min", "max"]
-    # brute force over every feasible cell of the cube
-    with cube_mod.open(pea_cube) as c:
-        vals = {k: np.asarray(c[k][...]).reshape(-1) for k in ("E_elec_J", "P_elec_peak_W", "feasible")}
-        kp = c.designs(np.arange(int(np.prod(c.shape))))["k_p"]
-    feas = np.flatnonzero(vals["feasible"].astype(bool))
-    F = np.stack([vals["E_elec_J"], vals["P_elec_peak_W"], kp], axis=1)[feas].astype(np.float64)
-    ref = first_per_vector(F, brute_force(F, ("min", "min", "max")))
-    got = sorted(d["flat_index"] for d in data["designs"])
-    assert got == sorted(feas[ref].tolist())
-    arrays, attrs = cube_mod.read_group(pea_cube, "pareto")
-    assert list(attrs["objectives"]) == ["E_elec_J", "P_elec_peak_W", "k_p"] and list(attrs["senses"])[2] == "max"
-    assert sorted(arrays["flat_index"].tolist()) == got
-    for k in ("motor", "n", "k_s", "k_p", "theta_eq_deg", "E_elec_J", "P_elec_peak_W"):
-        assert k in arrays
-    # a derived objective (peak motor speed) works too
-    r = run("pareto", pea_cube, "--objectives", "E_elec_J,motor_speed_peak_rpm", "--no-store")
-    assert r.exit_code == 0, r.output
-
-
-@pytest.mark.parametrize("args, words", [
-    (("--objectives", "E_elec_J,bogus"), "unknown objective 'bogus'"),
-    (("--objectives", "E_elec_J"), "2 to 4"),
-    (("--objectives", "E_elec_J,n:sideways"), "sense"),
-    (("--objectives", "E_elec_J,k_s"), "axis 'k_s' is not in the cube"),
-])
-def test_cli_bad_objectives(pea_cube, args, words):
-    r = run("pareto", pea_cube, *args)
-    assert r.exit_code == 2
-    assert words in r.output and len(r.output.strip().splitlines()) == 1
-
-
-def test_cli_no_feasible_design(tmp_path):
-    path = infeasible(tmp_path / "none.h5")
-    r = run("pareto", path)
-    assert r.exit_code == 2 and "no feasible design" in r.output and len(r.output.strip().splitlines()) == 1
-    assert cube_mod.read_group(path, "pareto") is None  # nothing written
-    r = run("pareto", tmp_path / "missing.h5")
-    assert r.exit_code == 2 and len(r.output.strip().splitlines()) == 1
-
-
 # --- pymoo ---------------------------------------------------------------------------------------
 
 def test_pymoo_problem_matches_model_and_sweep_front():
@@ -179,10 +88,10 @@ def test_pymoo_problem_matches_model_and_sweep_front():
     from pymoo.indicators.hv import HV
     from pymoo.optimize import minimize
 
-    from ankle_jax import gait as gait_mod, model, motor, pymoo_problem as pp
+    from ankle_jax import model, pymoo_problem as pp
 
-    g = gait_mod.load(samples=200)
-    mot = motor.load_catalog()["RE40"]
+    g = aj.load_gait(samples=200)
+    mot = aj.load_catalog()["RE40"]
     prob = pp.problem("pea", mot, g, objectives=("E_elec_J", "P_elec_peak_W"))
     # the vectorized F, G equal per-design model.evaluate in float64
     rng = np.random.default_rng(0)
@@ -203,12 +112,3 @@ def test_pymoo_problem_matches_model_and_sweep_front():
     ref = np.max(np.concatenate([f.values, res.F]), axis=0) * 1.05
     hv_grid, hv_nsga = HV(ref_point=ref)(f.values), HV(ref_point=ref)(res.F)
     assert hv_nsga > 0.85 * hv_grid  # NSGA-II finds a front as good as the grid's (continuous, may be better)
-
-
-def test_cube_front_independent_of_block_size(pea_cube):
-    """Many small blocks (per-block fronts merged) give the same front as one block."""
-    names, senses = ("E_elec_J", "P_elec_peak_W", "reflected_inertia_kgm2"), ("min", "min", "min")
-    with cube_mod.open(pea_cube) as c:
-        one = pareto.cube_front(c, names, senses, block_cells=1 << 24)
-        many = pareto.cube_front(c, names, senses, block_cells=300)
-    assert np.array_equal(one.index, many.index) and np.array_equal(one.values, many.values)

@@ -1,0 +1,243 @@
+"""The command line: what each command writes and prints, exit codes, and one-line errors that
+name the command's flags (library fields mapped) or the TOML field of a config file."""
+
+import json
+import math
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ankle_jax as aj
+from ankle_jax import cube, quantities
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_evaluate_json_and_timeseries(tmp_path, gait, catalog, run_cli):
+    out, ts = tmp_path / "m.json", tmp_path / "ts.csv"
+    r = run_cli("evaluate", "--topology", "pea", "--n", "251", "--kp", "564", "--theta-eq", "-1", "--motor", "RE40",
+            "--json", str(out), "--timeseries", str(ts))
+    assert r.exit_code == 0, r.output
+    data = json.loads(out.read_text())
+    for k in quantities.METRIC_NAMES:
+        assert k in data
+    ref = aj.evaluate(aj.Design.make(251.0, k_p=564.0, theta_eq_deg=-1.0), catalog["RE40"], gait)
+    assert data["E_elec_J"] == pytest.approx(float(ref.E_elec_J), rel=1e-12)
+    assert data["feasible"] is True
+    table = np.genfromtxt(ts, delimiter=",", names=True)
+    assert table.shape == (gait.samples,) and "current_A" in table.dtype.names
+
+
+def test_rigid_infinite_ks_and_no_regen(tmp_path, run_cli):
+    out = tmp_path / "m.json"
+    r = run_cli("evaluate", "--topology", "rigid", "--n", "375", "--ks", "inf", "--no-regen", "--json", str(out))
+    assert r.exit_code == 0, r.output
+    data = json.loads(out.read_text())
+    assert data["design"]["k_s"] is None and data["regeneration"] is False
+    assert data["E_elec_noregen_J"] > data["E_elec_J"]
+
+
+def _bad_csv(tmp_path, kind):
+    p = tmp_path / f"{kind}.csv"
+    rows = [(t, 10 * math.sin(2 * math.pi * t), math.cos(2 * math.pi * t)) for t in np.arange(31) / 30]
+    if kind == "missing":
+        text = "time_s,ankle_angle_deg\n" + "\n".join(f"{t},{a}" for t, a, _ in rows)
+    elif kind == "nan":
+        rows[4] = (rows[4][0], float("nan"), 0.0)
+    elif kind == "order":
+        rows[4] = (0.0, 1.0, 0.0)
+    elif kind == "short":
+        rows = rows[:10]
+    if kind != "missing":
+        text = "time_s,ankle_angle_deg,ankle_moment_Nm_per_kg\n" + "\n".join(f"{t},{a},{m}" for t, a, m in rows)
+    p.write_text(text)
+    return str(p)
+
+
+@pytest.mark.parametrize("case", ["missing", "nan", "order", "short", "n0", "nneg", "ksneg", "kpneg", "motor",
+                                  "unreadable", "dir", "topology_mismatch", "badfloat", "motorsfile"])
+def test_bad_input_one_line_nonzero(tmp_path, case, run_cli):
+    base = ["evaluate", "--topology", "sea_ups", "--n", "250"]
+    args = {
+        "n0": ["evaluate", "--n", "0"],
+        "nneg": ["evaluate", "--n", "-3"],
+        "ksneg": base + ["--ks", "-10"],
+        "kpneg": base + ["--kp", "-1"],
+        "motor": base + ["--motor", "RE99"],
+        "unreadable": base + ["--gait", str(tmp_path / "none.csv")],
+        "dir": base + ["--gait", str(tmp_path)],
+        "topology_mismatch": ["evaluate", "--topology", "pea", "--n", "250", "--ks", "300"],
+        "badfloat": ["evaluate", "--n", "abc"],
+        "motorsfile": base + ["--motors-file", str(tmp_path / "none.toml")],
+    }.get(case) or base + ["--gait", _bad_csv(tmp_path, case)]
+    r = run_cli(*args)
+    assert r.one_line_error(), r.output
+    assert r.exception is None or isinstance(r.exception, SystemExit)
+
+
+def test_subprocess_error_is_one_line(tmp_path):
+    """The installed console script: one line on stderr, nothing on stdout, exit 2."""
+    p = subprocess.run([sys.executable, "-m", "ankle_jax", "evaluate", "--n", "-1"], capture_output=True, text=True)
+    assert p.returncode == 2
+    assert p.stdout == "" and len(p.stderr.strip().splitlines()) == 1 and "--n" in p.stderr
+
+
+@pytest.mark.parametrize("args, flag", [
+    (("--u-max", "-1"), "--u-max"), (("--smoothing", "0"), "--smoothing"), (("--switch-width", "-2"), "--switch-width"),
+    (("--mass", "0"), "--mass"), (("--harmonics", "0"), "--harmonics"), (("--samples", "10"), "--samples"),
+    (("--motor", "RE99"), "--motor"),
+])
+def test_library_fields_are_named_as_flags(run_cli, args, flag):
+    r = run_cli("evaluate", "--n", "250", *args)
+    assert r.one_line_error(f"error: {flag}: "), r.output
+
+
+# --- sweep ------------------------------------------------------------------------------------
+
+BASE = """
+topology = "sea"
+[axes]
+n = {logspace = [50, 800, 4]}
+k_s = [300, "inf"]
+"""
+
+
+@pytest.mark.parametrize("text, expect", [
+    (BASE.replace("{logspace = [50, 800, 4]}", "[]"), "error: axes.n: empty axis"),
+    ('motors = ["RE99"]\n' + BASE, "error: motors: unknown motor 'RE99'"),
+    (BASE + "[model]\nu_max = -1.0\n", "error: model.u_max: "),  # the TOML field, not a flag
+    (BASE + "[gait]\nmass = 0.0\n", "error: gait.mass: "),
+    (BASE + "n = [\n", "is not valid TOML"),
+])
+def test_sweep_bad_config_one_line_nothing_written(tmp_path, run_cli, text, expect):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(text)
+    r = run_cli("sweep", cfg, "-o", tmp_path / "x.h5", "--quiet")
+    assert r.one_line_error(expect), r.output
+    assert not (tmp_path / "x.h5").exists()
+
+
+def test_sweep_prints_and_refuses_another_sweep(tmp_path, run_cli):
+    cfg, other = tmp_path / "a.toml", tmp_path / "b.toml"
+    cfg.write_text(BASE)
+    other.write_text(BASE.replace("[50, 800, 4]", "[50, 800, 5]"))
+    r = run_cli("sweep", cfg, "-o", tmp_path / "c.h5", "--quiet")
+    assert r.exit_code == 0 and re.search(r"c\.h5: sea, 16 cells \(complete\); computed 16 cells", r.output), r.output
+    r = run_cli("sweep", other, "-o", tmp_path / "c.h5", "--quiet")
+    assert r.one_line_error("different sweep (grid differs)", "--overwrite"), r.output
+    for args, words in ((("--topology", "sea"), "--topology"), (("--shards", tmp_path / "s"), "--shards"),
+                        (("--cluster", "local:0"), "--cluster")):
+        cmd = ("sweep", cfg, "-o", tmp_path / "d.h5", *args) if words != "--shards" else ("sweep", *args)
+        r = run_cli(*cmd)
+        assert r.one_line_error(words), (args, r.output)
+
+
+def test_best_prints_each_motor(pea_cube, run_cli, tmp_path):
+    r = run_cli("best", pea_cube, "--top", "2", "--json", tmp_path / "b.json")
+    assert r.exit_code == 0 and "smallest motor with a feasible design" in r.output, r.output
+    assert len(json.loads((tmp_path / "b.json").read_text())["cubes"][0]["motors"]["RE40"]) == 2
+    assert run_cli("best", pea_cube, "--top", "0").one_line_error("--top")
+    assert run_cli("best", tmp_path / "none.h5").one_line_error("no such file")
+
+
+# --- refine -----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("args, word", [
+    (["--objective", "E_elec"], "--objective"),
+    (["--objective", "E_elec_J", "--weights", "E_elec_J=1"], "--weights"),
+    (["--integer-n", "--gear-ratios", "100"], "--gear-ratios"),
+    (["--gear-ratios", "100,x"], "--gear-ratios"),
+    (["--top", "0"], "--top"),
+    (["--steps", "0"], "--steps"),
+    (["--slack", "-1"], "--slack"),
+    (["--bounds", "n=9:1"], "--bounds"),
+])
+def test_refine_bad_flags_leave_the_cube_alone(pea_cube, copy_cube, run_cli, args, word):
+    path = copy_cube(pea_cube)
+    r = run_cli("refine", path, *args)
+    assert r.one_line_error(f"error: {word}"), r.output
+    assert cube.read_group(path, "refined") is None
+
+
+def test_refine_prints_and_stores(pea_cube, copy_cube, run_cli):
+    path = copy_cube(pea_cube)
+    r = run_cli("refine", path, "--top", "2", "--rounds", "2", "--steps", "10")
+    assert r.exit_code == 0 and "written to" in r.output and "RE40" in r.output, r.output
+    assert cube.read_group(path, "refined") is not None
+
+
+def test_refine_files_without_a_start(tmp_path, infeasible_cube, run_cli):
+    assert run_cli("refine", tmp_path / "nope.h5").one_line_error("no such file")
+    (tmp_path / "x.h5").write_text("not hdf5")
+    assert run_cli("refine", tmp_path / "x.h5").one_line_error("error: cube")
+    assert run_cli("refine", infeasible_cube).one_line_error("no feasible finished cell")
+
+
+# --- pareto, plot, report ---------------------------------------------------------------------
+
+@pytest.mark.parametrize("objectives, words", [
+    ("E_elec_J,bogus", "--objectives: unknown objective 'bogus'"),
+    ("E_elec_J", "--objectives: give 2 to 4"),
+    ("E_elec_J,n:sideways", "sense"),
+    ("E_elec_J,k_s", "axis 'k_s' is not in the cube"),
+])
+def test_pareto_bad_objectives(pea_cube, run_cli, objectives, words):
+    assert run_cli("pareto", pea_cube, "--objectives", objectives, "--no-store").one_line_error(words)
+
+
+def test_pareto_prints_and_writes_json(pea_cube, copy_cube, run_cli, tmp_path, infeasible_cube):
+    path = copy_cube(pea_cube)
+    r = run_cli("pareto", path, "--objectives", "E_elec_J,P_elec_peak_W", "--json", tmp_path / "f.json",
+                "--limit", "3")
+    assert r.exit_code == 0 and "Pareto-optimal feasible designs" in r.output and "more (see --json" in r.output
+    data = json.loads((tmp_path / "f.json").read_text())
+    assert data["senses"] == ["min", "min"] and len(data["designs"]) > 3
+    assert cube.read_group(path, "pareto") is not None
+    assert run_cli("pareto", infeasible_cube).one_line_error("no feasible design")
+    assert run_cli("pareto", tmp_path / "missing.h5").one_line_error("no such file")
+
+
+@pytest.mark.parametrize("args, words", [
+    (("feasibility", "{cube}", "--x", "k_s"), "axis 'k_s' is not in the cube"),
+    (("feasibility", "{cube}", "--x", "n", "--y", "n"), "two different axes"),
+    (("feasibility", "{cube}", "--fix", "k_s=100"), "axis 'k_s' is not in the cube"),
+    (("feasibility", "{cube}", "--fix", "motor=RE99"), "motor 'RE99'"),
+    (("feasibility", "{cube}", "--objective", "bogus"), "metric 'bogus'"),
+    (("pareto", "{cube}", "--objectives", "E_elec_J,nope"), "unknown objective 'nope'"),
+    (("power", "--topology", "pea", "--n", "-3"), "--n"),
+    (("efficiency", "--topology", "sea", "--n", "200", "--motor", "RE99"), "unknown motor"),
+])
+def test_plot_cli_bad_input(pea_cube, tmp_path, run_cli, args, words):
+    args = [a.format(cube=pea_cube) for a in args]
+    r = run_cli("plot", *args, "-o", tmp_path / "x")
+    assert r.one_line_error(words), r.output
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_report_cli(pea_cube, infeasible_cube, run_cli, tmp_path):
+    r = run_cli("report", pea_cube, "-o", tmp_path / "rep")
+    assert r.exit_code == 0 and "index.html" in r.output, r.output
+    assert run_cli("report", pea_cube, "-o", tmp_path / "a", "--objectives", "E_elec_J,bogus").one_line_error(
+        "--objectives: unknown objective 'bogus'")
+    assert run_cli("report", infeasible_cube, "-o", tmp_path / "b").one_line_error("no feasible design")
+    assert not (tmp_path / "b").exists()
+    for args in (("plot", "feasibility", infeasible_cube), ("plot", "pareto", infeasible_cube)):
+        assert run_cli(*args, "-o", tmp_path / "fig").one_line_error("no feasible design")
+    assert not (tmp_path / "fig.png").exists()
+    (tmp_path / "file").write_text("x")
+    assert run_cli("report", pea_cube, "-o", tmp_path / "file").one_line_error("-o: ", "not a directory")
+
+
+def test_reproduce_markdown_is_the_validation_page(run_cli, tmp_path):
+    """`ankle-jax reproduce --markdown` prints exactly the table of docs/validation.md."""
+    r = run_cli("reproduce", "--markdown", "--json", tmp_path / "t.json")
+    assert r.exit_code == 0, r.output
+    table = [ln for ln in r.output.splitlines() if ln.startswith("|")]
+    page = (ROOT / "docs" / "validation.md").read_text().splitlines()
+    start = page.index(table[0])
+    assert page[start:start + len(table)] == table
+    assert len(json.loads((tmp_path / "t.json").read_text())["rows"]) == len(table) - 2

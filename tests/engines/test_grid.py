@@ -1,0 +1,142 @@
+"""Sweep kernels and grid specs: the fast path against the reference kernel and the oracle, bad specs."""
+
+import dataclasses
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ankle_jax import grid, model, quantities
+from ankle_jax.errors import InputError
+from oracle import oracle
+
+METRICS = quantities.METRIC_NAMES
+
+
+def random_spec(rng, topology, options):
+    def axis(lo, hi, count, log=False):
+        v = np.sort(rng.uniform(lo, hi, count)) if not log else np.sort(np.exp(rng.uniform(np.log(lo), np.log(hi), count)))
+        return [float(x) for x in np.unique(v)]
+
+    axes = {"n": axis(40, 900, 5, log=True)}
+    if "compliance" in model.FREE[topology]:
+        axes["k_s"] = axis(80, 3000, 3, log=True) + ["inf"]
+    if "k_p" in model.FREE[topology]:
+        axes["k_p"] = [0.0] + axis(1, 1600, 3)
+        axes["theta_eq_deg"] = axis(-12, 12, 3)
+    return grid.GridSpec.from_dict({"topology": topology, "axes": axes, "gait": {"samples": 400},
+                                 "model": dataclasses.asdict(options), "run": {"chunk_cells": 48}})
+
+
+OTHER = model.ModelOptions(u_max=36.0, smoothing=0.02, parallel="bidirectional", switch_width=2.0)
+
+
+@pytest.mark.parametrize("topology,options,seed", [
+    ("sea_ups", model.ModelOptions(), 7), ("sea_ups", OTHER, 8), ("sea", model.ModelOptions(), 9), ("pea", OTHER, 10),
+])
+def test_fast_path_equals_reference_float64(g400, catalog, topology, options, seed):
+    """Every metric of the fast path agrees with vmap(model.evaluate) to 1e-6 relative, on random grids."""
+    rng = np.random.default_rng(seed)
+    spec = random_spec(rng, topology, options)
+    fast = grid.make_plan(spec, g400, catalog, kernel="fast", dtype=jnp.float64)
+    ref = grid.make_plan(spec, g400, catalog, kernel="reference", dtype=jnp.float64)
+    for cid in range(fast.n_chunks):
+        a, b = grid.compute_chunk(fast, cid), grid.compute_chunk(ref, cid)
+        for k in METRICS:
+            if k == "feasible":
+                near = np.zeros(a[k].shape, bool)
+                for r in model.CONSTRAINTS:
+                    near |= np.abs(b[r] - 1.0) < 1e-6
+                assert np.array_equal(a[k][~near], b[k][~near]), (topology, k)
+            else:
+                np.testing.assert_allclose(a[k], b[k], rtol=1e-6, atol=1e-12, err_msg=f"{topology} {k}")
+
+
+def test_fast_path_matches_oracle_on_random_cells(g400, catalog, x64):
+    spec = random_spec(np.random.default_rng(3), "sea_ups", model.ModelOptions())
+    plan = grid.make_plan(spec, g400, catalog, kernel="fast", dtype=jnp.float64)
+    angle, torque = np.asarray(g400.angle), np.asarray(g400.torque)
+    rng = np.random.default_rng(4)
+    for cid in rng.choice(plan.n_chunks, 3, replace=False):
+        out = grid.compute_chunk(plan, int(cid))
+        sl = grid.tile_slices(int(cid), [len(v) for v in plan.grid.values()], plan.cube_tile)
+        m, i, s, p, q = (int(rng.integers(x.stop - x.start)) for x in sl)
+        name = spec.motors[m]
+        mot = catalog[name]
+        ks = plan.grid["k_s"][sl[2].start + s]
+        design = dict(n=plan.grid["n"][i], compliance=0.0 if math.isinf(ks) else 1.0 / ks,
+                      k_p=plan.grid["k_p"][sl[3].start + p], theta_eq=math.radians(plan.grid["theta_eq_deg"][sl[4].start + q]))
+        want = oracle(design, {f.name: float(getattr(mot, f.name)) for f in dataclasses.fields(mot)}, angle, torque,
+                      float(g400.dt))
+        for k in METRICS:
+            got = out[k][m, i, s, p, q]
+            if k == "feasible":
+                assert bool(got) == want[k]
+            else:
+                np.testing.assert_allclose(got, want[k], rtol=1e-9, err_msg=k)
+
+
+BASE = """
+topology = "sea"
+[axes]
+n = {logspace = [50, 800, 4]}
+k_s = [300, "inf"]
+"""
+
+
+@pytest.mark.parametrize("case,expect", [
+    ("empty", "axes.n: empty axis"),
+    ("nan", "axes.n.linspace: bounds must be finite"),
+    ("reversed", "axes.n.linspace: bounds reversed"),
+    ("n0", "axes.n: gear ratios must be finite and > 0"),
+    ("count0", "count must be an integer >= 1"),
+    ("motor", "motors: unknown motor 'RE99'"),
+    ("topology", "topology: unknown topology 'spring'"),
+    ("notfree", "axes.k_p: not a free parameter of topology sea"),
+    ("missing", "axes.k_s: required for topology sea"),
+    ("ksneg", "axes.k_s: series stiffness must be > 0"),
+    ("unknown", "sweep config: unknown key 'axis'"),
+    ("toml", "is not valid TOML"),
+    ("reduce", "reduce: 'k_p' is not an axis"),
+])
+def test_bad_spec_names_the_field(tmp_path, case, expect):
+    text = {
+        "empty": BASE.replace("{logspace = [50, 800, 4]}", "[]"),
+        "nan": BASE.replace("{logspace = [50, 800, 4]}", "{linspace = [nan, 800, 4]}"),
+        "reversed": BASE.replace("{logspace = [50, 800, 4]}", "{linspace = [800, 50, 4]}"),
+        "n0": BASE.replace("{logspace = [50, 800, 4]}", "[0, 100]"),
+        "count0": BASE.replace("[50, 800, 4]", "[50, 800, 0]"),
+        "motor": 'motors = ["RE99"]\n' + BASE,
+        "topology": BASE.replace('"sea"', '"spring"'),
+        "notfree": BASE + "k_p = [0, 100]\n",
+        "missing": BASE.replace('k_s = [300, "inf"]', ""),
+        "ksneg": BASE.replace('[300, "inf"]', "[-5, 300]"),
+        "unknown": "axis = 3\n" + BASE,
+        "toml": BASE + "n = [\n",
+        "reduce": 'reduce = ["k_p"]\n' + BASE,
+    }[case]
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(text)
+    with pytest.raises(InputError) as e:
+        grid.GridSpec.load(cfg)
+    assert expect in str(e.value) and "\n" not in str(e.value)
+
+
+
+
+@pytest.mark.parametrize("model_doc,field", [({"u_max": -1.0}, "model.u_max"), ({"smoothing": 0.0}, "model.smoothing"),
+                                             ({"switch_width": -1.0}, "model.switch_width"),
+                                             ({"parallel": "both"}, "model.parallel")])
+def test_bad_model_options_name_the_toml_field(model_doc, field):
+    doc = {"topology": "sea", "axes": {"n": [100, 200], "k_s": [300]}, "model": model_doc}
+    with pytest.raises(InputError, match=field.replace(".", r"\.")):
+        grid.GridSpec.from_dict(doc)
+
+
+def test_default_grids_are_large_and_valid():
+    for topology in grid.DEFAULT_GRIDS:
+        spec = grid.GridSpec.default(topology)
+        assert spec.cells >= 10_000_000 and spec.motors == ("RE40", "RE50")
+    with pytest.raises(InputError, match="topology"):
+        grid.GridSpec.default("rigid")

@@ -1,0 +1,39 @@
+"""The registry of quantities is the one source of metric names, units and senses."""
+
+import math
+
+import numpy as np
+
+import ankle_jax as aj
+from ankle_jax import cube, model, quantities
+
+
+def test_metrics_come_from_the_registry():
+    assert model.Metrics._fields == (*quantities.METRIC_NAMES, "valid")
+    assert cube.METRICS == quantities.METRIC_NAMES
+    assert model.CONSTRAINTS == ("speed_ratio", "rms_torque_ratio", "peak_current_ratio", "voltage_ratio")
+    assert aj.quantities is quantities
+
+
+def test_every_quantity_has_units_sense_and_label():
+    for q in quantities.REGISTRY.values():
+        assert q.sense in ("min", "max") and q.label and q.storage_unit, q
+        assert (q.limit is not None) == (q.name in quantities.CONSTRAINTS)
+    assert quantities.get("mean_motor_efficiency").sense == "max" and quantities.get("k_s").sense == "max"
+    assert quantities.label("E_elec_J") == "E_elec_J [J]" and quantities.label("speed_ratio") == "speed_ratio"
+
+
+def test_one_conversion_constant_per_direction():
+    assert math.isclose(quantities.RPM_TO_RAD_S * quantities.RAD_S_TO_RPM, 1.0, rel_tol=1e-15)
+    assert quantities.RPM_TO_RAD_S == 2 * math.pi / 60
+
+
+def test_axis_map_and_inverse_of_make(x64):
+    assert set(model.AXIS_OF) == set(model.Design.__dataclass_fields__)
+    d = model.Design.make([250.0, 300.0], k_s=[400.0, math.inf], k_p=[560.0, 0.0], theta_eq_deg=[-1.0, 2.0])
+    back = d.to_axes()
+    assert back["k_s"][1] == math.inf and abs(back["k_s"][0] - 400.0) < 1e-9
+    assert abs(back["theta_eq_deg"][0] + 1.0) < 1e-12
+    again = model.Design.from_axes(back)
+    for field in model.AXIS_OF:
+        np.testing.assert_allclose(getattr(again, field), getattr(d, field), rtol=1e-12, atol=0)

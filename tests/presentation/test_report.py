@@ -1,0 +1,54 @@
+"""The report: all figures and an HTML page that references only files it wrote."""
+
+import re
+from html.parser import HTMLParser
+
+import numpy as np
+import pytest
+
+import ankle_jax as aj
+
+
+class Refs(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.refs = []
+
+    def handle_starttag(self, tag, attrs):
+        for k, v in attrs:
+            if k in ("src", "href", "data", "poster", "srcset"):
+                self.refs.append(v)
+
+
+def test_report_writes_figures_and_self_contained_html(pea_cube, tmp_path):
+    out = tmp_path / "rep"
+    res = aj.report(pea_cube, out, objectives="E_elec_J,P_elec_peak_W")
+    written = {p.name for p in out.iterdir()}
+    assert res.html == out / "index.html" and {p.name for p in res.files} == written
+    for stem in ("feasibility", "pareto", "power", "efficiency", "torque_angle"):
+        assert f"{stem}.png" in written and f"{stem}.pdf" in written
+    page = (out / "index.html").read_text()
+    p = Refs()
+    p.feed(page)
+    assert len(p.refs) >= 10
+    for ref in p.refs:
+        assert "/" not in ref and ":" not in ref, f"non-local reference {ref!r}"
+        assert ref in written, f"{ref} was not written by the report"
+    assert not re.search(r"url\(", page)  # no external CSS resources
+    # the page holds the best designs and the Pareto table, matching the cube's front
+    f = aj.pareto_front(pea_cube, ("E_elec_J", "P_elec_peak_W"), store=False)
+    assert f"Pareto front ({len(f)} designs" in page
+    assert "smallest motor with a feasible design" in page
+    best = f"{np.min(f.table['E_elec_J']):.4g}"
+    assert best in page
+
+
+def test_report_bad_input(pea_cube, infeasible_cube, tmp_path):
+    with pytest.raises(aj.InputError, match="unknown objective 'bogus'"):
+        aj.report(pea_cube, tmp_path / "a", objectives="E_elec_J,bogus")
+    with pytest.raises(aj.InputError, match="no feasible design"):
+        aj.report(infeasible_cube, tmp_path / "b")
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(aj.InputError, match="not a directory"):
+        aj.report(pea_cube, tmp_path / "file")
