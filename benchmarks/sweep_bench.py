@@ -7,6 +7,7 @@ k_p and θ_eq). Results go to benchmarks/results/<name>.json.
 
     PYTHONPATH=$PWD python3 benchmarks/sweep_bench.py                    # (a), (b), (c) only, ~1 min
     PYTHONPATH=$PWD python3 benchmarks/sweep_bench.py --e2e 1e8 --e2e 1e9r  # + the end-to-end runs
+    PYTHONPATH=$PWD python3 benchmarks/sweep_bench.py --methods fast --min-seconds 0.5 --results-dir /tmp  # a check
 """
 
 from __future__ import annotations
@@ -100,9 +101,9 @@ def numpy_metrics(n, compliance, k_p, theta, mot: dict, angle, torque, dt, u_max
 def run_numpy(spec, gait, catalog, batch=2048):
     import itertools
 
-    from ankle_jax import sweep
+    from ankle_jax import grid
 
-    ax = sweep.internal_axes(spec)
+    ax = grid.internal_axes(spec)
     angle, torque, dt = np.asarray(gait.angle), np.asarray(gait.torque), float(gait.dt)
     motors = {m: {k: float(v) for k, v in vars(catalog[m]).items()} for m in spec.motors}
     ks = ax["k_s"]
@@ -125,33 +126,31 @@ def run_numpy(spec, gait, catalog, batch=2048):
     return time.perf_counter() - t0, len(cells), {k: np.concatenate(v) for k, v in out.items()}
 
 
-def run_jax(spec, gait, catalog, kernel):
-    import jax
+def run_jax(spec, gait, catalog, kernel, min_seconds=2.0):
+    from ankle_jax import grid
 
-    from ankle_jax import sweep
-
-    plan = sweep.make_plan(spec, gait, catalog, kernel=kernel)
-    jax.block_until_ready(plan.fn(sweep.chunk_origin(plan, 0)))  # compile
+    plan = grid.make_plan(spec, gait, catalog, kernel=kernel)
+    # Compile through the timed call itself: compute_chunk runs in its own float64 context, and
+    # calling plan.fn outside it would compile a second variant, inside the timed loop.
+    grid.compute_chunk(plan, 0)
     t0, reps = time.perf_counter(), 0
-    while reps == 0 or time.perf_counter() - t0 < 2.0:  # at least 2 s, whole grids
-        outs = [sweep.compute_chunk(plan, c) for c in range(plan.n_chunks)]
+    while reps == 0 or time.perf_counter() - t0 < min_seconds:  # whole grids, for at least min_seconds
+        outs = [grid.compute_chunk(plan, c) for c in range(plan.n_chunks)]
         reps += 1
     return (time.perf_counter() - t0) / reps, spec.cells, outs
 
 
-def child(method: str, out_path: str):
-    from ankle_jax import gait as gait_mod
-    from ankle_jax import motor as motor_mod
-    from ankle_jax import sweep
+def child(method: str, out_path: str, min_seconds: float):
+    import ankle_jax as aj
 
-    spec = sweep.spec_from_dict(GRID)
-    gait = gait_mod.load(samples=spec.gait["samples"])
-    catalog = motor_mod.load_catalog()
+    spec = aj.GridSpec.from_dict(GRID)
+    gait = aj.load_gait(samples=spec.gait["samples"])
+    catalog = aj.load_catalog()
     if method == "numpy":
         secs, cells, res = run_numpy(spec, gait, catalog)
         sample = {k: float(v[0]) for k, v in res.items() if k != "feasible"}
     else:
-        secs, cells, res = run_jax(spec, gait, catalog, method)
+        secs, cells, res = run_jax(spec, gait, catalog, method, min_seconds)
         sample = {k: float(np.asarray(v).reshape(-1)[0]) for k, v in res[0].items() if k != "feasible"}
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     Path(out_path).write_text(json.dumps(dict(method=method, seconds=secs, cells=cells, rate=cells / secs,
@@ -186,14 +185,18 @@ def main():
     ap.add_argument("--e2e", action="append", default=[], choices=sorted(E2E))
     ap.add_argument("--workdir", default=None, help="Where the end-to-end cubes go (deleted after).")
     ap.add_argument("--name", default=None, help="Results file name (default: timestamp).")
+    ap.add_argument("--results-dir", default=str(HERE / "results"), help="Where the results file goes.")
+    ap.add_argument("--min-seconds", type=float, default=2.0,
+                    help="Repeat the JAX kernels' whole grid for at least this long.")
     args = ap.parse_args()
     if args.child:
-        return child(args.child, args.out)
+        return child(args.child, args.out, args.min_seconds)
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         for m in args.methods.split(","):
             out = Path(tmp) / f"{m}.json"
-            r = subprocess.run([sys.executable, __file__, "--child", m, "--out", str(out)], env=_env())
+            r = subprocess.run([sys.executable, __file__, "--child", m, "--out", str(out),
+                                "--min-seconds", str(args.min_seconds)], env=_env())
             if r.returncode == 0:
                 results[m] = json.loads(out.read_text())
                 print(f"{m:10s} {results[m]['rate']:12.4g} cells/s  peak RSS {results[m]['peak_rss_MB']:.0f} MB",
@@ -215,9 +218,10 @@ def main():
                      note="2-core CPU shared with other jobs unless stated"),
         grid=GRID, methods=results, ratios=ratios, end_to_end=ends,
     )
-    (HERE / "results").mkdir(exist_ok=True)
+    results_dir = Path(args.results_dir)
+    results_dir.mkdir(parents=True, exist_ok=True)
     name = args.name or datetime.datetime.now().strftime("%Y%m%dT%H%M%S")
-    path = HERE / "results" / f"{name}.json"
+    path = results_dir / f"{name}.json"
     path.write_text(json.dumps(doc, indent=2) + "\n")
     print("ratios", json.dumps(ratios), "->", path)
 
