@@ -10,6 +10,7 @@
    then a warm call).
 
 Run: PYTHONPATH=$PWD python3 benchmarks/refine_bench.py [--samples 1000] [--top 32] [--json out.json]
+A short check: PYTHONPATH=$PWD python3 benchmarks/refine_bench.py --samples 100 --top 2 --cli --workdir /tmp
 """
 
 from __future__ import annotations
@@ -23,20 +24,21 @@ import time
 import jax
 import numpy as np
 
+import ankle_jax as aj
 from ankle_jax import gait as gait_mod
-from ankle_jax import model, motor as motor_mod, refine as rf, reproduce as repro
+from ankle_jax import model, reproduce as repro
 
 CASES = (("sea", "RE50"), ("pea", "RE40"), ("sea_ups", "RE40"))
-BOUNDS = rf.Bounds(n=repro.RANGES["n"], k_s=repro.RANGES["k_s"], k_p=repro.RANGES["k_p"],
+BOUNDS = aj.Bounds(n=repro.RANGES["n"], k_s=repro.RANGES["k_s"], k_p=repro.RANGES["k_p"],
                    theta_eq_deg=repro.RANGES["theta_eq_deg"])
 #: Local probes: (half-width per axis, points per axis); n and k_s relative (log), k_p in N·m/rad, θ in °.
 PROBES = ((dict(n=0.05, k_s=0.10, k_p=50.0, theta_eq_deg=1.0), 11),
           (dict(n=0.01, k_s=0.02, k_p=10.0, theta_eq_deg=0.2), 11))
 
 
-def design_of(p: dict, size: int) -> model.Design:
+def design_of(p: dict, size: int) -> aj.Design:
     full = lambda k, v: np.broadcast_to(np.asarray(p.get(k, v), float), (size,))  # noqa: E731
-    return model.Design.make(full("n", 1.0), k_s=full("k_s", math.inf), k_p=full("k_p", 0.0),
+    return aj.Design.make(full("n", 1.0), k_s=full("k_s", math.inf), k_p=full("k_p", 0.0),
                              theta_eq_deg=full("theta_eq_deg", 0.0))
 
 
@@ -50,10 +52,9 @@ def coarse_starts(topology, motor, gait, top, points=8, slack=0.05, fill=False):
 
     fill: exactly K cells instead: the feasible ones by energy, then the least violating.
     """
-    free = [repro._AXES_OF[f] for f in model.FREE[topology]]
-    cells = mesh({k: repro._axis(k, *repro.RANGES[k], points) for k in free})
+    cells = mesh({k: repro._axis(k, *repro.RANGES[k], points) for k in model.free_axes(topology)})
     size = len(cells["n"])
-    m = model.evaluate_many(design_of(cells, size), motor, gait)
+    m = aj.evaluate_many(design_of(cells, size), motor, gait)
     worst = np.max(np.stack([getattr(m, c) for c in model.CONSTRAINTS]), axis=0)
     feas = np.flatnonzero(m.feasible)
     near = np.flatnonzero(~m.feasible & (worst <= 1 + slack))
@@ -67,7 +68,7 @@ def coarse_starts(topology, motor, gait, top, points=8, slack=0.05, fill=False):
 def local_probe(topology, motor, gait, best: dict, half: dict, points: int):
     """Best exactly feasible E_elec of a brute-force grid around ``best`` (clipped to BOUNDS)."""
     axes = {}
-    for k in [repro._AXES_OF[f] for f in model.FREE[topology]]:
+    for k in model.free_axes(topology):
         lo_b, hi_b = getattr(BOUNDS, k)
         c = best[k]
         if k in ("n", "k_s"):
@@ -77,7 +78,7 @@ def local_probe(topology, motor, gait, best: dict, half: dict, points: int):
             lo, hi = max(c - half[k], lo_b), min(c + half[k], hi_b)
             axes[k] = np.unique(np.concatenate([np.linspace(lo, hi, points), [c]]))
     cells = mesh(axes)
-    m = model.evaluate_many(design_of(cells, len(cells["n"])), motor, gait)
+    m = aj.evaluate_many(design_of(cells, len(cells["n"])), motor, gait)
     e = np.where(m.feasible, m.E_elec_J, np.inf)
     i = int(np.argmin(e))
     return float(e[i]), {k: float(v[i]) for k, v in cells.items()}, int(len(e))
@@ -89,12 +90,12 @@ def paper_cases(gait, catalog, top):
         motor = catalog[name]
         starts, grid_best, n_feas, n_near = coarse_starts(topology, motor, gait, top)
         t0 = time.perf_counter()
-        res = rf.refine(design_of(starts, len(starts["n"])), motor, gait, free=topology, bounds=BOUNDS)
+        res = aj.refine(design_of(starts, len(starts["n"])), motor, gait, free=topology, bounds=BOUNDS)
         t_ref = time.perf_counter() - t0
         fine = repro.optimize(topology, "eec", name, catalog, gait)
         i = int(np.nanargmin(np.where(res.feasible, res.objective, np.nan)))
         best = {k: float(v[i]) for k, v in res.design.items()}
-        check = model.evaluate(design_of(best, 1), motor, gait)  # independent exact re-check
+        check = aj.evaluate(design_of(best, 1), motor, gait)  # independent exact re-check
         e_ref = float(res.objective[i])
         probes = []
         for half, pts in PROBES:
@@ -132,20 +133,16 @@ def timing(gait, catalog, top, repeats=2):
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        res = rf.refine(d, stacked, gait, free=tuple(free), bounds=BOUNDS)
+        res = aj.refine(d, stacked, gait, free=tuple(free), bounds=BOUNDS)
         times.append(time.perf_counter() - t0)
     return dict(starts=len(motors), seconds_first_call=times[0], seconds_warm=min(times[1:]) if repeats > 1 else None,
                 reported=int(res.feasible.sum()), cpu_count=os.cpu_count())
 
 
 def cli_timing(samples, top, workdir):
-    """The real path: one coarse cube (8 per axis, both motors) per topology, then `ankle-jax refine`
-    on each (a separate command per cube, each compiling once). Times the refine commands only."""
-    from click.testing import CliRunner
-
-    from ankle_jax import sweep
-    from ankle_jax.cli import main as cli
-
+    """The real path: one coarse cube (8 per axis, both motors) per topology, then the pipeline of
+    `ankle-jax refine --top TOP --nearly-feasible` (aj.refine_cube: starting cells, refinement, the
+    'refined' group) on each. Times the refine calls only."""
     out = {}
     for topology in ("sea", "pea", "sea_ups"):
         axes = {"n": {"logspace": [50, 800, 8]}}
@@ -155,13 +152,19 @@ def cli_timing(samples, top, workdir):
             axes["k_p"] = {"linspace": [0, 1500, 8]}
             axes["theta_eq_deg"] = {"linspace": [-10, 10, 8]}
         path = os.path.join(workdir, f"bench_{topology}.h5")
-        spec = sweep.spec_from_dict({"topology": topology, "axes": axes, "motors": ["RE40", "RE50"],
-                                     "gait": {"samples": samples}})
-        sweep.run(spec, path, overwrite=True)
+        spec = aj.GridSpec.from_dict({"topology": topology, "axes": axes, "motors": ["RE40", "RE50"],
+                                      "gait": {"samples": samples}})
+        aj.sweep(spec, path, overwrite=True)
         t0 = time.perf_counter()
-        r = CliRunner().invoke(cli, ["refine", path, "--top", str(top), "--nearly-feasible"])
-        out[topology] = dict(seconds=time.perf_counter() - t0, exit_code=r.exit_code,
-                             summary=r.output.splitlines()[0] if r.output else "")
+        try:
+            r = aj.refine_cube(path, top=top, nearly_feasible=True)
+        except aj.InputError as e:  # e.g. no cell to start from: the command's one-line error, exit status 2
+            out[topology] = dict(seconds=time.perf_counter() - t0, exit_code=2, summary=f"error: {e}")
+            continue
+        out[topology] = dict(seconds=time.perf_counter() - t0, exit_code=0,
+                             summary=f"refined {len(r.motors)} starts in {r.seconds:.1f} s; objective "
+                                     f"{r.objective.label}; {int(r.result.feasible.sum())} feasible under the exact "
+                                     f"model, written to {path}:/refined")
     return out
 
 
@@ -172,11 +175,12 @@ def main():
     ap.add_argument("--top", type=int, default=32)
     ap.add_argument("--json", default=None)
     ap.add_argument("--skip-cases", action="store_true")
-    ap.add_argument("--cli", action="store_true", help="Also time the CLI on three coarse cubes (written to --workdir).")
+    ap.add_argument("--cli", action="store_true",
+                    help="Also time refining three coarse cubes, as `ankle-jax refine` does (written to --workdir).")
     ap.add_argument("--workdir", default="/tmp")
     args = ap.parse_args()
-    gait = gait_mod.load(samples=args.samples, harmonics=args.harmonics)
-    catalog = motor_mod.load_catalog()
+    gait = aj.load_gait(samples=args.samples, harmonics=args.harmonics)
+    catalog = aj.load_catalog()
     report = dict(samples=args.samples, harmonics=args.harmonics, top=args.top,
                   machine="2-core CPU shared with other jobs" if os.cpu_count() == 2 else f"{os.cpu_count()} CPUs")
     if not args.skip_cases:
