@@ -7,7 +7,8 @@ time of generating them is reported separately from the front's time.
 
     PYTHONPATH=. python3 benchmarks/pareto_bench.py [--cells 1e8] [--objectives 2] [--block 2097152]
 
-With ``--cube PATH`` it instead times ``pareto.cube_front`` on a real cube file.
+With ``--cube PATH`` it instead times ``aj.pareto_front`` on a real cube file (the cube read in
+blocks, the front and its designs' table; not stored in the cube).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import time
 
 import numpy as np
 
+import ankle_jax as aj
 from ankle_jax import pareto
 
 
@@ -47,14 +49,10 @@ def main():
     a = ap.parse_args()
     print(f"cpus visible: {os.cpu_count()} (shared with other jobs; times are noisy)")
     if a.cube:
-        from ankle_jax import cube as cube_mod
-
-        with cube_mod.open(a.cube) as c:
-            names = ("E_elec_J", "P_elec_peak_W", "reflected_inertia_kgm2", "rms_torque_ratio")[:a.objectives]
-            t0 = time.perf_counter()
-            f = pareto.cube_front(c, names, ("min",) * len(names), block_cells=a.block)
-            print(f"cube {a.cube}: {int(np.prod(c.shape)):.3g} cells, {len(f.index)} front points, "
-                  f"{time.perf_counter() - t0:.1f} s")
+        names = ("E_elec_J", "P_elec_peak_W", "reflected_inertia_kgm2", "rms_torque_ratio")[:a.objectives]
+        t0 = time.perf_counter()
+        f = aj.pareto_front(a.cube, [f"{n}:min" for n in names], store=False, block_cells=a.block)
+        print(f"cube {a.cube}: {f.cells:.3g} cells, {len(f)} front points, {time.perf_counter() - t0:.1f} s")
         return
     cells, k = int(a.cells), a.objectives
     t_gen = t_front = 0.0
