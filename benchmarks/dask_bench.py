@@ -8,6 +8,7 @@ cost, from which the scaling estimate for N machines (docs/distributed.md) is de
 benchmarks/results/<name>.json.
 
     PYTHONPATH=$PWD python3 benchmarks/dask_bench.py [--name dask]
+    PYTHONPATH=$PWD python3 benchmarks/dask_bench.py --quick --results-dir /tmp   # a check, seconds
 """
 
 from __future__ import annotations
@@ -35,6 +36,16 @@ k_p = {linspace = [0, 1500, 60]}
 theta_eq_deg = {linspace = [-10, 10, 40]}
 """  # 2 x 100 x 25 x 60 x 40 = 1.2e7 cells, all metrics
 
+#: --quick: the same kind of sweep, small enough to check that every path runs (5 chunks).
+QUICK_GRID = """topology = "sea_ups"
+gait.samples = 100
+run.chunk_cells = 1000
+axes.n = {logspace = [50, 800, 20]}
+axes.k_s = {logspace = [100, 2000, 4], rigid = true}
+axes.k_p = {linspace = [0, 1500, 6]}
+axes.theta_eq_deg = {linspace = [-10, 10, 4]}
+"""  # 2 x 20 x 5 x 6 x 4 = 4,800 cells
+
 
 def timed(cmd, env):
     t0 = time.perf_counter()
@@ -49,13 +60,13 @@ def writer_bandwidth(spec, workdir: Path) -> dict:
     """Cells/s the single writer stores (compressed HDF5, as in a sweep), on one chunk written repeatedly."""
     import numpy as np
 
-    from ankle_jax import cube, gait as gait_mod, motor, sweep
+    import ankle_jax as aj
+    from ankle_jax import cube, grid
 
-    g = gait_mod.load(samples=spec.gait["samples"])
-    plan = sweep.make_plan(spec, g, motor.load_catalog())
-    arrays = sweep.compute_chunk(plan, 0)
+    plan = grid.make_plan(spec, aj.load_gait(samples=spec.gait["samples"]), aj.load_catalog())
+    arrays = grid.compute_chunk(plan, 0)
     t0 = time.perf_counter()
-    sweep.compute_chunk(plan, 1)
+    grid.compute_chunk(plan, 1)
     compute_s = time.perf_counter() - t0
     w = cube.CubeWriter.create(workdir / "bw.h5", topology=spec.topology, grid=plan.grid, tile=plan.cube_tile,
                                meta={}, fingerprint="bench")
@@ -73,15 +84,18 @@ def writer_bandwidth(spec, workdir: Path) -> dict:
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--name", default="dask")
+    ap.add_argument("--results-dir", default=str(HERE / "results"), help="Where the results file goes.")
+    ap.add_argument("--quick", action="store_true", help="A 4,800-cell grid instead: checks that it runs.")
     args = ap.parse_args()
+    text = QUICK_GRID if args.quick else GRID
     env = dict(os.environ, PYTHONPATH=str(HERE.parent))
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
         cfg = d / "grid.toml"
-        cfg.write_text(GRID)
-        from ankle_jax import sweep
+        cfg.write_text(text)
+        import ankle_jax as aj
 
-        spec = sweep.load_spec(cfg)
+        spec = aj.GridSpec.load(cfg)
         runs = {}
         base = [sys.executable, "-m", "ankle_jax", "sweep", str(cfg), "--quiet", "--overwrite"]
         for name, extra in (("in_process", []), ("local2", ["--cluster", "local:2"]),
@@ -95,10 +109,11 @@ def main():
     out = {
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "load_avg": os.getloadavg()},
-        "cells": spec.cells, "grid": GRID, "runs": runs, "writer": bw,
+        "cells": spec.cells, "grid": text, "runs": runs, "writer": bw,
     }
-    (HERE / "results").mkdir(exist_ok=True)
-    path = HERE / "results" / f"{args.name}.json"
+    results_dir = Path(args.results_dir)
+    results_dir.mkdir(parents=True, exist_ok=True)
+    path = results_dir / f"{args.name}.json"
     path.write_text(json.dumps(out, indent=2) + "\n")
     print(f"wrote {path}")
 
