@@ -23,16 +23,15 @@ from pathlib import Path
 
 import numpy as np
 
+import ankle_jax as aj
 from ankle_jax import gait as gait_mod
-from ankle_jax import model, plots, reproduce
-from ankle_jax import motor as motor_mod
+from ankle_jax import plots, reproduce
 
 SWING = (62.0, 100.0)  # % gait cycle (Winter: toe-off at about 62 %)
 
 
-def design_of(params: dict) -> model.Design:
-    return model.Design.make(params.get("n", 1.0), k_s=params.get("k_s", math.inf), k_p=params.get("k_p", 0.0),
-                             theta_eq_deg=params.get("theta_eq_deg", 0.0))
+def design_of(params: dict) -> aj.Design:
+    return aj.Design.from_axes({"n": 1.0, **params})  # absent axes rigid: k_s inf, k_p 0, θ_eq 0
 
 
 def paper_designs() -> dict:
@@ -64,12 +63,12 @@ def main():
     a = ap.parse_args()
     out = Path(a.output)
     out.mkdir(parents=True, exist_ok=True)
-    gait = gait_mod.load(harmonics=a.harmonics)
-    catalog = motor_mod.load_catalog()
-    options = model.ModelOptions()
+    gait = aj.load_gait(harmonics=a.harmonics)
+    catalog = aj.load_catalog()
+    options = aj.ModelOptions()
 
     t0 = time.perf_counter()
-    optima, rows = reproduce.reproduce(catalog, gait, options)
+    optima, rows = aj.reproduce_table2(catalog, gait, options)
     print(f"Table II (ours vs paper), gait {gait.source}, {gait.harmonics} harmonics, {gait.samples} samples "
           f"({time.perf_counter() - t0:.0f} s); values in brackets violate a motor constraint")
     print(f"{'topology':8s} {'criterion':9s} {'motor':5s} {'quantity':15s} {'paper':>9s} {'ours':>9s}")
@@ -124,17 +123,17 @@ def main():
     for key in (("sea", "eec"), ("pea", "eec"), ("sea", "mec")):
         motor_name, params = designs[key]
         tabs[key] = {k: np.asarray(v, dtype=np.float64) for k, v in
-                     model.timeseries(design_of(params), catalog[motor_name], gait, options).items()}
+                     aj.timeseries(design_of(params), catalog[motor_name], gait, options).items()}
     sea, pea = swing_stats(tabs[("sea", "eec")]), swing_stats(tabs[("pea", "eec")])
     ok2 = sea["peak_elec_W"] > pea["peak_elec_W"] and sea["correlation"] > 0.9
     print(f"2. swing phase ({SWING[0]:.0f}-{SWING[1]:.0f} % GC), EEC SEA: |P_elec| peaks {sea['peak_elec_W']:.0f} W, "
           f"inertial power peaks {sea['peak_inertial_W']:.0f} W, correlation {sea['correlation']:.3f}, "
           f"Σ|P_inertial|/Σ|P_elec| = {sea['inertial_share']:.2f}; EEC PEA: |P_elec| peaks {pea['peak_elec_W']:.0f} W "
-          f"(reflected inertia SEA {float(model.evaluate(design_of(designs[('sea', 'eec')][1]), catalog[designs[('sea', 'eec')][0]], gait, options).reflected_inertia_kgm2):.2f} "
-          f"vs PEA {float(model.evaluate(design_of(designs[('pea', 'eec')][1]), catalog[designs[('pea', 'eec')][0]], gait, options).reflected_inertia_kgm2):.2f} kg·m², "
+          f"(reflected inertia SEA {float(aj.evaluate(design_of(designs[('sea', 'eec')][1]), catalog[designs[('sea', 'eec')][0]], gait, options).reflected_inertia_kgm2):.2f} "
+          f"vs PEA {float(aj.evaluate(design_of(designs[('pea', 'eec')][1]), catalog[designs[('pea', 'eec')][0]], gait, options).reflected_inertia_kgm2):.2f} kg·m², "
           f"paper 3.40 vs 0.96) -> {'OK' if ok2 else 'FAILS'}")
     motor_name, params = designs[("sea_ups", "eec")]
-    t = model.timeseries(design_of(params), catalog[motor_name], gait, options)
+    t = aj.timeseries(design_of(params), catalog[motor_name], gait, options)
     pe = np.asarray(t["electrical_power_W"])
     at = float(np.asarray(t["percent_gait"])[np.argmax(np.abs(pe))])
     ok3 = 50.0 <= at <= 60.0
