@@ -1,12 +1,12 @@
 """How Table II moves with the gait smoothing (Fourier harmonics): the README's table.
 
-Usage: python scripts/smoothing_table.py [K ...]   (default 6 8 10 12 16)
+Usage: python scripts/smoothing_table.py [K ...]   (default 6 8 10 12 16; one K, e.g. 8, for a check)
 Prints a Markdown table of the EEC/MEC energies, gear ratios, stiffnesses and peak powers.
 """
 
 import sys
 
-from ankle_jax import gait, motor, reproduce
+import ankle_jax as aj
 
 CELLS = [("sea", "eec", "E_elec_J"), ("sea", "eec", "k_s"), ("sea", "eec", "P_elec_peak_W"),
          ("sea", "mec", "k_s"), ("sea", "mec", "E_mech_abs_J"), ("pea", "eec", "E_elec_J"), ("pea", "eec", "k_p"),
@@ -15,10 +15,10 @@ CELLS = [("sea", "eec", "E_elec_J"), ("sea", "eec", "k_s"), ("sea", "eec", "P_el
 
 
 def main(ks):
-    cat = motor.load_catalog()
+    cat = aj.load_catalog()
     results = {}
     for k in ks:
-        _, rows = reproduce.reproduce(cat, gait.load(harmonics=k))
+        _, rows = aj.reproduce_table2(cat, aj.load_gait(harmonics=k))
         results[k] = {(r["topology"], r["criterion"], r["quantity"]): r for r in rows}
     print("| cell | paper | " + " | ".join(f"K={k}" for k in ks) + " |")
     print("|---|---|" + "---|" * len(ks))
