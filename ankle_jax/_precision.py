@@ -33,9 +33,24 @@ def float64():
         yield
 
 
+def _leaf_to_numpy(x):
+    return np.asarray(x) if isinstance(x, jax.Array) else x
+
+
 def to_numpy(tree):
-    """Every JAX array leaf of ``tree`` as a NumPy array (exact: the values and dtypes are kept)."""
-    return jax.tree_util.tree_map(lambda x: np.asarray(x) if isinstance(x, jax.Array) else x, tree)
+    """Every JAX array in ``tree`` as a NumPy array (exact: values and dtypes are kept).
+
+    Dicts, lists, tuples and named tuples keep their order and type (``jax.tree_util`` would
+    sort dict keys); registered pytrees (``Design``, ``Gait``, ``Motor``) have their leaves
+    converted; anything else is returned as it is.
+    """
+    if isinstance(tree, dict):
+        return type(tree)((k, to_numpy(v)) for k, v in tree.items())
+    if isinstance(tree, tuple) and hasattr(tree, "_fields"):
+        return type(tree)(*(to_numpy(v) for v in tree))
+    if isinstance(tree, (list, tuple)):
+        return type(tree)(to_numpy(v) for v in tree)
+    return jax.tree_util.tree_map(_leaf_to_numpy, tree)
 
 
 def in_float64(fn):

@@ -48,6 +48,18 @@ def test_float64_results_outside_the_context(tmp_path):
     assert abs(float(r.stdout) - 36.01) < 0.01
 
 
+def test_results_keep_their_order(gait, catalog):
+    """NumPy conversion at the API boundary keeps dict order (CSV headers, JSON keys) and types."""
+    import ankle_jax as aj
+
+    ts = aj.timeseries(aj.Design.make(250.0), catalog["RE40"], gait)
+    assert list(ts)[:3] == ["time_s", "percent_gait", "angle_rad"]
+    m = aj.evaluate(aj.Design.make(250.0), catalog["RE40"], gait)
+    assert isinstance(m, aj.Metrics) and m._fields[0] == "P_mech_peak_W"
+    d = aj.Design.make([250.0, 260.0])
+    assert isinstance(d, aj.Design) and list(d.to_axes()) == ["n", "k_s", "k_p", "theta_eq_deg"]
+
+
 def tutorial_cells() -> list[str]:
     return re.findall(r"```python\n(.*?)```", TUTORIAL.read_text(encoding="utf-8"), flags=re.S)
 
