@@ -9,6 +9,9 @@ and interruption behave exactly as in-process). No h5py object crosses a process
 A lost worker's tasks are rescheduled by Dask itself (up to ``distributed.scheduler.allowed-
 failures`` deaths per task); an interrupted client resumes like the in-process sweep, since the
 cube's ``done`` mask is only set after a chunk's data is on disk.
+
+Dask is an optional extra: this module imports without it, and asking for a cluster then is a
+one-line ``InputError``.
 """
 
 from __future__ import annotations
@@ -16,8 +19,6 @@ from __future__ import annotations
 import contextlib
 import os
 from collections.abc import Iterator
-
-from distributed import Client, LocalCluster, WorkerPlugin, as_completed
 
 from ankle_jax import cube, grid
 from ankle_jax.errors import InputError
@@ -54,29 +55,37 @@ def compute_remote(key: str, spec, gait, catalog, kernel: str, cid: int, shard_d
     return cid, None
 
 
-class PinCores(WorkerPlugin):
-    """Dask worker plugin: pin each worker of a host to its own share of the cores.
+def _distributed():
+    """The ``distributed`` package, or a one-line InputError when Dask is not installed."""
+    try:
+        import distributed
+    except ImportError:
+        raise InputError("scheduler/cluster", "Dask is not installed (pip install 'ankle-jax[dask]')") from None
+    return distributed
+
+
+def pin_cores(workers_per_host: int):
+    """A Dask worker plugin pinning each worker of a host to its own share of the cores.
 
     Worker i of ``workers_per_host`` gets cores [i·k, (i+1)·k) with k = cores // workers.
     Affinity only; the thread-pool sizes come from ``xla_env`` in the worker's environment.
     """
 
-    name = "ankle-jax-pin-cores"
+    class PinCores(_distributed().WorkerPlugin):
+        name = "ankle-jax-pin-cores"
 
-    def __init__(self, workers_per_host: int):
-        self.workers_per_host = workers_per_host
+        def setup(self, worker):
+            if not hasattr(os, "sched_setaffinity"):
+                return
+            cores = sorted(os.sched_getaffinity(0))
+            k = max(1, len(cores) // workers_per_host)
+            try:
+                i = int(str(worker.name).rsplit("-", 1)[-1]) % workers_per_host
+            except ValueError:
+                return
+            os.sched_setaffinity(0, set(cores[i * k:(i + 1) * k]) or set(cores))
 
-    def setup(self, worker):
-        if not hasattr(os, "sched_setaffinity"):
-            return
-        cores = sorted(os.sched_getaffinity(0))
-        k = max(1, len(cores) // self.workers_per_host)
-        try:
-            i = int(str(worker.name).rsplit("-", 1)[-1]) % self.workers_per_host
-        except ValueError:
-            return
-        mine = set(cores[i * k:(i + 1) * k]) or set(cores)
-        os.sched_setaffinity(0, mine)
+    return PinCores()
 
 
 def parse_cluster(value: str) -> int:
@@ -87,27 +96,35 @@ def parse_cluster(value: str) -> int:
     return int(n)
 
 
+def check_source(*, scheduler: str | None = None, cluster: str | None = None) -> None:
+    """Check the settings of a Dask chunk source before any work: not both, local:N, Dask installed."""
+    if scheduler and cluster:
+        raise InputError("scheduler/cluster", "give a scheduler or a cluster, not both")
+    if cluster:
+        parse_cluster(cluster)
+    _distributed()
+
+
 def local_cluster(workers: int, *, cores: int | None = None):
     """A ``LocalCluster`` of ``workers`` processes on loopback, each with its share of the cores."""
     if cores is None:
         cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     threads = max(1, cores // workers)
-    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+    return _distributed().LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                         dashboard_address=None, scheduler_kwargs={"dashboard": False}, env=xla_env(threads))
 
 
 def client_for(*, scheduler: str | None = None, cluster: str | None = None):
     """(client, cluster-to-close or None) for ``--scheduler ADDRESS`` or ``--cluster local:N``."""
-    if scheduler and cluster:
-        raise InputError("cluster", "give a scheduler or a cluster, not both")
+    check_source(scheduler=scheduler, cluster=cluster)
     if cluster:
         n = parse_cluster(cluster)
         lc = local_cluster(n)
-        client = Client(lc)
-        client.register_plugin(PinCores(n))
+        client = _distributed().Client(lc)
+        client.register_plugin(pin_cores(n))
         return client, lc
     try:
-        client = Client(scheduler, timeout="10s")
+        client = _distributed().Client(scheduler, timeout="10s")
     except (OSError, TimeoutError) as e:
         raise InputError("scheduler", f"cannot connect to {scheduler}: {e}") from None
     return client, None
@@ -131,7 +148,7 @@ def chunk_source(client, *, window_per_worker: int = 2):
                                  pure=False)
 
         inflight = {submit(c) for _, c in zip(range(window), pending)}
-        stream = as_completed(list(inflight))
+        stream = _distributed().as_completed(list(inflight))
         try:
             for fut in stream:
                 cid, arrays = fut.result()

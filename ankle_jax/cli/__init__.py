@@ -59,6 +59,7 @@ MODULES = (
     "refine",
     "pareto",
     "plot",
+    "plot_design",
     "report",
 )
 

@@ -3,6 +3,7 @@ and the helpers every command uses to write JSON and show progress."""
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import math
@@ -127,9 +128,9 @@ def jsonable(x):
 
 
 def progress_bar(label: str, total: int, quiet: bool):
-    """(bar, progress callback) — a click progress bar with percent, ETA and cells/s; (None, None) if quiet."""
+    """(context, progress callback): a click progress bar with percent, ETA and cells/s, or nothing if quiet."""
     if quiet:
-        return None, None
+        return contextlib.nullcontext(), None
     bar = click.progressbar(length=int(total), label=label, show_eta=True, show_percent=True, file=sys.stderr,
                             width=24, item_show_func=lambda r: r)
     state = {"last": 0.0, "first": None}

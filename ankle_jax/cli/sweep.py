@@ -14,13 +14,14 @@ from ankle_jax.errors import InputError
 
 DEFAULT_DIR = "out"
 ELASTIC = ("sea", "pea", "sea_ups")
-FLAGS = {"output": "-o", "shards": "--shards", "cluster": "--cluster", "scheduler": "--scheduler"}
+FLAGS = {"output": "-o", "shards": "--shards", "cluster": "--cluster", "scheduler": "--scheduler",
+         "scheduler/cluster": "--scheduler/--cluster"}
 
 
 def _run_one(spec, output, overwrite, quiet, kernel="fast", source=None, shards=None):
     bar, progress = progress_bar(f"{spec.topology} {spec.cells:.3g} cells", spec.cells, quiet)
     try:
-        with bar if bar is not None else contextlib.nullcontext():
+        with bar:
             res = workflows.sweep(spec, output, overwrite=overwrite, progress=progress, kernel=kernel, source=source,
                                   shards=shards)
     except workflows.Interrupted as e:
@@ -31,14 +32,31 @@ def _run_one(spec, output, overwrite, quiet, kernel="fast", source=None, shards=
 
 
 def _chunk_source(scheduler, cluster):
-    """In process (a null context) or a Dask chunk source with its client and cluster."""
+    """In process (a null context) or a Dask chunk source with its client and cluster (flags checked now)."""
     if not (scheduler or cluster):
         return contextlib.nullcontext()
-    try:
-        from ankle_jax import dask_sweep
-    except ImportError:
-        raise InputError("--scheduler/--cluster", "Dask is not installed (pip install 'ankle-jax[dask]')") from None
+    from ankle_jax import dask_sweep
+
+    dask_sweep.check_source(scheduler=scheduler, cluster=cluster)
     return dask_sweep.chunk_source_for(scheduler=scheduler, cluster=cluster)
+
+
+def _runs(config, output, topologies) -> list:
+    """(spec, cube path) of each sweep: CONFIG's, or the default grids' into a directory."""
+    if config is not None:
+        spec = grid.GridSpec.load(config)
+        if output:
+            return [(spec, Path(output))]
+        Path(DEFAULT_DIR).mkdir(exist_ok=True)
+        return [(spec, Path(DEFAULT_DIR) / f"sweep_{spec.topology}.h5")]
+    outdir = Path(output or DEFAULT_DIR)
+    if outdir.suffix == ".h5":
+        raise InputError("-o", f"without CONFIG, -o is a directory for one cube per topology, got {outdir}")
+    try:
+        outdir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError("-o", f"cannot create directory {outdir}: {e.strerror}") from None
+    return [(grid.GridSpec.default(t), outdir / f"sweep_{t}.h5") for t in topologies or ELASTIC]
 
 
 @click.command("sweep")
@@ -71,23 +89,9 @@ def sweep_cmd(config, output, topologies, overwrite, quiet, kernel, scheduler, c
         raise InputError("--shards", "only with CONFIG (one sweep, one shard directory)")
     if config is not None and topologies:
         raise InputError("--topology", "only without CONFIG (the config names its topology)")
-    source = _chunk_source(scheduler, cluster)  # checks the flags; starts nothing yet
-    if config is not None:
-        spec = grid.GridSpec.load(config)
-        out = Path(output) if output else Path(DEFAULT_DIR) / f"sweep_{spec.topology}.h5"
-        if not output:
-            out.parent.mkdir(parents=True, exist_ok=True)
-        runs = [(spec, out)]
-    else:
-        outdir = Path(output or DEFAULT_DIR)
-        if outdir.suffix == ".h5":
-            raise InputError("-o", f"without CONFIG, -o is a directory for one cube per topology, got {outdir}")
-        try:
-            outdir.mkdir(parents=True, exist_ok=True)
-        except OSError as e:
-            raise InputError("-o", f"cannot create directory {outdir}: {e.strerror}") from None
-        runs = [(grid.GridSpec.default(t), outdir / f"sweep_{t}.h5") for t in topologies or ELASTIC]
-    with source as source:
+    dask = _chunk_source(scheduler, cluster)  # starts nothing until entered
+    runs = _runs(config, output, topologies)
+    with dask as source:
         for spec, out in runs:
             if config is None:
                 click.echo(f"default grid {spec.topology}: {spec.cells:.3g} cells -> {out}", err=True)

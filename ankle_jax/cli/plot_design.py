@@ -1,0 +1,44 @@
+"""``ankle-jax plot power|efficiency|torque-angle``: the paper's Figs. 2–4 for one design."""
+
+from __future__ import annotations
+
+from ankle_jax import catalog as catalog_mod
+from ankle_jax import model, plots
+from ankle_jax.cli._options import (DESIGN_FLAGS, GAIT_FLAGS, MODEL_FLAGS, check_design, design_options, flags,
+                                    gait_options, load_gait, model_options)
+from ankle_jax.cli.plot import figure_stem, output_option, plot_group, save_figure
+
+_DESIGN_FIGURES = {"power": (plots.power_flows, "power flows over the gait cycle", 2),
+                   "efficiency": (plots.efficiency_map, "four-quadrant motor efficiency map with the operating points", 3),
+                   "torque-angle": (plots.torque_angle, "ankle torque-angle plot with the spring characteristic", 4)}
+
+
+def _design_cmd(kind):
+    draw, short, fig = _DESIGN_FIGURES[kind]
+
+    @plot_group.command(kind, help=f"{short[0].upper()}{short[1:]} (the paper's Fig. {fig}) for one design.",
+                        short_help=f"Fig. {fig}: {short}")
+    @design_options
+    @gait_options
+    @model_options
+    @output_option
+    @flags(DESIGN_FLAGS | GAIT_FLAGS | MODEL_FLAGS)
+    def cmd(topology, n, ks, kp, theta_eq, motor_name, gait_src, mass, stride_time, harmonics, samples, u_max,
+            smoothing, parallel, switch_width, motors_files, output):
+        check_design(topology, n, ks, kp, theta_eq)
+        stem = figure_stem(output)
+        options = model.ModelOptions(u_max=u_max, smoothing=smoothing, parallel=parallel, switch_width=switch_width)
+        motor = catalog_mod.load_catalog(*motors_files)[motor_name]
+        gait = load_gait(gait_src, mass, stride_time, harmonics, samples)
+        design = model.Design.make(n, k_s=ks, k_p=kp, theta_eq_deg=theta_eq)
+        title = plots.design_title(topology, motor_name, dict(n=n, k_s=ks, k_p=kp, theta_eq_deg=theta_eq))
+        extra = {"topology": topology} if kind == "torque-angle" else {}
+        save_figure(draw(design, motor, gait, options, title=title, **extra), stem)
+
+    return cmd
+
+
+#: Nothing at the top level: the commands are subcommands of ``ankle-jax plot``.
+COMMANDS = ()
+for _kind in _DESIGN_FIGURES:
+    _design_cmd(_kind)
