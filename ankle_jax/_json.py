@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import json
 import math
+from typing import Any
 
 import numpy as np
 
 
-def jsonable(x):
+def jsonable(x: Any) -> Any:
     """Plain-Python, JSON-safe copy: arrays to lists, numpy scalars to Python, inf/nan to strings."""
     if isinstance(x, dict):
         return {str(k): jsonable(v) for k, v in x.items()}
@@ -26,6 +27,6 @@ def jsonable(x):
     return x
 
 
-def dumps(x) -> str:
+def dumps(x: Any) -> str:
     """Sorted-key JSON of ``jsonable(x)``: equal inputs give equal strings (fingerprints)."""
     return json.dumps(jsonable(x), sort_keys=True)

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import contextlib
 import functools
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from typing import Any, TypeVar
 
 import jax
 import numpy as np
@@ -27,17 +28,21 @@ def _traced(args, kwargs) -> bool:
 
 
 @contextlib.contextmanager
-def float64():
+def float64() -> Iterator[None]:
     """Context in which JAX creates and computes float64 arrays (thread-local)."""
     with _enable_x64(True):
         yield
 
 
-def _leaf_to_numpy(x):
+T = TypeVar("T")
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _leaf_to_numpy(x: Any) -> Any:
     return np.asarray(x) if isinstance(x, jax.Array) else x
 
 
-def to_numpy(tree):
+def to_numpy(tree: T) -> T:
     """Every JAX array in ``tree`` as a NumPy array (exact: values and dtypes are kept).
 
     Dicts, lists, tuples and named tuples keep their order and type (``jax.tree_util`` would
@@ -53,7 +58,7 @@ def to_numpy(tree):
     return jax.tree_util.tree_map(_leaf_to_numpy, tree)
 
 
-def in_float64(fn):
+def in_float64(fn: F) -> F:
     """Run ``fn`` inside ``float64()`` and hand back NumPy arrays, so that a caller's own arithmetic
     on the results stays float64 outside the context; under a caller's jit/vmap trace ``fn``
     runs as traced (no context, traced arrays out)."""

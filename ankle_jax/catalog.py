@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Iterable, Mapping
 from pathlib import Path
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -49,7 +51,7 @@ class Catalog:
 
     names: tuple[str, ...]
     motors: Motor
-    entries: tuple[dict, ...]  # the raw TOML tables, for cube metadata
+    entries: tuple[dict[str, Any], ...]  # the raw TOML tables, for cube metadata
 
     def __getitem__(self, name: str) -> Motor:
         if name not in self.names:
@@ -57,7 +59,7 @@ class Catalog:
         i = self.names.index(name)
         return jax.tree_util.tree_map(lambda x: x[i], self.motors)
 
-    def subset(self, names) -> "Catalog":
+    def subset(self, names: Iterable[str]) -> "Catalog":
         for n in names:
             self[n]  # raises on unknown names
         idx = np.asarray([self.names.index(n) for n in names])
@@ -69,7 +71,7 @@ class Catalog:
 
 
 @in_float64
-def motor_from_table(name: str, table: dict) -> Motor:
+def motor_from_table(name: str, table: Mapping[str, Any]) -> Motor:
     """Validate one catalog entry; the message names the motor and the field."""
     values = {}
     for field, (attr, factor, check) in _FIELDS.items():
@@ -89,7 +91,7 @@ def motor_from_table(name: str, table: dict) -> Motor:
 
 
 @in_float64
-def from_tables(tables: dict[str, dict]) -> Catalog:
+def from_tables(tables: Mapping[str, Mapping[str, Any]]) -> Catalog:
     """A catalog of validated entries (name -> TOML table), ordered by rated power, then name."""
     motors = {n: motor_from_table(n, t) for n, t in tables.items()}
     names = tuple(sorted(motors, key=lambda n: (float(motors[n].rated_power), n)))

@@ -24,10 +24,12 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 
 import h5py
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ankle_jax import _hdf5, catalog as catalog_mod, gait as gait_mod, model, quantities
 from ankle_jax._json import dumps
@@ -97,20 +99,20 @@ class Cube:
     def regen(self) -> bool:
         return bool(self.meta.get("regen", True))
 
-    def close(self):
+    def close(self) -> None:
         self._f.close()
 
-    def __enter__(self):
+    def __enter__(self) -> "Cube":
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc) -> None:
         self.close()
 
     def __getitem__(self, name) -> h5py.Dataset:
         return self._f[name]
 
     # -- rebuilding the model inputs
-    def gait(self):
+    def gait(self) -> gait_mod.Gait:
         g = self.meta["gait"]
         out = gait_mod.load(g["source"], mass=g["mass"], stride_time=g.get("stride_time_arg"),
                             harmonics=g["harmonics"], samples=g["samples"])
@@ -118,7 +120,7 @@ class Cube:
             raise InputError("cube", f"gait {g['source']!r} changed since the sweep (sha256 differs)")
         return out
 
-    def catalog(self):
+    def catalog(self) -> catalog_mod.Catalog:
         names, entries = self.meta["motors"]["names"], self.meta["motors"]["entries"]
         return catalog_mod.from_tables(dict(zip(names, entries)))
 
@@ -129,7 +131,8 @@ class Cube:
     def _chunk_storage_slices(self, cid):
         return storage_slices(cid, self.grid_shape, self.tile, self.grid_axes, self.reduced_over)
 
-    def iter_blocks(self, names, *, block_cells: int = 1 << 22):
+    def iter_blocks(self, names: Iterable[str], *, block_cells: int = 1 << 22
+                    ) -> Iterator[tuple[np.ndarray, dict[str, np.ndarray]]]:
         """Yield (flat_index int64, {name: 1-D array}) over the finished cells, each once.
 
         Blocks are whole work chunks, merged until about ``block_cells`` cells.
@@ -153,7 +156,7 @@ class Cube:
         if idx_parts:
             yield np.concatenate(idx_parts), {n: np.concatenate(v) for n, v in val_parts.items()}
 
-    def designs(self, flat_index) -> dict:
+    def designs(self, flat_index: ArrayLike) -> dict[str, np.ndarray]:
         """Design parameters of cells (flat indices in storage order); reduced axes: the argmin."""
         flat = np.asarray(flat_index, dtype=np.int64).reshape(-1)
         coords = np.unravel_index(flat, self.shape) if flat.size else tuple(np.zeros(0, int) for _ in self.shape)
@@ -185,7 +188,7 @@ def _gather(ds, coords):
     return np.asarray([ds[tuple(int(c[i]) for c in coords)] for i in range(len(coords[0]))])
 
 
-def open(path) -> Cube:  # noqa: A001  (as builtins.open: the cube module's reader)
+def open(path: str | os.PathLike) -> Cube:  # noqa: A001  (as builtins.open: the cube module's reader)
     """Open a cube read-only; InputError for missing, unreadable, foreign or corrupted files."""
     return Cube(path)
 
@@ -203,8 +206,9 @@ class CubeWriter:
         self.done = f["done"][...].astype(bool)
 
     @classmethod
-    def create(cls, path, *, topology: str, grid: dict, tile, reduced_over=(), meta: dict, fingerprint: str,
-               metrics=METRICS, compression: str = "lzf", shards: str | None = None) -> "CubeWriter":
+    def create(cls, path: str | os.PathLike, *, topology: str, grid: dict[str, np.ndarray], tile: Sequence[int],
+               reduced_over: Sequence[str] = (), meta: dict, fingerprint: str, metrics: Sequence[str] = METRICS,
+               compression: str = "lzf", shards: str | None = None) -> "CubeWriter":
         """New cube at ``path`` (the caller removed or renamed any old file). ``grid``: full axes, storage order.
 
         With ``shards`` (a directory, relative to the cube's or absolute) every metric is an HDF5
@@ -263,7 +267,7 @@ class CubeWriter:
         return cls(f, grid_shape, tile, grid_axes, reduced_over)
 
     @classmethod
-    def resume(cls, path) -> "CubeWriter":
+    def resume(cls, path: str | os.PathLike) -> "CubeWriter":
         """Reopen an existing cube for writing (clearing a killed writer's flags)."""
         _hdf5.clear_write_flags(path)
         f = _hdf5.h5write(path, libver="latest")
@@ -276,10 +280,10 @@ class CubeWriter:
             raise
         return w
 
-    def chunk_slices(self, cid):
+    def chunk_slices(self, cid: int) -> tuple[slice, ...]:
         return storage_slices(cid, self.grid_shape, self.tile, self.grid_axes, self.reduced_over)
 
-    def write_chunk(self, cid: int, arrays: dict | None):
+    def write_chunk(self, cid: int, arrays: dict[str, np.ndarray] | None) -> None:
         """Store one chunk (arrays shaped like its storage slab), flush, then mark it done, flush.
 
         ``arrays`` None: the chunk's shard file is already complete (sharded cubes); only mark it.
@@ -292,7 +296,7 @@ class CubeWriter:
         self._f.flush()
         self.done[int(cid)] = True
 
-    def close(self):
+    def close(self) -> None:
         self._f.close()
 
 
@@ -309,7 +313,7 @@ def _compression(compression: str) -> dict:
     return comp
 
 
-def write_shard(path, arrays: dict, compression: str = "lzf") -> None:
+def write_shard(path: str | os.PathLike, arrays: dict[str, np.ndarray], compression: str = "lzf") -> None:
     """Write one chunk's arrays as a shard file, atomically (temp file, then rename)."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
@@ -344,7 +348,7 @@ def _check_cube(path):
         pass
 
 
-def write_group(path, name: str, arrays: dict, attrs: dict) -> None:
+def write_group(path: str | os.PathLike, name: str, arrays: dict[str, ArrayLike], attrs: dict) -> None:
     """(Re)write the top-level group ``name`` of an existing cube; the metrics are not touched."""
     if name in AXES or name in METRICS or name in ("grid", "done") or name.startswith("argmin_") or "/" in name:
         raise InputError("cube group", f"{name!r} is reserved")
@@ -379,7 +383,7 @@ def _write_group(f, name, arrays, attrs):
     g.attrs["_json_attrs"] = json.dumps(json_keys)
 
 
-def read_group(path, name: str):
+def read_group(path: str | os.PathLike, name: str) -> tuple[dict[str, np.ndarray], dict] | None:
     """(arrays, attrs) of an extra group, or None when the cube has no such group."""
     with Cube(path) as c:
         f = c._f

@@ -7,6 +7,8 @@ maps those names to its flags.
 
 from __future__ import annotations
 
+import os
+
 
 class InputError(ValueError):
     """Bad user input: a one-line message that names the offending field.
@@ -27,7 +29,7 @@ class DifferentSweepError(InputError):
     """The output cube holds another sweep (refused unless the caller asks to overwrite)."""
 
 
-def read_toml(path, field: str) -> dict:
+def read_toml(path: str | os.PathLike, field: str) -> dict:
     """Parse a TOML file at the boundary; unreadable or invalid files are one-line InputErrors."""
     import tomllib
 

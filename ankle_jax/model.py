@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable, Mapping
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.typing import ArrayLike, DTypeLike
 
 import numpy as np
 
@@ -59,7 +61,8 @@ class Design:
 
     @classmethod
     @in_float64
-    def make(cls, n, *, k_s=math.inf, k_p=0.0, theta_eq_deg=0.0, dtype=jnp.float64) -> "Design":
+    def make(cls, n: ArrayLike, *, k_s: ArrayLike = math.inf, k_p: ArrayLike = 0.0, theta_eq_deg: ArrayLike = 0.0,
+             dtype: DTypeLike = jnp.float64) -> "Design":
         """Constructor in catalog units (k_s in N·m/rad, ``inf`` = rigid; θ_eq in degrees); float64 by default."""
         n, k_s, k_p, th = jnp.broadcast_arrays(*(jnp.asarray(v, dtype) for v in (n, k_s, k_p, theta_eq_deg)))
         return cls(
@@ -70,7 +73,7 @@ class Design:
         )
 
     @classmethod
-    def from_axes(cls, axes: dict, *, dtype=jnp.float64) -> "Design":
+    def from_axes(cls, axes: Mapping[str, ArrayLike], *, dtype: DTypeLike = jnp.float64) -> "Design":
         """``make`` from a mapping of axis values (n required; absent axes as ``ABSENT``)."""
         return cls.make(axes["n"], **{a: axes.get(a, v) for a, v in ABSENT.items()}, dtype=dtype)
 
@@ -82,7 +85,7 @@ class Design:
         return dict(n=np.asarray(self.n), k_s=k_s, k_p=np.asarray(self.k_p),
                     theta_eq_deg=np.rad2deg(np.asarray(self.theta_eq)))
 
-    def astype(self, dtype) -> "Design":
+    def astype(self, dtype: DTypeLike) -> "Design":
         return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), self)
 
 
@@ -129,11 +132,12 @@ evaluate``) and ``valid`` (the design is inside the model's domain)."""
 CONSTRAINTS = quantities.CONSTRAINTS
 
 
-def _peak_ratio(x, limit):
+def _peak_ratio(x: jax.Array, limit: ArrayLike) -> jax.Array:
     return jnp.max(jnp.abs(x)) / limit
 
 
-def constraint_ratios(d: Drive, motor: Motor, options: "ModelOptions", peak=_peak_ratio):
+def constraint_ratios(d: Drive, motor: Motor, options: "ModelOptions",
+                      peak: Callable[[jax.Array, ArrayLike], jax.Array] = _peak_ratio) -> jax.Array:
     """Constraint ratios of eqs. (8)–(11) in ``CONSTRAINTS`` order, (4,); feasible iff all ≤ 1.
 
     Peak speed / max speed, RMS motor torque k_t·I / continuous torque (eq. 9), peak current /
@@ -166,27 +170,27 @@ def simulate(design: Design, motor: Motor, gait: Gait, options: ModelOptions = M
     )
 
 
-def electrical_power(d: Drive, motor: Motor):
+def electrical_power(d: Drive, motor: Motor) -> jax.Array:
     """Terminal power U·I, W (eq. 13's integrand)."""
     return d.voltage * d.current
 
 
-def electrical_energy(d: Drive, motor: Motor, dt):
+def electrical_energy(d: Drive, motor: Motor, dt: ArrayLike) -> jax.Array:
     """E_elec of eq. (13), J: ∫(R·I + k_t·θ̇_m)·I dt; ∫L·İ·I dt = 0 over a periodic stride (motor.py)."""
     return jnp.sum((motor.R * d.current + motor.k_t * d.speed) * d.current) * dt
 
 
-def inertial_power(d: Drive, motor: Motor):
+def inertial_power(d: Drive, motor: Motor) -> jax.Array:
     """Power into the reflected drivetrain inertia, (J_m + J_tr)·θ̈_m·θ̇_m, W (Fig. 2)."""
     return motor.inertia * d.accel * d.speed
 
 
-def motor_output_power(d: Drive, motor: Motor):
+def motor_output_power(d: Drive, motor: Motor) -> jax.Array:
     """Rotor mechanical power (k_t·I − v_m·θ̇_m)·θ̇_m = (T_m + J·θ̈_m)·θ̇_m, W (Fig. 3)."""
     return (motor.k_t * d.current - motor.nu * d.speed) * d.speed
 
 
-def losses(d: Drive, motor: Motor, dt):
+def losses(d: Drive, motor: Motor, dt: ArrayLike) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
     """Stride energies of each loss and of the work, J: (joule, viscous, gearbox, mech work)."""
     joule = jnp.sum(motor.R * d.current * d.current) * dt
     viscous = jnp.sum(motor.nu * d.speed * d.speed) * dt
@@ -195,7 +199,7 @@ def losses(d: Drive, motor: Motor, dt):
     return joule, viscous, gearbox, work
 
 
-def is_valid(design: Design):
+def is_valid(design: Design) -> jax.Array:
     """Design inside the model's domain: n > 0, compliance ≥ 0, k_p ≥ 0, all finite."""
     leaves = (design.n, design.compliance, design.k_p, design.theta_eq)
     finite = jnp.all(jnp.stack([jnp.isfinite(x) for x in leaves]), axis=0)
@@ -231,7 +235,7 @@ def metrics_of(traj: Trajectory, design: Design, motor: Motor, gait: Gait, optio
 
 
 @in_float64
-def timeseries(design: Design, motor: Motor, gait: Gait, options: ModelOptions = ModelOptions()) -> dict:
+def timeseries(design: Design, motor: Motor, gait: Gait, options: ModelOptions = ModelOptions()) -> dict[str, np.ndarray]:
     """Named time series of one design over the stride (material of Figs. 2–4), SI units."""
     tr = simulate(design, motor, gait, options)
     d = tr.drive

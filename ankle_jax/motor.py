@@ -20,6 +20,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.typing import ArrayLike, DTypeLike
 
 
 @jax.tree_util.register_dataclass
@@ -41,15 +42,15 @@ class Motor:
     rated_power: jax.Array
 
     @property
-    def inertia(self):
+    def inertia(self) -> jax.Array:
         """Motor plus gearbox inertia at the motor shaft, J_m + J_tr."""
         return self.J_m + self.J_tr
 
-    def astype(self, dtype) -> "Motor":
+    def astype(self, dtype: DTypeLike) -> "Motor":
         return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), self)
 
 
-def efficiency_factor(power, eta, width: float = 0.0):
+def efficiency_factor(power: ArrayLike, eta: ArrayLike, width: float = 0.0) -> jax.Array:
     """C of eq. (5): 1/η_tr when the gearbox transmits power to the load, η_tr when it is driven back."""
     if width == 0.0:
         return jnp.where(power > 0, 1.0 / eta, eta)
@@ -70,7 +71,7 @@ class Drive(NamedTuple):
     factor: jax.Array  # C (eq. 5)
 
 
-def drive(load, kinematics, n, motor: Motor, *, switch_width: float = 0.0) -> Drive:
+def drive(load: jax.Array, kinematics: jax.Array, n: ArrayLike, motor: Motor, *, switch_width: float = 0.0) -> Drive:
     """Gearbox and DC motor (eqs. 4–7) for a load torque (4, N) and gearbox kinematics (3, N)."""
     speed, accel, jerk = n * kinematics[0], n * kinematics[1], n * kinematics[2]
     power = load[0] * kinematics[0]

@@ -18,11 +18,13 @@ stiffnesses as "spring size") and derived quantities (peak motor speed). Fronts 
 
 from __future__ import annotations
 
-from typing import Iterable, NamedTuple
+from collections.abc import Iterable, Sequence
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ankle_jax import quantities
 from ankle_jax._precision import in_float64
@@ -188,7 +190,8 @@ def _first_of_duplicates(index: np.ndarray, g: np.ndarray) -> np.ndarray:
 
 
 @in_float64
-def nondominated(values, senses=None, *, duplicates: str = "first", index=None) -> np.ndarray:
+def nondominated(values: ArrayLike, senses: Sequence[str] | None = None, *, duplicates: str = "first",
+                 index: ArrayLike | None = None) -> np.ndarray:
     """Boolean mask of the exact Pareto front of ``values`` (N, k); senses default to all 'min'.
 
     NaN rows are never on the front. ``duplicates`` as in the module docstring (``index``
@@ -266,7 +269,8 @@ def _grid_filter(g: np.ndarray, others: np.ndarray, *, passes: int = 3) -> np.nd
 
 
 @in_float64
-def front_of_blocks(blocks: Iterable[tuple[np.ndarray, np.ndarray]], senses, *, duplicates: str = "first") -> Front:
+def front_of_blocks(blocks: Iterable[tuple[np.ndarray, np.ndarray]], senses: Sequence[str], *,
+                    duplicates: str = "first") -> Front:
     """Exact front over a stream of (flat_index (b,), values (b, k)) blocks; memory ~ one block + the front."""
     senses = tuple(senses)
     if duplicates not in DUPLICATES:
@@ -307,7 +311,8 @@ def front_of_blocks(blocks: Iterable[tuple[np.ndarray, np.ndarray]], senses, *, 
 
 
 @in_float64
-def front(values, senses=None, *, index=None, duplicates: str = "first", block: int = 1 << 20) -> Front:
+def front(values: ArrayLike, senses: Sequence[str] | None = None, *, index: ArrayLike | None = None,
+          duplicates: str = "first", block: int = 1 << 20) -> Front:
     """``front_of_blocks`` over an in-memory array, cut into blocks of ``block`` rows."""
     values = np.asarray(values, dtype=np.float64)
     senses = tuple(senses) if senses is not None else ("min",) * values.shape[1]

@@ -21,7 +21,9 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any, TypeVar
 
 import matplotlib
 import numpy as np
@@ -29,10 +31,15 @@ from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 from matplotlib.ticker import FuncFormatter, MaxNLocator
+from numpy.typing import ArrayLike
 
 from ankle_jax import model, quantities, springs
 from ankle_jax._precision import float64, in_float64
 from ankle_jax.errors import InputError
+from ankle_jax.gait import Gait
+from ankle_jax.motor import Motor
+
+F = TypeVar("F", bound=Callable[..., Any])
 
 RPM = quantities.RAD_S_TO_RPM
 STYLE = {"font.size": 9, "axes.titlesize": 9, "axes.labelsize": 9, "legend.fontsize": 8,
@@ -42,11 +49,10 @@ STYLE = {"font.size": 9, "axes.titlesize": 9, "axes.labelsize": 9, "legend.fonts
 CONSTRAINT_COLORS = {"speed_ratio": "#f4c7c3", "rms_torque_ratio": "#c9daf8", "peak_current_ratio": "#fce8b2",
                      "voltage_ratio": "#d9d2e9"}
 CONSTRAINT_LABELS = {c: quantities.get(c).limit for c in quantities.CONSTRAINTS}
-AXIS_LABELS = {"n": "gear ratio n", "k_s": "series stiffness k_s [N·m/rad]", "k_p": "parallel stiffness k_p [N·m/rad]",
-               "theta_eq_deg": "equilibrium angle θ_eq [°]", "motor": "motor"}
+AXIS_LABELS = {"motor": "motor", **{q.name: q.axis_label for q in quantities.AXES}}
 
 
-def save(fig, stem) -> list[Path]:
+def save(fig: Figure, stem: str | Path) -> list[Path]:
     """Write ``stem``.png and ``stem``.pdf; returns both paths."""
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
@@ -56,12 +62,12 @@ def save(fig, stem) -> list[Path]:
     return paths
 
 
-def _figure(w=7.0, h=4.0, **kw):
+def _figure(w: float = 7.0, h: float = 4.0, **kw):
     fig = Figure(figsize=(w, h))
     return fig, fig.subplots(**kw)
 
 
-def styled(f):
+def styled(f: F) -> F:
     """Run a figure function under the house style (paper-size fonts), leaving global rcParams alone,
     with the model in float64 (as ``evaluate``)."""
 
@@ -72,7 +78,7 @@ def styled(f):
     return wrapper
 
 
-def design_title(topology, motor_name, design_params: dict) -> str:
+def design_title(topology: str, motor_name: str, design_params: dict) -> str:
     p = design_params
     ks = p.get("k_s", math.inf)
     parts = [f"{topology.upper().replace('_', '+')}, {motor_name}, n = {p['n']:.4g}"]
@@ -98,7 +104,8 @@ def _edge(color):
 # Fig. 2: power flows
 
 @styled
-def power_flows(design, motor, gait, options=model.ModelOptions(), *, title: str = "", ax=None):
+def power_flows(design: model.Design, motor: Motor, gait: Gait, options: model.ModelOptions = model.ModelOptions(), *,
+                title: str = "", ax=None) -> Figure:
     """The paper's Fig. 2 for one design: power flows over the gait cycle, W."""
     t = _table(design, motor, gait, options)
     fig, ax = _figure(7.0, 3.6) if ax is None else (ax.figure, ax)
@@ -120,7 +127,7 @@ def power_flows(design, motor, gait, options=model.ModelOptions(), *, title: str
 # ---------------------------------------------------------------------------------------------
 # Fig. 3: motor efficiency map
 
-def motor_powers(speed, torque, motor):
+def motor_powers(speed: ArrayLike, torque: ArrayLike, motor: Motor) -> tuple[np.ndarray, np.ndarray]:
     """Steady-state DC motor at speed ω (rad/s) delivering torque T (N·m): (P_mech, P_elec) in W.
 
     I = (T + ν·ω)/k_t and U = R·I + k_t·ω (eq. 7 without L·İ), P_mech = T·ω, P_elec = U·I.
@@ -130,7 +137,7 @@ def motor_powers(speed, torque, motor):
     return torque * speed, (r * current + k_t * speed) * current
 
 
-def efficiency(speed, torque, motor):
+def efficiency(speed: ArrayLike, torque: ArrayLike, motor: Motor) -> np.ndarray:
     """Four-quadrant motor efficiency: P_mech/P_elec motoring, P_elec/P_mech generating, 0 otherwise."""
     p_mech, p_elec = motor_powers(np.asarray(speed, dtype=np.float64), np.asarray(torque, dtype=np.float64), motor)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -140,7 +147,8 @@ def efficiency(speed, torque, motor):
 
 
 @in_float64
-def motor_efficiencies(design, motor, gait, options=model.ModelOptions()) -> dict[str, float]:
+def motor_efficiencies(design: model.Design, motor: Motor, gait: Gait,
+                       options: model.ModelOptions = model.ModelOptions()) -> dict[str, float]:
     """Mean motor efficiency over a stride by four definitions (operating points with inertia).
 
     net:      model.Metrics.mean_motor_efficiency, net rotor work / net electrical energy per
@@ -169,7 +177,8 @@ def motor_efficiencies(design, motor, gait, options=model.ModelOptions()) -> dic
 
 
 @styled
-def efficiency_map(design, motor, gait, options=model.ModelOptions(), *, title: str = "", ax=None):
+def efficiency_map(design: model.Design, motor: Motor, gait: Gait, options: model.ModelOptions = model.ModelOptions(),
+                   *, title: str = "", ax=None) -> Figure:
     """The paper's Fig. 3 for one design: efficiency over (speed, torque) with the stride's operating points."""
     t = _table(design, motor, gait, options)
     speed = t["motor_speed_rad_s"]
@@ -210,8 +219,8 @@ def efficiency_map(design, motor, gait, options=model.ModelOptions(), *, title: 
 # Fig. 4: torque-angle
 
 @styled
-def torque_angle(design, motor, gait, options=model.ModelOptions(), *, topology: str = "pea", title: str = "",
-                 ax=None):
+def torque_angle(design: model.Design, motor: Motor, gait: Gait, options: model.ModelOptions = model.ModelOptions(),
+                 *, topology: str = "pea", title: str = "", ax=None) -> Figure:
     """The paper's Fig. 4: ankle moment (plantarflexion +) against angle (dorsiflexion +) over the stride,
     with the parallel spring's characteristic (eq. 2/3) or the series spring's (slope k_s, through the
     stance point where the motor moves slowest; its intercept moves with the motor)."""
@@ -264,7 +273,8 @@ def torque_angle(design, motor, gait, options=model.ModelOptions(), *, topology:
 # Pareto fronts
 
 @styled
-def pareto_front(values, objectives, *, senses=None, background=None, title: str = ""):
+def pareto_front(values: ArrayLike, objectives: Sequence[str], *, senses: Sequence[str] | None = None,
+                 background: np.ndarray | None = None, title: str = "") -> Figure:
     """2-D front (staircase), or for 3–4 objectives every 2-D projection coloured by a remaining objective.
 
     ``values`` (m, k) on the front; ``background`` optional (b, k) feasible points drawn in grey.
@@ -324,7 +334,7 @@ def _tick_formatter(values):
 
 
 @styled
-def feasibility(sl: dict, *, title: str = ""):
+def feasibility(sl: dict, *, title: str = "") -> Figure:
     """Plot a ``feasibility_slice``: objective colours where feasible, binding-constraint shades elsewhere."""
     best, binding = sl["best"], sl["binding"]
     nx, ny = best.shape

@@ -25,7 +25,7 @@ class Quantity:
     attribute (UDUNITS spelling, "1" for ratios); sense: "min" or "max" as an objective;
     label: a short description; limit: for a constraint ratio, the limit it measures (the
     design is feasible when every ratio is ≤ 1); dtype: how a cube stores it (None: not
-    stored, derived when read).
+    stored, derived when read); symbol: the paper's symbol, for axis labels.
     """
 
     name: str
@@ -35,11 +35,13 @@ class Quantity:
     label: str
     limit: str | None = None
     dtype: str | None = "float32"
+    symbol: str = ""
 
     @property
     def axis_label(self) -> str:
-        """'label [unit]' for figure axes and table headers."""
-        return f"{self.label} [{self.unit}]" if self.unit else self.label
+        """'label symbol [unit]' for figure axes and table headers."""
+        text = f"{self.label} {self.symbol}".strip()
+        return f"{text} [{self.unit}]" if self.unit else text
 
 
 _Q = Quantity
@@ -60,10 +62,10 @@ METRICS = (
 )
 #: Design axes of a grid (catalog units: k_s in N·m/rad with inf = rigid, θ_eq in degrees).
 AXES = (
-    _Q("n", "", "1", "min", "gear ratio", dtype=None),
-    _Q("k_s", "N·m/rad", "N*m/rad", "max", "series stiffness", dtype=None),  # stiffer = smaller spring
-    _Q("k_p", "N·m/rad", "N*m/rad", "min", "parallel stiffness", dtype=None),
-    _Q("theta_eq_deg", "°", "degree", "min", "parallel spring equilibrium angle", dtype=None),
+    _Q("n", "", "1", "min", "gear ratio", dtype=None, symbol="n"),
+    _Q("k_s", "N·m/rad", "N*m/rad", "max", "series stiffness", dtype=None, symbol="k_s"),  # stiffer = smaller
+    _Q("k_p", "N·m/rad", "N*m/rad", "min", "parallel stiffness", dtype=None, symbol="k_p"),
+    _Q("theta_eq_deg", "°", "degree", "min", "equilibrium angle", dtype=None, symbol="θ_eq"),
 )
 #: Objectives derived from stored metrics when a cube is read.
 DERIVED = (

@@ -27,7 +27,7 @@ class ReportFiles(NamedTuple):
     """The page and every file ``report`` wrote."""
 
     html: Path
-    files: list
+    files: list[Path]
 
 def _fmt(v) -> str:
     if isinstance(v, (bool, np.bool_)):
@@ -47,7 +47,8 @@ def _table_html(rows: list[dict], cols: list[str]) -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
-def report(cube_path, outdir, *, objectives: str = "E_elec_J,P_elec_peak_W", top: int = 5) -> ReportFiles:
+def report(cube_path: str | Path, outdir: str | Path, *, objectives: str = "E_elec_J,P_elec_peak_W",
+           top: int = 5) -> ReportFiles:
     """Write a cube's figures (PNG + PDF) and ``index.html`` into ``outdir``."""
     out = Path(outdir)
     if out.exists() and not out.is_dir():

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -65,7 +66,8 @@ def _axis(name, lo, hi, points):
     return np.linspace(lo, hi, points)
 
 
-def zoom_search(objective, axes: dict, fixed: dict, *, points=(16, 9, 9, 9)) -> dict:
+def zoom_search(objective: Callable[[dict], tuple], axes: dict[str, tuple[float, float]], fixed: dict, *,
+                points: Sequence[int] = (16, 9, 9, 9)) -> dict[str, float]:
     """Minimize ``objective(params) -> (value, ok)`` over a grid of ``axes`` refined around the best.
 
     ``axes`` maps a parameter to its (lo, hi) range; each round spans ±2 cells of the last
@@ -127,7 +129,8 @@ def optimize(topology: str, criterion: str, motor_name: str, catalog: Catalog, g
 
 
 @in_float64
-def reproduce(catalog: Catalog, gait: Gait, options: model.ModelOptions = model.ModelOptions(), *, regen: bool = True):
+def reproduce(catalog: Catalog, gait: Gait, options: model.ModelOptions = model.ModelOptions(), *,
+              regen: bool = True) -> tuple[dict[tuple[str, str], Optimum | None], list[dict]]:
     """All of Table II. Returns (optima keyed like PAPER, rows for the JSON)."""
     optima = {}
     for topology in ("sea", "pea", "sea_ups"):

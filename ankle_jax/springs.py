@@ -8,7 +8,9 @@ compliance; PEA sets k_p and θ_eq; SEA+UPS sets all three.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
+from jax.typing import ArrayLike
 
 #: Smoothing of the unidirectional spring's engagement, an angle in rad (paper: s = 0.01).
 DEFAULT_SMOOTHING = 0.01
@@ -18,7 +20,7 @@ BIDIRECTIONAL = "bidirectional"
 PARALLEL_KINDS = (UNIDIRECTIONAL, BIDIRECTIONAL)
 
 
-def _compose(f: tuple, angle: jnp.ndarray) -> jnp.ndarray:
+def _compose(f: tuple, angle: jax.Array) -> jax.Array:
     """Time derivatives of F(θ(t)) from F, F', F'', F''' at θ(t) (Faà di Bruno to 3rd order)."""
     f0, f1, f2, f3 = f
     th1, th2, th3 = angle[1], angle[2], angle[3]
@@ -32,11 +34,12 @@ def _compose(f: tuple, angle: jnp.ndarray) -> jnp.ndarray:
     )
 
 
-def parallel_torque(angle, k_p, theta_eq, *, kind: str = UNIDIRECTIONAL, smoothing: float = DEFAULT_SMOOTHING):
+def parallel_torque(angle: ArrayLike, k_p: ArrayLike, theta_eq: ArrayLike, *, kind: str = UNIDIRECTIONAL,
+                    smoothing: float = DEFAULT_SMOOTHING) -> jax.Array:
     """Parallel spring torque T_s and its time derivatives, (4, N).
 
     Unidirectional: the smooth form ½ k_p (x + √(x² + s²)), x = θ − θ_eq, which tends to
-    eq. (2) as s → 0 (the printed eq. 3 does not; see NOTES.md). Bidirectional: k_p·x.
+    eq. (2) as s → 0 (the printed eq. 3 does not; docs: the model). Bidirectional: k_p·x.
     """
     x = angle[0] - theta_eq
     if kind == BIDIRECTIONAL:
@@ -51,12 +54,12 @@ def parallel_torque(angle, k_p, theta_eq, *, kind: str = UNIDIRECTIONAL, smoothi
     return _compose((f0, f1, f2, f3), angle)
 
 
-def load_torque(torque, angle, k_p, theta_eq, **parallel):
+def load_torque(torque: ArrayLike, angle: ArrayLike, k_p: ArrayLike, theta_eq: ArrayLike, **parallel) -> jax.Array:
     """Gearbox load torque T_l = T + T_s (eq. 1) with its time derivatives, (4, N)."""
     return torque + parallel_torque(angle, k_p, theta_eq, **parallel)
 
 
-def gearbox_kinematics(load, angle, compliance):
+def gearbox_kinematics(load: jax.Array, angle: ArrayLike, compliance: ArrayLike) -> jax.Array:
     """Gearbox output angle derivatives θ̇_g, θ̈_g, θ⃛_g, shape (3, N).
 
     Hooke's law through the series spring: θ_g = θ + T_l / k_s, so eq. (6) is

@@ -96,6 +96,15 @@ def test_the_check_fails_on_an_upward_import(tmp_path):
     assert any("module ankle_jax.stray is in no layer" in f for f in found)
 
 
+def test_every_package_is_shipped():
+    """A wheel holds the packages pyproject lists: each package directory must be there."""
+    import tomllib
+
+    listed = set(tomllib.loads((PACKAGE.parent / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {module_name(PACKAGE, p) for p in PACKAGE.rglob("__init__.py")}
+    assert found <= listed, sorted(found - listed)
+
+
 def test_public_api_is_explicit():
     names = ankle_jax.__all__
     assert len(set(names)) == len(names)

@@ -9,12 +9,16 @@ product of the axes is never materialized. ``make_plan`` builds the jitted chunk
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import DTypeLike
 
 from ankle_jax._precision import in_float64
+from ankle_jax.catalog import Catalog
+from ankle_jax.gait import Gait
 from ankle_jax.grid._kernels import KERNELS, Arrays, _fast_parts, electrical_peaks, internal_axes
 from ankle_jax.grid._spec import SPRING_AXES, GridSpec
 from ankle_jax.grid._tiles import tile_grid
@@ -44,14 +48,14 @@ class Plan:
     """Everything a chunk needs; ``compute_chunk(plan, cid)`` is pure (no file access)."""
 
     spec: GridSpec
-    grid: dict  # cube grid axes (storage order, motor first) -> values
-    tile: tuple  # internal spring tile (ts, tp, tq)
-    cube_tile: tuple  # tile over the cube's grid axes
+    grid: dict[str, np.ndarray]  # cube grid axes (storage order, motor first) -> values
+    tile: tuple[int, int, int]  # internal spring tile (ts, tp, tq)
+    cube_tile: tuple[int, ...]  # tile over the cube's grid axes
     n_chunks: int
-    fn: object  # jitted origin -> dict of arrays
+    fn: Callable[[np.ndarray], dict]  # jitted: tile origin -> dict of device arrays
     kernel: str
-    gait: object = None  # what the plan was built from, so a remote worker can rebuild it
-    catalog: object = None
+    gait: Gait | None = None  # what the plan was built from, so a remote worker can rebuild it
+    catalog: Catalog | None = None
     shard_dir: str | None = None  # absolute; set by ankle_jax.sweep for sharded cubes (chunk writers write there)
 
 
@@ -81,7 +85,8 @@ def _reduce(metrics: dict, reduce_dims: tuple[int, ...], objective: str):
 
 
 @in_float64
-def make_plan(spec: GridSpec, gait, catalog, *, kernel: str = "fast", dtype=jnp.float32) -> Plan:
+def make_plan(spec: GridSpec, gait: Gait, catalog: Catalog, *, kernel: str = "fast",
+              dtype: DTypeLike = jnp.float32) -> Plan:
     arr = Arrays(spec, gait, catalog, dtype)
     tile = choose_tile(spec)
     internal = internal_axes(spec)
@@ -131,7 +136,7 @@ def chunk_origin(plan: Plan, cid: int) -> np.ndarray:
     return np.asarray([p * t for p, t in zip(pos, plan.tile)], dtype=np.int32)
 
 
-def finish_chunk(plan: Plan, cid: int, raw: dict) -> dict:
+def finish_chunk(plan: Plan, cid: int, raw: dict) -> dict[str, np.ndarray]:
     """Trim a tile's arrays to the grid, drop absent axes: the chunk's storage slab."""
     internal = internal_axes(plan.spec)
     origin = chunk_origin(plan, cid)
@@ -152,6 +157,6 @@ def finish_chunk(plan: Plan, cid: int, raw: dict) -> dict:
 
 
 @in_float64
-def compute_chunk(plan: Plan, cid: int) -> dict:
+def compute_chunk(plan: Plan, cid: int) -> dict[str, np.ndarray]:
     """The pure per-chunk function: chunk id -> {dataset name: NumPy slab} (storage order)."""
     return finish_chunk(plan, cid, jax.device_get(plan.fn(chunk_origin(plan, cid))))

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -33,16 +34,16 @@ class GridSpec:
     """A validated sweep: topology, axes (catalog units; k_s inf = rigid), gait, motors, model."""
 
     topology: str
-    axes: dict  # present grid axes (storage order, no motor) -> float64 array
+    axes: dict[str, np.ndarray]  # present grid axes (storage order, no motor) -> float64 array
     motors: tuple[str, ...]
     motors_files: tuple[str, ...] = ()
-    gait: dict = dataclasses.field(default_factory=dict)  # source, mass, stride_time, harmonics, samples
+    gait: dict[str, Any] = dataclasses.field(default_factory=dict)  # source, mass, stride_time, harmonics, samples
     options: model.ModelOptions = model.ModelOptions()
     regen: bool = True
     reduce: tuple[str, ...] = ()
     chunk_cells: int = DEFAULT_CHUNK_CELLS
     compression: str = "lzf"
-    source: dict = dataclasses.field(default_factory=dict)  # the TOML document as given
+    source: dict[str, Any] = dataclasses.field(default_factory=dict)  # the TOML document as given
 
     @property
     def objective(self) -> str:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import jax
@@ -23,8 +24,8 @@ from ankle_jax.refinement._smooth import Scales
 class RefineResult(NamedTuple):
     """Per start (NumPy arrays, leading axis B). Report only rows with ``feasible``."""
 
-    design: dict  # n, k_s (inf = rigid), k_p, theta_eq_deg of the chosen design
-    metrics: dict  # exact float64 metrics of the chosen design (model.Metrics fields)
+    design: dict[str, np.ndarray]  # n, k_s (inf = rigid), k_p, theta_eq_deg of the chosen design
+    metrics: dict[str, np.ndarray]  # exact float64 metrics of the chosen design (model.Metrics fields)
     feasible: np.ndarray  # exact feasibility of the chosen design
     objective: np.ndarray  # exact objective of the chosen design
     start_objective: np.ndarray  # exact objective of the start as given
@@ -55,7 +56,7 @@ _exact = jax.jit(_exact_impl, static_argnums=3)
 
 
 @in_float64
-def exact_metrics(design: model.Design, motors: Motor, gait: Gait, options: model.ModelOptions) -> dict:
+def exact_metrics(design: model.Design, motors: Motor, gait: Gait, options: model.ModelOptions) -> dict[str, np.ndarray]:
     """Exact float64 metrics of a batch of designs, each with its own motor (NumPy dict)."""
     m = _exact(design.astype(jnp.float64), motors.astype(jnp.float64), gait, options)
     return {k: np.asarray(v) for k, v in m._asdict().items()}
@@ -167,12 +168,12 @@ def refine(
     gait: Gait,
     options: RefineOptions = RefineOptions(),
     *,
-    free="sea_ups",
+    free: str | Sequence[str] | np.ndarray = "sea_ups",
     objective: Objective | str | dict | None = None,
     bounds: Bounds = Bounds(),
     model_options: model.ModelOptions = model.ModelOptions(),
     integer_n: bool = False,
-    gear_ratios=None,
+    gear_ratios: Sequence[float] | np.ndarray | None = None,
 ) -> RefineResult:
     """Refine a batch of starting designs (1-D leaves, B of them); see the module note.
 

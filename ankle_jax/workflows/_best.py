@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 
 import numpy as np
 
@@ -21,10 +22,10 @@ class BestDesigns:
     regen: bool
     complete: bool
     cells: int
-    reduced_over: list
-    motors: dict  # motor -> rows, best first (empty: no feasible design)
+    reduced_over: list[str]
+    motors: dict[str, list[dict]]  # motor -> rows, best first (empty: no feasible design)
     smallest_feasible_motor: str | None
-    refined: list  # rows of the cube's 'refined' group
+    refined: list[dict]  # rows of the cube's 'refined' group
     refined_attrs: dict | None
 
     def as_dict(self) -> dict:
@@ -70,7 +71,7 @@ def rescore(c: cube.Cube, flat: np.ndarray, gait, catalog, options):
 
 
 @in_float64
-def best_designs(path, top: int = 5) -> BestDesigns:
+def best_designs(path: str | os.PathLike, top: int = 5) -> BestDesigns:
     """The ``top`` best feasible designs of each motor of a cube, re-scored in float64.
 
     Candidates are the best cells by the stored (float32) objective; each is re-evaluated with

@@ -8,7 +8,10 @@ import numpy as np
 
 from ankle_jax import cube as cube_mod
 from ankle_jax import pareto
+from ankle_jax.catalog import Catalog
 from ankle_jax.errors import InputError
+from ankle_jax.gait import Gait
+from ankle_jax.model import ModelOptions
 from ankle_jax.workflows._best import BestDesigns, best_designs
 from ankle_jax.workflows._feasibility import default_y, feasibility_slice
 from ankle_jax.workflows._pareto import check_objectives_in_cube, objective_blocks, pareto_front, stored_front
@@ -29,9 +32,9 @@ class ReportContents(NamedTuple):
     front: dict  # the Pareto table (stored group when it matches, else computed)
     background: np.ndarray  # (b, k) sample of the feasible designs' objective values
     feasibility: dict  # feasibility_slice over (x, y)
-    gait: object
-    catalog: object
-    options: object
+    gait: Gait
+    catalog: Catalog
+    options: ModelOptions
 
 
 def _background(c, names) -> np.ndarray:
