@@ -13,6 +13,7 @@ import pytest
 
 import ankle_jax as aj
 from ankle_jax import cube, quantities
+from grids import SEA_TOML
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -98,12 +99,7 @@ def test_library_fields_are_named_as_flags(run_cli, args, flag):
 
 # --- sweep ------------------------------------------------------------------------------------
 
-BASE = """
-topology = "sea"
-[axes]
-n = {logspace = [50, 800, 4]}
-k_s = [300, "inf"]
-"""
+BASE = SEA_TOML
 
 
 @pytest.mark.parametrize("text, expect", [

@@ -9,6 +9,7 @@ import pytest
 
 from ankle_jax import grid, model, quantities
 from ankle_jax.errors import InputError
+from grids import SEA_TOML
 from oracle import oracle
 
 METRICS = quantities.METRIC_NAMES
@@ -77,12 +78,7 @@ def test_fast_path_matches_oracle_on_random_cells(g400, catalog, x64):
                 np.testing.assert_allclose(got, want[k], rtol=1e-9, err_msg=k)
 
 
-BASE = """
-topology = "sea"
-[axes]
-n = {logspace = [50, 800, 4]}
-k_s = [300, "inf"]
-"""
+BASE = SEA_TOML
 
 
 @pytest.mark.parametrize("case,expect", [
