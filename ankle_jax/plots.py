@@ -57,8 +57,8 @@ def save(fig: Figure, stem: str | Path) -> list[Path]:
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
     paths = [stem.with_suffix(".png"), stem.with_suffix(".pdf")]
-    for p in paths:
-        fig.savefig(p, bbox_inches="tight")
+    for p in paths:  # at the house resolution (savefig runs outside the figure functions' style context)
+        fig.savefig(p, bbox_inches="tight", dpi=STYLE["savefig.dpi"])
     return paths
 
 
