@@ -79,6 +79,19 @@ def clear_write_flags(path) -> bool:
     return True
 
 
+def trim_to_eoa(path) -> None:
+    """Cut a cleanly closed file back to its end of allocation (space a writer reserved but did not use)."""
+    with builtins.open(path, "r+b") as f:
+        buf = f.read(48)
+        if len(buf) < 48 or buf[:8] != b"\x89HDF\r\n\x1a\n" or buf[8] not in (2, 3) or buf[11] != 0:
+            return
+        if int.from_bytes(buf[44:48], "little") != _lookup3(bytes(buf[:44])):
+            return
+        eoa = int.from_bytes(buf[28:36], "little")
+        if 48 <= eoa < os.fstat(f.fileno()).st_size:
+            f.truncate(eoa)
+
+
 @contextlib.contextmanager
 def writer_lock(path):
     """Exclusive lock on ``<path>.lock`` for the whole write session (one writer per cube)."""

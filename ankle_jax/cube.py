@@ -22,6 +22,9 @@ as h5clear would. The file opens with h5py and with xarray (engine="h5netcdf").
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import itertools
 import json
 import os
 from collections.abc import Iterable, Iterator, Sequence
@@ -33,7 +36,7 @@ from numpy.typing import ArrayLike
 
 from ankle_jax import _hdf5, catalog as catalog_mod, gait as gait_mod, model, quantities
 from ankle_jax._json import dumps
-from ankle_jax.errors import InputError
+from ankle_jax.errors import InputError, StorageError
 from ankle_jax.grid._tiles import storage_slices, tile_grid
 
 FORMAT = "1"
@@ -41,6 +44,10 @@ AXES = ("motor", *(q.name for q in quantities.AXES))
 METRICS = quantities.METRIC_NAMES
 writer_lock = _hdf5.writer_lock
 _STR = h5py.string_dtype("utf-8")
+#: HDF5's Fletcher-32 checksum filter on every metric dataset (a standard filter: h5py and xarray read it)
+_CHECKSUM = {"fletcher32": True}
+#: bytes reserved on disk per chunk beyond its data (HDF5's metadata of the chunk and the done flag)
+_RESERVE_MARGIN = 1 << 20
 
 
 # ---------------------------------------------------------------------------------------------
@@ -148,13 +155,23 @@ class Cube:
             grids = np.meshgrid(*[np.arange(s.start, s.stop) for s in sl], indexing="ij")
             idx_parts.append(np.ravel_multi_index([g.ravel() for g in grids], self.shape).astype(np.int64))
             for n in names:
-                val_parts[n].append(np.asarray(self._f[n][sl]).reshape(-1))
+                val_parts[n].append(self._read(n, sl).reshape(-1))
             count += int(np.prod(sub))
             if count >= block_cells:
                 yield np.concatenate(idx_parts), {n: np.concatenate(v) for n, v in val_parts.items()}
                 idx_parts, val_parts, count = [], {n: [] for n in names}, 0
         if idx_parts:
             yield np.concatenate(idx_parts), {n: np.concatenate(v) for n, v in val_parts.items()}
+
+    def _read(self, name: str, sl) -> np.ndarray:
+        """``self[name][sl]``; a chunk failing its checksum (or unreadable) is a one-line StorageError."""
+        try:
+            return np.asarray(self._f[name][sl])
+        except OSError:
+            where = ", ".join(f"{a}[{s.start}:{s.stop}]" for a, s in zip(self.axes, sl)) if isinstance(sl, tuple) else ""
+            raise StorageError("cube", f"{self.path}: dataset {name!r} is damaged (checksum mismatch or unreadable "
+                                       f"chunk{' at ' + where if where else ''}); rerun the sweep to recompute it"
+                               ) from None
 
     def designs(self, flat_index: ArrayLike) -> dict[str, np.ndarray]:
         """Design parameters of cells (flat indices in storage order); reduced axes: the argmin."""
@@ -166,7 +183,7 @@ class Cube:
             if a in by_axis:
                 out[a] = self.axes[a][by_axis[a]]
             elif a in self.reduced_over:
-                idx = _gather(self._f[f"argmin_{a}"], coords)
+                idx = _gather(self, f"argmin_{a}", coords)
                 vals = self.grid[a]
                 out[a] = np.where(idx >= 0, vals[np.clip(idx, 0, len(vals) - 1)], np.nan) if a != "motor" else vals[idx]
             else:
@@ -181,11 +198,11 @@ def _read_axis(ds):
     return np.asarray(v, dtype=np.float64)
 
 
-def _gather(ds, coords):
-    """ds[coords] for point coordinates, in bounded memory."""
-    if ds.size <= 1 << 24:
-        return np.asarray(ds[...])[coords]
-    return np.asarray([ds[tuple(int(c[i]) for c in coords)] for i in range(len(coords[0]))])
+def _gather(c: Cube, name: str, coords):
+    """c[name][coords] for point coordinates, in bounded memory."""
+    if c[name].size <= 1 << 24:
+        return c._read(name, ())[coords]
+    return np.asarray([c._read(name, tuple(int(x[i]) for x in coords)) for i in range(len(coords[0]))])
 
 
 def open(path: str | os.PathLike) -> Cube:  # noqa: A001  (as builtins.open: the cube module's reader)
@@ -201,9 +218,14 @@ class CubeWriter:
 
     def __init__(self, f: h5py.File, grid_shape, tile, grid_axes, reduced_over):
         self._f = f
+        self.path = Path(f.filename)  # the file (the sweep sets the final name of a new cube it renamed)
         self.grid_shape, self.tile = tuple(grid_shape), tuple(tile)
         self.grid_axes, self.reduced_over = tuple(grid_axes), tuple(reduced_over)
         self.done = f["done"][...].astype(bool)
+        self._datasets: dict[str, h5py.Dataset] = {}  # kept open: a closing dataset's write error is lost
+        self.failed: str | None = None  # the write error that stopped this writer
+        self.damaged: set[int] = set()  # chunks found damaged by ``verify`` (rewritten whole, not read)
+        self._scratch: h5py.File | None = None
 
     @classmethod
     def create(cls, path: str | os.PathLike, *, topology: str, grid: dict[str, np.ndarray], tile: Sequence[int],
@@ -248,7 +270,7 @@ class CubeWriter:
                     dt, fill = np.float32, np.nan
                 if shards is None:
                     ds = f.create_dataset(name, shape=shape, dtype=dt, chunks=chunks if shape else None,
-                                          fillvalue=fill, **(comp if shape else {}))
+                                          fillvalue=fill, **(comp | _CHECKSUM if shape else {}))
                 else:
                     ds = _virtual(f, name, shape, dt, fill, shards, grid_shape, tile, grid_axes, reduced_over)
                 ds.attrs["units"] = quantities.get(name).storage_unit if name in METRICS else "1"
@@ -287,17 +309,142 @@ class CubeWriter:
         """Store one chunk (arrays shaped like its storage slab), flush, then mark it done, flush.
 
         ``arrays`` None: the chunk's shard file is already complete (sharded cubes); only mark it.
+        A write error (no space left on device, an I/O error) raises ``StorageError`` before
+        the chunk is marked done; the writer then refuses further chunks (close it).
         """
+        if self.failed:
+            raise StorageError("output", self.failed)
         sl = self.chunk_slices(cid)
-        for name, v in (arrays or {}).items():
-            self._f[name][sl] = v
-        self._f.flush()
-        self._f["done"][int(cid)] = 1
-        self._f.flush()
+        try:
+            self._reserve(sum(np.asarray(v).nbytes for v in (arrays or {}).values()))
+        except OSError as e:  # nothing written yet: the file is as consistent as after the last chunk
+            raise StorageError("output", _write_failure(self.path, e, int(self.done.sum()), self.done.size)) from None
+        try:
+            for name, v in (arrays or {}).items():
+                ds = self._datasets.get(name)
+                if ds is None:
+                    ds = self._datasets[name] = self._f[name]
+                if int(cid) in self.damaged and ds.chunks:
+                    self._overwrite(ds, sl, np.asarray(v, dtype=ds.dtype))
+                else:
+                    ds[sl] = v
+            for ds in self._datasets.values():
+                ds.flush()  # raises on a failed write (a dataset closed later would only warn)
+            self._f.flush()
+            done = self._datasets.get("done")
+            if done is None:
+                done = self._datasets["done"] = self._f["done"]
+            done[int(cid)] = 1
+            done.flush()
+            self._f.flush()
+        except (OSError, RuntimeError) as e:
+            self.failed = _write_failure(self.path, e, int(self.done.sum()), self.done.size)
+            raise StorageError("output", self.failed) from None
         self.done[int(cid)] = True
+        self.damaged.discard(int(cid))
+
+    def verify(self) -> list[int]:
+        """Read every finished chunk back (checksums verified); mark the damaged ones not done.
+
+        Returns their ids; ``write_chunk`` then rewrites them whole (a damaged chunk is never
+        read again, not even to merge the part of an edge chunk outside the grid).
+        """
+        names = [n for n in (*METRICS, *(f"argmin_{a}" for a in self.reduced_over)) if n in self._f]
+        bad = []
+        for cid in np.flatnonzero(self.done):
+            sl = self.chunk_slices(cid)
+            for n in names:
+                try:
+                    self._f[n][sl]
+                except OSError:
+                    bad.append(int(cid))
+                    break
+        if bad:
+            d = self._f["done"]
+            for cid in bad:
+                d[cid] = 0
+                self.done[cid] = False
+            self._f.flush()
+            self.damaged.update(bad)
+        return bad
+
+    def _overwrite(self, ds: h5py.Dataset, sl: tuple[slice, ...], v: np.ndarray) -> None:
+        """Write the slab ``sl`` chunk by chunk as whole stored chunks, filters applied by HDF5 on a scratch copy."""
+        if self._scratch is None:
+            self._scratch = h5py.File(f"ankle-jax-scratch-{id(self)}", "w", driver="core", backing_store=False)
+        ch = ds.chunks
+        key = ds.name.strip("/")
+        if key not in self._scratch:
+            space = h5py.h5s.create_simple(ch)
+            h5py.h5d.create(self._scratch.id, key.encode(), ds.id.get_type(), space, dcpl=ds.id.get_create_plist())
+        scratch = self._scratch[key]
+        starts = [range(s.start, s.stop, c) for s, c in zip(sl, ch)]
+        for origin in itertools.product(*starts):
+            block = v[tuple(slice(o - s.start, min(o + c, s.stop) - s.start) for o, s, c in zip(origin, sl, ch))]
+            full = np.full(ch, ds.fillvalue, dtype=ds.dtype)
+            full[tuple(slice(0, n) for n in block.shape)] = block
+            scratch[...] = full
+            scratch.flush()
+            mask, data = scratch.id.read_direct_chunk((0,) * len(ch))
+            ds.id.write_direct_chunk(origin, data, mask)
+
+    def _reserve(self, nbytes: int) -> None:
+        """Allocate room on disk for a chunk of ``nbytes`` raw bytes (plus metadata) before HDF5 writes it.
+
+        HDF5 appends new data at the end of the file, inside the reserved range, and trims the
+        file to what it uses at the next flush. HDF5 does not survive a failed write of its own
+        (closing such a file can crash the process), so running out of space must happen here.
+        """
+        try:
+            fd = self._f.id.get_vfd_handle()
+        except Exception:  # a driver without a file descriptor: nothing to reserve
+            return
+        if not isinstance(fd, int):
+            return
+        need = int(nbytes * 1.25) + _RESERVE_MARGIN
+        try:
+            os.posix_fallocate(fd, int(self._f.id.get_filesize()), need)  # from HDF5's end of allocation
+        except OSError as e:
+            if e.errno in (errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS):
+                return  # the file system cannot reserve: write unguarded
+            raise
 
     def close(self) -> None:
-        self._f.close()
+        """Close the file (then give back the disk space reserved but not used); after a write
+        error, close what can be closed without raising."""
+        datasets, self._datasets = self._datasets, {}
+        if self._scratch is not None:
+            _quiet(self._scratch.close)
+        try:
+            for ds in datasets.values():
+                ds.id.close() if self.failed is None else _quiet(ds.id.close)
+            datasets.clear()
+            if self.failed is None:
+                self._f.close()
+            else:
+                _quiet(self._f.close)
+        except (OSError, RuntimeError) as e:
+            self.failed = _write_failure(self.path, e, int(self.done.sum()), self.done.size)
+            _quiet(self._f.close)
+            raise StorageError("output", self.failed) from None
+        with contextlib.suppress(OSError):
+            _hdf5.trim_to_eoa(self.path)
+
+
+def _quiet(fn) -> None:
+    with contextlib.suppress(Exception):
+        fn()
+
+
+def _write_failure(path, e: BaseException, done: int, total: int) -> str:
+    """One line for a failed cube write: what happened, what is safe, what to do."""
+    text = str(e)
+    if "errno = 28" in text or getattr(e, "errno", None) == errno.ENOSPC or "No space left" in text:
+        what, then = "no space left on device", "rerun to resume once space is freed"
+    else:
+        what = f"write failed ({text.splitlines()[0].split('(')[0].strip() or type(e).__name__})"
+        then = "rerun to resume"
+    return f"{what} while writing {path}; {done} of {total} chunks are stored and kept; {then}"
 
 
 def shard_name(cid: int) -> str:
@@ -314,13 +461,23 @@ def _compression(compression: str) -> dict:
 
 
 def write_shard(path: str | os.PathLike, arrays: dict[str, np.ndarray], compression: str = "lzf") -> None:
-    """Write one chunk's arrays as a shard file, atomically (temp file, then rename)."""
+    """Write one chunk's arrays as a shard file, atomically (temp file, then rename).
+
+    A write error (no space left on device) removes the temp file and raises ``StorageError``.
+    """
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with h5py.File(tmp, "w") as f:
-        for name, v in arrays.items():
-            f.create_dataset(name, data=v, **(_compression(compression) if np.ndim(v) else {}))
-    os.replace(tmp, path)
+    try:
+        with h5py.File(tmp, "w") as f:
+            for name, v in arrays.items():
+                f.create_dataset(name, data=v, **(_compression(compression) | _CHECKSUM if np.ndim(v) else {}))
+            f.flush()
+        os.replace(tmp, path)
+    except (OSError, RuntimeError) as e:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise StorageError("shards", _write_failure(path, e, 0, 0).replace("; 0 of 0 chunks are stored and kept", "")
+                           ) from None
 
 
 def _virtual(f, name, shape, dt, fill, shards, grid_shape, tile, grid_axes, reduced_over):

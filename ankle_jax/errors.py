@@ -29,6 +29,14 @@ class DifferentSweepError(InputError):
     """The output cube holds another sweep (refused unless the caller asks to overwrite)."""
 
 
+class StorageError(InputError):
+    """The cube could not be written (no space left, a write error) or read back (a damaged chunk).
+
+    What was stored before stays valid; the message says what to do (free space and rerun,
+    rerun the sweep to recompute a damaged chunk).
+    """
+
+
 def read_toml(path: str | os.PathLike, field: str) -> dict:
     """Parse a TOML file at the boundary; unreadable or invalid files are one-line InputErrors."""
     import tomllib

@@ -27,6 +27,8 @@ def _run_one(spec, output, overwrite, quiet, kernel="fast", source=None, shards=
     except workflows.Interrupted as e:
         click.echo(f"\n{e}", err=True)
         sys.exit(130)
+    if res.recomputed_damaged:
+        click.echo(f"{res.path}: {res.recomputed_damaged} damaged chunks (checksum mismatch) were recomputed", err=True)
     click.echo(f"{res.path}: {spec.topology}, {res.cells} cells ({'complete' if res.complete else 'incomplete'}); "
                f"computed {res.computed_cells:.0f} cells in {res.seconds:.1f} s ({res.rate:.3g} cells/s)")
 

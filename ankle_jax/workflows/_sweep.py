@@ -44,6 +44,7 @@ class SweepResult(NamedTuple):
     computed_cells: int  # by this call (a resumed sweep computes only the missing chunks)
     seconds: float
     complete: bool
+    recomputed_damaged: int = 0  # finished chunks of a resumed cube that failed their checksums, recomputed
 
     @property
     def rate(self) -> float:
@@ -166,6 +167,7 @@ def _open_writer(path: Path, plan: grid.Plan, meta: dict, *, overwrite: bool) ->
                                     reduced_over=plan.spec.reduce, meta=meta, fingerprint=fp,
                                     compression=plan.spec.compression, shards=shards)
     os.replace(tmp, path)  # the old file is replaced only by a valid new cube
+    writer.path = path
     return writer
 
 
@@ -225,6 +227,11 @@ def sweep(spec: grid.GridSpec, path, *, overwrite: bool = False, progress=None, 
     meta = metadata(spec, plan.gait, plan.catalog, plan)
     with cube.writer_lock(path):
         writer = _open_writer(path, plan, meta, overwrite=overwrite)
+        try:
+            damaged = writer.verify()  # a resumed cube's damaged chunks are recomputed
+        except BaseException:
+            writer.close()
+            raise
         grid_shape = [len(v) for v in plan.grid.values()]
         cells_of = lambda cid: int(np.prod([s.stop - s.start for s in  # noqa: E731
                                             grid.tile_slices(cid, grid_shape, plan.cube_tile)]))
@@ -250,7 +257,7 @@ def sweep(spec: grid.GridSpec, path, *, overwrite: bool = False, progress=None, 
             raise Interrupted(f"interrupted: {finished} of {plan.n_chunks} chunks are in {path}; "
                               f"rerun the same command to resume")
     return SweepResult(str(path), spec.topology, spec.cells, plan.n_chunks, done[0] - before,
-                       time.perf_counter() - t0, complete)
+                       time.perf_counter() - t0, complete, len(damaged))
 
 
 @in_float64
