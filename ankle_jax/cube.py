@@ -82,12 +82,33 @@ class Cube:
             for name in self.metric_names:
                 if f[name].shape != self.shape:
                     raise InputError("cube", f"{path}: dataset {name!r} has shape {f[name].shape}, expected {self.shape}")
+            self._check_shards()
         except InputError:
             self._f.close()
             raise
         except (KeyError, ValueError, TypeError, OSError) as e:
             self._f.close()
             raise InputError("cube", f"{path}: corrupted or incomplete cube ({type(e).__name__}: {e})") from None
+
+    def _check_shards(self) -> None:
+        """A sharded cube's finished chunks need their shard files (a cube copied without its
+        shard folder would otherwise read as all fill values, i.e. no feasible design)."""
+        ds = next((self._f[n] for n in self.metric_names if self._f[n].is_virtual), None)
+        if ds is None:
+            return
+        base = self.path.resolve().parent
+        by_cid = {}
+        for src in ds.virtual_sources():
+            name = Path(src.file_name)
+            if name.name.startswith("chunk_") and name.suffix == ".h5":
+                by_cid[int(name.stem[6:])] = name
+        needed = [by_cid[c] for c in np.flatnonzero(self._done) if c in by_cid]
+        missing = [p for p in needed if not (p if p.is_absolute() else base / p).is_file()]
+        if missing:
+            folder = missing[0].parent
+            raise InputError("cube", f"{self.path}: {len(missing)} of {len(needed)} shard files missing under "
+                                     f"{folder}/ (first: {missing[0].name}); copy the shard folder along with "
+                                     f"the cube")
 
     # -- basics
     @property
