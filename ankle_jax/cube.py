@@ -141,6 +141,16 @@ class Cube:
 
     # -- rebuilding the model inputs
     def gait(self) -> gait_mod.Gait:
+        """The sweep's gait: from the samples stored in the cube (``/gait``), equal bit for bit to the
+        gait swept; cubes written before the gait was stored rebuild it from its source."""
+        if "gait" in self._f and isinstance(self._f["gait"], h5py.Group):
+            g = self._f["gait"]
+            a = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in g.attrs.items()}
+            try:
+                return gait_mod.from_arrays(g["angle"][...], g["torque"][...], g["dt"][()], source=a["source"],
+                                            sha256=a["sha256"], mass=a["mass"], harmonics=a["harmonics"])
+            except (KeyError, OSError) as e:
+                raise InputError("cube", f"{self.path}: stored gait is damaged ({type(e).__name__}: {e})") from None
         g = self.meta["gait"]
         out = gait_mod.load(g["source"], mass=g["mass"], stride_time=g.get("stride_time_arg"),
                             harmonics=g["harmonics"], samples=g["samples"])
@@ -251,12 +261,14 @@ class CubeWriter:
     @classmethod
     def create(cls, path: str | os.PathLike, *, topology: str, grid: dict[str, np.ndarray], tile: Sequence[int],
                reduced_over: Sequence[str] = (), meta: dict, fingerprint: str, metrics: Sequence[str] = METRICS,
-               compression: str = "lzf", shards: str | None = None) -> "CubeWriter":
+               compression: str = "lzf", shards: str | None = None,
+               gait: gait_mod.Gait | None = None) -> "CubeWriter":
         """New cube at ``path`` (the caller removed or renamed any old file). ``grid``: full axes, storage order.
 
         With ``shards`` (a directory, relative to the cube's or absolute) every metric is an HDF5
         virtual dataset over one shard file per work chunk (``shard_name``), written by whoever
         computes the chunk; unwritten shards read as the fill value, and ``done`` says which exist.
+        ``gait``: stored as the ``gait`` group (its samples, float64), so the cube is self-contained.
         """
         grid_axes = tuple(grid)
         grid_shape = tuple(len(v) for v in grid.values())
@@ -299,6 +311,8 @@ class CubeWriter:
                     ds.attrs["comment"] = f"index into /grid/{name[7:]} of the best design over the reduced axes"
                 for i, s in enumerate(scales):
                     ds.dims[i].attach_scale(s)
+            if gait is not None:
+                _write_gait(f, gait)
             n_chunks = int(np.prod(tile_grid(grid_shape, tile)))
             d = f.create_dataset("done", shape=(n_chunks,), dtype=np.uint8, fillvalue=0,
                                  chunks=(min(n_chunks, 1 << 16),))
@@ -468,6 +482,19 @@ def _write_failure(path, e: BaseException, done: int, total: int) -> str:
     return f"{what} while writing {path}; {done} of {total} chunks are stored and kept; {then}"
 
 
+def _write_gait(f: h5py.File, gait: gait_mod.Gait) -> None:
+    """The gait swept, as its float64 samples (what ``Cube.gait`` rebuilds it from) and settings."""
+    g = f.create_group("gait")
+    g.create_dataset("angle", data=np.asarray(gait.angle, np.float64), **_CHECKSUM)
+    g.create_dataset("torque", data=np.asarray(gait.torque, np.float64), **_CHECKSUM)
+    g.create_dataset("dt", data=np.float64(np.asarray(gait.dt)))
+    g["angle"].attrs["comment"] = "ankle angle θ and its 1st-3rd time derivatives, rad, rad/s, rad/s², rad/s³"
+    g["torque"].attrs["comment"] = "actuator torque T on the foot and its 1st-3rd time derivatives, N·m, N·m/s, ..."
+    g.attrs.update(source=gait_mod.display_name(gait.source), sha256=gait.sha256, mass=float(gait.mass),
+                   harmonics=int(gait.harmonics), samples=int(gait.samples), stride_time=float(gait.stride_time),
+                   comment="one stride, Fourier-smoothed and sampled uniformly (dt apart); sha256 of the source table")
+
+
 def shard_name(cid: int) -> str:
     """File name of work chunk ``cid``'s shard in a sharded cube."""
     return f"chunk_{int(cid):07d}.h5"
@@ -528,7 +555,7 @@ def _check_cube(path):
 
 def write_group(path: str | os.PathLike, name: str, arrays: dict[str, ArrayLike], attrs: dict) -> None:
     """(Re)write the top-level group ``name`` of an existing cube; the metrics are not touched."""
-    if name in AXES or name in METRICS or name in ("grid", "done") or name.startswith("argmin_") or "/" in name:
+    if name in AXES or name in METRICS or name in ("grid", "done", "gait") or name.startswith("argmin_") or "/" in name:
         raise InputError("cube group", f"{name!r} is reserved")
     _check_cube(path)
     with writer_lock(path):

@@ -190,6 +190,30 @@ def from_table(
 
 
 @in_float64
+def from_arrays(angle, torque, dt, *, source: str = "", sha256: str = "", mass: float = DEFAULT_MASS,
+                harmonics: int = DEFAULT_HARMONICS) -> Gait:
+    """A Gait from its stored samples (e.g. a cube's ``gait`` group): exactly the Gait they came from.
+
+    angle, torque: (4, N) float64, the values and three derivatives; dt: the sample spacing.
+    """
+    angle, torque = np.asarray(angle, np.float64), np.asarray(torque, np.float64)
+    if angle.ndim != 2 or angle.shape[0] != 4 or torque.shape != angle.shape:
+        raise InputError("gait", f"stored gait arrays must both be (4, N), got {angle.shape} and {torque.shape}")
+    dt = np.asarray(dt, np.float64)
+    if dt.shape != () or not (np.isfinite(dt) and dt > 0):
+        raise InputError("gait", f"stored sample spacing must be a number > 0, got {dt}")
+    return Gait(angle=jnp.asarray(angle), torque=jnp.asarray(torque), dt=jnp.asarray(dt), source=str(source),
+                sha256=str(sha256), mass=float(mass), harmonics=int(harmonics))
+
+
+def display_name(source: str | Path) -> str:
+    """What a cube or report records of a gait source: the built-in name, or the CSV's file name
+    (never the user's directories)."""
+    key = str(source)
+    return key if key in BUILTIN else Path(key).name
+
+
+@in_float64
 def load(
     path_or_name: str | Path = DEFAULT_GAIT,
     *,

@@ -61,8 +61,8 @@ def identity(spec: grid.GridSpec, gait, catalog, plan: grid.Plan) -> dict:
     parts = {
         "topology": spec.topology,
         "grid": {a: v for a, v in spec.axes.items()},
-        "gait": dict(source=gait.source, sha256=gait.sha256, mass=gait.mass, harmonics=gait.harmonics,
-                     samples=gait.samples, stride_time=gait.stride_time),
+        "gait": dict(source=gait_mod.display_name(gait.source), sha256=gait.sha256, mass=gait.mass,
+                     harmonics=gait.harmonics, samples=gait.samples, stride_time=gait.stride_time),
         "model": dataclasses.asdict(spec.options) | {"regen": spec.regen},
         "motors": {"names": list(sub.names), "entries": list(sub.entries)},
         "reduction": list(spec.reduce),
@@ -75,15 +75,16 @@ def identity(spec: grid.GridSpec, gait, catalog, plan: grid.Plan) -> dict:
 def metadata(spec: grid.GridSpec, gait, catalog, plan: grid.Plan) -> dict:
     sub = catalog.subset(list(spec.motors))
     return {
-        "gait": dict(source=gait.source, sha256=gait.sha256, mass=gait.mass, harmonics=gait.harmonics,
-                     samples=gait.samples, stride_time=gait.stride_time, stride_time_arg=spec.gait["stride_time"],
+        "gait": dict(source=gait_mod.display_name(gait.source), sha256=gait.sha256, mass=gait.mass,
+                     harmonics=gait.harmonics, samples=gait.samples, stride_time=gait.stride_time,
+                     stride_time_arg=spec.gait["stride_time"],
                      smoothing=f"Fourier series, {gait.harmonics} harmonics"),
         "options": dataclasses.asdict(spec.options),
         "motors": {"names": list(sub.names), "entries": list(sub.entries)},
         "regen": spec.regen,
         "objective": spec.objective,
         "reduce": list(spec.reduce),
-        "grid_spec": spec.source,
+        "grid_spec": _without_directories(spec.source),
         "grid": {a: v for a, v in spec.axes.items()},
         "kernel": plan.kernel,
         "dtype": "float32",
@@ -91,6 +92,16 @@ def metadata(spec: grid.GridSpec, gait, catalog, plan: grid.Plan) -> dict:
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "identity": identity(spec, gait, catalog, plan),
     }
+
+
+def _without_directories(doc: dict) -> dict:
+    """The grid spec as given, with file names in place of the user's paths (gait CSV, motor catalogs)."""
+    doc = dict(doc)
+    if isinstance(doc.get("gait"), dict) and isinstance(doc["gait"].get("source"), str):
+        doc["gait"] = {**doc["gait"], "source": gait_mod.display_name(doc["gait"]["source"])}
+    if isinstance(doc.get("motors_files"), list):
+        doc["motors_files"] = [Path(p).name if isinstance(p, str) else p for p in doc["motors_files"]]
+    return doc
 
 
 def _fingerprint(ident: dict) -> str:
@@ -165,7 +176,7 @@ def _open_writer(path: Path, plan: grid.Plan, meta: dict, *, overwrite: bool) ->
     shards = os.path.relpath(plan.shard_dir, path.resolve().parent) if plan.shard_dir else None
     writer = cube.CubeWriter.create(tmp, topology=plan.spec.topology, grid=plan.grid, tile=plan.cube_tile,
                                     reduced_over=plan.spec.reduce, meta=meta, fingerprint=fp,
-                                    compression=plan.spec.compression, shards=shards)
+                                    compression=plan.spec.compression, shards=shards, gait=plan.gait)
     os.replace(tmp, path)  # the old file is replaced only by a valid new cube
     writer.path = path
     return writer
