@@ -112,15 +112,35 @@ def writer_lock(path):
             lock.unlink()
 
 
+def being_written(path) -> bool:
+    """Whether a writer (a sweep, or a tool writing a group) holds, or a killed one left, the cube's lock file."""
+    return Path(str(path) + ".lock").exists()
+
+
+#: how long a reader retries a cube that a writer is extending (seconds)
+READ_RETRY_S = 5.0
+
+
 def h5open(path, mode="r"):
     """h5py.File for reading, without HDF5's file lock (so a reader never blocks the writer, which
-    is always in SWMR mode); a killed writer's file (consistency flags set) is read in SWMR mode."""
-    try:
-        return h5py.File(path, mode, locking=False)
-    except OSError as e:
-        if mode == "r" and "already open for write" in str(e):
-            return h5py.File(path, "r", libver="latest", swmr=True, locking=False)
-        raise
+    is always in SWMR mode); a killed writer's file (consistency flags set) is read in SWMR mode.
+
+    While a writer holds the cube's lock, a failed open is retried for up to ``READ_RETRY_S``:
+    the writer may have recorded a new end of file before writing it ("truncated file").
+    """
+    deadline = time.monotonic() + READ_RETRY_S
+    while True:
+        try:
+            try:
+                return h5py.File(path, mode, locking=False)
+            except OSError as e:
+                if mode == "r" and "already open for write" in str(e):
+                    return h5py.File(path, "r", libver="latest", swmr=True, locking=False)
+                raise
+        except OSError:
+            if mode != "r" or not being_written(path) or time.monotonic() > deadline:
+                raise
+            time.sleep(0.05)
 
 
 def h5write(path, **kw):

@@ -63,6 +63,9 @@ class Cube:
         try:
             self._f = _hdf5.h5open(self.path)
         except OSError as e:
+            if _hdf5.being_written(self.path):
+                raise InputError("cube", f"{path} is being written by a sweep and could not be opened for "
+                                         f"{_hdf5.READ_RETRY_S:g} s; try again") from None
             raise InputError("cube", f"{path}: not a readable HDF5 file ({str(e).split('(')[0].strip()})") from None
         try:
             f = self._f
@@ -88,6 +91,9 @@ class Cube:
             raise
         except (KeyError, ValueError, TypeError, OSError) as e:
             self._f.close()
+            if _hdf5.being_written(self.path):
+                raise InputError("cube", f"{path} is being written and could not be read yet "
+                                         f"({type(e).__name__}: {e}); try again") from None
             raise InputError("cube", f"{path}: corrupted or incomplete cube ({type(e).__name__}: {e})") from None
 
     def _check_shards(self) -> None:
@@ -122,6 +128,17 @@ class Cube:
     @property
     def done(self) -> np.ndarray:
         return self._done.copy()
+
+    @property
+    def progress(self) -> str:
+        """'k of N chunks done'."""
+        return f"{int(self._done.sum())} of {self._done.size} chunks done"
+
+    def nothing_found(self, what: str = "no feasible design in the cube") -> InputError:
+        """The error for an empty answer: final for a complete cube, 'none yet' while a sweep is unfinished."""
+        if self.complete:
+            return InputError("cube", f"{self.path}: {what}")
+        return InputError("cube", f"{self.path}: none yet ({self.progress}); rerun once the sweep has finished")
 
     @property
     def regen(self) -> bool:

@@ -95,7 +95,7 @@ def report(cube_path: str | Path, outdir: str | Path, *, objectives: str = "E_el
     for m, rows in best.motors.items():
         flag = " (smallest motor with a feasible design)" if m == motor_name else ""
         sections.append(f"<h3>{html.escape(m)}{flag}</h3>" + (_table_html(rows, design_cols + metric_cols)
-                                                                if rows else "<p>no feasible design</p>"))
+                                                                if rows else f"<p>{html.escape(best.none_found())}</p>"))
     count = len(table["flat_index"])
     order = np.argsort(np.asarray(table[names[0]], dtype=np.float64), kind="stable")
     prow = [{k: (table[k][i]) for k in table} for i in order]

@@ -53,7 +53,7 @@ def best_cmd(cubes, top, json_path):
                    + (f", reduced over {', '.join(res.reduced_over)}" if res.reduced_over else ""))
         for name, rows in res.motors.items():
             flag = "  <- smallest motor with a feasible design" if name == res.smallest_feasible_motor else ""
-            click.echo(f"  {name}:{flag}" if rows else f"  {name}: no feasible design")
+            click.echo(f"  {name}:{flag}" if rows else f"  {name}: {res.none_found()}")
             for i, r in enumerate(rows, 1):
                 click.echo(f"    {i}. {_fmt_row(r, obj)}")
         if res.refined:

@@ -27,9 +27,17 @@ class BestDesigns:
     smallest_feasible_motor: str | None
     refined: list[dict]  # rows of the cube's 'refined' group
     refined_attrs: dict | None
+    progress: str = ""  # of an unfinished cube: "k of N chunks done" (empty when complete)
 
     def as_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        d = dataclasses.asdict(self)
+        if not self.progress:
+            del d["progress"]
+        return d
+
+    def none_found(self) -> str:
+        """What a motor without a feasible design shows: final, or 'none yet' while the sweep runs."""
+        return f"none yet ({self.progress})" if self.progress else "no feasible design"
 
 
 def top_candidates(c: cube.Cube, objective: str, per_motor: int) -> dict[int, np.ndarray]:
@@ -101,4 +109,5 @@ def best_designs(path: str | os.PathLike, top: int = 5) -> BestDesigns:
         return BestDesigns(path=str(path), topology=c.topology, objective=objective, regen=c.regen,
                            complete=c.complete, cells=int(np.prod(c.shape)), reduced_over=list(c.reduced_over),
                            motors=motors, smallest_feasible_motor=smallest, refined=ref_rows,
-                           refined_attrs=refined[1] if refined is not None else None)
+                           refined_attrs=refined[1] if refined is not None else None,
+                           progress="" if c.complete else c.progress)

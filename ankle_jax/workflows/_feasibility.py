@@ -111,7 +111,7 @@ def feasibility_slice(cube, x: str, y: str | None = None, objective: str = "E_el
         better = w < viol[c]
         viol[c[better]], binding[c[better]] = w[better], b[better]
     if not np.isfinite(best).any():
-        raise InputError("cube", f"{cube.path}: no feasible design in this slice")
+        raise cube.nothing_found("no feasible design in this slice")
     return {"x": x, "y": y, "objective": objective, "fix": fix, "constraints": cons,
             "x_values": cube.axes[x], "y_values": cube.axes[y],
             "best": best.reshape(nx, ny), "best_flat_index": arg.reshape(nx, ny),

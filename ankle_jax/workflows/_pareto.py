@@ -84,7 +84,7 @@ def cube_front(cube, objectives, senses, *, duplicates: str = "first", block_cel
     """Exact front of a cube's feasible designs; InputError when the cube has no feasible design."""
     f = pareto.front_of_blocks(objective_blocks(cube, objectives, block_cells=block_cells), senses, duplicates=duplicates)
     if len(f.index) == 0:
-        raise InputError("cube", f"{cube.path}: no feasible design in the cube")
+        raise cube.nothing_found()
     return f
 
 

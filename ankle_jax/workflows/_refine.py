@@ -125,6 +125,8 @@ def refine_cube(path, *, top: int = 8, objective=None, nearly_feasible: bool = F
         starts_by_motor = starting_cells(c, obj, top, nearly_feasible=nearly_feasible, slack=slack)
         flat = np.concatenate(list(starts_by_motor.values())) if starts_by_motor else np.zeros(0, np.int64)
         if flat.size == 0:
+            if not c.complete:
+                raise c.nothing_found()
             hint = "" if nearly_feasible else " (start from nearly feasible cells too)"
             raise InputError("cube", f"{path} has no {'feasible ' if not nearly_feasible else ''}"
                                      f"finished cell to start from{hint}")

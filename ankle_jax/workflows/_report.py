@@ -9,7 +9,6 @@ import numpy as np
 from ankle_jax import cube as cube_mod
 from ankle_jax import pareto
 from ankle_jax.catalog import Catalog
-from ankle_jax.errors import InputError
 from ankle_jax.gait import Gait
 from ankle_jax.model import ModelOptions
 from ankle_jax.workflows._best import BestDesigns, best_designs
@@ -59,7 +58,7 @@ def report_contents(path, *, objectives="E_elec_J,P_elec_peak_W", top: int = 5) 
         check_objectives_in_cube(c, names)
         best = best_designs(path, top)
         if best.smallest_feasible_motor is None:
-            raise InputError("cube", f"{path}: no feasible design in the cube")
+            raise c.nothing_found()
         table = stored_front(path, names, senses)
         if table is None:
             table = pareto_front(path, names, store=False).table
