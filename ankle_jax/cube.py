@@ -570,6 +570,19 @@ def _check_cube(path):
         pass
 
 
+def check_writable(path: str | os.PathLike, field: str = "cube") -> None:
+    """InputError unless a group could be written into the cube now: the file is writable and no
+    sweep holds its lock (so a long computation can check before it starts)."""
+    path = Path(path)
+    if not os.access(path, os.W_OK):
+        raise InputError(field, f"{path} is read-only")
+    try:
+        with writer_lock(path):
+            pass
+    except InputError as e:
+        raise InputError(field, e.message) from None
+
+
 def write_group(path: str | os.PathLike, name: str, arrays: dict[str, ArrayLike], attrs: dict) -> None:
     """(Re)write the top-level group ``name`` of an existing cube; the metrics are not touched."""
     if name in AXES or name in METRICS or name in ("grid", "done", "gait") or name.startswith("argmin_") or "/" in name:

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import math
+import os
+from pathlib import Path
 
 import click
 import numpy as np
 
 from ankle_jax import refinement as rf
 from ankle_jax import workflows
-from ankle_jax.cli._options import flags
+from ankle_jax.cli._options import flags, jsonable, write_json
 from ankle_jax.errors import InputError
 
 FLAGS = {"top": "--top", "slack": "--slack", "gear_ratios": "--gear-ratios", "bounds": "--bounds",
@@ -45,10 +47,12 @@ def _fmt(v):
 @click.option("--rounds", type=int, default=rf.RefineOptions.rounds, show_default=True,
               help="Augmented-Lagrangian rounds.")
 @click.option("--steps", type=int, default=rf.RefineOptions.steps, show_default=True, help="Adam steps per round.")
+@click.option("--no-store", is_flag=True, help="Only print (and --json): leave the cube unchanged.")
+@click.option("--json", "json_path", type=click.Path(), help="Write every start and its refined design as JSON here.")
 @flags(FLAGS)
 def refine_cmd(cube_path, top, objective, weights, nearly_feasible, slack, integer_n, gear_ratios, bounds_spec,
-               rounds, steps):
-    """Refine the best cells of CUBE with gradients; results go into its 'refined' group."""
+               rounds, steps, no_store, json_path):
+    """Refine the best cells of CUBE with gradients; results go into its 'refined' group (unless --no-store)."""
     for flag, v in (("--top", top), ("--rounds", rounds), ("--steps", steps)):
         if v < 1:
             raise InputError(flag, f"must be >= 1, got {v}")
@@ -58,13 +62,25 @@ def refine_cmd(cube_path, top, objective, weights, nearly_feasible, slack, integ
         raise InputError("--weights", f"expected METRIC=WEIGHT pairs, got {weights!r}")
     if integer_n and gear_ratios is not None:
         raise InputError("--gear-ratios", "give either --integer-n or --gear-ratios, not both")
-    out = workflows.refine_cube(cube_path, top=top, objective=weights if weights is not None else objective,
-                                nearly_feasible=nearly_feasible, slack=slack, integer_n=integer_n,
-                                gear_ratios=None if gear_ratios is None else _ratios(gear_ratios),
-                                bounds=bounds_spec, options=rf.RefineOptions(rounds=rounds, steps=steps))
+    if json_path is not None:
+        _check_json_path(Path(json_path))
+    not_stored = None
+    try:
+        out = workflows.refine_cube(cube_path, top=top, objective=weights if weights is not None else objective,
+                                    nearly_feasible=nearly_feasible, slack=slack, integer_n=integer_n,
+                                    gear_ratios=None if gear_ratios is None else _ratios(gear_ratios),
+                                    bounds=bounds_spec, options=rf.RefineOptions(rounds=rounds, steps=steps),
+                                    store=not no_store)
+    except workflows.NotStoredError as e:  # the work is done: show it, then say why it is not in the cube
+        out, not_stored = e.result, e
+    except InputError as e:
+        if not no_store and "could not be stored" in e.message:
+            raise InputError(e.field, e.message.replace("store=False", "--no-store")) from None
+        raise
     res, names = out.result, out.motors
+    where = f"written to {cube_path}:/refined" if out.stored else "not stored in the cube"
     click.echo(f"refined {len(names)} starts in {out.seconds:.1f} s; objective {out.objective.label}; "
-               f"{int(res.feasible.sum())} feasible under the exact model, written to {cube_path}:/refined")
+               f"{int(res.feasible.sum())} feasible under the exact model, {where}")
     click.echo(f"{'motor':6s} {'start':>10s} {'refined':>10s} {'impr.':>7s} {'n':>8s} {'k_s':>8s} {'k_p':>8s} "
                f"{'θ_eq°':>6s}  from")
     for m in dict.fromkeys(names):
@@ -77,6 +93,39 @@ def refine_cmd(cube_path, top, objective, weights, nearly_feasible, slack, integ
             click.echo(f"{m:6s} {res.start_objective[i]:10.5g} {res.objective[i]:10.5g} "
                        f"{100 * res.improvement[i]:6.2f}% {d['n']:8.2f} {_fmt(d['k_s']):>8s} {d['k_p']:8.1f} "
                        f"{d['theta_eq_deg']:6.2f}  {res.source[i]}")
+    if json_path is not None:
+        write_json(json_path, _payload(out))
+    if not_stored is not None:
+        raise InputError(not_stored.field, f"{not_stored.message} (the table above is all there is; "
+                                           f"--json PATH keeps it)")
+
+
+def _check_json_path(path: Path) -> None:
+    """Refuse an unwritable --json before the work, not after it."""
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise InputError("--json", f"{path} is a directory")
+    if not parent.is_dir():
+        raise InputError("--json", f"directory {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise InputError("--json", f"cannot write to {parent}: permission denied")
+
+
+def _payload(out) -> dict:
+    """Every start (feasible or not) with its refined design, exact metrics and objective."""
+    res = out.result
+    rows = []
+    for i in range(len(out.motors)):
+        rows.append({
+            "motor": str(out.motors[i]), "start_flat_index": int(out.start_index[i]),
+            "feasible": bool(res.feasible[i]), "start_feasible": bool(res.start_feasible[i]),
+            "objective": jsonable(res.objective[i]), "start_objective": jsonable(res.start_objective[i]),
+            "improvement": jsonable(res.improvement[i]), "source": str(res.source[i]),
+            "design": {k: jsonable(v[i]) for k, v in res.design.items()},
+            "metrics": {k: (bool(v[i]) if k == "feasible" else jsonable(v[i])) for k, v in res.metrics.items()},
+        })
+    return {"cube": str(out.path), "objective": out.objective.label, "stored": bool(out.stored),
+            "seconds": out.seconds, "starts": rows}
 
 
 COMMANDS = (refine_cmd,)

@@ -12,6 +12,7 @@ from ankle_jax.workflows._pareto import DEFAULT_OBJECTIVES as DEFAULT_OBJECTIVES
 from ankle_jax.workflows._pareto import ParetoFront as ParetoFront
 from ankle_jax.workflows._pareto import front_values as front_values
 from ankle_jax.workflows._pareto import pareto_front as pareto_front
+from ankle_jax.workflows._refine import NotStoredError as NotStoredError
 from ankle_jax.workflows._refine import RefinedCube as RefinedCube
 from ankle_jax.workflows._refine import refine_cube as refine_cube
 from ankle_jax.workflows._report import ReportContents as ReportContents

@@ -24,6 +24,14 @@ from ankle_jax._version import __version__
 from ankle_jax.errors import InputError
 
 
+class NotStoredError(InputError):
+    """The refinement ran but its results could not be written into the cube (``result`` holds them)."""
+
+    def __init__(self, field: str, message: str, result: "RefinedCube"):
+        super().__init__(field, message)
+        self.result = result
+
+
 class RefinedCube(NamedTuple):
     """What ``refine_cube`` did: one row per start (motor name, start cell) and the result."""
 
@@ -110,7 +118,9 @@ def refine_cube(path, *, top: int = 8, objective=None, nearly_feasible: bool = F
 
     objective: a metric, {metric: weight}, "a=1,b=0.01" or ``Objective`` (default: the cube's
     battery energy). bounds: beyond the cube's grid span (see ``bounds_of``). integer_n /
-    gear_ratios: as ``refinement.refine``.
+    gear_ratios: as ``refinement.refine``. With ``store`` the cube must be writable and free of a
+    sweep's lock (checked before any work); should storing still fail at the end,
+    ``NotStoredError`` carries the computed result.
     """
     if isinstance(top, bool) or not isinstance(top, int) or top < 1:
         raise InputError("top", f"must be an integer >= 1, got {top!r}")
@@ -120,6 +130,14 @@ def refine_cube(path, *, top: int = 8, objective=None, nearly_feasible: bool = F
         raise InputError("slack", f"must be a finite number >= 0, got {slack}")
     ratios = None if gear_ratios is None else np.asarray(gear_ratios, float)
     t0 = time.perf_counter()
+    with cube.open(path):
+        pass
+    if store:
+        try:
+            cube.check_writable(path)
+        except InputError as e:
+            raise InputError("cube", f"{e.message}: the refined designs could not be stored "
+                                     f"(refine with store=False to only compute them)") from None
     with cube.open(path) as c:
         obj = rf.Objective.of(objective if objective is not None else ("E_elec_J" if c.regen else "E_elec_noregen_J"))
         starts_by_motor = starting_cells(c, obj, top, nearly_feasible=nearly_feasible, slack=slack)
@@ -147,7 +165,11 @@ def refine_cube(path, *, top: int = 8, objective=None, nearly_feasible: bool = F
         arrays, attrs = _refined_group(res, names, flat, metric_names, obj, options, bounds, mask, gait, elapsed,
                                        topology=topology, top=top, nearly_feasible=nearly_feasible, slack=slack,
                                        integer_n=integer_n, gear_ratios=ratios)
-        cube.write_group(path, "refined", arrays, attrs)
+        try:
+            cube.write_group(path, "refined", arrays, attrs)
+        except InputError as e:
+            out = RefinedCube(str(path), np.asarray(names), flat, res, obj, elapsed, False)
+            raise NotStoredError("cube", f"refined designs not stored: {e.message}", out) from None
     return RefinedCube(str(path), np.asarray(names), flat, res, obj, elapsed, store)
 
 
