@@ -6,18 +6,23 @@ Layout (format "1"):
   /motor, /n, /k_s, /k_p, /theta_eq_deg   the stored axes (those of the topology, less the
                     reduced ones), HDF5 dimension scales with a ``units`` attribute
   /<metric>         one dataset per metric (``quantities.METRICS``), float32, NaN where
-                    not computed yet; ``feasible`` is uint8 (0/1); chunked and compressed
+                    not computed yet; ``feasible`` is uint8 (0/1); chunked, compressed and
+                    Fletcher-32 checksummed (a damaged chunk reads as a StorageError)
   /argmin_<axis>    reduced cubes only: index into /grid/<axis> of the best design over the
                     reduced axes (-1 where not computed)
   /grid/<axis>      the full values of every grid axis (reduced ones included)
   /done             uint8 per work chunk (tile), written after the chunk's data and flushed
+  /gait             the gait swept (angle, torque: (4, samples) float64; dt; source name, sha256,
+                    mass, harmonics, samples, stride_time), so ``Cube.gait()`` needs no file
   /refined, /pareto extra groups written by other tools (write_group)
 
 Crash safety: the writer keeps the file in HDF5 SWMR mode, so a killed writer leaves a file
 whose datasets are readable up to the last flush; ``done`` is set only after the chunk's data
 is flushed. A killed writer leaves HDF5's "open for write" superblock flag set; ``open`` then
 reads in SWMR mode, and the resuming writer (holding the cube's lock file) clears the flag,
-as h5clear would. The file opens with h5py and with xarray (engine="h5netcdf").
+as h5clear would. Before HDF5 writes a chunk, the writer reserves its disk space, so a full disk
+stops the sweep cleanly between chunks (HDF5 does not survive a failed write of its own). The
+file opens with h5py and with xarray (engine="h5netcdf").
 """
 
 from __future__ import annotations
