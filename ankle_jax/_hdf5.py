@@ -103,18 +103,38 @@ def writer_lock(path):
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            # the file locked must still be the one at the path (a writer finishing unlinks it)
+            if os.fstat(fd).st_ino != os.stat(lock).st_ino:
+                raise OSError
         except OSError:
             raise InputError("output", f"{path} is being written by another sweep") from None
-        yield
+        try:
+            yield
+        finally:
+            with contextlib.suppress(OSError):
+                lock.unlink()  # while still holding it, so no one locks a file about to vanish
     finally:
         os.close(fd)
-        with contextlib.suppress(OSError):
-            lock.unlink()
 
 
 def being_written(path) -> bool:
-    """Whether a writer (a sweep, or a tool writing a group) holds, or a killed one left, the cube's lock file."""
-    return Path(str(path) + ".lock").exists()
+    """Whether a writer (a sweep, or a tool writing a group) holds the cube's lock.
+
+    Read from /proc/locks where there is one, so a lock file left by a killed writer does not
+    count; elsewhere, whether the lock file exists. Never takes the lock itself.
+    """
+    lock = Path(str(path) + ".lock")
+    try:
+        st = lock.stat()
+    except OSError:
+        return False
+    try:
+        with builtins.open("/proc/locks") as f:
+            table = f.read()
+    except OSError:
+        return True
+    key = f"{os.major(st.st_dev):02x}:{os.minor(st.st_dev):02x}:{st.st_ino} "
+    return any(" FLOCK " in ln and key in ln for ln in table.splitlines())
 
 
 #: how long a reader retries a cube that a writer is extending (seconds)

@@ -71,6 +71,11 @@ def test_a_file_being_extended_is_retried_not_called_corrupted(pea_cube, tmp_pat
         assert "not a readable" not in str(e.value) and "corrupt" not in str(e.value)
     with pytest.raises(aj.InputError, match="not a readable HDF5 file"):  # no writer: it is broken
         aj.open_cube(path)
+    (tmp_path / "c.h5.lock").write_text("")  # a lock file a killed writer left, held by no one
+    t0 = time.monotonic()
+    with pytest.raises(aj.InputError, match="not a readable HDF5 file"):
+        aj.open_cube(path)
+    assert time.monotonic() - t0 < 3
 
 
 @pytest.fixture(scope="module")
