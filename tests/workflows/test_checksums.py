@@ -44,7 +44,7 @@ def test_metrics_carry_checksums_and_open_without_plugins(checked_cube):
         for name in cube.METRICS:
             assert f[name].fletcher32, name
         e = f["E_elec_J"][...]
-    ds = xr.open_dataset(checked_cube, engine="h5netcdf")
+    ds = xr.open_dataset(checked_cube, engine="h5netcdf", phony_dims="sort")
     try:
         assert np.array_equal(ds.E_elec_J.values, e, equal_nan=True)
     finally:
