@@ -79,6 +79,19 @@ def clear_write_flags(path) -> bool:
     return True
 
 
+def trim_to_eoa(path) -> None:
+    """Cut a cleanly closed file back to its end of allocation (space a writer reserved but did not use)."""
+    with builtins.open(path, "r+b") as f:
+        buf = f.read(48)
+        if len(buf) < 48 or buf[:8] != b"\x89HDF\r\n\x1a\n" or buf[8] not in (2, 3) or buf[11] != 0:
+            return
+        if int.from_bytes(buf[44:48], "little") != _lookup3(bytes(buf[:44])):
+            return
+        eoa = int.from_bytes(buf[28:36], "little")
+        if 48 <= eoa < os.fstat(f.fileno()).st_size:
+            f.truncate(eoa)
+
+
 @contextlib.contextmanager
 def writer_lock(path):
     """Exclusive lock on ``<path>.lock`` for the whole write session (one writer per cube)."""
@@ -90,24 +103,64 @@ def writer_lock(path):
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            # the file locked must still be the one at the path (a writer finishing unlinks it)
+            if os.fstat(fd).st_ino != os.stat(lock).st_ino:
+                raise OSError
         except OSError:
             raise InputError("output", f"{path} is being written by another sweep") from None
-        yield
+        try:
+            yield
+        finally:
+            with contextlib.suppress(OSError):
+                lock.unlink()  # while still holding it, so no one locks a file about to vanish
     finally:
         os.close(fd)
-        with contextlib.suppress(OSError):
-            lock.unlink()
+
+
+def being_written(path) -> bool:
+    """Whether a writer (a sweep, or a tool writing a group) holds the cube's lock.
+
+    Read from /proc/locks where there is one, so a lock file left by a killed writer does not
+    count; elsewhere, whether the lock file exists. Never takes the lock itself.
+    """
+    lock = Path(str(path) + ".lock")
+    try:
+        st = lock.stat()
+    except OSError:
+        return False
+    try:
+        with builtins.open("/proc/locks") as f:
+            table = f.read()
+    except OSError:
+        return True
+    key = f"{os.major(st.st_dev):02x}:{os.minor(st.st_dev):02x}:{st.st_ino} "
+    return any(" FLOCK " in ln and key in ln for ln in table.splitlines())
+
+
+#: how long a reader retries a cube that a writer is extending (seconds)
+READ_RETRY_S = 5.0
 
 
 def h5open(path, mode="r"):
     """h5py.File for reading, without HDF5's file lock (so a reader never blocks the writer, which
-    is always in SWMR mode); a killed writer's file (consistency flags set) is read in SWMR mode."""
-    try:
-        return h5py.File(path, mode, locking=False)
-    except OSError as e:
-        if mode == "r" and "already open for write" in str(e):
-            return h5py.File(path, "r", libver="latest", swmr=True, locking=False)
-        raise
+    is always in SWMR mode); a killed writer's file (consistency flags set) is read in SWMR mode.
+
+    While a writer holds the cube's lock, a failed open is retried for up to ``READ_RETRY_S``:
+    the writer may have recorded a new end of file before writing it ("truncated file").
+    """
+    deadline = time.monotonic() + READ_RETRY_S
+    while True:
+        try:
+            try:
+                return h5py.File(path, mode, locking=False)
+            except OSError as e:
+                if mode == "r" and "already open for write" in str(e):
+                    return h5py.File(path, "r", libver="latest", swmr=True, locking=False)
+                raise
+        except OSError:
+            if mode != "r" or not being_written(path) or time.monotonic() > deadline:
+                raise
+            time.sleep(0.05)
 
 
 def h5write(path, **kw):
