@@ -23,6 +23,7 @@ import numpy as np
 
 from ankle_jax import model, springs
 from ankle_jax.gait import Gait
+from ankle_jax.grid._envelope import line_peaks_sorted
 from ankle_jax.grid._spec import GridSpec
 from ankle_jax.motor import efficiency_factor
 
@@ -118,6 +119,64 @@ def _peaks(a, b, p, q, n, dt, full=True):
     return i_pk * ninv, u_pk * ninv, p_pk * xinv, e_pos * xinv * dt
 
 
+def _line_scan(a, b, n):
+    """max_t |a·n² + b| by the scan (the reference the envelope is tested against): (B, N) -> (B, G)."""
+    x = (n * n)[None, :]
+
+    def step(carry, s):
+        at, bt = s
+        return jnp.maximum(carry, jnp.abs(at[:, None] * x + bt[:, None])), None
+
+    carry, _ = jax.lax.scan(step, jnp.zeros((a.shape[0], n.shape[0]), a.dtype), (a.T, b.T), unroll=8)
+    return carry
+
+
+def line_peaks(a, b, n):
+    """max_t |a·n² + b| for rows (B, N) at every gear ratio n (G,), exact: (B, G).
+
+    The envelope of ``_envelope.line_peaks_sorted`` at the sorted x = n²; rows it cannot certify
+    are recomputed by the scan (up to B/16 of them gathered, else the whole block), so the result
+    equals the scan's, bit for bit, whatever the data.
+    """
+    B = a.shape[0]
+    x = n * n
+    order = jnp.argsort(x)
+    vals, ok = line_peaks_sorted(a, b, x[order])
+    vals = vals[:, jnp.argsort(order)]
+    bad = ~ok
+    nbad = jnp.sum(bad, dtype=jnp.int32)
+    F = max(1, min(B, B // 16))
+
+    def some(v):
+        slots = jnp.arange(1, F + 1, dtype=jnp.int32)
+        idx = jnp.searchsorted(jnp.cumsum(bad, dtype=jnp.int32), slots, side="left")
+        idx = jnp.minimum(jnp.where(slots <= nbad, idx, idx[0]), B - 1)
+        return v.at[idx].set(_line_scan(a[idx], b[idx], n))
+
+    def fix(v):
+        return jax.lax.cond(nbad <= F, some, lambda _: _line_scan(a, b, n), v)
+
+    return jax.lax.cond(nbad == 0, lambda v: v, fix, vals)
+
+
+ENVELOPE_MIN_G = 200
+"""The constraint peaks use the envelope from this many gear ratios on, and from N/2 (below, the
+scan is faster on a 2-core AVX-512 CPU; both give the same bits; ``benchmarks/sweep_bench.py
+--scaling`` measures the crossover)."""
+
+
+def _use_envelope(G: int, N: int) -> bool:
+    return G >= max(ENVELOPE_MIN_G, N // 2)
+
+
+def _constraint_peaks(a, b, p, q, n, dt):
+    """max|I| and max|U| only (the reduced path), by the envelope where it pays: (B, N) -> (B, G)."""
+    if not _use_envelope(n.shape[0], a.shape[1]):
+        return _peaks(a, b, p, q, n, dt, False)
+    ninv = (1.0 / n)[None, :]
+    return line_peaks(a, b, n) * ninv, line_peaks(p, q, n) * ninv, None, None
+
+
 def electrical_peaks(a, b, p, q, n, dt):
     """max|U I| and ∑ max(U I, 0) dt of single cells: rows (K, N) with their gear ratio n (K,)."""
     x = (n * n)[:, None]
@@ -133,11 +192,12 @@ def _peaks_blocked(rows, n, dt, full=True):
     """``_peaks`` over blocks of PEAK_ROWS rows (lax.map), padding the last block."""
     B = rows[0].shape[0]
     if B <= PEAK_ROWS:
-        return _peaks(*rows, n, dt, full)
+        return _peaks(*rows, n, dt, True) if full else _constraint_peaks(*rows, n, dt)
     nb = -(-B // PEAK_ROWS)
     pad = nb * PEAK_ROWS - B
     blocks = [jnp.pad(r, ((0, pad), (0, 0))).reshape(nb, PEAK_ROWS, -1) for r in rows]
-    out = jax.lax.map(lambda blk: tuple(o for o in _peaks(*blk, n, dt, full) if o is not None), blocks)
+    out = jax.lax.map(lambda blk: tuple(o for o in (_peaks(*blk, n, dt, True) if full else _constraint_peaks(*blk, n, dt))
+                                        if o is not None), blocks)
     out = tuple(o.reshape(nb * PEAK_ROWS, -1)[:B] for o in out)
     return out if full else (*out, None, None)
 

@@ -35,6 +35,7 @@ OTHER = model.ModelOptions(u_max=36.0, smoothing=0.02, parallel="bidirectional",
 
 @pytest.mark.parametrize("topology,options,seed", [
     ("sea_ups", model.ModelOptions(), 7), ("sea_ups", OTHER, 8), ("sea", model.ModelOptions(), 9), ("pea", OTHER, 10),
+    ("rigid", OTHER, 11),
 ])
 def test_fast_path_equals_reference_float64(g400, catalog, topology, options, seed):
     """Every metric of the fast path agrees with vmap(model.evaluate) to 1e-6 relative, on random grids."""
@@ -52,6 +53,41 @@ def test_fast_path_equals_reference_float64(g400, catalog, topology, options, se
                 assert np.array_equal(a[k][~near], b[k][~near]), (topology, k)
             else:
                 np.testing.assert_allclose(a[k], b[k], rtol=1e-6, atol=1e-12, err_msg=f"{topology} {k}")
+
+
+REDUCE = {"rigid": ["n"], "sea": ["k_s"], "pea": ["k_p", "theta_eq_deg"], "sea_ups": ["k_p", "theta_eq_deg"]}
+
+
+@pytest.mark.parametrize("topology,options,seed", [
+    ("sea_ups", model.ModelOptions(), 17), ("sea_ups", OTHER, 18), ("sea", OTHER, 19), ("pea", model.ModelOptions(), 20),
+    ("rigid", model.ModelOptions(), 21),
+])
+def test_reduced_sweep_with_envelope_equals_reference(monkeypatch, g400, catalog, topology, options, seed):
+    """Reduced sweeps take the constraint peaks from the envelope (forced here at any size): the
+    cube equals the reference kernel's in float64 (1e-6) and the scan's, bit for bit, in float32."""
+    from ankle_jax.grid import _kernels
+
+    rng = np.random.default_rng(seed)
+    spec = random_spec(rng, topology, options)
+    spec = grid.GridSpec.from_dict({**spec.source, "reduce": REDUCE[topology]})
+
+    def chunks(kernel, dtype, envelope):
+        monkeypatch.setattr(_kernels, "_use_envelope", lambda G, N: envelope)
+        plan = grid.make_plan(spec, g400, catalog, kernel=kernel, dtype=dtype)
+        return [grid.compute_chunk(plan, cid) for cid in range(plan.n_chunks)]
+
+    fast, ref = chunks("fast", jnp.float64, True), chunks("reference", jnp.float64, False)
+    for a, b in zip(fast, ref):
+        assert a.keys() == b.keys()
+        for k in a:
+            if k.startswith("argmin_") or k == "feasible":
+                assert np.array_equal(a[k], b[k]), (topology, k)
+            else:
+                np.testing.assert_allclose(a[k], b[k], rtol=1e-6, atol=1e-12, err_msg=f"{topology} {k}")
+    env32, scan32 = chunks("fast", jnp.float32, True), chunks("fast", jnp.float32, False)
+    for a, b in zip(env32, scan32):
+        for k in a:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=f"{topology} {k}")
 
 
 def test_fast_path_matches_oracle_on_random_cells(g400, catalog, x64):
