@@ -11,6 +11,7 @@ The public API, one name per line; the modules behind it are importable too
 """
 
 from ankle_jax import quantities as quantities
+from ankle_jax._cache import enable_compilation_cache as enable_compilation_cache
 from ankle_jax._precision import float64 as float64
 from ankle_jax._version import __version__ as __version__
 from ankle_jax.catalog import Catalog as Catalog
@@ -35,8 +36,6 @@ from ankle_jax.refinement import Objective as Objective
 from ankle_jax.refinement import RefineOptions as RefineOptions
 from ankle_jax.refinement import RefineResult as RefineResult
 from ankle_jax.refinement import refine as refine
-from ankle_jax.report_html import ReportFiles as ReportFiles
-from ankle_jax.report_html import report as report
 from ankle_jax.reproduce import reproduce as reproduce_table2
 from ankle_jax.workflows import BestDesigns as BestDesigns
 from ankle_jax.workflows import Interrupted as Interrupted
@@ -73,6 +72,7 @@ __all__ = [
     "ReportFiles",
     "SweepResult",
     "best_designs",
+    "enable_compilation_cache",
     "evaluate",
     "evaluate_many",
     "feasibility_slice",
@@ -90,3 +90,21 @@ __all__ = [
     "sweep_dataset",
     "timeseries",
 ]
+
+
+_LAZY = {"report": "report", "ReportFiles": "ReportFiles"}  # report_html pulls in matplotlib (~0.5 s)
+
+
+def __getattr__(name: str):
+    """``report`` and ``ReportFiles`` import ``ankle_jax.report_html`` (and matplotlib) on first use."""
+    if name in _LAZY:
+        from ankle_jax import report_html
+
+        value = getattr(report_html, _LAZY[name])
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'ankle_jax' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))

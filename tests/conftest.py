@@ -8,12 +8,16 @@ float64 array math (physics and kernel oracles) ask for the ``x64`` fixture.
 from __future__ import annotations
 
 import hashlib
+import os
 
 import jax
 import pytest
 from click.testing import CliRunner
 
 import ankle_jax as aj
+
+# The CLI keeps compiled kernels in the user's cache dir; in-process CLI tests must not write there.
+os.environ.setdefault("ANKLE_JAX_NO_CACHE", "1")
 
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 jax.config.update("jax_numpy_rank_promotion", "raise")

@@ -17,7 +17,7 @@ PACKAGE = Path(ankle_jax.__file__).resolve().parent
 
 #: Layers, lowest first; a module may import its own layer and those below. Every module is listed.
 LAYERS = (
-    ("core", ("ankle_jax._version", "ankle_jax._precision", "ankle_jax._json", "ankle_jax._data",
+    ("core", ("ankle_jax._version", "ankle_jax._precision", "ankle_jax._cache", "ankle_jax._json", "ankle_jax._data",
               "ankle_jax.errors", "ankle_jax.quantities")),
     ("physics", ("ankle_jax.gait", "ankle_jax.springs", "ankle_jax.motor", "ankle_jax.catalog", "ankle_jax.model")),
     ("engines", ("ankle_jax.grid", "ankle_jax.refinement", "ankle_jax.pareto", "ankle_jax.reproduce",

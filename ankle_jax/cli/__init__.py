@@ -1,7 +1,9 @@
 """``ankle-jax`` command line: parse, call the library, print. One module per command.
 
 Bad input is reported as one line on stderr with exit status 2 (``InputError`` from the
-library, its field mapped to the command's flag), never as a traceback.
+library, its field mapped to the command's flag), never as a traceback. The command's process
+keeps JAX's compiled kernels on disk (``ankle_jax.enable_compilation_cache``; off with
+``ANKLE_JAX_NO_CACHE=1``), so a rerun does not compile again.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import sys
 
 import click
 
+from ankle_jax._cache import enable_compilation_cache
 from ankle_jax._precision import float64
 from ankle_jax._version import __version__
 from ankle_jax.errors import InputError
@@ -20,6 +23,7 @@ class Group(click.Group):
     """Turns ``InputError``, usage errors and file errors into a one-line message, exit 2."""
 
     def main(self, args=None, prog_name=None, **extra):
+        enable_compilation_cache()  # the CLI's process is ours to configure; the library never does this
         try:
             with float64():  # the CLI's process is ours: every path as the library's float64 API
                 return super().main(args, prog_name, standalone_mode=False, **extra)

@@ -3,18 +3,18 @@
 from __future__ import annotations
 
 from ankle_jax import catalog as catalog_mod
-from ankle_jax import model, plots
+from ankle_jax import model
 from ankle_jax.cli._options import (DESIGN_FLAGS, GAIT_FLAGS, MODEL_FLAGS, check_design, design_options, flags,
                                     gait_options, load_gait, model_options)
 from ankle_jax.cli.plot import figure_stem, output_option, plot_group, save_figure
 
-_DESIGN_FIGURES = {"power": (plots.power_flows, "power flows over the gait cycle", 2),
-                   "efficiency": (plots.efficiency_map, "four-quadrant motor efficiency map with the operating points", 3),
-                   "torque-angle": (plots.torque_angle, "ankle torque-angle plot with the spring characteristic", 4)}
+_DESIGN_FIGURES = {"power": ("power_flows", "power flows over the gait cycle", 2),
+                   "efficiency": ("efficiency_map", "four-quadrant motor efficiency map with the operating points", 3),
+                   "torque-angle": ("torque_angle", "ankle torque-angle plot with the spring characteristic", 4)}
 
 
 def _design_cmd(kind):
-    draw, short, fig = _DESIGN_FIGURES[kind]
+    draw_name, short, fig = _DESIGN_FIGURES[kind]  # plots (matplotlib) is imported when a figure is drawn
 
     @plot_group.command(kind, help=f"{short[0].upper()}{short[1:]} (the paper's Fig. {fig}) for one design.",
                         short_help=f"Fig. {fig}: {short}")
@@ -25,7 +25,10 @@ def _design_cmd(kind):
     @flags(DESIGN_FLAGS | GAIT_FLAGS | MODEL_FLAGS)
     def cmd(topology, n, ks, kp, theta_eq, motor_name, gait_src, mass, stride_time, harmonics, samples, u_max,
             smoothing, parallel, switch_width, motors_files, output):
+        from ankle_jax import plots
+
         check_design(topology, n, ks, kp, theta_eq)
+        draw = getattr(plots, draw_name)
         stem = figure_stem(output)
         options = model.ModelOptions(u_max=u_max, smoothing=smoothing, parallel=parallel, switch_width=switch_width)
         motor = catalog_mod.load_catalog(*motors_files)[motor_name]
