@@ -8,6 +8,7 @@ k_p and θ_eq). Results go to benchmarks/results/<name>.json.
     PYTHONPATH=$PWD python3 benchmarks/sweep_bench.py                    # (a), (b), (c) only, ~1 min
     PYTHONPATH=$PWD python3 benchmarks/sweep_bench.py --e2e 1e8 --e2e 1e9r  # + the end-to-end runs
     PYTHONPATH=$PWD python3 benchmarks/sweep_bench.py --methods fast --min-seconds 0.5 --results-dir /tmp  # a check
+    PYTHONPATH=$PWD python3 benchmarks/sweep_bench.py --scaling --name scaling    # cells/s vs G, N, motors (+ PNG)
 """
 
 from __future__ import annotations
@@ -157,6 +158,89 @@ def child(method: str, out_path: str, min_seconds: float):
                                               peak_rss_MB=rss, first_cell=sample)))
 
 
+# ---------------------------------------------------------------------------------------------
+# scaling: cells/s against the number of gear ratios, samples and motors
+
+#: (gear ratios, samples, motors): the base point (100, 400, 2) and one axis varied at a time.
+SCALING = [(25, 400, 2), (100, 400, 2), (400, 400, 2), (1000, 400, 2), (100, 200, 2), (100, 1600, 2), (100, 400, 1)]
+
+
+def scaling_grid(G, N, M, reduce=False):
+    doc = {"topology": "sea_ups", "motors": ["RE40", "RE50"][:M], "gait": {"samples": N},
+           "axes": {"n": {"logspace": [50, 800, G]}, "k_s": {"logspace": [100, 2000, 4], "rigid": True},
+                    "k_p": {"linspace": [0, 1500, 4]}, "theta_eq_deg": {"linspace": [-10, 10, 3]}}}
+    if reduce:
+        doc["reduce"] = ["k_p", "theta_eq_deg"]
+    return doc
+
+
+def scaling_child(out_path: str, min_seconds: float):
+    """One process: for each point, NumPy (all metrics, float64, batched) and the fast path, full and
+    reduced (constraint peaks only; by the scan and by the envelope), in the same run."""
+    import ankle_jax as aj
+    from ankle_jax.grid import _kernels
+
+    catalog = aj.load_catalog()
+    rows = []
+    for G, N, M in SCALING:
+        gait = aj.load_gait(samples=N)
+        full = aj.GridSpec.from_dict(scaling_grid(G, N, M))
+        red = aj.GridSpec.from_dict(scaling_grid(G, N, M, reduce=True))
+        secs, cells, _ = run_numpy(full, gait, catalog)
+        row = dict(G=G, N=N, motors=M, cells=cells, numpy=cells / secs, load_avg=os.getloadavg()[0])
+        row["full"] = cells / run_jax(full, gait, catalog, "fast", min_seconds)[0]
+        orig = _kernels._use_envelope
+        for name, use in (("reduced_scan", lambda g, n: False), ("reduced_envelope", lambda g, n: True)):
+            _kernels._use_envelope = use
+            try:
+                row[name] = red.cells / run_jax(red, gait, catalog, "fast", min_seconds)[0]
+            finally:
+                _kernels._use_envelope = orig
+        row["reduced_default_uses_envelope"] = bool(orig(G, N))
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    Path(out_path).write_text(json.dumps(rows))
+
+
+def scaling_table(rows) -> str:
+    head = ("| G (n) | N (samples) | motors | cells | numpy cells/s | full: cells/s (× numpy) | "
+            "reduced, scan (×) | reduced, envelope (×) | default | load |\n|---|---|---|---|---|---|---|---|---|---|\n")
+    out = []
+    for r in rows:
+        x = lambda k: f"{r[k]:.3g} ({r[k] / r['numpy']:.0f}×)"  # noqa: E731
+        out.append(f"| {r['G']} | {r['N']} | {r['motors']} | {r['cells']} | {r['numpy']:.3g} | {x('full')} | "
+                   f"{x('reduced_scan')} | {x('reduced_envelope')} | "
+                   f"{'envelope' if r['reduced_default_uses_envelope'] else 'scan'} | {r['load_avg']:.1f} |")
+    return head + "\n".join(out) + "\n"
+
+
+def scaling_plot(rows, path: Path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4), sharey=True)
+    base = dict(G=100, N=400, motors=2)
+    for ax, key, label in zip(axes, ("G", "N", "motors"), ("gear ratios G", "samples per stride N", "motors")):
+        pts = sorted((r for r in rows if all(r[k] == v for k, v in base.items() if k != key)), key=lambda r: r[key])
+        xs = [r[key] for r in pts]
+        for name, style in (("numpy", "k--"), ("full", "o-"), ("reduced_scan", "s-"), ("reduced_envelope", "^-")):
+            ax.plot(xs, [r[name] for r in pts], style, label=name.replace("_", ", "))
+        ax.set_xscale("log" if key != "motors" else "linear")
+        ax.set_yscale("log")
+        ax.set_xticks(xs, [str(x) for x in xs], minor=False)
+        ax.set_xticks([], minor=True)
+        ax.set_xlabel(label)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("cells / s")
+    axes[0].legend(fontsize=8)
+    loads = [r["load_avg"] for r in rows]
+    fig.suptitle(f"sweep throughput, sea_ups; 2 shared cores, load average {min(loads):.1f}-{max(loads):.1f}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
 def e2e(name: str, workdir: Path) -> dict:
     cfg = workdir / f"{name}.toml"
     cfg.write_text(E2E[name])
@@ -180,6 +264,9 @@ def _env():
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--child", help=argparse.SUPPRESS)
+    ap.add_argument("--plot-only", help=argparse.SUPPRESS)  # redraw a scaling JSON's PNG
+    ap.add_argument("--scaling", action="store_true",
+                    help="Only the scaling table (cells/s vs G, N, motors; NumPy in the same run): JSON, .md and .png.")
     ap.add_argument("--out", help=argparse.SUPPRESS)
     ap.add_argument("--methods", default="numpy,reference,fast")
     ap.add_argument("--e2e", action="append", default=[], choices=sorted(E2E))
@@ -189,8 +276,14 @@ def main():
     ap.add_argument("--min-seconds", type=float, default=2.0,
                     help="Repeat the JAX kernels' whole grid for at least this long.")
     args = ap.parse_args()
+    if args.child == "scaling":
+        return scaling_child(args.out, args.min_seconds)
     if args.child:
         return child(args.child, args.out, args.min_seconds)
+    if args.plot_only:
+        return scaling_plot(json.loads(Path(args.plot_only).read_text())["rows"], Path(args.plot_only).with_suffix(".png"))
+    if args.scaling:
+        return scaling_main(args)
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         for m in args.methods.split(","):
@@ -224,6 +317,29 @@ def main():
     path = results_dir / f"{name}.json"
     path.write_text(json.dumps(doc, indent=2) + "\n")
     print("ratios", json.dumps(ratios), "->", path)
+
+
+def scaling_main(args):
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "scaling.json"
+        subprocess.run([sys.executable, __file__, "--child", "scaling", "--out", str(out),
+                        "--min-seconds", str(args.min_seconds)], env=_env(), check=True)
+        rows = json.loads(out.read_text())
+    results_dir = Path(args.results_dir)
+    results_dir.mkdir(parents=True, exist_ok=True)
+    name = args.name or "scaling_" + datetime.datetime.now().strftime("%Y%m%dT%H%M%S")
+    doc = dict(created=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+               machine=dict(platform=platform.platform(), cpus=os.cpu_count(), load_avg=os.getloadavg(),
+                            note="2-core CPU shared with other jobs unless stated"),
+               numpy="all metrics, float64, batches of 2048 cells (the same baseline for every column)",
+               full="fast path, all metrics, float32", reduced="fast path reduced over k_p and theta_eq "
+               "(constraint peaks for every cell, electrical peak for the kept ones), float32; cells = grid cells",
+               rows=rows)
+    (results_dir / f"{name}.json").write_text(json.dumps(doc, indent=2) + "\n")
+    (results_dir / f"{name}.md").write_text(scaling_table(rows))
+    scaling_plot(rows, results_dir / f"{name}.png")
+    print(scaling_table(rows))
+    print("->", results_dir / f"{name}.json", results_dir / f"{name}.png")
 
 
 if __name__ == "__main__":
