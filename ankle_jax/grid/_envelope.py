@@ -5,23 +5,24 @@ n·max|U| = max_t |x·p(t) + q(t)| at the sorted x = n² of the grid. Their maxi
 is the upper envelope of the 2N lines ±(a_t, b_t): convex and piecewise linear. The scan in
 ``_kernels._peaks`` evaluates every line at every x (O(N·G)); here:
 
-1. **Probes.** E is evaluated exactly (the same float expression as the scan) at K of the query
-   points z_1 < … < z_K, the first and last query among them, and the maximizing line L_k of
-   each is kept (O(N·K)).
+1. **Probes.** E is evaluated at K of the query points z_1 < … < z_K (the first and last query
+   among them) and a maximizing line L_k of each is kept (one pass over the samples each).
+   ``rounds=2`` adds a probe at each crossing below (tighter bound, more passes).
 2. **Pruning.** On [z_k, z_k+1] the two supporting lines bound E from below:
    LB = max(L_k, L_k+1) ≤ E, with one kink at their crossing c_k. A line f with f ≤ E at
    both ends and f(c_k) < LB(c_k) lies below LB on the whole interval (f − LB is linear on each
-   side of c_k), so it is nowhere the maximum. A sample survives if either of its lines reaches
-   LB(c_k) − tol at some crossing (tol: 16 ulps of the terms, so float rounding never drops the
-   maximizing line) (O(N·K)).
+   side of c_k), so it is nowhere the maximum. A sample survives if either of its lines comes
+   within ``TOL`` ulps of the terms of LB at a crossing or of E at a probe, so float rounding
+   never drops the line the scan would pick.
 3. **Queries.** The survivors (at most ``cap``, compacted with a cumulative sum and a binary
-   search) are evaluated at every query (O(cap·G)) and the maximum taken: bit-for-bit the
-   scan's value whenever the scan's maximizing sample survives, which the pruning guarantees
-   up to a near-tie at the last bit.
+   search) are evaluated at every query by the scan's own step (O(cap·G)) and the maximum
+   taken: the scan's value, bit for bit.
 
-If a block has more survivors than ``cap`` anywhere (many lines tied within tol) or a
-non-finite input, the block is computed by the scan instead (``jax.lax.cond``), so the result
+Rows with more survivors than ``cap`` (many lines tied within TOL) or a non-finite input are
+flagged (``ok`` False) and ``_kernels.line_peaks`` recomputes them by the scan, so the result
 never depends on the cap. Fixed shapes throughout: it runs inside jit and vmap and never raises.
+"Bit for bit" assumes XLA compiles the scan's multiply-add the same way in both loops (it fuses
+it into an FMA on this CPU in both); the tests check it, and the documented acceptance is 1e-6.
 """
 
 from __future__ import annotations
