@@ -11,20 +11,10 @@ import pytest
 
 import ankle_jax as aj
 from ankle_jax import cube
+from grids import PEA_CHUNKED_TOML
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-GRID = """
-topology = "pea"
-motors = ["RE40", "RE50"]
-[gait]
-samples = 200
-[axes]
-n = {logspace = [50, 800, 40]}
-k_p = {linspace = [0, 1500, 100]}
-theta_eq_deg = {linspace = [-10, 10, 25]}
-[run]
-chunk_cells = 2000
-"""
+GRID = PEA_CHUNKED_TOML.format(chunk_cells=2000)
 BAD_WORDS = ("not a readable", "corrupt", "Traceback", "no feasible design")
 
 
