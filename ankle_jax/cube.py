@@ -115,7 +115,7 @@ class Cube:
     def gait(self) -> gait_mod.Gait:
         g = self.meta["gait"]
         out = gait_mod.load(g["source"], mass=g["mass"], stride_time=g.get("stride_time_arg"),
-                            harmonics=g["harmonics"], samples=g["samples"])
+                            harmonics=g["harmonics"], samples=g["samples"], force=True)  # accepted by the sweep
         if out.sha256 != g["sha256"]:
             raise InputError("cube", f"gait {g['source']!r} changed since the sweep (sha256 differs)")
         return out

@@ -38,6 +38,16 @@ DEFAULT_MASS = 75.0
 DEFAULT_HARMONICS = 8
 DEFAULT_SAMPLES = 1000
 MIN_ROWS = 20
+#: Most time samples per stride (a stride of 4 x 4 float64 arrays; beyond this is surely a typo).
+MAX_SAMPLES = 100_000
+#: Plausible ranges of a human ankle stride; outside them the file is most likely in other units
+#: (radians, N·m in the per-kg column, percent written as 0-1, milliseconds). ``force`` accepts it.
+PLAUSIBLE = {
+    "angle_span_deg": (3.0, 120.0),  # max - min of the ankle angle (walking: about 20-40°)
+    "moment_per_kg": (0.2, 5.0),  # peak |moment| / body mass, N·m/kg (walking: about 1.5)
+    "stride_time_s": (0.3, 5.0),  # walking: about 1.0-1.4 s
+    "percent_span": (50.0, 100.0),  # last - first percent_gait value
+}
 
 
 @jax.tree_util.register_dataclass
@@ -101,11 +111,15 @@ class FourierSeries:
 
 
 def _read_table(text: str, name: str) -> dict[str, np.ndarray]:
+    text = text.removeprefix("\ufeff")  # a UTF-8 byte-order mark (Excel's "CSV UTF-8")
     lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
         raise InputError("gait", f"{name}: no data rows")
     reader = csv.reader(io.StringIO("\n".join(lines)))
     header = [h.strip() for h in next(reader)]
+    dup = next((h for i, h in enumerate(header) if h in header[:i]), None)
+    if dup is not None:
+        raise InputError("gait", f"{name}: column {dup!r} appears twice in the header")
     rows = list(reader)
     cols: dict[str, list[float]] = {h: [] for h in header}
     for i, row in enumerate(rows, start=2):
@@ -129,6 +143,42 @@ def _column(cols: dict[str, np.ndarray], name: str, *options: str) -> tuple[str,
     raise InputError("gait", f"{name}: missing column {' or '.join(repr(o) for o in options)}")
 
 
+def _check_plausible(name, tcol, t, angle_deg, mcol, moment, mass, stride_time) -> None:
+    """Refuse data that is most likely in other units (one line naming what and why)."""
+    def out(key, v):
+        lo, hi = PLAUSIBLE[key]
+        return not (lo <= v <= hi)
+
+    hint = " (pass force=True / --force if the data is right)"
+    span = float(np.ptp(angle_deg))
+    if out("angle_span_deg", span):
+        lo, hi = PLAUSIBLE["angle_span_deg"]
+        why = "radians?" if span < lo else "not degrees?"
+        raise InputError("gait", f"{name}: ankle_angle_deg spans {span:.3g}°, outside the plausible {lo:g}-{hi:g}° "
+                                 f"of a stride ({why}){hint}")
+    per_kg = mcol.endswith("per_kg")
+    peak = float(np.max(np.abs(moment))) / (1.0 if per_kg else mass)
+    if out("moment_per_kg", peak):
+        lo, hi = PLAUSIBLE["moment_per_kg"]
+        why = ("total N·m in the per-kg column?" if per_kg and peak > hi else
+               "wrong body mass or units?" if peak > hi else "units too small?")
+        raise InputError("gait", f"{name}: peak ankle moment {peak:.3g} N·m/kg"
+                                 f"{'' if per_kg else f' (at {mass:g} kg)'} outside the plausible {lo:g}-{hi:g} "
+                                 f"N·m/kg of a stride ({why}){hint}")
+    if tcol == "percent_gait":
+        pspan = float(t[-1] - t[0])
+        if out("percent_span", pspan):
+            lo, hi = PLAUSIBLE["percent_span"]
+            raise InputError("gait", f"{name}: percent_gait spans {pspan:.3g}, expected {lo:g}-{hi:g} "
+                                     f"(a fraction 0-1 instead of percent?){hint}")
+    st = stride_time if stride_time is not None else (float(t[-1] - t[0]) if tcol == "time_s" else None)
+    if st is not None and out("stride_time_s", st):
+        lo, hi = PLAUSIBLE["stride_time_s"]
+        raise InputError("gait.stride_time" if stride_time is not None else "gait",
+                         f"{name}: stride time {st:.4g} s outside the plausible {lo:g}-{hi:g} s "
+                         f"(milliseconds or minutes?){hint}")
+
+
 @in_float64
 def from_table(
     text: str,
@@ -138,12 +188,15 @@ def from_table(
     stride_time: float | None = None,
     harmonics: int = DEFAULT_HARMONICS,
     samples: int = DEFAULT_SAMPLES,
+    force: bool = False,
 ) -> Gait:
     """Parse a gait CSV (format in the docs, gait data) and fit one stride.
 
     ``percent_gait`` rows need ``stride_time``; ``time_s`` rows give it as last − first time
     unless ``stride_time`` is set. A row at exactly one stride after the first closes the
-    cycle and is dropped (same phase as the first).
+    cycle and is dropped (same phase as the first). Data outside the ``PLAUSIBLE`` ranges of a
+    human stride (angle span, peak moment per kg, stride time, percent span: the signs of a
+    file in other units) is refused unless ``force``.
     """
     if not (math.isfinite(mass) and mass > 0):
         raise InputError("gait.mass", f"must be > 0 kg, got {mass}")
@@ -151,16 +204,20 @@ def from_table(
         raise InputError("gait.harmonics", f"must be >= 1, got {harmonics}")
     if samples < 8 * harmonics:
         raise InputError("gait.samples", f"must be >= 8 x harmonics ({8 * harmonics}), got {samples}")
+    if samples > MAX_SAMPLES:
+        raise InputError("gait.samples", f"must be <= {MAX_SAMPLES}, got {samples}")
     cols = _read_table(text, name)
     tcol, t = _column(cols, name, "time_s", "percent_gait")
     _, angle_deg = _column(cols, name, "ankle_angle_deg")
     mcol, moment = _column(cols, name, "ankle_moment_Nm_per_kg", "ankle_moment_Nm")
     if t.size < MIN_ROWS:
-        raise InputError("gait", f"{name}: {t.size} samples, need at least {MIN_ROWS}")
+        raise InputError("gait", f"{name}: {t.size} rows, need at least {MIN_ROWS}")
     if np.any(np.diff(t) <= 0):
         raise InputError("gait", f"{name}: column '{tcol}' is not strictly increasing")
     if stride_time is not None and not (math.isfinite(stride_time) and stride_time > 0):
         raise InputError("gait.stride_time", f"must be > 0 s, got {stride_time}")
+    if not force:
+        _check_plausible(name, tcol, t, angle_deg, mcol, moment, mass, stride_time)
     if tcol == "percent_gait":
         if stride_time is None:
             raise InputError("gait.stride_time", f"{name}: 'percent_gait' rows need a stride time")
@@ -173,7 +230,8 @@ def from_table(
         raise InputError("gait", f"{name}: rows extend beyond one stride of {stride_time} s")
     t, angle_deg, moment = t[keep], angle_deg[keep], moment[keep]
     if 2 * harmonics + 1 > t.size:
-        raise InputError("gait.harmonics", f"{harmonics} needs at least {2 * harmonics + 1} samples per stride, got {t.size}")
+        raise InputError("gait.harmonics", f"{harmonics} needs at least {2 * harmonics + 1} rows per stride in the file, "
+                                           f"got {t.size}")
     torque = -(moment * mass if mcol.endswith("per_kg") else moment)  # plantarflexor + -> dorsiflexion + frame
     fa = FourierSeries.fit(t, np.deg2rad(angle_deg), stride_time, harmonics)
     ft = FourierSeries.fit(t, torque, stride_time, harmonics)
@@ -197,8 +255,13 @@ def load(
     stride_time: float | None = None,
     harmonics: int = DEFAULT_HARMONICS,
     samples: int = DEFAULT_SAMPLES,
+    force: bool = False,
 ) -> Gait:
-    """Load a built-in dataset by name (``winter1991``, ``winter2009``) or a CSV file."""
+    """Load a built-in dataset by name (``winter1991``, ``winter2009``) or a CSV file.
+
+    The file is read as UTF-8 (a byte-order mark is skipped); ``force`` accepts data outside the
+    plausible ranges of a human stride (see ``from_table``).
+    """
     key = str(path_or_name)
     if key in BUILTIN:
         fname, builtin_stride = BUILTIN[key]
@@ -207,9 +270,9 @@ def load(
     else:
         path = Path(key)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as e:
         raise InputError("gait", f"cannot read {path}: {e.strerror if isinstance(e, OSError) else e}") from None
     return from_table(
-        text, name=key, mass=mass, stride_time=stride_time, harmonics=harmonics, samples=samples
+        text, name=key, mass=mass, stride_time=stride_time, harmonics=harmonics, samples=samples, force=force
     )

@@ -1,3 +1,4 @@
+import re
 """Gait loading, the Fourier representation, and rejection of malformed files."""
 
 import numpy as np
@@ -55,7 +56,7 @@ def _good_rows(k=30):
 def test_time_and_absolute_moment_columns():
     g1 = gait_mod.from_table(_csv(_good_rows()), name="a", mass=80.0)
     rows = [(t, a, m * 80.0) for t, a, m in _good_rows()]
-    g2 = gait_mod.from_table(_csv(rows, "time_s,ankle_angle_deg,ankle_moment_Nm"), name="b", mass=1.0)
+    g2 = gait_mod.from_table(_csv(rows, "time_s,ankle_angle_deg,ankle_moment_Nm"), name="b", mass=60.0)
     np.testing.assert_allclose(np.asarray(g1.torque), np.asarray(g2.torque), rtol=1e-10, atol=1e-9)
     assert abs(g1.stride_time - 1.0) < 1e-12
 
@@ -66,7 +67,7 @@ def test_time_and_absolute_moment_columns():
     (_csv([(a, m) for _, a, m in _good_rows()], "ankle_angle_deg,ankle_moment_Nm"), "time_s"),
     (_csv(_good_rows()[:5] + [(0.2, float("nan"), 0.1)] + _good_rows()[6:]), "NaN"),
     (_csv(_good_rows()[:5] + [(0.1, 1.0, 0.1)] + _good_rows()[6:]), "strictly increasing"),
-    (_csv(_good_rows(15)), "at least 20"),
+    (_csv(_good_rows(15)), "16 rows, need at least 20"),
     (_csv(_good_rows()[:3] + [(0.1, "x", 0.1)] + _good_rows()[4:]), "not a number"),
     ("# nothing\n", "no data"),
 ])
@@ -91,3 +92,56 @@ def test_bad_parameters_rejected():
             gait_mod.from_table(_csv(_good_rows()), name="x", **kw)
     with pytest.raises(InputError, match="cannot read"):
         gait_mod.load("/nonexistent/gait.csv")
+
+
+def test_harmonics_message_counts_rows():
+    with pytest.raises(InputError, match=r"at least 41 rows per stride in the file, got 30"):
+        gait_mod.from_table(_csv(_good_rows()), name="x", harmonics=20, samples=400)
+
+
+def test_byte_order_mark_and_duplicate_header(tmp_path):
+    p = tmp_path / "excel.csv"
+    p.write_bytes(b"\xef\xbb\xbf" + _csv(_good_rows()).encode())  # Excel's "CSV UTF-8"
+    ref = gait_mod.from_table(_csv(_good_rows()), name="x")
+    np.testing.assert_array_equal(np.asarray(gait_mod.load(p).torque), np.asarray(ref.torque))
+    np.testing.assert_array_equal(np.asarray(gait_mod.from_table("\ufeff" + _csv(_good_rows()), name="x").angle),
+                                  np.asarray(ref.angle))
+    text = _csv([(t, a, m, m) for t, a, m in _good_rows()], "time_s,ankle_angle_deg,ankle_moment_Nm_per_kg,"
+                                                            "ankle_moment_Nm_per_kg")
+    with pytest.raises(InputError, match="column 'ankle_moment_Nm_per_kg' appears twice"):
+        gait_mod.from_table(text, name="dup.csv")
+
+
+def test_samples_bounded_before_allocating():
+    with pytest.raises(InputError, match="gait.samples: must be <= 100000"):
+        gait_mod.from_table(_csv(_good_rows()), name="x", samples=100_000_000)
+
+
+@pytest.mark.parametrize("kind, words", [
+    ("radians", "radians?"),
+    ("total_Nm_per_kg", "total N·m in the per-kg column?"),
+    ("percent_0_1", "fraction 0-1"),
+    ("x1e6", "(not degrees?)"),
+    ("milliseconds", "stride time 1000 s"),
+])
+def test_gait_in_wrong_units_refused_unless_forced(kind, words):
+    rows, header, kw = _good_rows(), "time_s,ankle_angle_deg,ankle_moment_Nm_per_kg", {}
+    if kind == "radians":
+        rows = [(t, np.deg2rad(a), m) for t, a, m in rows]
+    elif kind == "total_Nm_per_kg":
+        rows = [(t, a, 75 * m) for t, a, m in rows]
+    elif kind == "percent_0_1":
+        header, kw = "percent_gait,ankle_angle_deg,ankle_moment_Nm_per_kg", dict(stride_time=1.1)
+    elif kind == "x1e6":
+        rows = [(t, 1e6 * a, 1e6 * m) for t, a, m in rows]
+    elif kind == "milliseconds":
+        rows = [(1000 * t, a, m) for t, a, m in rows]
+    with pytest.raises(InputError, match=re.escape(words) + ".*force"):
+        gait_mod.from_table(_csv(rows, header), name="u.csv", **kw)
+    g = gait_mod.from_table(_csv(rows, header), name="u.csv", force=True, **kw)
+    assert np.all(np.isfinite(np.asarray(g.torque)))
+
+
+def test_shipped_gaits_are_plausible():
+    for name in gait_mod.BUILTIN:
+        gait_mod.load(name)  # no force needed
