@@ -19,6 +19,7 @@ from ankle_jax.cube import Cube as Cube
 from ankle_jax.cube import open as open_cube
 from ankle_jax.errors import DifferentSweepError as DifferentSweepError
 from ankle_jax.errors import InputError as InputError
+from ankle_jax.errors import InputWarning as InputWarning
 from ankle_jax.gait import Gait as Gait
 from ankle_jax.gait import load as load_gait
 from ankle_jax.grid import GridSpec as GridSpec
@@ -61,6 +62,7 @@ __all__ = [
     "Gait",
     "GridSpec",
     "InputError",
+    "InputWarning",
     "Interrupted",
     "Metrics",
     "ModelOptions",

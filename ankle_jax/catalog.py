@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -19,7 +20,7 @@ import numpy as np
 
 from ankle_jax._data import data_path
 from ankle_jax._precision import in_float64
-from ankle_jax.errors import InputError, read_toml
+from ankle_jax.errors import InputError, InputWarning, read_toml
 from ankle_jax.motor import Motor
 from ankle_jax.quantities import RPM_TO_RAD_S
 
@@ -43,6 +44,33 @@ _CHECKS = {
     "nonneg": (lambda v: v >= 0, "must be >= 0"),
     "eff": (lambda v: 0 < v <= 1, "must be in (0, 1]"),
 }
+
+#: Plausible ranges of DC-motor catalog values (TOML units), for the warnings on user files:
+#: a value outside is most likely in other units (mN·m/A, g·cm², mH, ...).
+PLAUSIBLE = {
+    "rated_power_W": (1.0, 1e4),
+    "torque_constant_Nm_per_A": (1e-3, 1.0),
+    "viscous_friction_Nms_per_rad": (0.0, 1e-2),
+    "resistance_ohm": (1e-3, 100.0),
+    "inductance_H": (0.0, 0.1),
+    "rotor_inertia_kgm2": (0.0, 1e-2),
+    "gearbox_inertia_kgm2": (0.0, 1e-2),
+    "max_speed_rpm": (100.0, 1e5),
+    "max_continuous_torque_Nm": (1e-3, 20.0),
+    "max_current_A": (0.05, 1000.0),
+    "motor_efficiency": (0.3, 1.0),
+    "gearbox_efficiency": (0.3, 1.0),
+}
+
+
+def implausible(table: Mapping[str, Any]) -> list[str]:
+    """'field = value (plausible lo-hi)' for each value of an entry outside ``PLAUSIBLE``."""
+    out = []
+    for field, (lo, hi) in PLAUSIBLE.items():
+        v = table.get(field)
+        if isinstance(v, (int, float)) and not isinstance(v, bool) and not lo <= v <= hi:
+            out.append(f"{field} = {v:g} (plausible {lo:g}-{hi:g})")
+    return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -100,12 +128,25 @@ def from_tables(tables: Mapping[str, Mapping[str, Any]]) -> Catalog:
 
 
 def load_catalog(*paths: str | Path) -> Catalog:
-    """The built-in catalog (``data/motors.toml``) plus any user files; later names override."""
+    """The built-in catalog (``data/motors.toml``) plus any user files; later names override.
+
+    A user file's motor that replaces one of the same name, and a user value outside the
+    ``PLAUSIBLE`` range, are accepted with an ``InputWarning`` naming the motor (and field).
+    """
     tables: dict[str, dict] = {}
-    for p in (data_path("motors.toml"), *paths):
+    origin: dict[str, str] = {}
+    for i, p in enumerate((data_path("motors.toml"), *paths)):
         doc = read_toml(p, "motor catalog")
         for name, table in doc.items():
             if not isinstance(table, dict):
                 raise InputError("motor catalog", f"{p}: {name!r} is not a [motor] table")
-            tables[name] = table
-    return from_tables(tables)
+            if i and name in tables:
+                warnings.warn(f"{p}: motor {name} replaces the {origin[name]} motor of that name",
+                              InputWarning, stacklevel=2)
+            tables[name], origin[name] = table, "built-in" if i == 0 else str(p)
+    catalog = from_tables(tables)  # errors first: a warning only for entries that are valid
+    for name, where in origin.items():
+        if where != "built-in":
+            for what in implausible(tables[name]):
+                warnings.warn(f"{where}: motor {name}: {what}; check its units", InputWarning, stacklevel=2)
+    return catalog

@@ -25,6 +25,14 @@ class InputError(ValueError):
         super().__init__(f"{field}: {message}" if field else message)
 
 
+class InputWarning(UserWarning):
+    """Input that is accepted but looks wrong (a shadowed motor, an implausible value).
+
+    The CLI prints it as one ``warning: ...`` line on stderr; from Python it is an ordinary
+    ``warnings`` warning (filter it with ``warnings.simplefilter``).
+    """
+
+
 class DifferentSweepError(InputError):
     """The output cube holds another sweep (refused unless the caller asks to overwrite)."""
 
