@@ -8,12 +8,26 @@ from __future__ import annotations
 
 import importlib
 import sys
+import warnings
 
 import click
 
 from ankle_jax._precision import float64
 from ankle_jax._version import __version__
-from ankle_jax.errors import InputError
+from ankle_jax.errors import InputError, InputWarning
+
+
+_SHOWN: set[str] = set()
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None, _default=warnings.showwarning):
+    """``InputWarning`` as one 'warning: ...' line on stderr; other warnings as Python shows them."""
+    if issubclass(category, InputWarning):
+        if str(message) not in _SHOWN:  # once per run (a catalog may be read more than once)
+            _SHOWN.add(str(message))
+            click.echo(f"warning: {message}", err=True)
+    else:
+        _default(message, category, filename, lineno, file, line)
 
 
 class Group(click.Group):
@@ -21,7 +35,10 @@ class Group(click.Group):
 
     def main(self, args=None, prog_name=None, **extra):
         try:
-            with float64():  # the CLI's process is ours: every path as the library's float64 API
+            with float64(), warnings.catch_warnings():  # the CLI's process is ours: the library's float64 API
+                warnings.showwarning = _show_warning
+                _SHOWN.clear()
+                warnings.simplefilter("always", InputWarning)
                 return super().main(args, prog_name, standalone_mode=False, **extra)
         except click.exceptions.Exit as e:
             sys.exit(e.exit_code)
@@ -41,6 +58,10 @@ class Group(click.Group):
             sys.exit(2)
         except OSError as e:
             click.echo(f"error: {e.filename or ''}: {e.strerror or e}", err=True)
+            sys.exit(2)
+        except MemoryError:
+            click.echo("error: out of memory (use smaller grids, fewer samples or a smaller run.chunk_cells)",
+                       err=True)
             sys.exit(2)
 
 

@@ -69,6 +69,8 @@ gait_options = _stack([
                  help="Fourier harmonics of the smooth stride (the smoothing)."),
     click.option("--samples", type=int, default=gait_mod.DEFAULT_SAMPLES, show_default=True,
                  help="Time samples per stride."),
+    click.option("--force", "force_gait", is_flag=True,
+                 help="Accept a gait file outside the plausible ranges of a human stride (see the docs, gait data)."),
 ])
 model_options = _stack([
     click.option("--u-max", type=float, default=48.0, show_default=True, help="Supply voltage limit, V (eq. 11)."),
@@ -83,8 +85,9 @@ model_options = _stack([
 ])
 
 
-def load_gait(gait_src, mass, stride_time, harmonics, samples):
-    return gait_mod.load(gait_src, mass=mass, stride_time=stride_time, harmonics=harmonics, samples=samples)
+def load_gait(gait_src, mass, stride_time, harmonics, samples, force=False):
+    return gait_mod.load(gait_src, mass=mass, stride_time=stride_time, harmonics=harmonics, samples=samples,
+                         force=force)
 
 
 def check_design(topology, n, ks, kp, theta_eq):
@@ -113,6 +116,9 @@ def write_json(path: str | os.PathLike, payload) -> None:
         fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.")
     except OSError as e:
         raise InputError("--json", f"cannot write to {path.parent}: {e.strerror}") from None
+    umask = os.umask(0)
+    os.umask(umask)
+    os.fchmod(fd, 0o666 & ~umask)  # as open() would create it (mkstemp makes 0600)
     with os.fdopen(fd, "w") as f:
         json.dump(payload, f, indent=2, allow_nan=True)
         f.write("\n")
@@ -127,10 +133,56 @@ def jsonable(x):
     return x if math.isfinite(x) else None
 
 
-def progress_bar(label: str, total: int, quiet: bool):
-    """(context, progress callback): a click progress bar with percent, ETA and cells/s, or nothing if quiet."""
+#: Without a terminal (nohup, SLURM, a pipe): a progress line at least this often, and every 10 %.
+LINE_EVERY_S = 10.0
+
+
+def _fmt_eta(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "?"
+    seconds = int(round(seconds))
+    return f"{seconds // 3600}:{seconds // 60 % 60:02d}:{seconds % 60:02d}" if seconds >= 3600 else \
+        f"{seconds // 60:02d}:{seconds % 60:02d}"
+
+
+class _Lines:
+    """Progress as plain lines on stderr (for logs): percent, cells, rate and ETA, every ~10 s or 10 %."""
+
+    def __init__(self, label: str, total: int, every: float = LINE_EVERY_S):
+        self.label, self.total, self.every = label, max(int(total), 1), every
+        self.t0 = self.first = None
+        self.last_t, self.last_pct = 0.0, -1
+
+    def __enter__(self):
+        click.echo(f"{self.label}: started", err=True)
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def __call__(self, done, total=None):
+        now = time.perf_counter()
+        if self.first is None:  # the rate counts from the first report (a resumed sweep starts part done)
+            self.first, self.t0 = done, now - 1e-9
+            self.first_done = done
+        pct = int(100 * done / self.total)
+        if done < self.total and now - self.last_t < self.every and pct // 10 == self.last_pct // 10:
+            return
+        rate = (done - self.first_done) / (now - self.t0) if now > self.t0 and done > self.first_done else float("nan")
+        eta = (self.total - done) / rate if rate > 0 else float("nan")
+        click.echo(f"{self.label}: {pct:3d}% ({done:.4g}/{self.total:.4g}), "
+                   f"{f'{rate:.3g}' if math.isfinite(rate) else '?'} cells/s, ETA {_fmt_eta(eta)}", err=True)
+        self.last_t, self.last_pct = now, pct
+
+
+def progress_bar(label: str, total: int, quiet: bool, *, unit: str = "cells"):
+    """(context, progress callback): on a terminal a click bar with percent, ETA and rate; otherwise
+    plain lines every ~10 s or 10 % (logs of nohup or batch jobs); nothing if quiet."""
     if quiet:
         return contextlib.nullcontext(), None
+    if not sys.stderr.isatty():
+        lines = _Lines(label, total)
+        return lines, lines
     bar = click.progressbar(length=int(total), label=label, show_eta=True, show_percent=True, file=sys.stderr,
                             width=24, item_show_func=lambda r: r)
     state = {"last": 0.0, "first": None}
@@ -141,7 +193,15 @@ def progress_bar(label: str, total: int, quiet: bool):
             state["first"] = (now, done_cells)
         t1, d1 = state["first"]
         rate = (done_cells - d1) / (now - t1) if now > t1 else float("nan")
-        bar.update(int(done_cells - state["last"]), f"{rate:.3g} cells/s" if math.isfinite(rate) else "")
+        bar.update(int(done_cells - state["last"]), f"{rate:.3g} {unit}/s" if math.isfinite(rate) else "")
         state["last"] = done_cells
 
     return bar, progress
+
+
+@contextlib.contextmanager
+def phase(label: str):
+    """'label: done in X s' on stderr when the step ends (nothing on failure: the error line says it)."""
+    t0 = time.perf_counter()
+    yield
+    click.echo(f"{label}: done in {time.perf_counter() - t0:.1f} s", err=True)

@@ -22,13 +22,13 @@ from ankle_jax.errors import InputError
 @click.option("--json", "json_path", type=click.Path(), help="Write metrics as JSON here.")
 @click.option("--timeseries", type=click.Path(), help="Write the stride's time series as CSV here.")
 @flags(DESIGN_FLAGS | GAIT_FLAGS | MODEL_FLAGS)
-def evaluate_cmd(topology, n, ks, kp, theta_eq, motor_name, gait_src, mass, stride_time, harmonics, samples,
+def evaluate_cmd(topology, n, ks, kp, theta_eq, motor_name, gait_src, mass, stride_time, harmonics, samples, force_gait,
                  u_max, smoothing, parallel, switch_width, motors_files, no_regen, json_path, timeseries):
     """Metrics and constraint ratios of one design over one stride."""
     check_design(topology, n, ks, kp, theta_eq)
     options = model.ModelOptions(u_max=u_max, smoothing=smoothing, parallel=parallel, switch_width=switch_width)
     motor = catalog_mod.load_catalog(*motors_files)[motor_name]
-    gait = load_gait(gait_src, mass, stride_time, harmonics, samples)
+    gait = load_gait(gait_src, mass, stride_time, harmonics, samples, force_gait)
     design = model.Design.make(n, k_s=ks, k_p=kp, theta_eq_deg=theta_eq)
     metrics = model.evaluate(design, motor, gait, options)
     values = {k: (bool(v) if k == "feasible" else float(v)) for k, v in metrics._asdict().items() if k != "valid"}

@@ -23,13 +23,13 @@ def _design_cmd(kind):
     @model_options
     @output_option
     @flags(DESIGN_FLAGS | GAIT_FLAGS | MODEL_FLAGS)
-    def cmd(topology, n, ks, kp, theta_eq, motor_name, gait_src, mass, stride_time, harmonics, samples, u_max,
+    def cmd(topology, n, ks, kp, theta_eq, motor_name, gait_src, mass, stride_time, harmonics, samples, force_gait, u_max,
             smoothing, parallel, switch_width, motors_files, output):
         check_design(topology, n, ks, kp, theta_eq)
         stem = figure_stem(output)
         options = model.ModelOptions(u_max=u_max, smoothing=smoothing, parallel=parallel, switch_width=switch_width)
         motor = catalog_mod.load_catalog(*motors_files)[motor_name]
-        gait = load_gait(gait_src, mass, stride_time, harmonics, samples)
+        gait = load_gait(gait_src, mass, stride_time, harmonics, samples, force_gait)
         design = model.Design.make(n, k_s=ks, k_p=kp, theta_eq_deg=theta_eq)
         title = plots.design_title(topology, motor_name, dict(n=n, k_s=ks, k_p=kp, theta_eq_deg=theta_eq))
         extra = {"topology": topology} if kind == "torque-angle" else {}

@@ -47,12 +47,12 @@ def _markdown(rows) -> list[str]:
 @click.option("--json", "json_path", type=click.Path(), help="Write the table rows as JSON here.")
 @click.option("--markdown", is_flag=True, help="Print the table as Markdown (as in the docs' validation page).")
 @flags(GAIT_FLAGS | MODEL_FLAGS)
-def reproduce_cmd(gait_src, mass, stride_time, harmonics, samples, u_max, smoothing, parallel, switch_width,
+def reproduce_cmd(gait_src, mass, stride_time, harmonics, samples, force_gait, u_max, smoothing, parallel, switch_width,
                   motors_files, no_regen, json_path, markdown):
     """Reproduce the paper's Table II (MEC and EEC optima of SEA, PEA, SEA+UPS, and rigid)."""
     options = model.ModelOptions(u_max=u_max, smoothing=smoothing, parallel=parallel, switch_width=switch_width)
     catalog = catalog_mod.load_catalog(*motors_files)
-    gait = load_gait(gait_src, mass, stride_time, harmonics, samples)
+    gait = load_gait(gait_src, mass, stride_time, harmonics, samples, force_gait)
     t0 = time.perf_counter()
     _, rows = repro.reproduce(catalog, gait, options, regen=not no_regen)
     if markdown:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import signal
 import sys
 from pathlib import Path
 
@@ -18,15 +19,16 @@ FLAGS = {"output": "-o", "shards": "--shards", "cluster": "--cluster", "schedule
          "scheduler/cluster": "--scheduler/--cluster"}
 
 
-def _run_one(spec, output, overwrite, quiet, kernel="fast", source=None, shards=None):
+def _run_one(spec, output, overwrite, quiet, kernel="fast", source=None, shards=None, force=False):
     bar, progress = progress_bar(f"{spec.topology} {spec.cells:.3g} cells", spec.cells, quiet)
     try:
         with bar:
             res = workflows.sweep(spec, output, overwrite=overwrite, progress=progress, kernel=kernel, source=source,
-                                  shards=shards)
+                                  shards=shards, force=force,
+                                  on_estimate=lambda est: click.echo(f"{output}: estimate {est.summary()}", err=True))
     except workflows.Interrupted as e:
         click.echo(f"\n{e}", err=True)
-        sys.exit(130)
+        sys.exit(143 if e.signum == signal.SIGTERM else 130)  # 128 + the signal's number
     click.echo(f"{res.path}: {spec.topology}, {res.cells} cells ({'complete' if res.complete else 'incomplete'}); "
                f"computed {res.computed_cells:.0f} cells in {res.seconds:.1f} s ({res.rate:.3g} cells/s)")
 
@@ -47,8 +49,8 @@ def _runs(config, output, topologies) -> list:
         spec = grid.GridSpec.load(config)
         if output:
             return [(spec, Path(output))]
-        Path(DEFAULT_DIR).mkdir(exist_ok=True)
-        return [(spec, Path(DEFAULT_DIR) / f"sweep_{spec.topology}.h5")]
+        Path(DEFAULT_DIR).mkdir(exist_ok=True)  # named after the config: never the default grids' cubes
+        return [(spec, Path(DEFAULT_DIR) / f"{Path(config).stem}.h5")]
     outdir = Path(output or DEFAULT_DIR)
     if outdir.suffix == ".h5":
         raise InputError("-o", f"without CONFIG, -o is a directory for one cube per topology, got {outdir}")
@@ -62,12 +64,14 @@ def _runs(config, output, topologies) -> list:
 @click.command("sweep")
 @click.argument("config", required=False, type=click.Path())
 @click.option("-o", "--output", type=click.Path(),
-              help="Cube file (with CONFIG; default out/sweep_<topology>.h5); without CONFIG the output directory "
+              help="Cube file (with CONFIG; default out/<CONFIG name>.h5); without CONFIG the output directory "
                    "for the default grids (default out/).")
 @click.option("--topology", "topologies", multiple=True, type=click.Choice(ELASTIC),
               help="Without CONFIG: run only these default grids (repeatable; default all three).")
 @click.option("--overwrite", is_flag=True, help="Replace an existing cube holding a different sweep.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
+@click.option("--force", is_flag=True, help="Start even if the estimated cube does not fit the free disk space or "
+                                            "memory, and accept a gait outside the plausible ranges of a stride.")
 @click.option("--kernel", type=click.Choice(list(grid.KERNELS)), default="fast", hidden=True,
               help="Kernel (reference: vmap of model.evaluate; for checks and benchmarks).")
 @click.option("--scheduler", metavar="tcp://HOST:PORT",
@@ -77,12 +81,13 @@ def _runs(config, output, topologies) -> list:
               help="With CONFIG: each chunk is written to its own shard file in this directory (shared storage "
                    "for Dask workers) and the cube is an HDF5 virtual dataset over them.")
 @flags(FLAGS)
-def sweep_cmd(config, output, topologies, overwrite, quiet, kernel, scheduler, cluster, shards):
+def sweep_cmd(config, output, topologies, overwrite, quiet, kernel, scheduler, cluster, shards, force):
     """Evaluate every cell of a grid over (motor, n, k_s, k_p, θ_eq) into an HDF5 cube.
 
     CONFIG is a TOML grid spec (see the docs, "Grid sweeps"). Without it, the built-in default grids
     (the paper's ranges, >= 1e7 cells per topology, both catalog motors) run for sea, pea and
-    sea_ups, one cube each. Rerunning the same command resumes an interrupted sweep.
+    sea_ups, one cube each. Rerunning the same command resumes an interrupted sweep. The estimated
+    size, memory and time are printed first; a sweep that would not fit is refused unless --force.
     With --scheduler or --cluster the chunks run on Dask workers (pip install 'ankle-jax[dask]').
     """
     if shards and config is None:
@@ -95,7 +100,7 @@ def sweep_cmd(config, output, topologies, overwrite, quiet, kernel, scheduler, c
         for spec, out in runs:
             if config is None:
                 click.echo(f"default grid {spec.topology}: {spec.cells:.3g} cells -> {out}", err=True)
-            _run_one(spec, out, overwrite, quiet, kernel, source, shards)
+            _run_one(spec, out, overwrite, quiet, kernel, source, shards, force)
 
 
 COMMANDS = (sweep_cmd,)

@@ -6,6 +6,9 @@ function of a plan is compiled in float64 mode (as ``compute_chunk`` calls it); 
 ``compute_chunk`` or inside ``ankle_jax.float64()``, or it compiles a second time.
 """
 
+from ankle_jax.grid._estimate import Estimate as Estimate
+from ankle_jax.grid._estimate import check as check_estimate
+from ankle_jax.grid._estimate import estimate as estimate
 from ankle_jax.grid._kernels import KERNELS as KERNELS
 from ankle_jax.grid._kernels import electrical_peaks as electrical_peaks
 from ankle_jax.grid._kernels import fast_tile as fast_tile
@@ -19,6 +22,7 @@ from ankle_jax.grid._plan import make_plan as make_plan
 from ankle_jax.grid._spec import DEFAULT_CHUNK_CELLS as DEFAULT_CHUNK_CELLS
 from ankle_jax.grid._spec import DEFAULT_GRIDS as DEFAULT_GRIDS
 from ankle_jax.grid._spec import DEFAULT_SAMPLES as DEFAULT_SAMPLES
+from ankle_jax.grid._spec import MAX_AXIS_VALUES as MAX_AXIS_VALUES
 from ankle_jax.grid._spec import MAX_CHUNK_CELLS as MAX_CHUNK_CELLS
 from ankle_jax.grid._spec import SPRING_AXES as SPRING_AXES
 from ankle_jax.grid._spec import GridSpec as GridSpec

@@ -27,6 +27,8 @@ DEFAULT_CHUNK_CELLS = 1 << 18
 #: Largest work chunk (a chunk holds every motor and n, and the whole of each reduced axis):
 #: keeps the peak memory of a sweep bounded (~1 GB at this size) whatever the grid size.
 MAX_CHUNK_CELLS = 1 << 21
+#: Most values on one axis (checked before any array is made; 1e6 float64 values = 8 MB).
+MAX_AXIS_VALUES = 1_000_000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,6 +105,8 @@ def parse_axis(name: str, value) -> np.ndarray:
         count = r[2]
         if isinstance(count, bool) or not isinstance(count, int) or count < 1:
             raise InputError(f"{field}.{kind}", f"count must be an integer >= 1, got {count!r}")
+        if count > MAX_AXIS_VALUES:
+            raise InputError(f"{field}.{kind}", f"count must be <= {MAX_AXIS_VALUES}, got {count!r}")
         if not (math.isfinite(lo) and math.isfinite(hi)):
             raise InputError(f"{field}.{kind}", f"bounds must be finite numbers, got [{lo}, {hi}]")
         if hi < lo or (hi == lo and count > 1):
@@ -116,6 +120,8 @@ def parse_axis(name: str, value) -> np.ndarray:
     elif isinstance(value, list):
         if not value:
             raise InputError(field, "empty axis")
+        if len(value) > MAX_AXIS_VALUES:
+            raise InputError(field, f"more than {MAX_AXIS_VALUES} values")
         out = []
         for v in value:
             if name == "k_s" and isinstance(v, str) and v.lower() in ("inf", "rigid"):
@@ -180,7 +186,10 @@ def _from_dict(doc: dict, *, base_dir: Path | None = None) -> GridSpec:
         raise InputError("motors_files", "must be a list of paths")
     if base_dir is not None:
         motors_files = [str(Path(base_dir, p).resolve()) for p in motors_files]  # relative to the config file
-    catalog = catalog_mod.load_catalog(*motors_files)
+    try:
+        catalog = catalog_mod.load_catalog(*motors_files)
+    except InputError as e:
+        raise InputError("motors_files" if e.field == "motor catalog" else e.field, e.message) from None
     motors = doc.get("motors", list(catalog.names))
     if not isinstance(motors, list) or not motors or not all(isinstance(m, str) for m in motors):
         raise InputError("motors", "must be a non-empty list of catalog names")
@@ -203,6 +212,8 @@ def _from_dict(doc: dict, *, base_dir: Path | None = None) -> GridSpec:
     for k in ("harmonics", "samples"):
         if isinstance(gait[k], bool) or not isinstance(gait[k], int):
             raise InputError(f"gait.{k}", "must be an integer")
+    if not 1 <= gait["samples"] <= gait_mod.MAX_SAMPLES:  # before anything is allocated
+        raise InputError("gait.samples", f"must be in [1, {gait_mod.MAX_SAMPLES}], got {gait['samples']}")
     m = doc.get("model", {})
     _check_keys("model", m, _MODEL_KEYS)
     options = model.ModelOptions(u_max=_number("model.u_max", m.get("u_max", 48.0)),

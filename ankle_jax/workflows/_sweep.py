@@ -31,7 +31,14 @@ from ankle_jax.errors import DifferentSweepError, InputError
 
 
 class Interrupted(Exception):
-    """A sweep stopped by SIGINT/SIGTERM between chunks; the cube holds every finished chunk."""
+    """A sweep stopped by SIGINT/SIGTERM between chunks; the cube holds every finished chunk.
+
+    ``signum`` is the signal that stopped it (the CLI exits 128 + signum: 130 or 143).
+    """
+
+    def __init__(self, message: str, signum: int = signal.SIGINT):
+        super().__init__(message)
+        self.signum = signum
 
 
 class SweepResult(NamedTuple):
@@ -104,12 +111,15 @@ def plan_key(plan: grid.Plan) -> str:
 # ---------------------------------------------------------------------------------------------
 # the pieces of a run
 
-def plan_of(spec: grid.GridSpec, *, kernel: str = "fast") -> grid.Plan:
-    """The gait, catalog and compiled plan of a spec."""
+def plan_of(spec: grid.GridSpec, *, kernel: str = "fast", force: bool = False) -> grid.Plan:
+    """The gait, catalog and compiled plan of a spec (``force``: accept an implausible gait)."""
     catalog = catalog_mod.load_catalog(*spec.motors_files)
     g = spec.gait
-    gait = gait_mod.load(g["source"], mass=g["mass"], stride_time=g["stride_time"], harmonics=g["harmonics"],
-                         samples=g["samples"])
+    try:
+        gait = gait_mod.load(g["source"], mass=g["mass"], stride_time=g["stride_time"], harmonics=g["harmonics"],
+                             samples=g["samples"], force=force)
+    except InputError as e:  # the spec's field: gait.source (the file), not the evaluate flag's name
+        raise InputError("gait.source" if e.field == "gait" else e.field, e.message) from None
     return grid.make_plan(spec, gait, catalog, kernel=kernel)
 
 
@@ -158,7 +168,7 @@ def _open_writer(path: Path, plan: grid.Plan, meta: dict, *, overwrite: bool) ->
         if not same:
             diff = [k for k, v in meta["identity"].items() if theirs.get(k) != v] or ["format"]
             raise DifferentSweepError("output", f"{path} holds a different sweep ({diff[0]} differs); "
-                                                f"use --overwrite to replace it or choose another -o")
+                                                f"choose another -o (or --overwrite to replace that cube)")
         return cube.CubeWriter.resume(path)
     tmp = path.with_name(f".{path.name}.new")
     shards = os.path.relpath(plan.shard_dir, path.resolve().parent) if plan.shard_dir else None
@@ -204,7 +214,8 @@ def _store(writer: cube.CubeWriter, plan: grid.Plan, chunks, stop: list, on_chun
 
 @in_float64
 def sweep(spec: grid.GridSpec, path, *, overwrite: bool = False, progress=None, kernel: str = "fast",
-          max_chunks: int | None = None, source=None, shards=None) -> SweepResult:
+          max_chunks: int | None = None, source=None, shards=None, force: bool = False,
+          on_estimate=None) -> SweepResult:
     """Sweep ``spec`` into the cube at ``path``, resuming a matching cube.
 
     ``progress(done_cells, total_cells)`` is called after each chunk. SIGINT (Ctrl-C) or SIGTERM
@@ -216,15 +227,25 @@ def sweep(spec: grid.GridSpec, path, *, overwrite: bool = False, progress=None, 
     source yields None for a chunk whose shard it wrote) and the cube's metrics are HDF5
     virtual datasets over the shards, so the cube writer moves no bulk data. An existing cube
     of another sweep raises ``DifferentSweepError`` unless ``overwrite``.
+
+    Before any work the cost is estimated (``grid.estimate``): a sweep whose cube would not fit
+    the free space at ``path``, or whose chunks would not fit the available memory, is refused
+    with the estimate unless ``force``; ``force`` also accepts a gait outside the plausible
+    ranges of a human stride (``gait.load``). ``on_estimate(estimate)`` is called once the
+    inputs are accepted and the cube is open, before the first chunk.
     """
     path = Path(path)
     _check_output(path)
-    plan = plan_of(spec, kernel=kernel)
+    est = grid.estimate(spec)
+    grid.check_estimate(est, path, force=force)
+    plan = plan_of(spec, kernel=kernel, force=force)
     if shards is not None:
         plan.shard_dir = _shard_dir(shards)
     meta = metadata(spec, plan.gait, plan.catalog, plan)
     with cube.writer_lock(path):
         writer = _open_writer(path, plan, meta, overwrite=overwrite)
+        if on_estimate is not None:
+            on_estimate(est)
         grid_shape = [len(v) for v in plan.grid.values()]
         cells_of = lambda cid: int(np.prod([s.stop - s.start for s in  # noqa: E731
                                             grid.tile_slices(cid, grid_shape, plan.cube_tile)]))
@@ -248,7 +269,7 @@ def sweep(spec: grid.GridSpec, path, *, overwrite: bool = False, progress=None, 
             writer.close()  # everything flushed so far stays valid
         if stop:
             raise Interrupted(f"interrupted: {finished} of {plan.n_chunks} chunks are in {path}; "
-                              f"rerun the same command to resume")
+                              f"rerun the same command to resume", signum=stop[0])
     return SweepResult(str(path), spec.topology, spec.cells, plan.n_chunks, done[0] - before,
                        time.perf_counter() - t0, complete)
 

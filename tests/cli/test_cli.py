@@ -2,6 +2,8 @@
 name the command's flags (library fields mapped) or the TOML field of a config file."""
 
 import json
+import os
+import stat
 import math
 import re
 import subprocess
@@ -237,3 +239,146 @@ def test_reproduce_markdown_is_the_validation_page(run_cli, tmp_path):
     start = page.index(table[0])
     assert page[start:start + len(table)] == table
     assert len(json.loads((tmp_path / "t.json").read_text())["rows"]) == len(table) - 2
+
+
+# --- sizes, units and names at the boundary ---------------------------------------------------
+
+HUGE = """
+topology = "sea_ups"
+[axes]
+n = {logspace = [50, 800, 100]}
+k_s = {logspace = [100, 2000, 1000]}
+k_p = {linspace = [0, 1500, 1000]}
+theta_eq_deg = {linspace = [-10, 10, 1000]}
+"""
+
+
+def test_sweep_prints_its_estimate(tmp_path, run_cli):
+    cfg = tmp_path / "a.toml"
+    cfg.write_text(BASE)
+    r = run_cli("sweep", cfg, "-o", tmp_path / "a.h5", "--quiet")
+    assert r.exit_code == 0, r.output
+    assert re.search(r"a\.h5: estimate 16 cells in 1 chunks; cube ~[\d.]+ \w*B \([\d.]+ \w*B raw\), "
+                     r"peak memory ~[\d.]+ \wB, ~[\d.]+ s", r.output), r.output
+
+
+@pytest.mark.parametrize("text, words", [
+    (HUGE, ["error: -o: the cube needs ~", "TB", "free", "--force"]),
+    (BASE.replace("[50, 800, 4]", "[50, 800, 1]").replace('[300, "inf"]', "{logspace = [100, 2000, 262144]}")
+     + "[gait]\nsamples = 100000\n", ["error: memory: the sweep needs ~", "gait.samples", "--force"]),
+    (BASE + "[gait]\nsamples = 100000000\n", ["error: gait.samples: must be in [1, 100000]"]),
+    (BASE.replace("[50, 800, 4]", "[50, 800, 100000000000]"), ["error: axes.n.logspace: count must be <= 1000000"]),
+])
+def test_sweep_too_big_refused_before_any_work(tmp_path, run_cli, text, words):
+    cfg = tmp_path / "big.toml"
+    cfg.write_text(text)
+    r = run_cli("sweep", cfg, "-o", tmp_path / "big.h5", "--quiet")
+    assert r.one_line_error(*words), r.output
+    assert not (tmp_path / "big.h5").exists() and list(tmp_path.iterdir()) == [cfg]
+
+
+def test_force_skips_the_size_check(tmp_path):
+    est = aj.grid.estimate(aj.GridSpec.from_dict({"topology": "sea_ups", "axes": {
+        "n": {"logspace": [50, 800, 100]}, "k_s": {"logspace": [100, 2000, 1000]},
+        "k_p": {"linspace": [0, 1500, 1000]}, "theta_eq_deg": {"linspace": [-10, 10, 1000]}}}))
+    assert est.cells == 2 * 10 ** 11 and est.raw_bytes == est.cells * 45 and est.disk_bytes < est.raw_bytes
+    with pytest.raises(aj.InputError, match="force=True"):
+        aj.grid.check_estimate(est, tmp_path / "c.h5")
+    aj.grid.check_estimate(est, tmp_path / "c.h5", force=True)
+
+
+def test_gait_in_wrong_units_needs_force(tmp_path, run_cli):
+    p = tmp_path / "rad.csv"
+    rows = [(t, math.radians(15 * math.sin(2 * math.pi * t)), 1.5 * math.cos(2 * math.pi * t))
+            for t in np.arange(31) / 30]
+    p.write_text("time_s,ankle_angle_deg,ankle_moment_Nm_per_kg\n" + "\n".join(f"{t},{a},{m}" for t, a, m in rows))
+    r = run_cli("evaluate", "--n", "250", "--gait", p)
+    assert r.one_line_error("error: --gait: ", "radians?", "--force"), r.output
+    assert run_cli("evaluate", "--n", "250", "--gait", p, "--force").exit_code == 0
+    cfg = tmp_path / "g.toml"
+    cfg.write_text(BASE + f'[gait]\nsource = "{p}"\n')
+    r = run_cli("sweep", cfg, "-o", tmp_path / "g.h5", "--quiet")
+    assert r.one_line_error("error: gait.source: ", "radians?"), r.output
+    assert not (tmp_path / "g.h5").exists()
+    assert run_cli("sweep", cfg, "-o", tmp_path / "g.h5", "--quiet", "--force").exit_code == 0
+    assert run_cli("best", tmp_path / "g.h5").exit_code == 0  # the cube re-reads the gait it accepted
+
+
+def test_byte_order_mark_csv_is_read(tmp_path, run_cli):
+    src = (ROOT / "data" / "winter2009_appendix_stride_ankle.csv").read_bytes()
+    (tmp_path / "bom.csv").write_bytes(b"\xef\xbb\xbf" + src)
+    a = run_cli("evaluate", "--n", "250", "--gait", tmp_path / "bom.csv", "--stride-time", "0.987")
+    b = run_cli("evaluate", "--n", "250", "--gait", "winter2009")
+    assert a.exit_code == 0, a.output
+    assert a.lines[1:] == b.lines[1:]
+
+
+def test_memory_error_is_one_line(run_cli, monkeypatch):
+    def boom(*a, **k):
+        raise MemoryError
+    monkeypatch.setattr(aj.gait, "from_table", boom)
+    assert run_cli("evaluate", "--n", "250").one_line_error("error: out of memory")
+
+
+def test_cluster_without_dask_is_one_line(tmp_path):
+    cfg = tmp_path / "a.toml"
+    cfg.write_text(BASE)
+    code = ("import sys; sys.modules['distributed'] = None\n"  # as if Dask were not installed
+            "from ankle_jax.cli import main\n"
+            f"main(['sweep', {str(cfg)!r}, '-o', {str(tmp_path / 'a.h5')!r}, '--cluster', 'local:2'])")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert p.returncode == 2 and p.stderr.strip().splitlines() == [
+        "error: --scheduler/--cluster: Dask is not installed (pip install 'ankle-jax[dask]')"], p.stderr
+    assert not (tmp_path / "a.h5").exists()
+
+
+def test_motors_file_shadowing_and_implausible_values_warn(tmp_path, run_cli):
+    entry = (ROOT / "data" / "motors.toml").read_text()
+    re40 = entry[entry.index("[RE40]"):entry.index("[RE50]")]
+    (tmp_path / "same.toml").write_text(re40)
+    r = run_cli("evaluate", "--n", "250", "--motors-file", tmp_path / "same.toml")
+    assert r.exit_code == 0 and r.lines[0] == (f"warning: {tmp_path / 'same.toml'}: motor RE40 replaces the built-in "
+                                               "motor of that name"), r.output
+    (tmp_path / "kt.toml").write_text(re40.replace("[RE40]", "[RE40X]").replace("30.2e-3", "30.2"))
+    r = run_cli("evaluate", "--n", "250", "--motors-file", tmp_path / "kt.toml", "--motor", "RE40X")
+    assert r.exit_code == 0 and ("warning: " in r.lines[0] and "motor RE40X: torque_constant_Nm_per_A = 30.2"
+                                 in r.lines[0]) and "replaces" not in r.output, r.output
+    assert not any("warning" in ln for ln in run_cli("evaluate", "--n", "250").lines)
+
+
+@pytest.mark.parametrize("text, expect", [
+    ('motors_files = ["none.toml"]\n' + BASE, "error: motors_files: cannot read"),
+    (BASE + '[gait]\nsource = "none.csv"\n', "error: gait.source: cannot read"),
+    (BASE + "[gait]\nharmonics = 0\n", "error: gait.harmonics: "),
+    (BASE + "[gait]\nstride_time = -1.0\n", "error: gait.stride_time: "),
+    (BASE + "[model]\nsmoothing = 0.0\n", "error: model.smoothing: "),
+    (BASE + '[model]\nparallel = "sideways"\n', "error: model.parallel: "),
+    (BASE + "[run]\nchunk_cells = 0\n", "error: run.chunk_cells: "),
+])
+def test_sweep_config_errors_name_the_toml_field(tmp_path, run_cli, text, expect):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(text)
+    r = run_cli("sweep", cfg, "-o", tmp_path / "x.h5", "--quiet")
+    assert r.one_line_error(expect), r.output
+    assert not (tmp_path / "x.h5").exists()
+
+
+def test_sweep_config_default_output_is_named_after_it(tmp_path, run_cli, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "grid.toml").write_text(BASE)
+    r = run_cli("sweep", "grid.toml", "--quiet")
+    assert r.exit_code == 0 and (tmp_path / "out" / "grid.h5").exists(), r.output
+    assert not (tmp_path / "out" / "sweep_sea.h5").exists()
+    (tmp_path / "other.toml").write_text(BASE.replace("[50, 800, 4]", "[50, 800, 5]"))
+    r = run_cli("sweep", "other.toml", "-o", "out/grid.h5", "--quiet")
+    assert r.lines[-1].endswith("holds a different sweep (grid differs); choose another -o (or --overwrite to "
+                                "replace that cube)"), r.output
+
+
+def test_json_outputs_respect_the_umask(tmp_path, run_cli):
+    old = os.umask(0o022)
+    try:
+        assert run_cli("evaluate", "--n", "250", "--json", tmp_path / "m.json").exit_code == 0
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE((tmp_path / "m.json").stat().st_mode) == 0o644

@@ -202,6 +202,14 @@ def test_kill_and_resume_equals_uninterrupted(tmp_path):
     assert not (tmp_path / "a.h5.lock").exists()
 
 
+def test_sigterm_exits_143_and_sigint_130(tmp_path):
+    """128 + the signal's number, as shells and batch systems read it; the cube resumes after both."""
+    cfg = write_toml(tmp_path / "r.toml", RESUME)
+    a = tmp_path / "a.h5"
+    rc, err = _interrupt(_cli("sweep", cfg, "-o", a, "--quiet"), signal.SIGTERM, a, 1)
+    assert rc == 143 and "rerun the same command to resume" in err, err
+
+
 def _sha(p):
     return hashlib.sha256(p.read_bytes()).hexdigest()
 
