@@ -9,7 +9,7 @@ import numpy as np
 
 from ankle_jax import refinement as rf
 from ankle_jax import workflows
-from ankle_jax.cli._options import flags
+from ankle_jax.cli._options import flags, phase
 from ankle_jax.errors import InputError
 
 FLAGS = {"top": "--top", "slack": "--slack", "gear_ratios": "--gear-ratios", "bounds": "--bounds",
@@ -58,10 +58,11 @@ def refine_cmd(cube_path, top, objective, weights, nearly_feasible, slack, integ
         raise InputError("--weights", f"expected METRIC=WEIGHT pairs, got {weights!r}")
     if integer_n and gear_ratios is not None:
         raise InputError("--gear-ratios", "give either --integer-n or --gear-ratios, not both")
-    out = workflows.refine_cube(cube_path, top=top, objective=weights if weights is not None else objective,
-                                nearly_feasible=nearly_feasible, slack=slack, integer_n=integer_n,
-                                gear_ratios=None if gear_ratios is None else _ratios(gear_ratios),
-                                bounds=bounds_spec, options=rf.RefineOptions(rounds=rounds, steps=steps))
+    with phase(f"refine: {cube_path}, {rounds} rounds x {steps} steps"):
+        out = workflows.refine_cube(cube_path, top=top, objective=weights if weights is not None else objective,
+                                    nearly_feasible=nearly_feasible, slack=slack, integer_n=integer_n,
+                                    gear_ratios=None if gear_ratios is None else _ratios(gear_ratios),
+                                    bounds=bounds_spec, options=rf.RefineOptions(rounds=rounds, steps=steps))
     res, names = out.result, out.motors
     click.echo(f"refined {len(names)} starts in {out.seconds:.1f} s; objective {out.objective.label}; "
                f"{int(res.feasible.sum())} feasible under the exact model, written to {cube_path}:/refined")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ankle_jax import report_html, workflows
-from ankle_jax.cli._options import flags
+from ankle_jax.cli._options import flags, phase
 
 
 @click.command("report")
@@ -17,7 +17,8 @@ from ankle_jax.cli._options import flags
 @flags({"outdir": "-o", "objectives": "--objectives", "top": "--top"})
 def report_cmd(cube_path, outdir, objectives, top):
     """All figures of a cube plus a self-contained HTML page (best designs, Pareto table, figures)."""
-    out = report_html.report(cube_path, outdir, objectives=objectives, top=top)
+    with phase(f"report: {cube_path} (best designs, Pareto front, figures)"):
+        out = report_html.report(cube_path, outdir, objectives=objectives, top=top)
     click.echo(f"wrote {out.html} and {len(out.files) - 1} figure files")
 
 

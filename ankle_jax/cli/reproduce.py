@@ -9,7 +9,8 @@ import click
 
 from ankle_jax import catalog as catalog_mod
 from ankle_jax import model, reproduce as repro
-from ankle_jax.cli._options import GAIT_FLAGS, MODEL_FLAGS, flags, gait_options, jsonable, load_gait, model_options, write_json
+from ankle_jax.cli._options import (GAIT_FLAGS, MODEL_FLAGS, flags, gait_options, jsonable, load_gait, model_options,
+                                    phase, write_json)
 
 _TOPOLOGY = {"sea": "SEA", "pea": "PEA", "sea_ups": "SEA+UPS", "rigid": "rigid"}
 _CRITERION = {"rigid": "rigid", "mec": "MEC", "eec": "EEC"}
@@ -54,7 +55,8 @@ def reproduce_cmd(gait_src, mass, stride_time, harmonics, samples, force_gait, u
     catalog = catalog_mod.load_catalog(*motors_files)
     gait = load_gait(gait_src, mass, stride_time, harmonics, samples, force_gait)
     t0 = time.perf_counter()
-    _, rows = repro.reproduce(catalog, gait, options, regen=not no_regen)
+    with phase("reproduce: Table II optima (MEC, EEC; SEA, PEA, SEA+UPS, rigid)"):
+        _, rows = repro.reproduce(catalog, gait, options, regen=not no_regen)
     if markdown:
         click.echo("\n".join(_markdown(rows)))
     else:
