@@ -47,6 +47,7 @@ from ankle_jax.workflows import SweepResult as SweepResult
 from ankle_jax.workflows import best_designs as best_designs
 from ankle_jax.workflows import feasibility_slice as feasibility_slice
 from ankle_jax.workflows import pareto_front as pareto_front
+from ankle_jax.workflows import recommend as recommend
 from ankle_jax.workflows import refine_cube as refine_cube
 from ankle_jax.workflows import sweep as sweep
 from ankle_jax.workflows import sweep_dataset as sweep_dataset
@@ -83,6 +84,7 @@ __all__ = [
     "load_gait",
     "open_cube",
     "pareto_front",
+    "recommend",
     "quantities",
     "refine",
     "refine_cube",

@@ -1,6 +1,9 @@
 """A cube's design report: every figure (PNG + PDF) and one self-contained HTML page.
 
-The page lists the best feasible designs per motor (re-scored in float64, as ``best_designs``),
+The page opens with the recommendation of ``best_designs`` (the same text as ``ankle-jax best``),
+then lists the distinct best feasible designs per motor (re-scored in float64, with their limit
+and edge flags), in tables whose headers are the registry's labels with units and that fit the
+page,
 the exact Pareto front (the stored 'pareto' group when it matches), the refined designs when
 the cube has them, and the figures: the feasibility region, the front, and Figs. 2–4 of the
 best design of the smallest motor with a feasible design. What it shows is gathered by
@@ -18,9 +21,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ankle_jax import model, plots
+from ankle_jax import model, plots, quantities
 from ankle_jax.errors import InputError
-from ankle_jax.workflows import report_contents
+from ankle_jax.workflows import flag_text, report_contents
 
 
 class ReportFiles(NamedTuple):
@@ -40,11 +43,16 @@ def _fmt(v) -> str:
     return "–" if math.isnan(v) else f"{v:.4g}"
 
 
-def _table_html(rows: list[dict], cols: list[str]) -> str:
-    head = "".join(f"<th>{html.escape(c)}</th>" for c in cols)
+def _header(name: str) -> str:
+    """The registry's 'name [unit]', breakable after each underscore (narrow columns, no overflow)."""
+    return html.escape(quantities.label(name)).replace("_", "_<wbr>").replace(" [", "<br>[")
+
+
+def _table_html(rows: list[dict], cols: list[str], cls: str = "") -> str:
+    head = "".join(f"<th>{_header(c)}</th>" for c in cols)
     body = "".join("<tr>" + "".join(f"<td>{_fmt(r.get(c, float('nan')))}</td>" for c in cols) + "</tr>"
                    for r in rows)
-    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+    return f"<table{f' class={cls!r}' if cls else ''}><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
 def report(cube_path: str | Path, outdir: str | Path, *, objectives: str = "E_elec_J,P_elec_peak_W",
@@ -94,7 +102,9 @@ def report(cube_path: str | Path, outdir: str | Path, *, objectives: str = "E_el
     sections = []
     for m, rows in best.motors.items():
         flag = " (smallest motor with a feasible design)" if m == motor_name else ""
-        sections.append(f"<h3>{html.escape(m)}{flag}</h3>" + (_table_html(rows, design_cols + metric_cols)
+        rows = [{"#": i, **r, "flags": flag_text(r) or "–"} for i, r in enumerate(rows, 1)]
+        sections.append(f"<h3>{html.escape(m)}{flag}</h3>" + (_table_html(rows, ["#", *design_cols, *metric_cols,
+                                                                                   "flags"], "best")
                                                                 if rows else "<p>no feasible design</p>"))
     count = len(table["flat_index"])
     order = np.argsort(np.asarray(table[names[0]], dtype=np.float64), kind="stable")
@@ -108,16 +118,22 @@ def report(cube_path: str | Path, outdir: str | Path, *, objectives: str = "E_el
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>ankle-jax report: {html.escape(Path(cube_path).name)}</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}}
-table{{border-collapse:collapse;font-size:0.85em;margin:0.5em 0}}td,th{{border:1px solid #ccc;padding:2px 6px;
-text-align:right}}figure{{margin:1.5em 0}}img{{max-width:100%}}figcaption{{font-size:0.9em;color:#444}}</style>
+table{{border-collapse:collapse;font-size:0.8em;margin:0.5em 0;max-width:100%}}td,th{{border:1px solid #ccc;
+padding:2px 4px;text-align:right}}th{{font-weight:600;vertical-align:bottom}}table.best td:last-child{{text-align:left;min-width:9em}}
+p.recommendation{{background:#eef5ee;border-left:4px solid #4a8a4a;padding:0.6em 1em}}
+figure{{margin:1.5em 0}}img{{max-width:100%}}figcaption{{font-size:0.9em;color:#444}}</style>
 </head><body>
 <h1>ankle-jax design report</h1>
+<p class="recommendation"><strong>Recommendation:</strong> {html.escape(best.recommendation)}</p>
 <p>Cube <code>{html.escape(str(cube_path))}</code>: topology {html.escape(label)}, {best.cells} cells
 {'' if best.complete else '(INCOMPLETE) '}over {html.escape(', '.join(f'{k} ({v})' for k, v in axes.items()))};
 gait {html.escape(str(gait.source))} ({gait.mass:g} kg, {gait.harmonics} harmonics, {gait.samples} samples);
 objective {html.escape(objective)}, regeneration {'on' if best.regen else 'off'}.
 Generated {_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}.</p>
-<h2>Best feasible designs per motor (float64 re-scored)</h2>
+<h2>Best feasible designs per motor (float64 re-scored, distinct)</h2>
+<p>Distinct designs: a design within one grid step, on every axis, of a better one is not listed
+(the same design at the grid's resolution). Flags: a constraint ratio ≥ 0.995 (at that motor
+limit), a value at the first or last value of a grid axis (the optimum may lie beyond the grid).</p>
 {''.join(sections)}
 {refined}
 <h2>Pareto front ({count} designs; {html.escape(', '.join(f'{s} {o}' for o, s in zip(names, senses)))})</h2>

@@ -7,16 +7,33 @@ import math
 import click
 import numpy as np
 
-from ankle_jax import workflows
-from ankle_jax.cli._options import flags, jsonable, write_json
+from ankle_jax import quantities, workflows
+from ankle_jax.cli._options import flags, jsonable, phase, write_json
+
+
+#: Columns of a best-design table: (quantity name, width, format); headers are quantities.label(name).
+_COLUMNS = (("n", 8, ".4g"), ("k_s", 15, ".4g"), ("k_p", 15, ".4g"), ("theta_eq_deg", 16, "+.3g"),
+            (None, 14, ".4g"),  # the cube's objective
+            ("E_mech_abs_J", 16, ".4g"), ("P_elec_peak_W", 17, ".4g"), ("rms_torque_ratio", 16, ".3f"),
+            ("peak_current_ratio", 18, ".3f"), ("voltage_ratio", 13, ".3f"), ("speed_ratio", 11, ".3f"))
+
+
+def _cols(objective):
+    return [(objective if name is None else name, w, f) for name, w, f in _COLUMNS]
+
+
+def _header(objective):
+    return "    #  " + " ".join(f"{quantities.label(n):>{w}s}" for n, w, _ in _cols(objective)) + "  flags"
 
 
 def _fmt_row(r, objective):
-    ks = "rigid" if math.isinf(r["k_s"]) else f"{r['k_s']:.4g}"
-    return (f"n={r['n']:<7.4g} k_s={ks:<7s} k_p={r['k_p']:<7.4g} θ_eq={r['theta_eq_deg']:<+6.3g} "
-            f"{objective}={r[objective]:.4g} E_mech_abs={r['E_mech_abs_J']:.4g} P_elec_peak={r['P_elec_peak_W']:.4g} "
-            f"rms={r['rms_torque_ratio']:.3f} I={r['peak_current_ratio']:.3f} U={r['voltage_ratio']:.3f} "
-            f"speed={r['speed_ratio']:.3f}")
+    cells = []
+    for name, w, f in _cols(objective):
+        v = r[name]
+        cells.append(f"{'rigid' if name == 'k_s' and math.isinf(v) else format(v, f):>{w}s}")
+    flags = [f"limit: {', '.join(r['at_limit'])}"] if r.get("at_limit") else []
+    flags += [f"edge: {', '.join(r['at_edge'])}"] if r.get("at_edge") else []
+    return " ".join(cells) + ("  " + "; ".join(flags) if flags else "")
 
 
 def _fmt_refined(r):
@@ -44,8 +61,15 @@ def _clean(x):
 @click.option("--json", "json_path", type=click.Path(), help="Write the designs as JSON here.")
 @flags({"top": "--top"})
 def best_cmd(cubes, top, json_path):
-    """Top feasible designs per topology and motor, re-scored in float64; smallest feasible motor flagged."""
-    results = [workflows.best_designs(p, top) for p in cubes]
+    """Top distinct feasible designs per topology and motor, re-scored in float64, with a recommendation.
+
+    Designs within one grid step on every axis of a better one are not listed (the same design);
+    'limit' flags a constraint ratio >= 0.995, 'edge' a design on the first or last value of an axis.
+    """
+    results = []
+    for i, p in enumerate(cubes, 1):
+        with phase(f"best: [{i}/{len(cubes)}] {p} re-scored in float64"):
+            results.append(workflows.best_designs(p, top))
     for res in results:
         obj = res.objective
         click.echo(f"{res.path}: {res.topology}, {res.cells} cells{'' if res.complete else ' (INCOMPLETE)'}, "
@@ -54,14 +78,19 @@ def best_cmd(cubes, top, json_path):
         for name, rows in res.motors.items():
             flag = "  <- smallest motor with a feasible design" if name == res.smallest_feasible_motor else ""
             click.echo(f"  {name}:{flag}" if rows else f"  {name}: no feasible design")
+            if rows:
+                click.echo(_header(obj))
             for i, r in enumerate(rows, 1):
-                click.echo(f"    {i}. {_fmt_row(r, obj)}")
+                click.echo(f"    {i:<2d} {_fmt_row(r, obj)}")
         if res.refined:
             click.echo(f"  refined ({(res.refined_attrs or {}).get('objective', obj)}):")
             for r in res.refined:
                 click.echo(f"    {_fmt_refined(r)}")
+    click.echo("")
+    click.echo("Recommendation: " + workflows.recommend(results))
     if json_path:
-        write_json(json_path, {"cubes": _clean([r.as_dict() for r in results])})
+        write_json(json_path, {"cubes": _clean([r.as_dict() for r in results]),
+                               "recommendation": workflows.recommend(results)})
 
 
 COMMANDS = (best_cmd,)

@@ -4,7 +4,11 @@ Each takes a cube path (or an open cube) and returns a named result; none draws 
 """
 
 from ankle_jax.workflows._best import BestDesigns as BestDesigns
+from ankle_jax.workflows._best import LIMIT_RATIO as LIMIT_RATIO
 from ankle_jax.workflows._best import best_designs as best_designs
+from ankle_jax.workflows._best import design_text as design_text
+from ankle_jax.workflows._best import flag_text as flag_text
+from ankle_jax.workflows._best import recommend as recommend
 from ankle_jax.workflows._feasibility import default_y as default_y
 from ankle_jax.workflows._feasibility import feasibility_slice as feasibility_slice
 from ankle_jax.workflows._feasibility import parse_fix as parse_fix

@@ -1,4 +1,14 @@
-"""Which design to build: the best feasible designs of a cube per motor, re-scored in float64."""
+"""Which design to build: the best feasible designs of a cube per motor, re-scored in float64.
+
+The designs listed are *distinct*: ranked by the exact (float64) objective, a candidate is
+dropped when it lies within one grid step, on every grid axis, of a better feasible candidate of
+the same motor (kept or not). So each listed design is a local optimum of the grid: better than
+every feasible neighbour, and the next row is another optimum, not the same design one step of
+resolution away (or a slope leading to it).
+Each row carries flags: ``at_limit`` (the constraint ratios ≥ ``LIMIT_RATIO``: the design sits
+on that motor limit) and ``at_edge`` (the grid axes on which it is the first or last value: the
+optimum may lie beyond the grid). ``recommend`` turns one or more results into one paragraph.
+"""
 
 from __future__ import annotations
 
@@ -7,14 +17,20 @@ import os
 
 import numpy as np
 
-from ankle_jax import cube, model
+from ankle_jax import cube, model, quantities
 from ankle_jax._precision import in_float64
 from ankle_jax.errors import InputError
+
+#: A constraint ratio at least this is flagged as "at the limit" (within 0.5 % of it).
+LIMIT_RATIO = 0.995
+#: At most this many float32 candidates per motor are re-scored to find the distinct designs.
+MAX_CANDIDATES = 2048
 
 
 @dataclasses.dataclass(frozen=True)
 class BestDesigns:
-    """Best designs of one cube. Rows are dicts: flat_index, motor, the design axes, every metric."""
+    """Best designs of one cube. Rows are dicts: flat_index, motor, the design axes, every metric,
+    and the flags ``at_limit`` (constraint names) and ``at_edge`` ('axis low' / 'axis high')."""
 
     path: str
     topology: str
@@ -27,6 +43,8 @@ class BestDesigns:
     smallest_feasible_motor: str | None
     refined: list[dict]  # rows of the cube's 'refined' group
     refined_attrs: dict | None
+    motor_power_W: dict[str, float] = dataclasses.field(default_factory=dict)  # rated power: motor size
+    recommendation: str = ""  # ``recommend([self])``
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -70,25 +88,133 @@ def rescore(c: cube.Cube, flat: np.ndarray, gait, catalog, options):
     return out
 
 
+def _grid_index(c: cube.Cube, rows: list[dict]) -> np.ndarray:
+    """(rows, axes) index of each row's value on every grid axis but the motor (reduced ones too)."""
+    axes = [a for a in c.grid if a != "motor"]
+    out = np.zeros((len(rows), len(axes)), dtype=np.int64)
+    for j, a in enumerate(axes):
+        vals = np.asarray(c.grid[a], dtype=np.float64)
+        for i, r in enumerate(rows):
+            hit = np.flatnonzero(vals == r[a])
+            out[i, j] = hit[0] if hit.size else -10  # not on the grid: never a neighbour
+    return out
+
+
+def distinct(rows: list[dict], index: np.ndarray, top: int) -> list[dict]:
+    """The first ``top`` rows (best first) that are not within one grid step on every axis of any
+    better row (the local optima among the rows)."""
+    kept: list[int] = []
+    for i in range(len(rows)):
+        if i == 0 or not np.any(np.all(np.abs(index[:i] - index[i]) <= 1, axis=1)):
+            kept.append(i)
+            if len(kept) == top:
+                break
+    return [rows[i] for i in kept]
+
+
+def _flags(c: cube.Cube, row: dict) -> dict:
+    """``at_limit``: constraint ratios >= LIMIT_RATIO; ``at_edge``: 'axis low|high' where the
+    value is the first or last finite value of a grid axis with more than one value."""
+    limits = [k for k in quantities.CONSTRAINTS if row[k] >= LIMIT_RATIO]
+    edges = []
+    for a, vals in c.grid.items():
+        if a == "motor":
+            continue
+        finite = np.asarray(vals, dtype=np.float64)
+        finite = finite[np.isfinite(finite)]
+        v = row[a]
+        if finite.size < 2 or not np.isfinite(v):
+            continue
+        if v == finite.min():
+            edges.append(f"{a} low")
+        elif v == finite.max():
+            edges.append(f"{a} high")
+    return {"at_limit": limits, "at_edge": edges}
+
+
+_TOPOLOGY = {"sea": "SEA", "pea": "PEA", "sea_ups": "SEA+UPS", "rigid": "rigid"}
+
+
+def design_text(row: dict) -> str:
+    """'n=231, k_s=rigid, k_p=564 N·m/rad, θ_eq=-1°' (only the parameters a topology uses)."""
+    parts = [f"n={row['n']:.4g}"]
+    if not np.isinf(row["k_s"]):
+        parts.append(f"k_s={row['k_s']:.4g} {quantities.get('k_s').unit}")
+    if row["k_p"] != 0 or row["theta_eq_deg"] != 0:
+        parts.append(f"k_p={row['k_p']:.4g} {quantities.get('k_p').unit}")
+        parts.append(f"θ_eq={row['theta_eq_deg']:+.3g}{quantities.get('theta_eq_deg').unit}")
+    return ", ".join(parts)
+
+
+def flag_text(row: dict) -> str:
+    """'at the RMS (continuous) torque limit (0.998); at the grid's high end of k_s', or ''."""
+    out = []
+    if row.get("at_limit"):
+        out.append("at the " + " and ".join(f"{quantities.get(k).limit} limit ({row[k]:.3f})"
+                                            for k in row["at_limit"]))
+    if row.get("at_edge"):
+        out.append("at the grid's " + " and ".join(f"{e.split()[1]} end of {e.split()[0]}" for e in row["at_edge"]))
+    return "; ".join(out)
+
+
+def recommend(results: list["BestDesigns"]) -> str:
+    """One paragraph: the lowest-energy design overall, the smallest feasible motor and its energy
+    cost against the best, and the limit and edge flags of both."""
+    cands = [(res, m, rows[0]) for res in results for m, rows in res.motors.items() if rows]
+    if not cands:
+        return "No feasible design: no motor meets every limit anywhere on the grid."
+    objs = {res.objective for res, _, _ in cands}
+    obj = next(iter(objs)) if len(objs) == 1 else "E_elec_J"
+    unit = quantities.get(obj).unit
+
+    def where(res, m, r):
+        return f"{_TOPOLOGY.get(res.topology, res.topology)} with {m} ({design_text(r)})"
+
+    best = min(cands, key=lambda x: x[2][obj])
+    power = {m: p for res in results for m, p in res.motor_power_W.items()}
+    smallest_m = min({m for _, m, _ in cands}, key=lambda m: (power.get(m, np.inf), m))
+    small = min((x for x in cands if x[1] == smallest_m), key=lambda x: x[2][obj])
+    text = [f"Lowest {obj} overall: {where(*best)}, {best[2][obj]:.4g} {unit} per stride."]
+    if small is best or small[2] is best[2]:
+        text.append(f"It also uses the smallest motor with a feasible design ({smallest_m}).")
+    else:
+        d = small[2][obj] - best[2][obj]
+        text.append(f"The smallest motor with a feasible design, {smallest_m}, needs {small[2][obj]:.4g} {unit} "
+                    f"at best, as {where(*small)}: {d:+.3g} {unit} ({100 * d / best[2][obj]:+.1f} %) against the "
+                    f"lowest.")
+    for label, (res, m, r) in (("The lowest-energy design", best), (f"The best {smallest_m} design", small)):
+        f = flag_text(r)
+        if f and not (label != "The lowest-energy design" and r is best[2]):
+            text.append(f"{label} is {f}"
+                        + ("; refine it (ankle-jax refine) or widen the grid" if r.get("at_edge") else "") + ".")
+    if len(objs) > 1:
+        text.append(f"(The cubes have different objectives, {', '.join(sorted(objs))}: compared on {obj}.)")
+    return " ".join(text)
+
+
 @in_float64
 def best_designs(path: str | os.PathLike, top: int = 5) -> BestDesigns:
     """The ``top`` best feasible designs of each motor of a cube, re-scored in float64.
 
     Candidates are the best cells by the stored (float32) objective; each is re-evaluated with
-    ``model.evaluate_many`` on the cube's gait, motors and model, and ranked by the exact
-    objective. Also returns the cube's refined designs, if any.
+    ``model.evaluate_many`` on the cube's gait, motors and model, ranked by the exact objective
+    and thinned to distinct designs (see the module). Rows carry the ``at_limit`` and
+    ``at_edge`` flags; ``recommendation`` is ``recommend([result])``. Also returns the cube's
+    refined designs, if any.
     """
     if isinstance(top, bool) or not isinstance(top, int) or top < 1:
         raise InputError("top", f"must be an integer >= 1, got {top!r}")
     with cube.open(path) as c:
         objective = c.meta.get("objective", "E_elec_J")
         gait, catalog, options = c.gait(), c.catalog(), c.options()
-        cand = top_candidates(c, objective, max(4 * top, top + 8))
+        near = 3 ** sum(1 for a in c.grid if a != "motor" and len(c.grid[a]) > 1)  # a cell and its neighbours
+        cand = top_candidates(c, objective, min(max(4 * top, top + 8) * near, max(MAX_CANDIDATES, 4 * top)))
         motors = {}
         for m_idx, name in enumerate(c.axes["motor"]):
             rows = rescore(c, cand[m_idx], gait, catalog, options) if m_idx in cand and cand[m_idx].size else []
-            rows = sorted((r for r in rows if r["feasible"]), key=lambda r: r[objective])[:top]
-            motors[str(name)] = rows
+            rows = sorted((r for r in rows if r["feasible"]), key=lambda r: r[objective])
+            rows = distinct(rows, _grid_index(c, rows), top)
+            motors[str(name)] = [{**r, **_flags(c, r)} for r in rows]
         smallest = next((m for m in catalog.names if motors.get(m)), None)
         refined = cube.read_group(path, "refined")
         ref_rows = []
@@ -98,7 +224,9 @@ def best_designs(path: str | os.PathLike, top: int = 5) -> BestDesigns:
             for i in range(count):
                 ref_rows.append({k: (v[i].item() if np.ndim(v[i]) == 0 else None) for k, v in arrays.items()
                                  if np.ndim(v) == 1})
-        return BestDesigns(path=str(path), topology=c.topology, objective=objective, regen=c.regen,
-                           complete=c.complete, cells=int(np.prod(c.shape)), reduced_over=list(c.reduced_over),
-                           motors=motors, smallest_feasible_motor=smallest, refined=ref_rows,
-                           refined_attrs=refined[1] if refined is not None else None)
+        power = {n: float(np.asarray(catalog[n].rated_power)) for n in catalog.names}
+        res = BestDesigns(path=str(path), topology=c.topology, objective=objective, regen=c.regen,
+                          complete=c.complete, cells=int(np.prod(c.shape)), reduced_over=list(c.reduced_over),
+                          motors=motors, smallest_feasible_motor=smallest, refined=ref_rows,
+                          refined_attrs=refined[1] if refined is not None else None, motor_power_W=power)
+        return dataclasses.replace(res, recommendation=recommend([res]))

@@ -137,7 +137,7 @@ def test_sweep_prints_and_refuses_another_sweep(tmp_path, run_cli):
 def test_best_prints_each_motor(pea_cube, run_cli, tmp_path):
     r = run_cli("best", pea_cube, "--top", "2", "--json", tmp_path / "b.json")
     assert r.exit_code == 0 and "smallest motor with a feasible design" in r.output, r.output
-    assert len(json.loads((tmp_path / "b.json").read_text())["cubes"][0]["motors"]["RE40"]) == 2
+    assert 1 <= len(json.loads((tmp_path / "b.json").read_text())["cubes"][0]["motors"]["RE40"]) <= 2
     assert run_cli("best", pea_cube, "--top", "0").one_line_error("--top")
     assert run_cli("best", tmp_path / "none.h5").one_line_error("no such file")
 
@@ -165,6 +165,7 @@ def test_refine_prints_and_stores(pea_cube, copy_cube, run_cli):
     path = copy_cube(pea_cube)
     r = run_cli("refine", path, "--top", "2", "--rounds", "2", "--steps", "10")
     assert r.exit_code == 0 and "written to" in r.output and "RE40" in r.output, r.output
+    assert any(ln.startswith("refine: ") and "done in" in ln for ln in r.lines), r.output  # progress on stderr
     assert cube.read_group(path, "refined") is not None
 
 
@@ -219,6 +220,7 @@ def test_plot_cli_bad_input(pea_cube, tmp_path, run_cli, args, words):
 def test_report_cli(pea_cube, infeasible_cube, run_cli, tmp_path):
     r = run_cli("report", pea_cube, "-o", tmp_path / "rep")
     assert r.exit_code == 0 and "index.html" in r.output, r.output
+    assert any(ln.startswith("report: ") and "done in" in ln for ln in r.lines), r.output
     assert run_cli("report", pea_cube, "-o", tmp_path / "a", "--objectives", "E_elec_J,bogus").one_line_error(
         "--objectives: unknown objective 'bogus'")
     assert run_cli("report", infeasible_cube, "-o", tmp_path / "b").one_line_error("no feasible design")
@@ -234,6 +236,7 @@ def test_reproduce_markdown_is_the_validation_page(run_cli, tmp_path):
     """`ankle-jax reproduce --markdown` prints exactly the table of docs/validation.md."""
     r = run_cli("reproduce", "--markdown", "--json", tmp_path / "t.json")
     assert r.exit_code == 0, r.output
+    assert any(ln.startswith("reproduce: Table II") and "done in" in ln for ln in r.lines), r.output
     table = [ln for ln in r.output.splitlines() if ln.startswith("|")]
     page = (ROOT / "docs" / "validation.md").read_text().splitlines()
     start = page.index(table[0])
@@ -382,3 +385,13 @@ def test_json_outputs_respect_the_umask(tmp_path, run_cli):
     finally:
         os.umask(old)
     assert stat.S_IMODE((tmp_path / "m.json").stat().st_mode) == 0o644
+
+
+def test_progress_lines_without_a_terminal(tmp_path, run_cli):
+    """stderr redirected (nohup, SLURM): plain progress lines, not a bar that prints only its label."""
+    cfg = tmp_path / "a.toml"
+    cfg.write_text(BASE)
+    r = run_cli("sweep", cfg, "-o", tmp_path / "a.h5")
+    assert r.exit_code == 0, r.output
+    assert "sea 16 cells: started" in r.lines
+    assert any(re.fullmatch(r"sea 16 cells: 100% \(16/16\), [\d.e+?]+ cells/s, ETA [\d:?]+", ln) for ln in r.lines), r.output

@@ -35,6 +35,7 @@ PAGE_STATE_JS = """(() => ({
   contentRight: Math.ceil(Math.max(0, ...Array.from(document.querySelectorAll('body *'))
                                             .map(e => e.getBoundingClientRect().right))),
   innerWidth: window.innerWidth,
+  recommendation: (document.querySelector('h1 ~ p.recommendation') || {textContent: ''}).textContent.trim(),
 }))()"""
 
 
@@ -263,7 +264,7 @@ def report_dir(chromium, pea_cube, run_cli, tmp_path_factory):
 
 
 def test_report_page_renders_in_chromium(chromium, report_dir, tmp_path):
-    shot = tmp_path / "report.png"
+    shot = Path(os.environ.get("REPORT_SCREENSHOT") or tmp_path / "report.png")
     state = check_page(chromium, report_dir / "index.html", screenshot=shot)
     print(f"screenshots: {shot} and {shot.stem}_full.png (content reaches x = {state['contentRight']} px "
           f"in a {state['innerWidth']} px wide window)")
@@ -272,6 +273,9 @@ def test_report_page_renders_in_chromium(chromium, report_dir, tmp_path):
     assert not state["broken_images"], f"images that did not load: {state['broken_images']}"
     assert not state["errors"], "console errors:\n" + "\n".join(state["errors"])
     assert shot.stat().st_size > 0
+    assert state["scrollWidth"] <= state["innerWidth"], (
+        f"the page is {state['scrollWidth']} px wide in a {state['innerWidth']} px window (horizontal scroll bar)")
+    assert state["recommendation"].startswith("Recommendation: Lowest E_elec_J overall"), state["recommendation"]
 
 
 def test_checker_catches_a_broken_page(chromium, report_dir, tmp_path):

@@ -269,7 +269,7 @@ def test_best_matches_reproduce(tmp_path, gait, catalog, topology, motor, axes):
                                           f'[gait]\nsamples = {gait.samples}\n' + axes)
     aj.sweep(grid.GridSpec.load(cfg), tmp_path / "p.h5")
     res = aj.best_designs(tmp_path / "p.h5", 3)
-    assert res.smallest_feasible_motor == motor and len(res.motors[motor]) == 3
+    assert res.smallest_feasible_motor == motor and 1 <= len(res.motors[motor]) <= 3
     top = res.motors[motor][0]
     assert top["feasible"] is True
     assert top["E_elec_J"] == pytest.approx(opt.metrics["E_elec_J"], rel=3e-3)

@@ -1,0 +1,67 @@
+"""Which design to build: distinct designs, limit and edge flags, and one recommendation."""
+
+from __future__ import annotations
+
+import numpy as np
+
+import ankle_jax as aj
+from ankle_jax import quantities
+
+#: SEA+UPS whose stiffest finite k_s (2000 N·m/rad) is the best: the optimum lies beyond the grid.
+SEA_UPS_AXES = {"n": {"logspace": [50, 800, 12]}, "k_s": {"logspace": [100, 2000, 4], "rigid": True},
+                "k_p": {"linspace": [0, 1500, 7]}, "theta_eq_deg": [-5, 0, 5]}
+
+
+def _index(path, rows):
+    with aj.open_cube(path) as c:
+        axes = [a for a in c.grid if a != "motor"]
+        return np.asarray([[int(np.flatnonzero(c.grid[a] == r[a])[0]) for a in axes] for r in rows])
+
+
+def test_best_rows_are_distinct_local_optima(pea_cube):
+    res = aj.best_designs(pea_cube, top=5)
+    for motor, rows in res.motors.items():
+        assert rows, motor
+        idx = _index(pea_cube, rows)
+        energies = [r[res.objective] for r in rows]
+        assert energies == sorted(energies)
+        for i in range(len(rows)):
+            for j in range(i):  # no listed design is a grid neighbour (<= 1 step on every axis) of a better one
+                assert np.any(np.abs(idx[i] - idx[j]) > 1), (motor, rows[i], rows[j])
+
+
+def test_flags_limit_and_edge(make_cube):
+    path = make_cube("sea_ups", SEA_UPS_AXES)
+    res = aj.best_designs(path, top=5)
+    rows = [r for rows in res.motors.values() for r in rows]
+    for r in rows:
+        assert r["at_limit"] == [k for k in quantities.CONSTRAINTS if r[k] >= 0.995]
+    best = res.motors["RE50"][0]
+    assert best["k_s"] == 2000.0 and "k_s high" in best["at_edge"]  # the last finite k_s, before rigid
+    assert any(r["at_limit"] for r in rows)
+    text = res.recommendation
+    assert "at the grid's high end of k_s" in text and "refine" in text
+
+
+def test_recommendation_across_cubes_and_motors(pea_cube, make_cube):
+    a, b = aj.best_designs(pea_cube), aj.best_designs(make_cube("sea_ups", SEA_UPS_AXES))
+    text = aj.recommend([a, b])
+    cands = [(res.topology, m, rows[0]["E_elec_J"]) for res in (a, b) for m, rows in res.motors.items()]
+    low = min(cands, key=lambda x: x[2])
+    small = min((x for x in cands if x[1] == "RE40"), key=lambda x: x[2])
+    assert text.startswith(f"Lowest E_elec_J overall: {'SEA+UPS' if low[0] == 'sea_ups' else 'PEA'} with {low[1]}")
+    assert f"{low[2]:.4g} J per stride" in text
+    assert f"smallest motor with a feasible design, RE40, needs {small[2]:.4g} J" in text
+    assert f"({100 * (small[2] - low[2]) / low[2]:+.1f} %)" in text
+
+
+def test_best_cli_labels_every_column(pea_cube, run_cli):
+    r = run_cli("best", pea_cube, "--top", "3")
+    assert r.exit_code == 0, r.output
+    header = next(ln for ln in r.lines if ln.strip().startswith("#"))
+    for name in ("n", "k_s", "k_p", "theta_eq_deg", "E_elec_J", "E_mech_abs_J", "P_elec_peak_W",
+                 *quantities.CONSTRAINTS):
+        assert quantities.label(name) in header, name
+    assert "rms=" not in r.output and "I=" not in r.output
+    assert any(ln.startswith("Recommendation: Lowest E_elec_J overall") for ln in r.lines)
+    assert any(ln.startswith("best: [1/1] ") and "done in" in ln for ln in r.lines)
