@@ -57,7 +57,7 @@ def _clean(x):
 
 @click.command("best")
 @click.argument("cubes", nargs=-1, required=True, type=click.Path())
-@click.option("--top", type=int, default=5, show_default=True, help="Designs shown per motor.")
+@click.option("--top", type=int, default=5, show_default=True, help="At most this many distinct designs per motor.")
 @click.option("--json", "json_path", type=click.Path(), help="Write the designs as JSON here.")
 @flags({"top": "--top"})
 def best_cmd(cubes, top, json_path):
