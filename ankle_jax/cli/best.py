@@ -82,6 +82,9 @@ def best_cmd(cubes, top, json_path):
                 click.echo(_header(obj))
             for i, r in enumerate(rows, 1):
                 click.echo(f"    {i:<2d} {_fmt_row(r, obj)}")
+            if rows and len(rows) < top:
+                click.echo(f"    ({len(rows)} distinct of the {res.examined.get(name, 0)} best feasible cells: "
+                           f"the others are grid neighbours of a better one)")
         if res.refined:
             click.echo(f"  refined ({(res.refined_attrs or {}).get('objective', obj)}):")
             for r in res.refined:

@@ -44,6 +44,7 @@ class BestDesigns:
     refined: list[dict]  # rows of the cube's 'refined' group
     refined_attrs: dict | None
     motor_power_W: dict[str, float] = dataclasses.field(default_factory=dict)  # rated power: motor size
+    examined: dict[str, int] = dataclasses.field(default_factory=dict)  # feasible candidates re-scored per motor
     recommendation: str = ""  # ``recommend([self])``
 
     def as_dict(self) -> dict:
@@ -182,11 +183,17 @@ def recommend(results: list["BestDesigns"]) -> str:
         text.append(f"The smallest motor with a feasible design, {smallest_m}, needs {small[2][obj]:.4g} {unit} "
                     f"at best, as {where(*small)}: {d:+.3g} {unit} ({100 * d / best[2][obj]:+.1f} %) against the "
                     f"lowest.")
+    said = None
     for label, (res, m, r) in (("The lowest-energy design", best), (f"The best {smallest_m} design", small)):
         f = flag_text(r)
-        if f and not (label != "The lowest-energy design" and r is best[2]):
-            text.append(f"{label} is {f}"
-                        + ("; refine it (ankle-jax refine) or widen the grid" if r.get("at_edge") else "") + ".")
+        if not f or (label != "The lowest-energy design" and r is best[2]):
+            continue
+        if f == said:
+            text.append(f"So is {label[0].lower()}{label[1:]}.")
+        else:
+            text.append(f"{label} is {f}" + ("; refine it (ankle-jax refine) or widen the grid" if r.get("at_edge")
+                                             else "") + ".")
+        said = f
     if len(objs) > 1:
         text.append(f"(The cubes have different objectives, {', '.join(sorted(objs))}: compared on {obj}.)")
     return " ".join(text)
@@ -209,10 +216,11 @@ def best_designs(path: str | os.PathLike, top: int = 5) -> BestDesigns:
         gait, catalog, options = c.gait(), c.catalog(), c.options()
         near = 3 ** sum(1 for a in c.grid if a != "motor" and len(c.grid[a]) > 1)  # a cell and its neighbours
         cand = top_candidates(c, objective, min(max(4 * top, top + 8) * near, max(MAX_CANDIDATES, 4 * top)))
-        motors = {}
+        motors, examined = {}, {}
         for m_idx, name in enumerate(c.axes["motor"]):
             rows = rescore(c, cand[m_idx], gait, catalog, options) if m_idx in cand and cand[m_idx].size else []
             rows = sorted((r for r in rows if r["feasible"]), key=lambda r: r[objective])
+            examined[str(name)] = len(rows)
             rows = distinct(rows, _grid_index(c, rows), top)
             motors[str(name)] = [{**r, **_flags(c, r)} for r in rows]
         smallest = next((m for m in catalog.names if motors.get(m)), None)
@@ -228,5 +236,6 @@ def best_designs(path: str | os.PathLike, top: int = 5) -> BestDesigns:
         res = BestDesigns(path=str(path), topology=c.topology, objective=objective, regen=c.regen,
                           complete=c.complete, cells=int(np.prod(c.shape)), reduced_over=list(c.reduced_over),
                           motors=motors, smallest_feasible_motor=smallest, refined=ref_rows,
-                          refined_attrs=refined[1] if refined is not None else None, motor_power_W=power)
+                          refined_attrs=refined[1] if refined is not None else None, motor_power_W=power,
+                          examined=examined)
         return dataclasses.replace(res, recommendation=recommend([res]))

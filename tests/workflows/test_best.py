@@ -65,3 +65,7 @@ def test_best_cli_labels_every_column(pea_cube, run_cli):
     assert "rms=" not in r.output and "I=" not in r.output
     assert any(ln.startswith("Recommendation: Lowest E_elec_J overall") for ln in r.lines)
     assert any(ln.startswith("best: [1/1] ") and "done in" in ln for ln in r.lines)
+    res = aj.best_designs(pea_cube, top=3)
+    for motor, rows in res.motors.items():
+        note = f"({len(rows)} distinct of the {res.examined[motor]} best feasible cells"
+        assert (note in r.output) == (len(rows) < 3), (motor, r.output)
