@@ -21,6 +21,7 @@ from ankle_jax.cube import open as open_cube
 from ankle_jax.errors import DifferentSweepError as DifferentSweepError
 from ankle_jax.errors import InputError as InputError
 from ankle_jax.errors import StorageError as StorageError
+from ankle_jax.errors import InputWarning as InputWarning
 from ankle_jax.gait import Gait as Gait
 from ankle_jax.gait import load as load_gait
 from ankle_jax.grid import GridSpec as GridSpec
@@ -46,6 +47,7 @@ from ankle_jax.workflows import SweepResult as SweepResult
 from ankle_jax.workflows import best_designs as best_designs
 from ankle_jax.workflows import feasibility_slice as feasibility_slice
 from ankle_jax.workflows import pareto_front as pareto_front
+from ankle_jax.workflows import recommend as recommend
 from ankle_jax.workflows import refine_cube as refine_cube
 from ankle_jax.workflows import sweep as sweep
 from ankle_jax.workflows import sweep_dataset as sweep_dataset
@@ -62,6 +64,7 @@ __all__ = [
     "GridSpec",
     "InputError",
     "StorageError",
+    "InputWarning",
     "Interrupted",
     "Metrics",
     "ModelOptions",
@@ -83,6 +86,7 @@ __all__ = [
     "load_gait",
     "open_cube",
     "pareto_front",
+    "recommend",
     "quantities",
     "refine",
     "refine_cube",

@@ -11,7 +11,7 @@ import numpy as np
 
 from ankle_jax import refinement as rf
 from ankle_jax import workflows
-from ankle_jax.cli._options import flags, jsonable, write_json
+from ankle_jax.cli._options import flags, jsonable, phase, write_json
 from ankle_jax.errors import InputError
 
 FLAGS = {"top": "--top", "slack": "--slack", "gear_ratios": "--gear-ratios", "bounds": "--bounds",
@@ -66,11 +66,12 @@ def refine_cmd(cube_path, top, objective, weights, nearly_feasible, slack, integ
         _check_json_path(Path(json_path))
     not_stored = None
     try:
-        out = workflows.refine_cube(cube_path, top=top, objective=weights if weights is not None else objective,
-                                    nearly_feasible=nearly_feasible, slack=slack, integer_n=integer_n,
-                                    gear_ratios=None if gear_ratios is None else _ratios(gear_ratios),
-                                    bounds=bounds_spec, options=rf.RefineOptions(rounds=rounds, steps=steps),
-                                    store=not no_store)
+        with phase(f"refine: {cube_path}, {rounds} rounds x {steps} steps"):
+            out = workflows.refine_cube(cube_path, top=top, objective=weights if weights is not None else objective,
+                                        nearly_feasible=nearly_feasible, slack=slack, integer_n=integer_n,
+                                        gear_ratios=None if gear_ratios is None else _ratios(gear_ratios),
+                                        bounds=bounds_spec, options=rf.RefineOptions(rounds=rounds, steps=steps),
+                                        store=not no_store)
     except workflows.NotStoredError as e:  # the work is done: show it, then say why it is not in the cube
         out, not_stored = e.result, e
     except InputError as e:

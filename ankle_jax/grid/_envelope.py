@@ -96,7 +96,6 @@ def line_peaks_sorted(a, b, xs, *, probes: int = PROBES, cap: int | None = None,
     absa, absb = jnp.abs(aT), jnp.abs(bT)
     eps = jnp.finfo(a.dtype).eps
     one = [_support(jnp.full((B,), zk, a.dtype), a, b, aT, bT, absa, absb) for zk in z]  # round 1: fixed probes
-    v = jnp.stack([o[0] for o in one], axis=1)
     if K == G:  # every query is a probe: that is the scan itself
         return _query(aT, bT, xs), jnp.ones((B,), bool)
     al, be = jnp.stack([o[1] for o in one], axis=1), jnp.stack([o[2] for o in one], axis=1)
