@@ -33,7 +33,8 @@ def small_disk(tmp_path):
 
 
 def _sweep(cfg, out):
-    return subprocess.run([sys.executable, "-m", "ankle_jax", "sweep", str(cfg), "-o", str(out), "--quiet"],
+    """The sweep, past the size check (--force): the disk fills up while it runs, as when others write to it."""
+    return subprocess.run([sys.executable, "-m", "ankle_jax", "sweep", str(cfg), "-o", str(out), "--quiet", "--force"],
                           env={**os.environ, "PYTHONPATH": ROOT}, capture_output=True, text=True, timeout=300)
 
 
@@ -46,7 +47,7 @@ def test_disk_full_fails_cleanly_and_resumes_bit_for_bit(small_disk, tmp_path):
     out = small_disk / "c.h5"
 
     r = _sweep(cfg, out)
-    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip() and ": estimate " not in ln]  # but the estimate
     assert r.returncode == 2, (r.returncode, r.stderr[-2000:])
     assert len(lines) == 1 and "no space left on device" in lines[0], r.stderr[-2000:]
     assert "rerun to resume once space is freed" in lines[0] and "Traceback" not in r.stderr
