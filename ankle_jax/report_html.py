@@ -125,7 +125,7 @@ figure{{margin:1.5em 0}}img{{max-width:100%}}figcaption{{font-size:0.9em;color:#
 </head><body>
 <h1>ankle-jax design report</h1>
 <p class="recommendation"><strong>Recommendation:</strong> {html.escape(best.recommendation)}</p>
-<p>Cube <code>{html.escape(str(cube_path))}</code>: topology {html.escape(label)}, {best.cells} cells
+<p>Cube <code>{html.escape(Path(cube_path).name)}</code>: topology {html.escape(label)}, {best.cells} cells
 {'' if best.complete else '(INCOMPLETE) '}over {html.escape(', '.join(f'{k} ({v})' for k, v in axes.items()))};
 gait {html.escape(str(gait.source))} ({gait.mass:g} kg, {gait.harmonics} harmonics, {gait.samples} samples);
 objective {html.escape(objective)}, regeneration {'on' if best.regen else 'off'}.
