@@ -1,6 +1,6 @@
 """What a sweep will cost before it starts: cells, chunks, bytes on disk, peak memory, time.
 
-``estimate(spec)`` is arithmetic on the spec (nothing is allocated, compiled or read); ``check``
+``estimate(spec)`` is arithmetic on the spec (nothing is allocated, compiled or read); ``check_estimate``
 compares it with the free space where the cube goes and the memory available, and refuses (a
 one-line ``InputError`` quoting the estimate) when either cannot hold the sweep. The constants
 were measured with the fast kernel on 2 CPU cores (float32); they are estimates, not bounds:
