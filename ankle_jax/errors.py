@@ -45,6 +45,13 @@ class StorageError(InputError):
     """
 
 
+def check_count(field: str, value) -> int:
+    """``value`` as a count (an int ≥ 1, bools refused), or a one-line InputError naming ``field``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise InputError(field, f"must be an integer >= 1, got {value!r}")
+    return value
+
+
 def read_toml(path: str | os.PathLike, field: str) -> dict:
     """Parse a TOML file at the boundary; unreadable or invalid files are one-line InputErrors."""
     import tomllib

@@ -148,8 +148,8 @@ def _fmt_eta(seconds: float) -> str:
 class _Lines:
     """Progress as plain lines on stderr (for logs): percent, cells, rate and ETA, every ~10 s or 10 %."""
 
-    def __init__(self, label: str, total: int, every: float = LINE_EVERY_S):
-        self.label, self.total, self.every = label, max(int(total), 1), every
+    def __init__(self, label: str, total: int, every: float = LINE_EVERY_S, unit: str = "cells"):
+        self.label, self.total, self.every, self.unit = label, max(int(total), 1), every, unit
         self.t0 = self.first = None
         self.last_t, self.last_pct = 0.0, -1
 
@@ -164,14 +164,13 @@ class _Lines:
         now = time.perf_counter()
         if self.first is None:  # the rate counts from the first report (a resumed sweep starts part done)
             self.first, self.t0 = done, now - 1e-9
-            self.first_done = done
         pct = int(100 * done / self.total)
         if done < self.total and now - self.last_t < self.every and pct // 10 == self.last_pct // 10:
             return
-        rate = (done - self.first_done) / (now - self.t0) if now > self.t0 and done > self.first_done else float("nan")
+        rate = (done - self.first) / (now - self.t0) if now > self.t0 and done > self.first else float("nan")
         eta = (self.total - done) / rate if rate > 0 else float("nan")
         click.echo(f"{self.label}: {pct:3d}% ({done:.4g}/{self.total:.4g}), "
-                   f"{f'{rate:.3g}' if math.isfinite(rate) else '?'} cells/s, ETA {_fmt_eta(eta)}", err=True)
+                   f"{f'{rate:.3g}' if math.isfinite(rate) else '?'} {self.unit}/s, ETA {_fmt_eta(eta)}", err=True)
         self.last_t, self.last_pct = now, pct
 
 
@@ -181,7 +180,7 @@ def progress_bar(label: str, total: int, quiet: bool, *, unit: str = "cells"):
     if quiet:
         return contextlib.nullcontext(), None
     if not sys.stderr.isatty():
-        lines = _Lines(label, total)
+        lines = _Lines(label, total, unit=unit)
         return lines, lines
     bar = click.progressbar(length=int(total), label=label, show_eta=True, show_percent=True, file=sys.stderr,
                             width=24, item_show_func=lambda r: r)

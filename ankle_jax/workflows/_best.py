@@ -19,7 +19,7 @@ import numpy as np
 
 from ankle_jax import cube, model, quantities
 from ankle_jax._precision import in_float64
-from ankle_jax.errors import InputError
+from ankle_jax.errors import check_count
 
 #: A constraint ratio at least this is flagged as "at the limit" (within 0.5 % of it).
 LIMIT_RATIO = 0.995
@@ -217,8 +217,7 @@ def best_designs(path: str | os.PathLike, top: int = 5) -> BestDesigns:
     ``at_edge`` flags; ``recommendation`` is ``recommend([result])``. Also returns the cube's
     refined designs, if any.
     """
-    if isinstance(top, bool) or not isinstance(top, int) or top < 1:
-        raise InputError("top", f"must be an integer >= 1, got {top!r}")
+    check_count("top", top)
     with cube.open(path) as c:
         objective = c.meta.get("objective", "E_elec_J")
         gait, catalog, options = c.gait(), c.catalog(), c.options()

@@ -21,7 +21,7 @@ from ankle_jax import cube, model
 from ankle_jax import refinement as rf
 from ankle_jax._precision import in_float64
 from ankle_jax._version import __version__
-from ankle_jax.errors import InputError
+from ankle_jax.errors import InputError, check_count
 
 
 class NotStoredError(InputError):
@@ -122,8 +122,7 @@ def refine_cube(path, *, top: int = 8, objective=None, nearly_feasible: bool = F
     sweep's lock (checked before any work); should storing still fail at the end,
     ``NotStoredError`` carries the computed result.
     """
-    if isinstance(top, bool) or not isinstance(top, int) or top < 1:
-        raise InputError("top", f"must be an integer >= 1, got {top!r}")
+    check_count("top", top)
     if integer_n and gear_ratios is not None:
         raise InputError("gear_ratios", "give either integer_n or gear_ratios, not both")
     if not (math.isfinite(slack) and slack >= 0):

@@ -110,6 +110,13 @@ BASE = SEA_TOML
     (BASE + "[model]\nu_max = -1.0\n", "error: model.u_max: "),  # the TOML field, not a flag
     (BASE + "[gait]\nmass = 0.0\n", "error: gait.mass: "),
     (BASE + "n = [\n", "is not valid TOML"),
+    ('motors_files = ["none.toml"]\n' + BASE, "error: motors_files: cannot read"),
+    (BASE + '[gait]\nsource = "none.csv"\n', "error: gait.source: cannot read"),
+    (BASE + "[gait]\nharmonics = 0\n", "error: gait.harmonics: "),
+    (BASE + "[gait]\nstride_time = -1.0\n", "error: gait.stride_time: "),
+    (BASE + "[model]\nsmoothing = 0.0\n", "error: model.smoothing: "),
+    (BASE + '[model]\nparallel = "sideways"\n', "error: model.parallel: "),
+    (BASE + "[run]\nchunk_cells = 0\n", "error: run.chunk_cells: "),
 ])
 def test_sweep_bad_config_one_line_nothing_written(tmp_path, run_cli, text, expect):
     cfg = tmp_path / "bad.toml"
@@ -347,23 +354,6 @@ def test_motors_file_shadowing_and_implausible_values_warn(tmp_path, run_cli):
     assert r.exit_code == 0 and ("warning: " in r.lines[0] and "motor RE40X: torque_constant_Nm_per_A = 30.2"
                                  in r.lines[0]) and "replaces" not in r.output, r.output
     assert not any("warning" in ln for ln in run_cli("evaluate", "--n", "250").lines)
-
-
-@pytest.mark.parametrize("text, expect", [
-    ('motors_files = ["none.toml"]\n' + BASE, "error: motors_files: cannot read"),
-    (BASE + '[gait]\nsource = "none.csv"\n', "error: gait.source: cannot read"),
-    (BASE + "[gait]\nharmonics = 0\n", "error: gait.harmonics: "),
-    (BASE + "[gait]\nstride_time = -1.0\n", "error: gait.stride_time: "),
-    (BASE + "[model]\nsmoothing = 0.0\n", "error: model.smoothing: "),
-    (BASE + '[model]\nparallel = "sideways"\n', "error: model.parallel: "),
-    (BASE + "[run]\nchunk_cells = 0\n", "error: run.chunk_cells: "),
-])
-def test_sweep_config_errors_name_the_toml_field(tmp_path, run_cli, text, expect):
-    cfg = tmp_path / "bad.toml"
-    cfg.write_text(text)
-    r = run_cli("sweep", cfg, "-o", tmp_path / "x.h5", "--quiet")
-    assert r.one_line_error(expect), r.output
-    assert not (tmp_path / "x.h5").exists()
 
 
 def test_sweep_config_default_output_is_named_after_it(tmp_path, run_cli, monkeypatch):
