@@ -185,6 +185,22 @@ def electrical_peaks(a, b, p, q, n, dt):
     return jnp.max(jnp.abs(pel), axis=1) * xinv, jnp.sum(jnp.maximum(pel, 0.0), axis=1) * xinv * dt
 
 
+def cell_constraint_peaks(a, b, p, q, n):
+    """max|I| and max|U| of single cells: rows (K, N) with their gear ratio n (K,), by the scan's
+    own expressions (n·I = a·n² + b, then the 1/n factor), so the scan's values."""
+    x = (n * n)[:, None]
+    ninv = 1.0 / n
+    return jnp.max(jnp.abs(a * x + b), axis=1) * ninv, jnp.max(jnp.abs(p * x + q), axis=1) * ninv
+
+
+def peak_ratios(i_pk, u_pk, motor, options):
+    """Peak-current and voltage ratios (limits of eqs. (10), (11)): max|I| / min(I_max, driver), max|U| / U_max.
+
+    The current limit is a reciprocal times max|I|: XLA compiles a division by a broadcast
+    per-motor limit so, and cells taken one by one must give the same bits."""
+    return i_pk * (1.0 / jnp.minimum(motor.current_max, options.driver_current)), u_pk / options.u_max
+
+
 PEAK_ROWS = 512  # rows per scan block: keeps the (rows, G) carries in cache for big chunks
 
 
@@ -230,8 +246,7 @@ def _fast_parts(origin, tile, arr: Arrays, options, full: bool):
     n2 = n * n
     e_elec = n2 * s["A"] + s["B"] + s["D"] / n2
     rms = mot.k_t * jnp.sqrt(jnp.maximum(n2 * s["Saa"] + 2.0 * s["Sab"] + s["Sbb"] / n2, 0.0))
-    i_max = jnp.minimum(mot.current_max, options.driver_current)
-    ratios = (n * s["wmax"] / mot.speed_max, rms / mot.torque_cont, i_pk / i_max, u_pk / options.u_max)
+    ratios = (n * s["wmax"] / mot.speed_max, rms / mot.torque_cont, *peak_ratios(i_pk, u_pk, mot, options))
     shape = (M, C, G)
     design = model.Design(*(jnp.broadcast_to(x, shape) for x in
                             (n, compliance[None, :, None], k_p[None, :, None], theta[None, :, None])))

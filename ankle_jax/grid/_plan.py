@@ -19,7 +19,9 @@ from jax.typing import DTypeLike
 from ankle_jax._precision import in_float64
 from ankle_jax.catalog import Catalog
 from ankle_jax.gait import Gait
-from ankle_jax.grid._kernels import KERNELS, Arrays, _fast_parts, electrical_peaks, internal_axes
+from ankle_jax.grid._argmin import argmin_feasible, flatten, reduce_exact
+from ankle_jax.grid._kernels import (KERNELS, Arrays, _fast_parts, cell_constraint_peaks, electrical_peaks, internal_axes,
+                                     peak_ratios)
 from ankle_jax.grid._spec import SPRING_AXES, GridSpec
 from ankle_jax.grid._tiles import tile_grid
 
@@ -65,23 +67,17 @@ def _reduce(metrics: dict, reduce_dims: tuple[int, ...], objective: str):
     Where no design is feasible, the min over all designs (feasible stays False). Returns the
     metrics at the argmin and the argmin's index along each reduced dim.
     """
-    keep = [d for d in range(5) if d not in reduce_dims]
-    perm = keep + list(reduce_dims)
+    best, _ = argmin_feasible(flatten(metrics[objective], reduce_dims), flatten(metrics["feasible"], reduce_dims))
+    return _take(metrics, best, reduce_dims), _unravel(best, metrics[objective].shape, reduce_dims)
 
-    def flat(x):
-        x = jnp.transpose(x, perm)
-        return x.reshape(x.shape[: len(keep)] + (-1,))
 
-    obj = flat(metrics[objective])
-    feas = flat(metrics["feasible"])
-    any_feas = jnp.any(feas, axis=-1, keepdims=True)
-    score = jnp.where(feas | ~any_feas, obj, jnp.inf)
-    score = jnp.where(jnp.isnan(score), jnp.inf, score)
-    best = jnp.argmin(score, axis=-1)
-    out = {k: jnp.take_along_axis(flat(v), best[..., None], axis=-1)[..., 0] for k, v in metrics.items()}
-    sizes = [metrics[objective].shape[d] for d in reduce_dims]
-    idx = jnp.unravel_index(best, sizes)
-    return out, dict(zip(reduce_dims, idx))
+def _take(metrics: dict, best, reduce_dims):
+    """Each metric at the kept cells ``best`` (flat index over ``reduce_dims``)."""
+    return {k: jnp.take_along_axis(flatten(v, reduce_dims), best[..., None], axis=-1)[..., 0] for k, v in metrics.items()}
+
+
+def _unravel(best, shape, reduce_dims):
+    return dict(zip(reduce_dims, jnp.unravel_index(best, [shape[d] for d in reduce_dims])))
 
 
 #: Axis of each grid axis in a tile's metrics (motor, n, k_s, k_p, θ_eq), for the reduction.
@@ -117,6 +113,31 @@ def kept_rows(m: dict, tile) -> tuple[jax.Array, jax.Array, tuple]:
     return row, ig.reshape(-1), im.shape
 
 
+def _lazy_reduced(origin, tile, arr: Arrays, options, reduce, reduce_dims, objective):
+    """A reduced E_elec tile by the fast path: the argmin from the closed forms, the peak bounds and
+    the candidates checked exactly (``_argmin.reduce_exact``), then every peak of the kept designs."""
+    met, rows = _fast_parts(origin, tile, arr, options, False)
+    best, _ = reduce_exact(met, rows, tile, reduce_dims, arr, options, objective)
+    m = {k: v.reshape(v.shape[:2] + tile) for k, v in met._asdict().items()}
+    valid = m.pop("valid")
+    m = with_cell_indices(m, valid.shape)
+    idx = _unravel(best, valid.shape, reduce_dims)
+    m = _take(m, best, reduce_dims)
+    kept_valid = _take({"v": valid}, best, reduce_dims)["v"]
+    mi = m["_i0"].reshape(-1)
+    row, ig, shape = kept_rows(m, tile)
+    kept = [r[row] for r in rows]
+    mot = jax.tree_util.tree_map(lambda v: v[mi], arr.motor)
+    ri, ru = peak_ratios(*cell_constraint_peaks(*kept, arr.n[ig]), mot, options)
+    m["peak_current_ratio"], m["voltage_ratio"] = ri.reshape(shape), ru.reshape(shape)
+    m["feasible"] = (kept_valid & (m["speed_ratio"] <= 1.0) & (m["rms_torque_ratio"] <= 1.0)
+                     & (m["peak_current_ratio"] <= 1.0) & (m["voltage_ratio"] <= 1.0))
+    pk, ep = electrical_peaks(*kept, arr.n[ig], arr.dt)
+    m["P_elec_peak_W"], m["E_elec_noregen_J"] = pk.reshape(shape), ep.reshape(shape)
+    m.update({f"argmin_{a}": idx[d].astype(jnp.int32) for a, d in zip(reduce, reduce_dims)})
+    return m
+
+
 @in_float64
 def make_plan(spec: GridSpec, gait: Gait, catalog: Catalog, *, kernel: str = "fast",
               dtype: DTypeLike = jnp.float32) -> Plan:
@@ -134,15 +155,11 @@ def make_plan(spec: GridSpec, gait: Gait, catalog: Catalog, *, kernel: str = "fa
 
     @jax.jit
     def fn(origin):
-        m, rows = tile_metrics(origin, tile, arr, options, kernel, lazy)
+        if lazy:
+            return _lazy_reduced(origin, tile, arr, options, spec.reduce, reduce_dims, objective)
+        m, _ = tile_metrics(origin, tile, arr, options, kernel, False)
         if reduce_dims:
-            if lazy:
-                m = with_cell_indices(m, m[objective].shape)
             m, idx = _reduce(m, reduce_dims, objective)
-            if lazy:
-                row, ig, shape = kept_rows(m, tile)
-                pk, ep = electrical_peaks(*(r[row] for r in rows), arr.n[ig], arr.dt)
-                m["P_elec_peak_W"], m["E_elec_noregen_J"] = pk.reshape(shape), ep.reshape(shape)
             m.update({f"argmin_{a}": idx[d].astype(jnp.int32) for a, d in zip(spec.reduce, reduce_dims)})
         return m
 

@@ -108,3 +108,49 @@ def test_envelope_under_vmap():
         got = jax.jit(jax.vmap(_kernels.line_peaks, in_axes=(0, 0, None)))(a, b, n)
         want = jax.vmap(_kernels._line_scan, in_axes=(0, 0, None))(a, b, n)
         assert np.array_equal(np.asarray(got), np.asarray(want))
+
+
+# ---------------------------------------------------------------------------------------------
+# The reduced sweep's bounds (grid._argmin.peak_bounds): lower <= the scan's value <= upper
+
+def _bounds_hold(a, b, n, dtype, probes=None):
+    from ankle_jax.grid import _argmin
+
+    a, b, n = (jnp.asarray(v, dtype) for v in (a, b, n))
+    want = np.asarray(jax.jit(_kernels._line_scan)(a, b, n))
+    kw = {} if probes is None else {"probes": probes}
+    lo, hi = (np.asarray(v) for v in jax.jit(lambda a, b, n: _argmin.peak_bounds(a, b, n, **kw))(a, b, n))
+    finite = np.isfinite(want)
+    assert np.all(lo[finite] <= want[finite]) and np.all(want[finite] <= hi[finite])
+    assert np.all(lo[~finite] == 0) and np.all(hi[~finite] == np.inf)  # no bound is claimed there
+    return lo, hi, want
+
+
+@pytest.mark.parametrize("kind,dtype", [(k, "float32") for k in KINDS] + [("switch", "float64"), ("ties", "float64")])
+def test_peak_bounds_bracket_the_scan(kind, dtype):
+    rng = np.random.default_rng(20 + KINDS.index(kind))
+    with float64():
+        a, b = _rows(rng, 40, 400, kind)
+        n = np.sort(np.exp(rng.uniform(np.log(30), np.log(900), 37)))
+        lo, hi, want = _bounds_hold(a, b, n, dtype)
+        probe = np.round(np.linspace(0, len(n) - 1, 6)).astype(int)
+        np.testing.assert_allclose(hi[:, probe], want[:, probe], rtol=1e-3)  # tight at the probes
+        _bounds_hold(a, b, n[::-1].copy(), dtype)  # unsorted gear ratios
+        _bounds_hold(a, b, np.array([n[5], n[5], n[1]]), dtype)  # repeated, fewer than the probes
+        _bounds_hold(a, b, n[3:4], dtype)  # one gear ratio
+        if kind == "smooth":
+            for k in (1, 3):
+                _bounds_hold(a, b, n, dtype, probes=k)
+
+
+def test_peak_bounds_long_strides_adversarial_rows_and_non_finite():
+    rng = np.random.default_rng(31)
+    with float64():
+        a, b = _rows(rng, 16, 4096, "switch")
+        _bounds_hold(a, b, np.geomspace(50, 800, 100), "float32")
+        a, b = _rows(rng, 16, 400, "random")
+        a *= 1e3  # lines that cancel: a·x and b of opposite signs, large against their sum
+        b = -a * 1e4 + 1e-3 * b
+        _bounds_hold(a, b, np.geomspace(50, 200, 40), "float32")
+        a[2, 5], b[3, 9] = np.nan, np.inf
+        _bounds_hold(a, b, np.geomspace(50, 800, 30), "float32")

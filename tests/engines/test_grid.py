@@ -1,5 +1,6 @@
 """Sweep kernels and grid specs: the fast path against the reference kernel and the oracle, bad specs."""
 
+import copy
 import dataclasses
 import math
 
@@ -175,3 +176,57 @@ def test_default_grids_are_large_and_valid():
         assert spec.cells >= 10_000_000 and spec.motors == ("RE40", "RE50")
     with pytest.raises(InputError, match="topology"):
         grid.GridSpec.default("rigid")
+
+
+def _reduced_chunks(monkeypatch, spec, g400, catalog, dtype, *, probes=None, levels=None, full=False):
+    from ankle_jax.grid import _argmin
+
+    if probes is not None:
+        monkeypatch.setattr(_argmin, "PROBES", probes)
+    if levels is not None:
+        monkeypatch.setattr(_argmin, "LEVELS", levels)
+    if full:  # no bounds, no candidate levels: every cell's exact peaks and the plain argmin
+        monkeypatch.setattr(_argmin, "peak_bounds", lambda a, b, n: (jnp.zeros((a.shape[0], n.shape[0]), a.dtype),
+                                                                     jnp.full((a.shape[0], n.shape[0]), jnp.inf, a.dtype)))
+        monkeypatch.setattr(_argmin, "LEVELS", ())
+    plan = grid.make_plan(spec, g400, catalog, dtype=dtype)
+    out = [grid.compute_chunk(plan, cid) for cid in range(plan.n_chunks)]
+    monkeypatch.undo()
+    return out
+
+
+PRUNED_GRID = {"topology": "sea_ups", "reduce": ["k_p", "theta_eq_deg"], "gait": {"samples": 400},
+               "axes": {"n": {"logspace": [50, 800, 9]}, "k_s": {"logspace": [150, 2000, 3], "rigid": True},
+                        "k_p": {"linspace": [0, 1500, 30]}, "theta_eq_deg": {"linspace": [-10, 10, 9]}}}
+
+
+@pytest.mark.parametrize("case", ["default", "levels_1_2", "ties", "reduce_n_ks", "random"])
+def test_reduced_pruning_equals_every_cells_peaks(monkeypatch, g400, catalog, case):
+    """The reduced E_elec sweep's argmin from peak bounds and candidate checks (``grid._argmin``)
+    equals the plain argmin over every cell's exact peaks, whatever the bounds settle: same
+    argmins and feasibility, float32 values to 1e-6 (the kept designs are evaluated by one code)."""
+    doc = copy.deepcopy(PRUNED_GRID)
+    kw = {}
+    if case == "levels_1_2":  # deeper levels and the full fallback with partial checks behind it
+        kw = {"levels": (1, 2)}
+    elif case == "ties":  # θ_eq past the gait's range: the parallel spring never engages, every k_p ties
+        doc["axes"]["theta_eq_deg"] = [-4.0, 0.0, 40.0, 60.0]
+        kw = {"levels": (2, 8), "probes": 2}
+    elif case == "reduce_n_ks":  # groups across gear ratios and series springs
+        doc["reduce"] = ["n", "k_s"]
+        doc["model"] = {"u_max": 30.0}
+    elif case == "random":
+        doc = random_spec(np.random.default_rng(41), "pea", OTHER).source | {"reduce": ["k_p", "theta_eq_deg"]}
+    spec = grid.GridSpec.from_dict(doc)
+    pruned = _reduced_chunks(monkeypatch, spec, g400, catalog, jnp.float32, **kw)
+    full = _reduced_chunks(monkeypatch, spec, g400, catalog, jnp.float32, full=True)
+    feasible = 0
+    for a, b in zip(pruned, full):
+        assert a.keys() == b.keys()
+        for k in a:
+            if k.startswith("argmin_") or k == "feasible":
+                assert np.array_equal(a[k], b[k]), (case, k)
+            else:
+                np.testing.assert_allclose(a[k], b[k], rtol=1e-6, atol=0, err_msg=f"{case} {k}")
+        feasible += int(np.sum(a["feasible"]))
+    assert feasible > 0 or case == "random"

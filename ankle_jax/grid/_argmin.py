@@ -1,0 +1,222 @@
+"""The exact argmin of a reduced sweep without the constraint peaks of every cell.
+
+A reduced E_elec sweep keeps, per group of cells (the kept axes), the design of least E_elec
+among the feasible ones. E_elec, the speed and the RMS-torque ratio are closed forms; only the
+peak current and voltage (eqs. 10, 11) need the samples, O(N·G) per configuration by the scan.
+Here they are computed only where they can change the answer:
+
+1. **Bounds.** For a row, E(x) = max_t |a_t·x + b_t| is convex in x = n² (the upper envelope
+   of the lines ±(a_t, b_t)). At K probe gear ratios (the first and last among them) E and a
+   maximizing line are exact (one pass over the samples each, ``_envelope._support``). Between
+   two probes the chord bounds E from above (convexity) and the probes' lines bound it from
+   below, each widened by the rounding of the scan's float expression (8 ulps of
+   x·max|a| + max|b|). A cell is *surely feasible* if the upper bounds pass every limit with
+   1e-6 to spare, *surely infeasible* if a lower bound or a closed-form limit fails, else
+   *unknown*.
+2. **Candidates.** Per group, the unknown cells that could still come before the best surely
+   feasible one (all unknown cells where none is) are checked exactly
+   (``_kernels.cell_constraint_peaks``: the scan's expressions), up to 16 per group, then up to
+   256 where that did not settle it.
+3. **Verification.** The answer is the least (E_elec, index) among the surely feasible and the
+   checked feasible cells; it stands only if no unchecked unknown cell comes before it (and none
+   is left where nothing is feasible). Groups it cannot certify — or an objective that is not
+   finite — send the whole chunk to the full computation (every cell's peaks, the plain argmin),
+   so the result never depends on the bounds: it is ``_plan._reduce``'s, cell for cell.
+
+Fixed shapes throughout (``lax.cond`` picks the level); it runs inside jit and never raises.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ankle_jax.grid._envelope import _probe_index
+from ankle_jax.grid._kernels import _peaks_blocked, cell_constraint_peaks, peak_ratios
+
+PROBES = 6  # probe gear ratios per row for the bounds
+LEVELS = (16, 256)  # unknown candidates checked exactly per group, level by level
+MARGIN = 1e-6  # relative room of the bounds' decisions against the limit 1
+CELL_BLOCK = 2048  # cells per exact check block (bounded memory: CELL_BLOCK × N × 4 floats)
+
+
+def flatten(x, reduce_dims: tuple[int, ...]):
+    """(M, G, ts, tp, tq) -> (kept dims..., R): the reduced dims last, merged."""
+    keep = [d for d in range(x.ndim) if d not in reduce_dims]
+    x = jnp.transpose(x, keep + list(reduce_dims))
+    return x.reshape(x.shape[: len(keep)] + (-1,))
+
+
+def argmin_feasible(obj, feas):
+    """Index of the least ``obj`` among feasible cells along the last axis, first on ties; where
+    none is feasible, of the least ``obj`` overall (NaN counts as +inf). Returns (index, any feasible)."""
+    any_feas = jnp.any(feas, axis=-1, keepdims=True)
+    score = jnp.where(feas | ~any_feas, obj, jnp.inf)
+    score = jnp.where(jnp.isnan(score), jnp.inf, score)
+    return jnp.argmin(score, axis=-1), any_feas[..., 0]
+
+
+def _sort_order(n):
+    """The ascending order of n (G,): None when it is already sorted (known at trace time)."""
+    try:
+        x = np.asarray(n)
+    except jax.errors.TracerArrayConversionError:
+        return jnp.argsort(n * n)
+    return None if np.all(np.diff(x * x) >= 0) else np.argsort(x * x, kind="stable")
+
+
+def peak_bounds(a, b, n, *, probes: int = PROBES):
+    """Lower and upper bounds (B, G) on the scan's max_t |a[:, t]·n² + b[:, t]| at every n (G,).
+
+    E(x) = max_t |a_t·x + b_t| is convex in x = n². It is evaluated at K probes z_0 < … < z_K-1
+    (the first and the last query among them; reductions over the samples, the fast axis). On
+    [z_k, z_k+1] the chord is above E, and the neighbouring chords' extensions are below it
+    (convexity: the slope of E grows), so are 0 and the probe values themselves. Each bound is
+    widened by the rounding of the float expressions (the scan's |a·x + b| is within 2 ulps of
+    x·max|a| + max|b| of the exact envelope, and that grows with x; extrapolation scales it by the
+    distance ratio).
+    """
+    B, N = a.shape
+    G = n.shape[0]
+    order = _sort_order(n)
+    xs = n * n if order is None else (n * n)[order]
+    pidx = _probe_index(G, max(2, probes))  # the first and the last query at least
+    K = len(pidx)
+    z = xs[pidx]  # (K,) the first and last query among them
+    v = jnp.stack([jnp.max(jnp.abs(a * z[k] + b), axis=1) for k in range(K)], axis=1)  # (B, K), the scan's expression
+    eps = jnp.finfo(a.dtype).eps
+    amax, bmax = jnp.max(jnp.abs(a), axis=1, keepdims=True), jnp.max(jnp.abs(b), axis=1, keepdims=True)
+    slack = lambda k: 8.0 * eps * (z[k] * amax + bmax)  # noqa: E731  (B, 1): ≥ the rounding up to z_k
+    if K == 1:  # one gear ratio: the probe is the query
+        lo, hi = jnp.broadcast_to(v[:, :1] - slack(0), (B, G)), jnp.broadcast_to(v[:, :1] + slack(0), (B, G))
+    else:
+        safe = lambda d: jnp.where(d > 0, d, 1.0)  # noqa: E731
+        col = lambda k: v[:, k:k + 1]  # noqa: E731
+        los, his = [], []
+        for k in range(K - 1):  # queries pidx[k] <= j < pidx[k+1] (the last segment keeps its end)
+            q = xs[pidx[k]:(pidx[k + 1] + 1 if k == K - 2 else pidx[k + 1])][None, :]
+            z0, z1 = z[k], z[k + 1]
+            w = jnp.where(z1 > z0, (q - z0) / safe(z1 - z0), 0.0)
+            chord = col(k) * (1.0 - w) + col(k + 1) * w
+            his.append(chord + slack(k + 1) + 8.0 * eps * jnp.abs(chord))
+            lo = jnp.zeros_like(chord)
+            if k >= 1:  # the left chord's extension
+                r = (q - z0) / safe(z0 - z[k - 1])
+                ext = col(k) + (col(k) - col(k - 1)) * r - slack(k + 1) * (1.0 + 2.0 * r)
+                lo = jnp.where(z0 > z[k - 1], jnp.maximum(lo, ext), lo)  # (coincident probes: no slope)
+            if k <= K - 3:  # the right chord's extension
+                r = (z1 - q) / safe(z[k + 2] - z1)
+                ext = col(k + 1) + (col(k + 1) - col(k + 2)) * r - slack(k + 2) * (1.0 + 2.0 * r)
+                lo = jnp.where(z[k + 2] > z1, jnp.maximum(lo, ext), lo)
+            lo = jnp.where(q == z0, jnp.maximum(lo, col(k) - slack(k)), lo)
+            lo = jnp.where(q == z1, jnp.maximum(lo, col(k + 1) - slack(k + 1)), lo)
+            los.append(lo)
+        lo, hi = jnp.concatenate(los, axis=1), jnp.concatenate(his, axis=1)
+    ok = jnp.isfinite(jnp.sum(a, axis=1, keepdims=True) + jnp.sum(b, axis=1, keepdims=True)) & jnp.isfinite(amax * z[-1])  # sums carry NaN
+    lo, hi = jnp.where(ok, jnp.maximum(lo, 0.0), 0.0), jnp.where(ok, hi, jnp.inf)  # no bound where an input is not finite
+    if order is None:
+        return lo, hi
+    inv = jnp.argsort(order) if isinstance(order, jax.Array) else np.argsort(order)
+    return lo[:, inv], hi[:, inv]
+
+
+def _cell_ratios(rows, row, g, n, motor_idx, motor, options):
+    """Exact peak-current and voltage ratios of cells (K,) given by signal row, n index and motor index,
+    in blocks of CELL_BLOCK cells."""
+    K = row.shape[0]
+    nb = -(-K // CELL_BLOCK)
+    pad = nb * CELL_BLOCK - K
+    blocks = [jnp.pad(v, (0, pad)).reshape(nb, CELL_BLOCK) for v in (row, g, motor_idx)]
+
+    def one(blk):
+        r, gi, mi = blk
+        i_pk, u_pk = cell_constraint_peaks(*(s[r] for s in rows), n[gi])
+        mot = jax.tree_util.tree_map(lambda v: v[mi], motor)
+        return peak_ratios(i_pk, u_pk, mot, options)
+
+    ri, ru = jax.lax.map(one, blocks)
+    return ri.reshape(-1)[:K], ru.reshape(-1)[:K]
+
+
+def reduce_exact(met, rows, tile, reduce_dims, arr, options, objective: str):
+    """Per group of the kept dims, the index (flat over ``reduce_dims``) of the argmin of ``objective``
+    among feasible cells and whether any is feasible — ``argmin_feasible`` of the full computation.
+
+    ``met``: the fast path's metrics (M, G, C) whose peak ratios and ``feasible`` are not used;
+    ``rows``: its signal rows a, b, p, q (M*C, N). Returns (index, feasible), each of the kept shape.
+    """
+    M, G, C = met.E_elec_J.shape
+    shape = (M, G) + tuple(tile)
+    a, b, p, q = rows
+
+    def to_tile(x):  # (M*C, G) or (M, G, C) -> (M, G, ts, tp, tq)
+        if x.shape == (M * C, G):
+            x = jnp.swapaxes(x.reshape(M, C, G), 1, 2)
+        return x.reshape(shape)
+
+    mot = jax.tree_util.tree_map(lambda v: jnp.repeat(v, C)[:, None], arr.motor)  # per row (M*C, 1)
+    ninv = (1.0 / arr.n)[None, :]
+    lo_i, hi_i = peak_bounds(a, b, arr.n)
+    lo_u, hi_u = peak_bounds(p, q, arr.n)
+    lo_ri, lo_ru = peak_ratios(lo_i * ninv, lo_u * ninv, mot, options)
+    hi_ri, hi_ru = peak_ratios(hi_i * ninv, hi_u * ninv, mot, options)
+    cheap = met.valid & (met.speed_ratio <= 1.0) & (met.rms_torque_ratio <= 1.0)
+    fl = lambda x: flatten(to_tile(x), reduce_dims)  # noqa: E731
+    cheap = fl(cheap)
+    sure = cheap & fl((hi_ri <= 1.0 - MARGIN) & (hi_ru <= 1.0 - MARGIN))
+    unknown = cheap & ~sure & fl((lo_ri <= 1.0 + MARGIN) & (lo_ru <= 1.0 + MARGIN))
+    obj = fl(getattr(met, objective))
+    key = jnp.where(jnp.isnan(obj), jnp.inf, obj)
+    ids = [fl(jax.lax.broadcasted_iota(jnp.int32, shape, d)) for d in range(5)]
+    row_of = ids[0] * C + (ids[2] * tile[1] + ids[3]) * tile[2] + ids[4]  # signal row of each cell
+    g_of, m_of = ids[1], ids[0]
+    R = obj.shape[-1]
+    pos = jax.lax.broadcasted_iota(jnp.int32, obj.shape, obj.ndim - 1)
+
+    def settle(checked, ok):
+        """(settled, answer, found) per group, and the unchecked cells that could still come first."""
+        known = sure | ok
+        found = jnp.any(known, axis=-1)
+        fscore = jnp.where(known, key, jnp.inf)
+        fi = jnp.argmin(fscore, axis=-1).astype(jnp.int32)
+        fe = jnp.take_along_axis(fscore, fi[..., None], axis=-1)
+        pend = unknown & ~checked
+        before = pend & ((key < fe) | ((key == fe) & (pos < fi[..., None])) | ~found[..., None])
+        settled = jnp.where(found, jnp.isfinite(fe[..., 0]), True) & ~jnp.any(before, axis=-1)
+        return settled, jnp.where(found, fi, jnp.argmin(key, axis=-1).astype(jnp.int32)), found, before
+
+    def check(k, checked, ok, before):
+        """Check exactly the first k cells of ``before`` of each group (by position)."""
+        k = min(k, R)
+        cum = jnp.cumsum(before, axis=-1, dtype=jnp.int32)
+        slots = jnp.arange(1, k + 1, dtype=jnp.int32)
+        flat_cum = cum.reshape(-1, R)
+        at = jax.vmap(lambda c: jnp.searchsorted(c, slots, side="left"))(flat_cum)  # (groups, k)
+        at = jnp.minimum(at, R - 1).reshape(cum.shape[:-1] + (k,))
+        real = slots.reshape((1,) * (cum.ndim - 1) + (k,)) <= cum[..., -1:]  # slots beyond the group's count repeat a cell: not counted
+        pick = lambda x: jnp.take_along_axis(x, at, axis=-1).reshape(-1)  # noqa: E731
+        ri, ru = _cell_ratios(rows, pick(row_of), pick(g_of), arr.n, pick(m_of), arr.motor, options)
+        good = real & (ri <= 1.0).reshape(at.shape) & (ru <= 1.0).reshape(at.shape)
+        grp = jnp.indices(at.shape)[:-1]
+        checked = checked.at[(*grp, at)].set(jnp.take_along_axis(checked, at, axis=-1) | real)
+        ok = ok.at[(*grp, at)].set(jnp.take_along_axis(ok, at, axis=-1) | good)
+        return checked, ok
+
+    def full(_):  # every cell's exact peaks: the plain argmin
+        i_pk, u_pk, _, _ = _peaks_blocked(rows, arr.n, arr.dt, False)
+        ri, ru = peak_ratios(i_pk, u_pk, mot, options)
+        feas = cheap & fl((ri <= 1.0) & (ru <= 1.0))
+        best_, found_ = argmin_feasible(obj, feas)
+        return best_.astype(jnp.int32), found_
+
+    state = (jnp.zeros_like(cheap), jnp.zeros_like(cheap))
+    done, best, found, before = settle(*state)
+    for k in LEVELS:
+        def deeper(op, k=k):
+            checked, ok = check(k, *op)
+            return (checked, ok), settle(checked, ok)
+
+        state, (done, best, found, before) = jax.lax.cond(
+            jnp.all(done), lambda op: (op[:2], (done, best, found, before)), deeper, (*state, before))
+    return jax.lax.cond(jnp.all(done), lambda _: (best, found), full, None)
