@@ -38,6 +38,7 @@ from ankle_jax.grid._kernels import _peaks_blocked, cell_constraint_peaks, peak_
 PROBES = 6  # probe gear ratios per row for the bounds
 LEVELS = (16, 256)  # unknown candidates checked exactly per group, level by level
 MARGIN = 1e-6  # relative room of the bounds' decisions against the limit 1
+ACTIVE_SHARE = 0.35  # bounds for the active rows gathered up to this share of a chunk's rows
 CELL_BLOCK = 2048  # cells per exact check block (bounded memory: CELL_BLOCK × N × 4 floats)
 
 
@@ -139,6 +140,29 @@ def _cell_ratios(rows, row, g, n, motor_idx, motor, options):
     return ri.reshape(-1)[:K], ru.reshape(-1)[:K]
 
 
+def _active_bounds(rows, active, n):
+    """``peak_bounds`` of I and U for the rows where some cell passes the closed-form limits (the
+    others cannot be feasible; their bounds are left at (0, inf)), gathered when they are at most
+    ACTIVE_SHARE of the rows, else for every row."""
+    a, b, p, q = rows
+    B = a.shape[0]
+    cap = max(1, int(B * ACTIVE_SHARE))
+
+    def every(_):
+        return (*peak_bounds(a, b, n), *peak_bounds(p, q, n))
+
+    def some(_):
+        (idx,) = jnp.nonzero(active, size=cap, fill_value=B)  # B: no row (dropped below)
+        take = jnp.minimum(idx, B - 1)
+        out = (*peak_bounds(a[take], b[take], n), *peak_bounds(p[take], q[take], n))
+        base = (jnp.zeros((B, n.shape[0]), a.dtype), jnp.full((B, n.shape[0]), jnp.inf, a.dtype)) * 2
+        return tuple(full.at[idx].set(part, mode="drop") for full, part in zip(base, out))
+
+    if cap >= B:
+        return every(None)
+    return jax.lax.cond(jnp.sum(active) <= cap, some, every, None)
+
+
 def reduce_exact(met, rows, tile, reduce_dims, arr, options, objective: str):
     """Per group of the kept dims, the index (flat over ``reduce_dims``) of the argmin of ``objective``
     among feasible cells and whether any is feasible — ``argmin_feasible`` of the full computation.
@@ -148,6 +172,7 @@ def reduce_exact(met, rows, tile, reduce_dims, arr, options, objective: str):
     """
     M, G, C = met.E_elec_J.shape
     shape = (M, G) + tuple(tile)
+    rows = jax.lax.optimization_barrier(tuple(rows))  # computed once: XLA would fuse (recompute) them into every probe
     a, b, p, q = rows
 
     def to_tile(x):  # (M*C, G) or (M, G, C) -> (M, G, ts, tp, tq)
@@ -157,13 +182,12 @@ def reduce_exact(met, rows, tile, reduce_dims, arr, options, objective: str):
 
     mot = jax.tree_util.tree_map(lambda v: jnp.repeat(v, C)[:, None], arr.motor)  # per row (M*C, 1)
     ninv = (1.0 / arr.n)[None, :]
-    lo_i, hi_i = peak_bounds(a, b, arr.n)
-    lo_u, hi_u = peak_bounds(p, q, arr.n)
+    cheap_mgc = met.valid & (met.speed_ratio <= 1.0) & (met.rms_torque_ratio <= 1.0)  # the closed-form limits
+    lo_i, hi_i, lo_u, hi_u = _active_bounds(rows, jnp.any(cheap_mgc, axis=1).reshape(-1), arr.n)
     lo_ri, lo_ru = peak_ratios(lo_i * ninv, lo_u * ninv, mot, options)
     hi_ri, hi_ru = peak_ratios(hi_i * ninv, hi_u * ninv, mot, options)
-    cheap = met.valid & (met.speed_ratio <= 1.0) & (met.rms_torque_ratio <= 1.0)
     fl = lambda x: flatten(to_tile(x), reduce_dims)  # noqa: E731
-    cheap = fl(cheap)
+    cheap = fl(cheap_mgc)
     sure = cheap & fl((hi_ri <= 1.0 - MARGIN) & (hi_ru <= 1.0 - MARGIN))
     unknown = cheap & ~sure & fl((lo_ri <= 1.0 + MARGIN) & (lo_ru <= 1.0 + MARGIN))
     obj = fl(getattr(met, objective))

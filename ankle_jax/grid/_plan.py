@@ -118,7 +118,8 @@ def _lazy_reduced(origin, tile, arr: Arrays, options, reduce, reduce_dims, objec
     the candidates checked exactly (``_argmin.reduce_exact``), then every peak of the kept designs."""
     met, rows = _fast_parts(origin, tile, arr, options, False)
     best, _ = reduce_exact(met, rows, tile, reduce_dims, arr, options, objective)
-    m = {k: v.reshape(v.shape[:2] + tile) for k, v in met._asdict().items()}
+    later = ("peak_current_ratio", "voltage_ratio", "feasible", "P_elec_peak_W", "E_elec_noregen_J")  # kept cells only
+    m = {k: v.reshape(v.shape[:2] + tile) for k, v in met._asdict().items() if k not in later}
     valid = m.pop("valid")
     m = with_cell_indices(m, valid.shape)
     idx = _unravel(best, valid.shape, reduce_dims)
