@@ -122,9 +122,9 @@ def peak_bounds(a, b, n, *, probes: int = PROBES):
     return lo[:, inv], hi[:, inv]
 
 
-def _cell_ratios(rows, row, g, n, motor_idx, motor, options):
-    """Exact peak-current and voltage ratios of cells (K,) given by signal row, n index and motor index,
-    in blocks of CELL_BLOCK cells."""
+def _cell_ratios(rows_of, row, g, n, motor_idx, motor, options):
+    """Exact peak-current and voltage ratios of cells (K,) given by signal row, n index and motor
+    index, in blocks of CELL_BLOCK cells (their rows recomputed by ``rows_of``)."""
     K = row.shape[0]
     nb = -(-K // CELL_BLOCK)
     pad = nb * CELL_BLOCK - K
@@ -132,48 +132,52 @@ def _cell_ratios(rows, row, g, n, motor_idx, motor, options):
 
     def one(blk):
         r, gi, mi = blk
-        i_pk, u_pk = cell_constraint_peaks(*(s[r] for s in rows), n[gi])
+        i_pk, u_pk = cell_constraint_peaks(*rows_of(r), n[gi])
         mot = jax.tree_util.tree_map(lambda v: v[mi], motor)
         return peak_ratios(i_pk, u_pk, mot, options)
 
-    ri, ru = jax.lax.map(one, blocks)
+    if nb == 1:
+        ri, ru = one([x[0] for x in blocks])
+    else:
+        ri, ru = jax.lax.map(one, blocks)
     return ri.reshape(-1)[:K], ru.reshape(-1)[:K]
 
 
-def _active_bounds(rows, active, n):
-    """``peak_bounds`` of I and U for the rows where some cell passes the closed-form limits (the
-    others cannot be feasible; their bounds are left at (0, inf)), gathered when they are at most
-    ACTIVE_SHARE of the rows, else for every row."""
-    a, b, p, q = rows
-    B = a.shape[0]
-    cap = max(1, int(B * ACTIVE_SHARE))
-
-    def every(_):
-        return (*peak_bounds(a, b, n), *peak_bounds(p, q, n))
-
-    def some(_):
-        (idx,) = jnp.nonzero(active, size=cap, fill_value=B)  # B: no row (dropped below)
-        take = jnp.minimum(idx, B - 1)
-        out = (*peak_bounds(a[take], b[take], n), *peak_bounds(p[take], q[take], n))
-        base = (jnp.zeros((B, n.shape[0]), a.dtype), jnp.full((B, n.shape[0]), jnp.inf, a.dtype)) * 2
-        return tuple(full.at[idx].set(part, mode="drop") for full, part in zip(base, out))
-
-    if cap >= B:
-        return every(None)
-    return jax.lax.cond(jnp.sum(active) <= cap, some, every, None)
-
-
-def reduce_exact(met, rows, tile, reduce_dims, arr, options, objective: str):
+def reduce_exact(met, rows_of, tile, reduce_dims, arr, options, objective: str):
     """Per group of the kept dims, the index (flat over ``reduce_dims``) of the argmin of ``objective``
     among feasible cells and whether any is feasible — ``argmin_feasible`` of the full computation.
 
     ``met``: the fast path's metrics (M, G, C) whose peak ratios and ``feasible`` are not used;
-    ``rows``: its signal rows a, b, p, q (M*C, N). Returns (index, feasible), each of the kept shape.
+    ``rows_of(idx)``: its signal rows a, b, p, q (K, N) for flat row indices idx (K,) = motor·C +
+    configuration (``_kernels.signal_rows``: rows are computed only where needed). Returns
+    (index, feasible), each of the kept shape.
     """
     M, G, C = met.E_elec_J.shape
+    B = M * C
+    cheap_mgc = met.valid & (met.speed_ratio <= 1.0) & (met.rms_torque_ratio <= 1.0)  # the closed-form limits
+    active = jnp.any(cheap_mgc, axis=1).reshape(-1)  # rows with a cell that can be feasible
+    cap = max(1, int(B * ACTIVE_SHARE))
+    if cap >= B:
+        return _solve(jnp.arange(B, dtype=jnp.int32), met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, objective)
+    return jax.lax.cond(
+        jnp.sum(active) <= cap,
+        lambda _: _solve(jnp.nonzero(active, size=cap, fill_value=B)[0].astype(jnp.int32), met, cheap_mgc, rows_of,
+                         tile, reduce_dims, arr, options, objective),
+        lambda _: _solve(jnp.arange(B, dtype=jnp.int32), met, cheap_mgc, rows_of, tile, reduce_dims, arr, options,
+                         objective),
+        None)
+
+
+def _solve(idx, met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, objective):
+    """``reduce_exact`` with the rows idx (S,) (every active row; B marks an empty slot) computed once
+    and kept: the bounds and the exact checks read them."""
+    M, G, C = met.E_elec_J.shape
     shape = (M, G) + tuple(tile)
-    rows = jax.lax.optimization_barrier(tuple(rows))  # computed once: XLA would fuse (recompute) them into every probe
-    a, b, p, q = rows
+    B = M * C
+    S = idx.shape[0]
+    store = rows_of(jnp.minimum(idx, B - 1))
+    slot = jnp.zeros((B,), jnp.int32).at[idx].set(jnp.arange(S, dtype=jnp.int32), mode="drop")
+    stored = lambda r: tuple(x[slot[r]] for x in store)  # noqa: E731  rows of active rows
 
     def to_tile(x):  # (M*C, G) or (M, G, C) -> (M, G, ts, tp, tq)
         if x.shape == (M * C, G):
@@ -182,8 +186,9 @@ def reduce_exact(met, rows, tile, reduce_dims, arr, options, objective: str):
 
     mot = jax.tree_util.tree_map(lambda v: jnp.repeat(v, C)[:, None], arr.motor)  # per row (M*C, 1)
     ninv = (1.0 / arr.n)[None, :]
-    cheap_mgc = met.valid & (met.speed_ratio <= 1.0) & (met.rms_torque_ratio <= 1.0)  # the closed-form limits
-    lo_i, hi_i, lo_u, hi_u = _active_bounds(rows, jnp.any(cheap_mgc, axis=1).reshape(-1), arr.n)
+    part = (*peak_bounds(store[0], store[1], arr.n), *peak_bounds(store[2], store[3], arr.n))  # (S, G) each
+    base = (jnp.zeros((B, G), part[0].dtype), jnp.full((B, G), jnp.inf, part[0].dtype)) * 2
+    lo_i, hi_i, lo_u, hi_u = (f.at[idx].set(v, mode="drop") for f, v in zip(base, part))  # inactive rows: (0, inf)
     lo_ri, lo_ru = peak_ratios(lo_i * ninv, lo_u * ninv, mot, options)
     hi_ri, hi_ru = peak_ratios(hi_i * ninv, hi_u * ninv, mot, options)
     fl = lambda x: flatten(to_tile(x), reduce_dims)  # noqa: E731
@@ -220,7 +225,7 @@ def reduce_exact(met, rows, tile, reduce_dims, arr, options, objective: str):
         at = jnp.minimum(at, R - 1).reshape(cum.shape[:-1] + (k,))
         real = slots.reshape((1,) * (cum.ndim - 1) + (k,)) <= cum[..., -1:]  # slots beyond the group's count repeat a cell: not counted
         pick = lambda x: jnp.take_along_axis(x, at, axis=-1).reshape(-1)  # noqa: E731
-        ri, ru = _cell_ratios(rows, pick(row_of), pick(g_of), arr.n, pick(m_of), arr.motor, options)
+        ri, ru = _cell_ratios(stored, pick(row_of), pick(g_of), arr.n, pick(m_of), arr.motor, options)
         good = real & (ri <= 1.0).reshape(at.shape) & (ru <= 1.0).reshape(at.shape)
         grp = jnp.indices(at.shape)[:-1]
         checked = checked.at[(*grp, at)].set(jnp.take_along_axis(checked, at, axis=-1) | real)
@@ -228,7 +233,7 @@ def reduce_exact(met, rows, tile, reduce_dims, arr, options, objective: str):
         return checked, ok
 
     def full(_):  # every cell's exact peaks: the plain argmin
-        i_pk, u_pk, _, _ = _peaks_blocked(rows, arr.n, arr.dt, False)
+        i_pk, u_pk, _, _ = _peaks_blocked(rows_of(jnp.arange(M * C, dtype=jnp.int32)), arr.n, arr.dt, False)
         ri, ru = peak_ratios(i_pk, u_pk, mot, options)
         feas = cheap & fl((ri <= 1.0) & (ru <= 1.0))
         best_, found_ = argmin_feasible(obj, feas)

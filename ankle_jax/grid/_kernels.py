@@ -185,6 +185,17 @@ def electrical_peaks(a, b, p, q, n, dt):
     return jnp.max(jnp.abs(pel), axis=1) * xinv, jnp.sum(jnp.maximum(pel, 0.0), axis=1) * xinv * dt
 
 
+def signal_rows(idx, compliance, k_p, theta, arr: Arrays, options):
+    """The rows a, b, p, q (K, N) of ``_fast_parts`` for flat row indices idx (K,) = motor·C +
+    configuration, recomputed from the tile's spring parameters (C,) each: only the rows asked for."""
+    C = compliance.shape[0]
+    mi, ci = idx // C, idx % C
+    load, kin = jax.vmap(_spring_signals, in_axes=(0, 0, 0, None, None))(compliance[ci], k_p[ci], theta[ci], arr, options)
+    motor = jax.tree_util.tree_map(lambda v: v[mi], arr.motor)
+    sig, _ = jax.vmap(_motor_signals, in_axes=(0, 0, 0, None, None))(load, kin, motor, arr.dt, options)
+    return sig
+
+
 def cell_constraint_peaks(a, b, p, q, n):
     """max|I| and max|U| of single cells: rows (K, N) with their gear ratio n (K,), by the scan's
     own expressions (n·I = a·n² + b, then the 1/n factor), so the scan's values."""

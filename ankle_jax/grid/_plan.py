@@ -20,8 +20,8 @@ from ankle_jax._precision import in_float64
 from ankle_jax.catalog import Catalog
 from ankle_jax.gait import Gait
 from ankle_jax.grid._argmin import argmin_feasible, flatten, reduce_exact
-from ankle_jax.grid._kernels import (KERNELS, Arrays, _fast_parts, cell_constraint_peaks, electrical_peaks, internal_axes,
-                                     peak_ratios)
+from ankle_jax.grid._kernels import (KERNELS, Arrays, _decode, _fast_parts, cell_constraint_peaks, electrical_peaks,
+                                     internal_axes, peak_ratios, signal_rows)
 from ankle_jax.grid._spec import SPRING_AXES, GridSpec
 from ankle_jax.grid._tiles import tile_grid
 
@@ -116,8 +116,10 @@ def kept_rows(m: dict, tile) -> tuple[jax.Array, jax.Array, tuple]:
 def _lazy_reduced(origin, tile, arr: Arrays, options, reduce, reduce_dims, objective):
     """A reduced E_elec tile by the fast path: the argmin from the closed forms, the peak bounds and
     the candidates checked exactly (``_argmin.reduce_exact``), then every peak of the kept designs."""
-    met, rows = _fast_parts(origin, tile, arr, options, False)
-    best, _ = reduce_exact(met, rows, tile, reduce_dims, arr, options, objective)
+    met, _ = _fast_parts(origin, tile, arr, options, False)  # the closed forms; its rows are not kept
+    spring = _decode(origin, tile, arr)
+    rows_of = lambda idx: signal_rows(idx, *spring, arr, options)  # noqa: E731  the rows asked for, only
+    best, _ = reduce_exact(met, rows_of, tile, reduce_dims, arr, options, objective)
     later = ("peak_current_ratio", "voltage_ratio", "feasible", "P_elec_peak_W", "E_elec_noregen_J")  # kept cells only
     m = {k: v.reshape(v.shape[:2] + tile) for k, v in met._asdict().items() if k not in later}
     valid = m.pop("valid")
@@ -127,7 +129,7 @@ def _lazy_reduced(origin, tile, arr: Arrays, options, reduce, reduce_dims, objec
     kept_valid = _take({"v": valid}, best, reduce_dims)["v"]
     mi = m["_i0"].reshape(-1)
     row, ig, shape = kept_rows(m, tile)
-    kept = [r[row] for r in rows]
+    kept = rows_of(row.astype(jnp.int32))
     mot = jax.tree_util.tree_map(lambda v: v[mi], arr.motor)
     ri, ru = peak_ratios(*cell_constraint_peaks(*kept, arr.n[ig]), mot, options)
     m["peak_current_ratio"], m["voltage_ratio"] = ri.reshape(shape), ru.reshape(shape)
