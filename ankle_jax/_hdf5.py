@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import h5py
+import numpy as np
 
 from ankle_jax.errors import InputError
 
@@ -56,6 +57,45 @@ def _lookup3(data: bytes, initval: int = 0) -> int:
     b ^= a; b = (b - rot(a, 14)) & m  # noqa: E702
     c ^= b; c = (c - rot(b, 24)) & m  # noqa: E702
     return c
+
+
+#: words per row of the two-pass Fletcher-32 sum (row sums stay below 2**32 in uint32)
+_FLETCHER_ROW = 1024
+
+
+def fletcher32(buf) -> int:
+    """HDF5's Fletcher-32 checksum of ``buf`` (H5_checksum_fletcher32: big-endian 16-bit words,
+    an odd last byte as the high byte of a word; each sum folded to 1..65535, 0 only for zeros),
+    in NumPy: the value HDF5's filter appends (little-endian) to a chunk it checksums.
+
+    With i the word index and n the word count, sum1 = sum(w_i) and sum2 = sum((n - i) w_i);
+    the words are summed as a (rows, 1024) array along both axes, so no product is formed per
+    word (about as fast as HDF5's own loop)."""
+    b = np.frombuffer(buf, np.uint8).reshape(-1)
+    tail = b.size % 2
+    w = b[:b.size - tail].view(">u2")
+    n = w.size + tail
+    rows, rest = divmod(w.size, _FLETCHER_ROW)
+    s1 = s2 = 0
+    if rows:
+        m = w[:rows * _FLETCHER_ROW].reshape(rows, _FLETCHER_ROW)
+        r = m.sum(axis=1, dtype=np.uint32).astype(np.int64)
+        c = m.sum(axis=0, dtype=np.uint64).astype(np.int64)
+        s1 = int(r.sum())
+        s2 = (n * s1 - _FLETCHER_ROW * int(np.dot(r, np.arange(rows, dtype=np.int64)))
+              - int(np.dot(c, np.arange(_FLETCHER_ROW, dtype=np.int64))))
+    if rest:
+        t = w[rows * _FLETCHER_ROW:].astype(np.int64)
+        s1 += int(t.sum())
+        s2 += int(np.dot(t, n - rows * _FLETCHER_ROW - np.arange(rest, dtype=np.int64)))
+    if tail:
+        t = int(b[-1]) << 8
+        s1, s2 = s1 + t, s2 + t  # weight 1; n counts this word, so the others weigh one more
+
+    def fold(s):
+        return 0 if s == 0 else (s - 1) % 65535 + 1
+
+    return (fold(s2) << 16) | fold(s1)
 
 
 def clear_write_flags(path) -> bool:

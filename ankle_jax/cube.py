@@ -53,6 +53,14 @@ _STR = h5py.string_dtype("utf-8")
 _CHECKSUM = {"fletcher32": True}
 #: bytes reserved on disk per chunk beyond its data (HDF5's metadata of the chunk and the done flag)
 _RESERVE_MARGIN = 1 << 20
+#: lzf cubes: a dataset's chunks stay lzf-compressed where lzf leaves at most this fraction of their
+#: bytes (metrics constant along an axis, the feasible flags: 1-6 %); where it leaves more (the
+#: float32 energies, powers and ratios: 40-80 %, their mantissas do not compress) they are stored
+#: raw with their checksum, for ~1/10 of the CPU (benchmarks/README.md, "Writing the cube")
+LZF_KEEP_RATIO = 0.25
+#: a dataset stored raw is lzf-compressed again every this many chunks of a writer, to re-measure
+LZF_PROBE_EVERY = 16
+_SHUFFLE, _LZF, _FLETCHER32 = h5py.h5z.FILTER_SHUFFLE, h5py.h5z.FILTER_LZF, h5py.h5z.FILTER_FLETCHER32
 
 
 # ---------------------------------------------------------------------------------------------
@@ -279,6 +287,9 @@ class CubeWriter:
         self.failed: str | None = None  # the write error that stopped this writer
         self.damaged: set[int] = set()  # chunks found damaged by ``verify`` (rewritten whole, not read)
         self._scratch: h5py.File | None = None
+        self._raw_mask: dict[str, int | None] = {}  # per dataset: filter mask of a raw chunk, None: never raw
+        self._raw: dict[str, bool] = {}  # per lzf dataset: store its chunks raw (lzf measured not to pay)
+        self._written = 0  # chunks written by this writer
 
     @classmethod
     def create(cls, path: str | os.PathLike, *, topology: str, grid: dict[str, np.ndarray], tile: Sequence[int],
@@ -377,16 +388,25 @@ class CubeWriter:
         except OSError as e:  # nothing written yet: the file is as consistent as after the last chunk
             raise StorageError("output", _write_failure(self.path, e, int(self.done.sum()), self.done.size)) from None
         try:
+            probes = []
             for name, v in (arrays or {}).items():
                 ds = self._datasets.get(name)
                 if ds is None:
                     ds = self._datasets[name] = self._f[name]
                 if int(cid) in self.damaged and ds.chunks:
                     self._overwrite(ds, sl, np.asarray(v, dtype=ds.dtype))
-                else:
-                    ds[sl] = v
+                    continue
+                how = self._how(name, ds, sl)
+                if how == "raw" and self._write_raw(ds, sl, v, self._raw_mask[name]):
+                    continue
+                ds[sl] = v
+                if how == "probe":
+                    probes.append((name, ds, sl))
             for ds in self._datasets.values():
                 ds.flush()  # raises on a failed write (a dataset closed later would only warn)
+            for name, ds, sl in probes:
+                self._measure(name, ds, sl)
+            self._written += 1
             self._f.flush()
             done = self._datasets.get("done")
             if done is None:
@@ -424,6 +444,79 @@ class CubeWriter:
             self._f.flush()
             self.damaged.update(bad)
         return bad
+
+    # -- raw chunks: the bytes HDF5 would store with every filter but the checksum skipped
+    def _mask(self, name: str, ds: h5py.Dataset) -> int | None:
+        """Filter mask of a raw chunk of ``ds`` (every filter skipped but Fletcher-32, which must
+        come last), or None when its chunks are never written raw (not chunked, another filter)."""
+        if name not in self._raw_mask:
+            mask = None
+            if ds.chunks and not ds.is_virtual:
+                plist = ds.id.get_create_plist()
+                ids = [plist.get_filter(i)[0] for i in range(plist.get_nfilters())]
+                if set(ids) <= {_SHUFFLE, _LZF, _FLETCHER32} and ids.count(_FLETCHER32) == 1 \
+                        and ids[-1] == _FLETCHER32:
+                    mask = (1 << (len(ids) - 1)) - 1
+            self._raw_mask[name] = mask
+        return self._raw_mask[name]
+
+    def _how(self, name: str, ds: h5py.Dataset, sl) -> str:
+        """How to write this chunk of ``name``: "raw" (checksum only), "filters" (HDF5's), or
+        "probe" (HDF5's, then measure what lzf kept of it: the first whole chunk of each dataset
+        and every ``LZF_PROBE_EVERY``-th chunk after it)."""
+        mask = self._mask(name, ds)
+        if mask is None:
+            return "filters"
+        if mask == 0:  # no compressor (compression = "none"): only the checksum to add
+            return "raw"
+        if (name not in self._raw or self._written % LZF_PROBE_EVERY == 0) and self._aligned(ds, sl, full=True):
+            return "probe"
+        return "raw" if self._raw.get(name) else "filters"
+
+    def _measure(self, name: str, ds: h5py.Dataset, sl) -> None:
+        """Record whether lzf pays for ``name`` from the chunks of ``sl`` just written (and flushed)."""
+        ch = ds.chunks
+        stored = raw = 0
+        for origin in itertools.product(*(range(s.start, s.stop, c) for s, c in zip(sl, ch))):
+            info = ds.id.get_chunk_info_by_coord(origin)
+            if info.byte_offset is None:  # not written (an empty slab): nothing measured
+                return
+            stored += info.size
+            raw += int(np.prod(ch)) * ds.dtype.itemsize
+        if raw:
+            self._raw[name] = stored > LZF_KEEP_RATIO * raw
+
+    @staticmethod
+    def _aligned(ds: h5py.Dataset, sl, *, full: bool = False) -> bool:
+        """Whether ``sl`` covers whole stored chunks of ``ds`` (those at the dataset's end may be cut
+        by its edge; ``full``: none is)."""
+        for s, c, n in zip(sl, ds.chunks, ds.shape):
+            if s.start % c or ((s.stop - s.start) % c and (full or s.stop != n)):
+                return False
+        return bool(sl)
+
+    def _write_raw(self, ds: h5py.Dataset, sl, v, mask: int) -> bool:
+        """Write the slab ``sl`` as raw stored chunks with HDF5's Fletcher-32 appended (the chunk
+        mask says which filters are skipped, so any HDF5 reader decodes it without a plugin);
+        chunks cut by the dataset's edge are padded with the fill value, as HDF5 pads them.
+        False (nothing written) when ``sl`` is not made of whole stored chunks."""
+        if not self._aligned(ds, sl):
+            return False
+        v = np.asarray(v)
+        ch, dt = ds.chunks, ds.dtype
+        nbytes = int(np.prod(ch)) * dt.itemsize
+        for origin in itertools.product(*(range(s.start, s.stop, c) for s, c in zip(sl, ch))):
+            part = tuple(slice(o - s.start, min(o + c, s.stop) - s.start) for o, s, c in zip(origin, sl, ch))
+            buf = np.empty(nbytes + 4, dtype=np.uint8)
+            block = buf[:nbytes].view(dt).reshape(ch)
+            src = v[part]
+            if src.shape != ch:
+                block[...] = ds.fillvalue
+                block = block[tuple(slice(0, k) for k in src.shape)]
+            block[...] = src
+            buf[nbytes:] = np.frombuffer(_hdf5.fletcher32(buf[:nbytes]).to_bytes(4, "little"), np.uint8)
+            ds.id.write_direct_chunk(origin, buf, filter_mask=mask)
+        return True
 
     def _overwrite(self, ds: h5py.Dataset, sl: tuple[slice, ...], v: np.ndarray) -> None:
         """Write the slab ``sl`` chunk by chunk as whole stored chunks, filters applied by HDF5 on a scratch copy."""
