@@ -59,23 +59,52 @@ class BestDesigns:
         return f"none yet ({self.progress})" if self.progress else "no feasible design"
 
 
-def top_candidates(c: cube.Cube, objective: str, per_motor: int) -> dict[int, np.ndarray]:
-    """Flat indices of the ``per_motor`` best feasible cells (float32 objective) for each motor index."""
-    block = int(np.prod(c.shape[1:]))
+def top_candidates(c: cube.Cube, objective: str, per_motor: int, *, block_cells: int = 1 << 22
+                   ) -> dict[int, np.ndarray]:
+    """Flat indices of the ``per_motor`` best feasible cells (float32 objective) for each motor index.
+
+    Reads only the objective and the feasible flags, work chunk by work chunk, and merges every
+    ~``block_cells`` cells (the blocks of ``Cube.iter_blocks``) into each motor's best so far; a
+    motor's candidates of a block are its cells in chunk order, C order within a chunk (so the
+    selection, ties included, is that of one pass of ``np.argpartition`` over those scores).
+    """
+    shape = c.shape
+    block = int(np.prod(shape[1:]))
+    strides = np.cumprod((1,) + shape[:0:-1])[::-1]  # of the axes after the motor, in cells
+    rel: dict[tuple, np.ndarray] = {}  # slab shape -> flat offsets of its cells within one motor
     best: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-    for idx, vals in c.iter_blocks([objective, "feasible"]):
-        score = np.where(vals["feasible"].astype(bool), vals[objective], np.inf)
-        score = np.where(np.isnan(score), np.inf, score)
-        motor = idx // block
-        for m in np.unique(motor):
-            sel = motor == m
-            s, i = score[sel], idx[sel]
+    parts: dict[int, tuple[list, list]] = {}
+    count = 0
+
+    def merge():
+        for m, (ss, ii) in parts.items():
+            s, i = np.concatenate(ss), np.concatenate(ii)
             if m in best:
                 s, i = np.concatenate([best[m][0], s]), np.concatenate([best[m][1], i])
             k = min(per_motor, s.size)
             part = np.argpartition(s, k - 1)[:k]
             keep = part[np.isfinite(s[part])]
-            best[int(m)] = (s[keep], i[keep])
+            best[m] = (s[keep], i[keep])
+        parts.clear()
+
+    for cid in np.flatnonzero(c.done):
+        sl = c._chunk_storage_slices(cid)
+        obj, feas = c._read(objective, sl), c._read("feasible", sl)
+        score = np.where(feas.astype(bool), obj, np.inf)
+        score = np.where(np.isnan(score), np.inf, score)
+        sub = score.shape[1:]
+        if sub not in rel:
+            rel[sub] = np.ravel_multi_index(np.indices(sub).reshape(len(sub), -1), shape[1:]).astype(np.int64)
+        start = int(np.dot([s.start for s in sl[1:]], strides[1:] if len(shape) > 1 else []))
+        for j, m in enumerate(range(sl[0].start, sl[0].stop)):
+            ss, ii = parts.setdefault(m, ([], []))
+            ss.append(score[j].reshape(-1))
+            ii.append(rel[sub] + (m * block + start))
+        count += score.size
+        if count >= block_cells:
+            merge()
+            count = 0
+    merge()
     return {m: i for m, (s, i) in best.items()}
 
 
@@ -87,37 +116,43 @@ def rescore(c: cube.Cube, flat: np.ndarray, gait, catalog, options):
         sel = np.flatnonzero(d["motor"] == name)
         design = model.Design.from_axes({a: d[a][sel] for a in model.PARAM_OF})
         m = model.evaluate_many(design, catalog[str(name)], gait, options, chunk=max(8, 1 << int(np.ceil(np.log2(len(sel))))))
+        cols = {k: np.asarray(getattr(m, k)) for k in cube.METRICS}
         for j, i in enumerate(sel):
             row = {"flat_index": int(flat[i]), "motor": str(name), "n": float(d["n"][i]), "k_s": float(d["k_s"][i]),
                    "k_p": float(d["k_p"][i]), "theta_eq_deg": float(d["theta_eq_deg"][i])}
-            for k in cube.METRICS:
-                v = np.asarray(getattr(m, k))[j]
-                row[k] = bool(v) if k == "feasible" else float(v)
+            for k, v in cols.items():
+                row[k] = bool(v[j]) if k == "feasible" else float(v[j])
             out.append(row)
     return out
 
 
 def _grid_index(c: cube.Cube, rows: list[dict]) -> np.ndarray:
-    """(rows, axes) index of each row's value on every grid axis but the motor (reduced ones too)."""
+    """(rows, axes) index of each row's value on every grid axis but the motor (reduced ones too):
+    the first equal value's; -10 where none is equal (off the grid, or NaN)."""
     axes = [a for a in c.grid if a != "motor"]
     out = np.zeros((len(rows), len(axes)), dtype=np.int64)
     for j, a in enumerate(axes):
-        vals = np.asarray(c.grid[a], dtype=np.float64)
-        for i, r in enumerate(rows):
-            hit = np.flatnonzero(vals == r[a])
-            out[i, j] = hit[0] if hit.size else -10  # not on the grid: never a neighbour
+        first: dict[float, int] = {}
+        for i, v in enumerate(np.asarray(c.grid[a], dtype=np.float64).tolist()):
+            if v == v:  # NaN equals nothing
+                first.setdefault(v, i)
+        out[:, j] = [first.get(r[a], -10) for r in rows]
     return out
 
 
-def distinct(rows: list[dict], index: np.ndarray, top: int) -> list[dict]:
+def distinct(rows: list[dict], index: np.ndarray, top: int, *, block: int = 128) -> list[dict]:
     """The first ``top`` rows (best first) that are not within one grid step on every axis of any
     better row (the local optima among the rows)."""
     kept: list[int] = []
-    for i in range(len(rows)):
-        if i == 0 or not np.any(np.all(np.abs(index[:i] - index[i]) <= 1, axis=1)):
-            kept.append(i)
+    index = np.asarray(index)
+    for b0 in range(0, len(rows), block):
+        blk = index[b0:b0 + block]
+        before = np.arange(b0 + len(blk))[None, :] < (b0 + np.arange(len(blk)))[:, None]  # j better than i
+        near = np.all(np.abs(blk[:, None, :] - index[None, :b0 + len(blk), :]) <= 1, axis=2)
+        for i in np.flatnonzero(~np.any(near & before, axis=1)):
+            kept.append(b0 + int(i))
             if len(kept) == top:
-                break
+                return [rows[i] for i in kept]
     return [rows[i] for i in kept]
 
 
