@@ -24,8 +24,10 @@ from ankle_jax.grid._spec import SPRING_AXES, GridSpec
 
 #: Bytes of one stored cell: every stored metric (float32; feasible uint8).
 CELL_BYTES = sum(np.dtype(q.dtype).itemsize for q in quantities.METRICS if q.dtype)
-#: Stored size over raw size, as measured on the default grids (lzf 0.37, gzip level 1 0.32).
-COMPRESSION_RATIO = {"lzf": 0.4, "gzip": 0.35, "none": 1.0}
+#: Stored size over raw size, as measured on the default grids (lzf 0.73: it is kept only on the chunks
+#: it shrinks to <= 1/4, cube.LZF_KEEP_RATIO, and chunks cut by the grid's edge are stored whole;
+#: gzip level 1 0.32).
+COMPRESSION_RATIO = {"lzf": 0.75, "gzip": 0.35, "none": 1.0}
 #: Device memory per (motor x spring configuration x time sample) of a chunk, bytes (measured ~60).
 BYTES_PER_SIGNAL = 64
 #: The process itself (JAX, XLA, NumPy, h5py), bytes.
