@@ -59,7 +59,7 @@ _RESERVE_MARGIN = 1 << 20
 #: raw with their checksum, for ~1/10 of the CPU (benchmarks/README.md, "Writing the cube")
 LZF_KEEP_RATIO = 0.25
 #: a dataset stored raw is lzf-compressed again every this many chunks of a writer, to re-measure
-LZF_PROBE_EVERY = 16
+LZF_PROBE_EVERY = 64
 _SHUFFLE, _LZF, _FLETCHER32 = h5py.h5z.FILTER_SHUFFLE, h5py.h5z.FILTER_LZF, h5py.h5z.FILTER_FLETCHER32
 
 
@@ -288,6 +288,7 @@ class CubeWriter:
         self.damaged: set[int] = set()  # chunks found damaged by ``verify`` (rewritten whole, not read)
         self._scratch: h5py.File | None = None
         self._raw_mask: dict[str, int | None] = {}  # per dataset: filter mask of a raw chunk, None: never raw
+        self._layout: dict[str, tuple] = {}  # per dataset: (chunks, shape, dtype, fill value), read once
         self._raw: dict[str, bool] = {}  # per lzf dataset: store its chunks raw (lzf measured not to pay)
         self._written = 0  # chunks written by this writer
 
@@ -388,7 +389,7 @@ class CubeWriter:
         except OSError as e:  # nothing written yet: the file is as consistent as after the last chunk
             raise StorageError("output", _write_failure(self.path, e, int(self.done.sum()), self.done.size)) from None
         try:
-            probes = []
+            probes, filtered = [], []
             for name, v in (arrays or {}).items():
                 ds = self._datasets.get(name)
                 if ds is None:
@@ -397,12 +398,13 @@ class CubeWriter:
                     self._overwrite(ds, sl, np.asarray(v, dtype=ds.dtype))
                     continue
                 how = self._how(name, ds, sl)
-                if how == "raw" and self._write_raw(ds, sl, v, self._raw_mask[name]):
-                    continue
+                if how == "raw" and self._write_raw(name, ds, sl, v):
+                    continue  # written to the file by HDF5 at once (no chunk cache); indexed at the file's flush
                 ds[sl] = v
+                filtered.append(ds)
                 if how == "probe":
                     probes.append((name, ds, sl))
-            for ds in self._datasets.values():
+            for ds in filtered:
                 ds.flush()  # raises on a failed write (a dataset closed later would only warn)
             for name, ds, sl in probes:
                 self._measure(name, ds, sl)
@@ -451,6 +453,7 @@ class CubeWriter:
         come last), or None when its chunks are never written raw (not chunked, another filter)."""
         if name not in self._raw_mask:
             mask = None
+            self._layout[name] = (ds.chunks, ds.shape, ds.dtype, ds.fillvalue)
             if ds.chunks and not ds.is_virtual:
                 plist = ds.id.get_create_plist()
                 ids = [plist.get_filter(i)[0] for i in range(plist.get_nfilters())]
@@ -469,7 +472,7 @@ class CubeWriter:
             return "filters"
         if mask == 0:  # no compressor (compression = "none"): only the checksum to add
             return "raw"
-        if (name not in self._raw or self._written % LZF_PROBE_EVERY == 0) and self._aligned(ds, sl, full=True):
+        if (name not in self._raw or self._written % LZF_PROBE_EVERY == 0) and self._aligned(name, sl, full=True):
             return "probe"
         return "raw" if self._raw.get(name) else "filters"
 
@@ -486,24 +489,25 @@ class CubeWriter:
         if raw:
             self._raw[name] = stored > LZF_KEEP_RATIO * raw
 
-    @staticmethod
-    def _aligned(ds: h5py.Dataset, sl, *, full: bool = False) -> bool:
-        """Whether ``sl`` covers whole stored chunks of ``ds`` (those at the dataset's end may be cut
+    def _aligned(self, name: str, sl, *, full: bool = False) -> bool:
+        """Whether ``sl`` covers whole stored chunks of dataset ``name`` (those at its end may be cut
         by its edge; ``full``: none is)."""
-        for s, c, n in zip(sl, ds.chunks, ds.shape):
+        chunks, shape = self._layout[name][:2]
+        for s, c, n in zip(sl, chunks, shape):
             if s.start % c or ((s.stop - s.start) % c and (full or s.stop != n)):
                 return False
         return bool(sl)
 
-    def _write_raw(self, ds: h5py.Dataset, sl, v, mask: int) -> bool:
+    def _write_raw(self, name: str, ds: h5py.Dataset, sl, v) -> bool:
         """Write the slab ``sl`` as raw stored chunks with HDF5's Fletcher-32 appended (the chunk
         mask says which filters are skipped, so any HDF5 reader decodes it without a plugin);
         chunks cut by the dataset's edge are padded with the fill value, as HDF5 pads them.
         False (nothing written) when ``sl`` is not made of whole stored chunks."""
-        if not self._aligned(ds, sl):
+        if not self._aligned(name, sl):
             return False
         v = np.asarray(v)
-        ch, dt = ds.chunks, ds.dtype
+        ch, _, dt, fill = self._layout[name]
+        mask = self._raw_mask[name]
         nbytes = int(np.prod(ch)) * dt.itemsize
         for origin in itertools.product(*(range(s.start, s.stop, c) for s, c in zip(sl, ch))):
             part = tuple(slice(o - s.start, min(o + c, s.stop) - s.start) for o, s, c in zip(origin, sl, ch))
@@ -511,7 +515,7 @@ class CubeWriter:
             block = buf[:nbytes].view(dt).reshape(ch)
             src = v[part]
             if src.shape != ch:
-                block[...] = ds.fillvalue
+                block[...] = fill
                 block = block[tuple(slice(0, k) for k in src.shape)]
             block[...] = src
             buf[nbytes:] = np.frombuffer(_hdf5.fletcher32(buf[:nbytes]).to_bytes(4, "little"), np.uint8)
