@@ -429,12 +429,15 @@ class CubeWriter:
         read again, not even to merge the part of an edge chunk outside the grid).
         """
         names = [n for n in (*METRICS, *(f"argmin_{a}" for a in self.reduced_over)) if n in self._f]
+        datasets = {n: self._f[n] for n in names}
+        stored = {n: self._checksummed_last(ds) for n, ds in datasets.items()}
         bad = []
         for cid in np.flatnonzero(self.done):
             sl = self.chunk_slices(cid)
-            for n in names:
+            for n, ds in datasets.items():
                 try:
-                    self._f[n][sl]
+                    if not (stored[n] and self._checksums_match(ds, sl)):
+                        ds[sl]  # HDF5 decodes the slab, verifying its checksums
                 except OSError:
                     bad.append(int(cid))
                     break
@@ -520,6 +523,32 @@ class CubeWriter:
             block[...] = src
             buf[nbytes:] = np.frombuffer(_hdf5.fletcher32(buf[:nbytes]).to_bytes(4, "little"), np.uint8)
             ds.id.write_direct_chunk(origin, buf, filter_mask=mask)
+        return True
+
+    @staticmethod
+    def _checksummed_last(ds: h5py.Dataset) -> bool:
+        """Whether every stored chunk of ``ds`` ends with the Fletcher-32 of its stored bytes (the
+        checksum is the last filter), so a chunk can be checked without decoding it."""
+        if not ds.chunks or ds.is_virtual:
+            return False
+        plist = ds.id.get_create_plist()
+        n = plist.get_nfilters()
+        return n > 0 and plist.get_filter(n - 1)[0] == _FLETCHER32
+
+    @staticmethod
+    def _checksums_match(ds: h5py.Dataset, sl) -> bool:
+        """Whether the stored chunks under ``sl`` match their Fletcher-32 (read as stored: neither
+        decompressed nor copied to an array). False also where a chunk is missing or its checksum
+        is not the form this HDF5 writes (the caller then lets HDF5 decode and judge)."""
+        for origin in itertools.product(*(range(s.start - s.start % c, s.stop, c) for s, c in zip(sl, ds.chunks))):
+            try:
+                mask, data = ds.id.read_direct_chunk(origin)
+            except (OSError, ValueError, KeyError):
+                return False
+            if len(data) < 4 or (mask >> (ds.id.get_create_plist().get_nfilters() - 1)) & 1:
+                return False
+            if _hdf5.fletcher32(memoryview(data)[:-4]) != int.from_bytes(data[-4:], "little"):
+                return False
         return True
 
     def _overwrite(self, ds: h5py.Dataset, sl: tuple[slice, ...], v: np.ndarray) -> None:

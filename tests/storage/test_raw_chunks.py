@@ -99,3 +99,39 @@ def test_damaged_raw_chunk_is_detected(tmp_path):
     with cube.open(path) as c, pytest.raises(StorageError, match="damaged"):
         for _ in c.iter_blocks(["E_elec_J"]):
             pass
+
+
+def test_verify_checks_stored_bytes_of_raw_and_lzf_chunks(tmp_path):
+    path = tmp_path / "mixed.h5"
+    _write(path)
+    with h5py.File(path, "r") as f:
+        spots = {}
+        for name, mask in (("E_elec_J", 3), ("E_mech_abs_J", 0)):
+            ds = f[name]
+            for i in range(ds.id.get_num_chunks()):
+                info = ds.id.get_chunk_info(i)
+                if info.filter_mask == mask:
+                    spots[name] = info
+    w = cube.CubeWriter.resume(path)
+    try:
+        assert w.verify() == []
+    finally:
+        w.close()
+    with open(path, "r+b") as fh:
+        for info in spots.values():
+            fh.seek(info.byte_offset + info.size // 2)
+            b = fh.read(1)
+            fh.seek(info.byte_offset + info.size // 2)
+            fh.write(bytes([b[0] ^ 0x10]))
+    w = cube.CubeWriter.resume(path)
+    try:
+        bad = w.verify()
+    finally:
+        w.close()
+    with h5py.File(path, "r") as f:
+        for name, info in spots.items():  # HDF5 agrees: both chunks fail their checksum
+            with pytest.raises(OSError):
+                f[name][tuple(slice(o, o + c) for o, c in zip(info.chunk_offset, f[name].chunks))]
+    assert 1 <= len(bad) <= 2  # the work chunks holding them (one, if both are in the same)
+    with cube.open(path) as c:
+        assert not c.done[bad].any() and c.done.sum() == c.done.size - len(bad)
