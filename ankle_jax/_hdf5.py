@@ -196,6 +196,10 @@ def h5open(path, mode="r"):
             except OSError as e:
                 if mode == "r" and "already open for write" in str(e):
                     return h5py.File(path, "r", libver="latest", swmr=True, locking=False)
+                if "locking" in str(e) and "don't match" in str(e):
+                    # this process holds the file open already (xarray, h5py) with HDF5's default
+                    # locking flags, which a second open must repeat
+                    return h5py.File(path, mode)
                 raise
         except OSError:
             if mode != "r" or not being_written(path) or time.monotonic() > deadline:

@@ -144,3 +144,13 @@ def test_killed_writer_file_stays_readable_and_resumable(tmp_path):
     w.close()
     with h5py.File(p, "r") as f:
         assert f["done"][...].sum() == 3
+
+
+def test_open_while_xarray_holds_the_file(tmp_path):
+    xr = pytest.importorskip("xarray")
+    p = tmp_path / "c.h5"
+    _, full = make(p)
+    with xr.open_dataset(p, engine="h5netcdf", phony_dims="sort") as ds:
+        with cube.open(p) as c:  # the same process, other HDF5 locking flags
+            assert c.complete and c.shape == full.shape
+        np.testing.assert_array_equal(ds["E_elec_J"].values, full)
