@@ -19,7 +19,7 @@ import numpy as np
 from ankle_jax import quantities
 from ankle_jax.errors import InputError
 from ankle_jax.grid._kernels import internal_axes
-from ankle_jax.grid._plan import choose_tile
+from ankle_jax.grid._plan import choose_tile, is_lazy
 from ankle_jax.grid._spec import SPRING_AXES, GridSpec
 
 #: Bytes of one stored cell: every stored metric (float32; feasible uint8).
@@ -36,6 +36,9 @@ BASE_MEMORY = 500e6
 #: configuration and sample (the spring and motor signals), on 2 CPU cores.
 SECONDS_PER_CELL_SAMPLE = 2.0e-9
 SECONDS_PER_SIGNAL = 5.5e-8
+#: A reduced E_elec sweep (``_argmin``: no peak search over every cell) costs per motor, spring
+#: configuration and sample about this, all included, on 2 CPU cores.
+SECONDS_PER_SIGNAL_REDUCED = 2.5e-8
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,7 +89,10 @@ def estimate(spec: GridSpec) -> Estimate:
     configs = int(np.prod(tile))  # spring configurations of one chunk
     chunk_cells = motors * gears * configs
     memory = int(BASE_MEMORY + motors * configs * samples * BYTES_PER_SIGNAL + 3 * chunk_cells * CELL_BYTES)
-    seconds = cells * samples * SECONDS_PER_CELL_SAMPLE + (cells / gears) * samples * SECONDS_PER_SIGNAL
+    if is_lazy(spec, "fast"):
+        seconds = (cells / gears) * samples * SECONDS_PER_SIGNAL_REDUCED
+    else:
+        seconds = cells * samples * SECONDS_PER_CELL_SAMPLE + (cells / gears) * samples * SECONDS_PER_SIGNAL
     return Estimate(cells, stored, chunks, raw, disk, memory, float(seconds))
 
 

@@ -59,6 +59,16 @@ def test_fast_path_equals_reference_float64(g400, catalog, topology, options, se
                 np.testing.assert_allclose(a[k], b[k], rtol=1e-6, atol=1e-12, err_msg=f"{topology} {k}")
 
 
+def _every_cells_peaks(monkeypatch):
+    """Reduced E_elec sweeps without ``grid._argmin``'s bounds and candidate levels: every cell's
+    exact peaks and the plain argmin (the full computation)."""
+    from ankle_jax.grid import _argmin
+
+    monkeypatch.setattr(_argmin, "LEVELS", ())
+    monkeypatch.setattr(_argmin, "peak_bounds", lambda a, b, n: (jnp.zeros((a.shape[0], n.shape[0]), a.dtype),
+                                                                 jnp.full((a.shape[0], n.shape[0]), jnp.inf, a.dtype)))
+
+
 REDUCE = {"rigid": ["n"], "sea": ["k_s"], "pea": ["k_p", "theta_eq_deg"], "sea_ups": ["k_p", "theta_eq_deg"]}
 
 
@@ -67,16 +77,20 @@ REDUCE = {"rigid": ["n"], "sea": ["k_s"], "pea": ["k_p", "theta_eq_deg"], "sea_u
     ("rigid", model.ModelOptions(), 21),
 ])
 def test_reduced_sweep_with_envelope_equals_reference(monkeypatch, g400, catalog, topology, options, seed):
-    """Reduced sweeps take the constraint peaks from the envelope (forced here at any size): the
-    cube equals the reference kernel's in float64 (1e-6) and the scan's, bit for bit, in float32."""
+    """Reduced sweeps: the cube equals the reference kernel's in float64 (1e-6); and with every
+    cell's constraint peaks taken from the envelope (forced here at any size, and the bounds of
+    ``grid._argmin`` switched off so the full computation runs) it equals the scan's, bit for
+    bit, in float32."""
     from ankle_jax.grid import _kernels
 
     rng = np.random.default_rng(seed)
     spec = random_spec(rng, topology, options)
     spec = grid.GridSpec.from_dict({**spec.source, "reduce": REDUCE[topology]})
 
-    def chunks(kernel, dtype, envelope):
+    def chunks(kernel, dtype, envelope, every_cell=False):
         monkeypatch.setattr(_kernels, "_use_envelope", lambda G, N: envelope)
+        if every_cell:
+            _every_cells_peaks(monkeypatch)
         plan = grid.make_plan(spec, g400, catalog, kernel=kernel, dtype=dtype)
         return [grid.compute_chunk(plan, cid) for cid in range(plan.n_chunks)]
 
@@ -88,7 +102,7 @@ def test_reduced_sweep_with_envelope_equals_reference(monkeypatch, g400, catalog
                 assert np.array_equal(a[k], b[k]), (topology, k)
             else:
                 np.testing.assert_allclose(a[k], b[k], rtol=1e-6, atol=1e-12, err_msg=f"{topology} {k}")
-    env32, scan32 = chunks("fast", jnp.float32, True), chunks("fast", jnp.float32, False)
+    env32, scan32 = chunks("fast", jnp.float32, True, True), chunks("fast", jnp.float32, False, True)
     for a, b in zip(env32, scan32):
         for k in a:
             np.testing.assert_array_equal(a[k], b[k], err_msg=f"{topology} {k}")
@@ -185,10 +199,8 @@ def _reduced_chunks(monkeypatch, spec, g400, catalog, dtype, *, probes=None, lev
         monkeypatch.setattr(_argmin, "PROBES", probes)
     if levels is not None:
         monkeypatch.setattr(_argmin, "LEVELS", levels)
-    if full:  # no bounds, no candidate levels: every cell's exact peaks and the plain argmin
-        monkeypatch.setattr(_argmin, "peak_bounds", lambda a, b, n: (jnp.zeros((a.shape[0], n.shape[0]), a.dtype),
-                                                                     jnp.full((a.shape[0], n.shape[0]), jnp.inf, a.dtype)))
-        monkeypatch.setattr(_argmin, "LEVELS", ())
+    if full:
+        _every_cells_peaks(monkeypatch)
     plan = grid.make_plan(spec, g400, catalog, dtype=dtype)
     out = [grid.compute_chunk(plan, cid) for cid in range(plan.n_chunks)]
     monkeypatch.undo()
