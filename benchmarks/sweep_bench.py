@@ -1,5 +1,9 @@
 """Sweep throughput and peak memory: (a) plain NumPy broadcasting, (b) vmap(model.evaluate), (c) the fast path.
 
+Methods ``reduced`` and ``reduced_every`` time the fast path on the same grid reduced over k_p and
+θ_eq (cells counted before the reduction): with the bounds and candidate checks (the default) and
+with every cell's constraint peaks (``grid._argmin.PRUNE`` off).
+
 Each method runs in its own subprocess (so its peak RSS is its own) on the same grid, after
 one warm-up chunk (compilation excluded for the JAX kernels). Optionally also times the
 end-to-end CLI sweeps of the acceptance list (1e8 cells, all metrics; 1e9 cells reduced over
@@ -144,14 +148,19 @@ def run_jax(spec, gait, catalog, kernel, min_seconds=2.0):
 def child(method: str, out_path: str, min_seconds: float):
     import ankle_jax as aj
 
+    from ankle_jax.grid import _argmin
+
     spec = aj.GridSpec.from_dict(GRID)
+    if method.startswith("reduced"):  # the same grid reduced over k_p and θ_eq (cells counted before the reduction)
+        spec = aj.GridSpec.from_dict({**GRID, "reduce": ["k_p", "theta_eq_deg"]})
+        _argmin.PRUNE = method == "reduced"  # "reduced_every": every cell's constraint peaks, as before the bounds
     gait = aj.load_gait(samples=spec.gait["samples"])
     catalog = aj.load_catalog()
     if method == "numpy":
         secs, cells, res = run_numpy(spec, gait, catalog)
         sample = {k: float(v[0]) for k, v in res.items() if k != "feasible"}
     else:
-        secs, cells, res = run_jax(spec, gait, catalog, method, min_seconds)
+        secs, cells, res = run_jax(spec, gait, catalog, "fast" if method.startswith("reduced") else method, min_seconds)
         sample = {k: float(np.asarray(v).reshape(-1)[0]) for k, v in res[0].items() if k != "feasible"}
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     Path(out_path).write_text(json.dumps(dict(method=method, seconds=secs, cells=cells, rate=cells / secs,
@@ -178,7 +187,7 @@ def scaling_child(out_path: str, min_seconds: float):
     """One process: for each point, NumPy (all metrics, float64, batched) and the fast path, full and
     reduced (constraint peaks only; by the scan and by the envelope), in the same run."""
     import ankle_jax as aj
-    from ankle_jax.grid import _kernels
+    from ankle_jax.grid import _argmin, _kernels
 
     catalog = aj.load_catalog()
     rows = []
@@ -190,12 +199,15 @@ def scaling_child(out_path: str, min_seconds: float):
         row = dict(G=G, N=N, motors=M, cells=cells, numpy=cells / secs, load_avg=os.getloadavg()[0])
         row["full"] = cells / run_jax(full, gait, catalog, "fast", min_seconds)[0]
         orig = _kernels._use_envelope
+        _argmin.PRUNE = False  # every cell's constraint peaks, by the scan and by the envelope
         for name, use in (("reduced_scan", lambda g, n: False), ("reduced_envelope", lambda g, n: True)):
             _kernels._use_envelope = use
             try:
                 row[name] = red.cells / run_jax(red, gait, catalog, "fast", min_seconds)[0]
             finally:
                 _kernels._use_envelope = orig
+        _argmin.PRUNE = True
+        row["reduced_bounds"] = red.cells / run_jax(red, gait, catalog, "fast", min_seconds)[0]
         row["reduced_default_uses_envelope"] = bool(orig(G, N))
         rows.append(row)
         print(json.dumps(row), flush=True)
@@ -204,13 +216,15 @@ def scaling_child(out_path: str, min_seconds: float):
 
 def scaling_table(rows) -> str:
     head = ("| G (n) | N (samples) | motors | cells | numpy cells/s | full: cells/s (× numpy) | "
-            "reduced, scan (×) | reduced, envelope (×) | default | load |\n|---|---|---|---|---|---|---|---|---|---|\n")
+            "reduced, every cell by the scan (×) | by the envelope (×) | (which of the two) | "
+            "reduced, bounds + candidates (×) | load |\n|---|---|---|---|---|---|---|---|---|---|---|\n")
     out = []
     for r in rows:
         x = lambda k: f"{r[k]:.3g} ({r[k] / r['numpy']:.0f}×)"  # noqa: E731
         out.append(f"| {r['G']} | {r['N']} | {r['motors']} | {r['cells']} | {r['numpy']:.3g} | {x('full')} | "
                    f"{x('reduced_scan')} | {x('reduced_envelope')} | "
-                   f"{'envelope' if r['reduced_default_uses_envelope'] else 'scan'} | {r['load_avg']:.1f} |")
+                   f"{'envelope' if r['reduced_default_uses_envelope'] else 'scan'} | "
+                   f"{x('reduced_bounds') if 'reduced_bounds' in r else '–'} | {r['load_avg']:.1f} |")
     return head + "\n".join(out) + "\n"
 
 
@@ -225,8 +239,10 @@ def scaling_plot(rows, path: Path):
     for ax, key, label in zip(axes, ("G", "N", "motors"), ("gear ratios G", "samples per stride N", "motors")):
         pts = sorted((r for r in rows if all(r[k] == v for k, v in base.items() if k != key)), key=lambda r: r[key])
         xs = [r[key] for r in pts]
-        for name, style in (("numpy", "k--"), ("full", "o-"), ("reduced_scan", "s-"), ("reduced_envelope", "^-")):
-            ax.plot(xs, [r[name] for r in pts], style, label=name.replace("_", ", "))
+        for name, style in (("numpy", "k--"), ("full", "o-"), ("reduced_scan", "s-"), ("reduced_envelope", "^-"),
+                            ("reduced_bounds", "D-")):
+            if all(name in r for r in pts):
+                ax.plot(xs, [r[name] for r in pts], style, label=name.replace("_", ", "))
         ax.set_xscale("log" if key != "motors" else "linear")
         ax.set_yscale("log")
         ax.set_xticks(xs, [str(x) for x in xs], minor=False)
@@ -268,7 +284,7 @@ def main():
     ap.add_argument("--scaling", action="store_true",
                     help="Only the scaling table (cells/s vs G, N, motors; NumPy in the same run): JSON, .md and .png.")
     ap.add_argument("--out", help=argparse.SUPPRESS)
-    ap.add_argument("--methods", default="numpy,reference,fast")
+    ap.add_argument("--methods", default="numpy,reference,fast,reduced,reduced_every")
     ap.add_argument("--e2e", action="append", default=[], choices=sorted(E2E))
     ap.add_argument("--workdir", default=None, help="Where the end-to-end cubes go (deleted after).")
     ap.add_argument("--name", default=None, help="Results file name (default: timestamp).")
@@ -301,10 +317,10 @@ def main():
             ends.append(e2e(name, work))
             print(json.dumps(ends[-1]), flush=True)
     ratios = {}
-    if "fast" in results:
+    for fast in ("fast", "reduced", "reduced_every"):
         for m in ("numpy", "reference"):
-            if m in results:
-                ratios[f"fast_over_{m}"] = results["fast"]["rate"] / results[m]["rate"]
+            if fast in results and m in results:
+                ratios[f"{fast}_over_{m}"] = results[fast]["rate"] / results[m]["rate"]
     doc = dict(
         created=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         machine=dict(platform=platform.platform(), cpus=os.cpu_count(), load_avg=os.getloadavg(),
@@ -332,8 +348,9 @@ def scaling_main(args):
                machine=dict(platform=platform.platform(), cpus=os.cpu_count(), load_avg=os.getloadavg(),
                             note="2-core CPU shared with other jobs unless stated"),
                numpy="all metrics, float64, batches of 2048 cells (the same baseline for every column)",
-               full="fast path, all metrics, float32", reduced="fast path reduced over k_p and theta_eq "
-               "(constraint peaks for every cell, electrical peak for the kept ones), float32; cells = grid cells",
+               full="fast path, all metrics, float32", reduced="fast path reduced over k_p and theta_eq, float32; cells = grid cells: "
+               "reduced_scan/_envelope: constraint peaks for every cell (grid._argmin.PRUNE off); "
+               "reduced_bounds: the default (bounds, candidates checked exactly); electrical peak for the kept ones",
                rows=rows)
     (results_dir / f"{name}.json").write_text(json.dumps(doc, indent=2) + "\n")
     (results_dir / f"{name}.md").write_text(scaling_table(rows))

@@ -37,6 +37,7 @@ from ankle_jax.grid._kernels import _peaks_blocked, cell_constraint_peaks, peak_
 
 PROBES = 6  # probe gear ratios per row for the bounds
 LEVELS = (16, 256)  # unknown candidates checked exactly per group, level by level
+PRUNE = True  # False: every cell's peaks (the full computation), for comparison and benchmarks
 MARGIN = 1e-6  # relative room of the bounds' decisions against the limit 1
 ACTIVE_SHARE = 0.35  # bounds for the active rows gathered up to this share of a chunk's rows
 CELL_BLOCK = 2048  # cells per exact check block (bounded memory: CELL_BLOCK × N × 4 floats)
@@ -155,6 +156,8 @@ def reduce_exact(met, rows_of, tile, reduce_dims, arr, options, objective: str):
     M, G, C = met.E_elec_J.shape
     B = M * C
     cheap_mgc = met.valid & (met.speed_ratio <= 1.0) & (met.rms_torque_ratio <= 1.0)  # the closed-form limits
+    if not PRUNE:
+        return every_cell(met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, objective)
     active = jnp.any(cheap_mgc, axis=1).reshape(-1)  # rows with a cell that can be feasible
     cap = max(1, int(B * ACTIVE_SHARE))
     if cap >= B:
@@ -168,6 +171,24 @@ def reduce_exact(met, rows_of, tile, reduce_dims, arr, options, objective: str):
         None)
 
 
+def every_cell(met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, objective):
+    """The full computation: every cell's exact peaks (``_kernels._peaks_blocked``), the plain argmin."""
+    M, G, C = met.E_elec_J.shape
+    mot = jax.tree_util.tree_map(lambda v: jnp.repeat(v, C)[:, None], arr.motor)
+    i_pk, u_pk, _, _ = _peaks_blocked(rows_of(jnp.arange(M * C, dtype=jnp.int32)), arr.n, arr.dt, False)
+    ri, ru = peak_ratios(i_pk, u_pk, mot, options)
+    fl = lambda x: flatten(_to_tile(x, M, G, C, tile), reduce_dims)  # noqa: E731
+    best, found = argmin_feasible(fl(getattr(met, objective)), fl(cheap_mgc) & fl((ri <= 1.0) & (ru <= 1.0)))
+    return best.astype(jnp.int32), found
+
+
+def _to_tile(x, M, G, C, tile):
+    """(M*C, G) rows or (M, G, C) metrics -> (M, G, ts, tp, tq)."""
+    if x.shape == (M * C, G):
+        x = jnp.swapaxes(x.reshape(M, C, G), 1, 2)
+    return x.reshape((M, G) + tuple(tile))
+
+
 def _solve(idx, met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, objective):
     """``reduce_exact`` with the rows idx (S,) (every active row; B marks an empty slot) computed once
     and kept: the bounds and the exact checks read them."""
@@ -179,11 +200,6 @@ def _solve(idx, met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, object
     slot = jnp.zeros((B,), jnp.int32).at[idx].set(jnp.arange(S, dtype=jnp.int32), mode="drop")
     stored = lambda r: tuple(x[slot[r]] for x in store)  # noqa: E731  rows of active rows
 
-    def to_tile(x):  # (M*C, G) or (M, G, C) -> (M, G, ts, tp, tq)
-        if x.shape == (M * C, G):
-            x = jnp.swapaxes(x.reshape(M, C, G), 1, 2)
-        return x.reshape(shape)
-
     mot = jax.tree_util.tree_map(lambda v: jnp.repeat(v, C)[:, None], arr.motor)  # per row (M*C, 1)
     ninv = (1.0 / arr.n)[None, :]
     part = (*peak_bounds(store[0], store[1], arr.n), *peak_bounds(store[2], store[3], arr.n))  # (S, G) each
@@ -191,7 +207,7 @@ def _solve(idx, met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, object
     lo_i, hi_i, lo_u, hi_u = (f.at[idx].set(v, mode="drop") for f, v in zip(base, part))  # inactive rows: (0, inf)
     lo_ri, lo_ru = peak_ratios(lo_i * ninv, lo_u * ninv, mot, options)
     hi_ri, hi_ru = peak_ratios(hi_i * ninv, hi_u * ninv, mot, options)
-    fl = lambda x: flatten(to_tile(x), reduce_dims)  # noqa: E731
+    fl = lambda x: flatten(_to_tile(x, M, G, C, tile), reduce_dims)  # noqa: E731
     cheap = fl(cheap_mgc)
     sure = cheap & fl((hi_ri <= 1.0 - MARGIN) & (hi_ru <= 1.0 - MARGIN))
     unknown = cheap & ~sure & fl((lo_ri <= 1.0 + MARGIN) & (lo_ru <= 1.0 + MARGIN))
@@ -232,12 +248,8 @@ def _solve(idx, met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, object
         ok = ok.at[(*grp, at)].set(jnp.take_along_axis(ok, at, axis=-1) | good)
         return checked, ok
 
-    def full(_):  # every cell's exact peaks: the plain argmin
-        i_pk, u_pk, _, _ = _peaks_blocked(rows_of(jnp.arange(M * C, dtype=jnp.int32)), arr.n, arr.dt, False)
-        ri, ru = peak_ratios(i_pk, u_pk, mot, options)
-        feas = cheap & fl((ri <= 1.0) & (ru <= 1.0))
-        best_, found_ = argmin_feasible(obj, feas)
-        return best_.astype(jnp.int32), found_
+    def full(_):
+        return every_cell(met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, objective)
 
     state = (jnp.zeros_like(cheap), jnp.zeros_like(cheap))
     done, best, found, before = settle(*state)

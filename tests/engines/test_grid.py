@@ -64,9 +64,7 @@ def _every_cells_peaks(monkeypatch):
     exact peaks and the plain argmin (the full computation)."""
     from ankle_jax.grid import _argmin
 
-    monkeypatch.setattr(_argmin, "LEVELS", ())
-    monkeypatch.setattr(_argmin, "peak_bounds", lambda a, b, n: (jnp.zeros((a.shape[0], n.shape[0]), a.dtype),
-                                                                 jnp.full((a.shape[0], n.shape[0]), jnp.inf, a.dtype)))
+    monkeypatch.setattr(_argmin, "PRUNE", False)
 
 
 REDUCE = {"rigid": ["n"], "sea": ["k_s"], "pea": ["k_p", "theta_eq_deg"], "sea_ups": ["k_p", "theta_eq_deg"]}
