@@ -16,7 +16,7 @@ Here they are computed only where they can change the answer:
 2. **Candidates.** Per group, the unknown cells that could still come before the best surely
    feasible one (all unknown cells where none is) are checked exactly
    (``_kernels.cell_constraint_peaks``: the scan's expressions), up to 16 per group, then up to
-   256 where that did not settle it.
+   4096 in the chunk's groups that this did not settle.
 3. **Verification.** The answer is the least (E_elec, index) among the surely feasible and the
    checked feasible cells; it stands only if no unchecked unknown cell comes before it (and none
    is left where nothing is feasible). Groups it cannot certify — or an objective that is not
@@ -36,7 +36,7 @@ from ankle_jax.grid._envelope import _probe_index
 from ankle_jax.grid._kernels import _peaks_blocked, cell_constraint_peaks, peak_ratios
 
 PROBES = 6  # probe gear ratios per row for the bounds
-LEVELS = (16, 256)  # unknown candidates checked exactly per group, level by level
+LEVELS = (16, 4096)  # unknown candidates checked exactly: per group, then per chunk (level by level)
 PRUNE = True  # False: every cell's peaks (the full computation), for comparison and benchmarks
 MARGIN = 1e-6  # relative room of the bounds' decisions against the limit 1
 ACTIVE_SHARE = 0.35  # bounds for the active rows gathered up to this share of a chunk's rows
@@ -171,6 +171,13 @@ def reduce_exact(met, rows_of, tile, reduce_dims, arr, options, objective: str):
         None)
 
 
+def _first_min(x, pos):
+    """The minimum along the last axis and the first index reaching it (jnp.argmin's tie rule, for
+    NaN-free x; two plain reductions, cheaper than XLA's argmin on a CPU)."""
+    m = jnp.min(x, axis=-1)
+    return m, jnp.min(jnp.where(x == m[..., None], pos, x.shape[-1]), axis=-1).astype(jnp.int32)
+
+
 def every_cell(met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, objective):
     """The full computation: every cell's exact peaks (``_kernels._peaks_blocked``), the plain argmin."""
     M, G, C = met.E_elec_J.shape
@@ -223,39 +230,44 @@ def _solve(idx, met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, object
         """(settled, answer, found) per group, and the unchecked cells that could still come first."""
         known = sure | ok
         found = jnp.any(known, axis=-1)
-        fscore = jnp.where(known, key, jnp.inf)
-        fi = jnp.argmin(fscore, axis=-1).astype(jnp.int32)
-        fe = jnp.take_along_axis(fscore, fi[..., None], axis=-1)
+        fe, fi = _first_min(jnp.where(known, key, jnp.inf), pos)
         pend = unknown & ~checked
-        before = pend & ((key < fe) | ((key == fe) & (pos < fi[..., None])) | ~found[..., None])
-        settled = jnp.where(found, jnp.isfinite(fe[..., 0]), True) & ~jnp.any(before, axis=-1)
-        return settled, jnp.where(found, fi, jnp.argmin(key, axis=-1).astype(jnp.int32)), found, before
+        before = pend & ((key < fe[..., None]) | ((key == fe[..., None]) & (pos < fi[..., None])) | ~found[..., None])
+        settled = jnp.where(found, jnp.isfinite(fe), True) & ~jnp.any(before, axis=-1)
+        return settled, jnp.where(found, fi, least), found, before
 
-    def check(k, checked, ok, before):
-        """Check exactly the first k cells of ``before`` of each group (by position)."""
-        k = min(k, R)
-        cum = jnp.cumsum(before, axis=-1, dtype=jnp.int32)
-        slots = jnp.arange(1, k + 1, dtype=jnp.int32)
-        flat_cum = cum.reshape(-1, R)
-        at = jax.vmap(lambda c: jnp.searchsorted(c, slots, side="left"))(flat_cum)  # (groups, k)
-        at = jnp.minimum(at, R - 1).reshape(cum.shape[:-1] + (k,))
-        real = slots.reshape((1,) * (cum.ndim - 1) + (k,)) <= cum[..., -1:]  # slots beyond the group's count repeat a cell: not counted
-        pick = lambda x: jnp.take_along_axis(x, at, axis=-1).reshape(-1)  # noqa: E731
+    def check(level, k, checked, ok, before):
+        """Check exactly the first k cells of ``before``: of each group on the first level, of the
+        whole chunk (so only where groups are left unsettled) on the later ones."""
+        if level == 0:
+            k = min(k, R)
+            cum = jnp.cumsum(before, axis=-1, dtype=jnp.int32)
+            slots = jnp.arange(1, k + 1, dtype=jnp.int32)
+            at = jax.vmap(lambda c: jnp.searchsorted(c, slots, side="left"))(cum.reshape(-1, R))  # (groups, k)
+            real = (slots[None, :] <= cum.reshape(-1, R)[:, -1:]).reshape(-1)  # beyond a group's count: a repeat
+            flat_at = (jnp.minimum(at, R - 1) + R * jnp.arange(at.shape[0], dtype=jnp.int32)[:, None]).reshape(-1)
+        else:
+            k = min(k, before.size)
+            cum = jnp.cumsum(before.reshape(-1), dtype=jnp.int32)
+            slots = jnp.arange(1, k + 1, dtype=jnp.int32)
+            real = slots <= cum[-1]
+            flat_at = jnp.minimum(jnp.searchsorted(cum, slots, side="left"), before.size - 1).astype(jnp.int32)
+        pick = lambda x: x.reshape(-1)[flat_at]  # noqa: E731
         ri, ru = _cell_ratios(stored, pick(row_of), pick(g_of), arr.n, pick(m_of), arr.motor, options)
-        good = real & (ri <= 1.0).reshape(at.shape) & (ru <= 1.0).reshape(at.shape)
-        grp = jnp.indices(at.shape)[:-1]
-        checked = checked.at[(*grp, at)].set(jnp.take_along_axis(checked, at, axis=-1) | real)
-        ok = ok.at[(*grp, at)].set(jnp.take_along_axis(ok, at, axis=-1) | good)
+        good = real & (ri <= 1.0) & (ru <= 1.0)
+        checked = checked.reshape(-1).at[flat_at].set(pick(checked) | real).reshape(checked.shape)
+        ok = ok.reshape(-1).at[flat_at].set(pick(ok) | good).reshape(ok.shape)
         return checked, ok
 
     def full(_):
         return every_cell(met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, objective)
 
+    least = _first_min(key, pos)[1]  # the answer where nothing is feasible
     state = (jnp.zeros_like(cheap), jnp.zeros_like(cheap))
     done, best, found, before = settle(*state)
-    for k in LEVELS:
-        def deeper(op, k=k):
-            checked, ok = check(k, *op)
+    for level, k in enumerate(LEVELS):
+        def deeper(op, level=level, k=k):
+            checked, ok = check(level, k, *op)
             return (checked, ok), settle(checked, ok)
 
         state, (done, best, found, before) = jax.lax.cond(
