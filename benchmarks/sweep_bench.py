@@ -178,8 +178,9 @@ def scaling_grid(G, N, M, reduce=False):
     doc = {"topology": "sea_ups", "motors": ["RE40", "RE50"][:M], "gait": {"samples": N},
            "axes": {"n": {"logspace": [50, 800, G]}, "k_s": {"logspace": [100, 2000, 4], "rigid": True},
                     "k_p": {"linspace": [0, 1500, 4]}, "theta_eq_deg": {"linspace": [-10, 10, 3]}}}
-    if reduce:
+    if reduce:  # 260 designs per reduced group, as the comparison grid (the 4 x 3 above is too few to prune)
         doc["reduce"] = ["k_p", "theta_eq_deg"]
+        doc["axes"].update(k_p={"linspace": [0, 1500, 20]}, theta_eq_deg={"linspace": [-10, 10, 13]})
     return doc
 
 

@@ -15,8 +15,8 @@ Here they are computed only where they can change the answer:
    *unknown*.
 2. **Candidates.** Per group, the unknown cells that could still come before the best surely
    feasible one (all unknown cells where none is) are checked exactly
-   (``_kernels.cell_constraint_peaks``: the scan's expressions), up to 16 per group, then up to
-   4096 in the chunk's groups that this did not settle.
+   (``_kernels.cell_constraint_peaks``: the scan's expressions): the first 2,048 of the chunk,
+   then 16,384 where that did not settle every group.
 3. **Verification.** The answer is the least (E_elec, index) among the surely feasible and the
    checked feasible cells; it stands only if no unchecked unknown cell comes before it (and none
    is left where nothing is feasible). Groups it cannot certify — or an objective that is not
@@ -36,7 +36,7 @@ from ankle_jax.grid._envelope import _probe_index
 from ankle_jax.grid._kernels import _peaks_blocked, cell_constraint_peaks, peak_ratios
 
 PROBES = 6  # probe gear ratios per row for the bounds
-LEVELS = (16, 4096)  # unknown candidates checked exactly: per group, then per chunk (level by level)
+LEVELS = (2048, 16384)  # unknown cells checked exactly per chunk, level by level, before the full computation
 PRUNE = True  # False: every cell's peaks (the full computation), for comparison and benchmarks
 MARGIN = 1e-6  # relative room of the bounds' decisions against the limit 1
 ACTIVE_SHARE = 0.35  # bounds for the active rows gathered up to this share of a chunk's rows
@@ -223,7 +223,6 @@ def _solve(idx, met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, object
     ids = [fl(jax.lax.broadcasted_iota(jnp.int32, shape, d)) for d in range(5)]
     row_of = ids[0] * C + (ids[2] * tile[1] + ids[3]) * tile[2] + ids[4]  # signal row of each cell
     g_of, m_of = ids[1], ids[0]
-    R = obj.shape[-1]
     pos = jax.lax.broadcasted_iota(jnp.int32, obj.shape, obj.ndim - 1)
 
     def settle(checked, ok):
@@ -236,22 +235,13 @@ def _solve(idx, met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, object
         settled = jnp.where(found, jnp.isfinite(fe), True) & ~jnp.any(before, axis=-1)
         return settled, jnp.where(found, fi, least), found, before
 
-    def check(level, k, checked, ok, before):
-        """Check exactly the first k cells of ``before``: of each group on the first level, of the
-        whole chunk (so only where groups are left unsettled) on the later ones."""
-        if level == 0:
-            k = min(k, R)
-            cum = jnp.cumsum(before, axis=-1, dtype=jnp.int32)
-            slots = jnp.arange(1, k + 1, dtype=jnp.int32)
-            at = jax.vmap(lambda c: jnp.searchsorted(c, slots, side="left"))(cum.reshape(-1, R))  # (groups, k)
-            real = (slots[None, :] <= cum.reshape(-1, R)[:, -1:]).reshape(-1)  # beyond a group's count: a repeat
-            flat_at = (jnp.minimum(at, R - 1) + R * jnp.arange(at.shape[0], dtype=jnp.int32)[:, None]).reshape(-1)
-        else:
-            k = min(k, before.size)
-            cum = jnp.cumsum(before.reshape(-1), dtype=jnp.int32)
-            slots = jnp.arange(1, k + 1, dtype=jnp.int32)
-            real = slots <= cum[-1]
-            flat_at = jnp.minimum(jnp.searchsorted(cum, slots, side="left"), before.size - 1).astype(jnp.int32)
+    def check(k, checked, ok, before):
+        """Check exactly the first k cells of ``before`` in the chunk (fixed work, wherever they are)."""
+        k = min(k, before.size)
+        cum = jnp.cumsum(before.reshape(-1), dtype=jnp.int32)
+        slots = jnp.arange(1, k + 1, dtype=jnp.int32)
+        real = slots <= cum[-1]  # slots beyond the count repeat the last cell: not counted
+        flat_at = jnp.minimum(jnp.searchsorted(cum, slots, side="left"), before.size - 1).astype(jnp.int32)
         pick = lambda x: x.reshape(-1)[flat_at]  # noqa: E731
         ri, ru = _cell_ratios(stored, pick(row_of), pick(g_of), arr.n, pick(m_of), arr.motor, options)
         good = real & (ri <= 1.0) & (ru <= 1.0)
@@ -265,9 +255,9 @@ def _solve(idx, met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, object
     least = _first_min(key, pos)[1]  # the answer where nothing is feasible
     state = (jnp.zeros_like(cheap), jnp.zeros_like(cheap))
     done, best, found, before = settle(*state)
-    for level, k in enumerate(LEVELS):
-        def deeper(op, level=level, k=k):
-            checked, ok = check(level, k, *op)
+    for k in LEVELS:
+        def deeper(op, k=k):
+            checked, ok = check(k, *op)
             return (checked, ok), settle(checked, ok)
 
         state, (done, best, found, before) = jax.lax.cond(

@@ -113,6 +113,13 @@ def kept_rows(m: dict, tile) -> tuple[jax.Array, jax.Array, tuple]:
     return row, ig.reshape(-1), im.shape
 
 
+#: Cells per reduced group from which a reduced E_elec sweep takes the argmin by ``_argmin``
+#: (bounds and candidates) rather than from every cell's peaks: measured on 2 cores, 1.9x faster
+#: with 260 and 1,000 cells per group, slower with 12 (many tiny groups: the fixed-size checks
+#: and bookkeeping outweigh the peaks they save). Both give the same argmin.
+PRUNE_MIN_CELLS = 64
+
+
 def _lazy_reduced(origin, tile, arr: Arrays, options, reduce, reduce_dims, objective):
     """A reduced E_elec tile by the fast path: the argmin from the closed forms, the peak bounds and
     the candidates checked exactly (``_argmin.reduce_exact``), then every peak of the kept designs."""
@@ -156,13 +163,22 @@ def make_plan(spec: GridSpec, gait: Gait, catalog: Catalog, *, kernel: str = "fa
     objective = spec.objective
     lazy = is_lazy(spec, kernel)
 
+    prune = lazy and int(np.prod([tile[SPRING_AXES.index(a)] if a in SPRING_AXES else len(internal["n"])
+                                  for a in spec.reduce])) >= PRUNE_MIN_CELLS
+
     @jax.jit
     def fn(origin):
-        if lazy:
+        if prune:
             return _lazy_reduced(origin, tile, arr, options, spec.reduce, reduce_dims, objective)
-        m, _ = tile_metrics(origin, tile, arr, options, kernel, False)
+        m, rows = tile_metrics(origin, tile, arr, options, kernel, lazy)
         if reduce_dims:
+            if lazy:
+                m = with_cell_indices(m, m[objective].shape)
             m, idx = _reduce(m, reduce_dims, objective)
+            if lazy:
+                row, ig, shape = kept_rows(m, tile)
+                pk, ep = electrical_peaks(*(r[row] for r in rows), arr.n[ig], arr.dt)
+                m["P_elec_peak_W"], m["E_elec_noregen_J"] = pk.reshape(shape), ep.reshape(shape)
             m.update({f"argmin_{a}": idx[d].astype(jnp.int32) for a, d in zip(spec.reduce, reduce_dims)})
         return m
 

@@ -79,7 +79,7 @@ def test_reduced_sweep_with_envelope_equals_reference(monkeypatch, g400, catalog
     cell's constraint peaks taken from the envelope (forced here at any size, and the bounds of
     ``grid._argmin`` switched off so the full computation runs) it equals the scan's, bit for
     bit, in float32."""
-    from ankle_jax.grid import _kernels
+    from ankle_jax.grid import _kernels, _plan
 
     rng = np.random.default_rng(seed)
     spec = random_spec(rng, topology, options)
@@ -87,6 +87,7 @@ def test_reduced_sweep_with_envelope_equals_reference(monkeypatch, g400, catalog
 
     def chunks(kernel, dtype, envelope, every_cell=False):
         monkeypatch.setattr(_kernels, "_use_envelope", lambda G, N: envelope)
+        monkeypatch.setattr(_plan, "PRUNE_MIN_CELLS", 1)  # the bounds' path even for these small groups
         if every_cell:
             _every_cells_peaks(monkeypatch)
         plan = grid.make_plan(spec, g400, catalog, kernel=kernel, dtype=dtype)
@@ -191,8 +192,9 @@ def test_default_grids_are_large_and_valid():
 
 
 def _reduced_chunks(monkeypatch, spec, g400, catalog, dtype, *, probes=None, levels=None, full=False):
-    from ankle_jax.grid import _argmin
+    from ankle_jax.grid import _argmin, _plan
 
+    monkeypatch.setattr(_plan, "PRUNE_MIN_CELLS", 1)  # the bounds' path whatever the group size
     if probes is not None:
         monkeypatch.setattr(_argmin, "PROBES", probes)
     if levels is not None:
