@@ -5,19 +5,21 @@ among the feasible ones. E_elec, the speed and the RMS-torque ratio are closed f
 peak current and voltage (eqs. 10, 11) need the samples, O(N·G) per configuration by the scan.
 Here they are computed only where they can change the answer:
 
-1. **Bounds.** For a row, E(x) = max_t |a_t·x + b_t| is convex in x = n² (the upper envelope
-   of the lines ±(a_t, b_t)). At K probe gear ratios (the first and last among them) E and a
-   maximizing line are exact (one pass over the samples each, ``_envelope._support``). Between
-   two probes the chord bounds E from above (convexity) and the probes' lines bound it from
-   below, each widened by the rounding of the scan's float expression (8 ulps of
-   x·max|a| + max|b|). A cell is *surely feasible* if the upper bounds pass every limit with
-   1e-6 to spare, *surely infeasible* if a lower bound or a closed-form limit fails, else
-   *unknown*.
-2. **Candidates.** Per group, the unknown cells that could still come before the best surely
+1. **Active rows.** Only the (motor, configuration) rows with a cell inside the closed-form
+   limits can hold a feasible design; their signal rows are computed (gathered up to
+   ACTIVE_SHARE of the chunk's rows, else every row) and kept for what follows.
+2. **Bounds.** For a row, E(x) = max_t |a_t·x + b_t| is convex in x = n² (the upper envelope
+   of the lines ±(a_t, b_t)). At K probe gear ratios (the first and last among them) E is exact
+   (the scan's expression, one reduction over the samples each); between two probes the chord
+   bounds E from above and the neighbouring chords' extensions from below (convexity), each
+   widened by the rounding of the float expressions (8 ulps of x·max|a| + max|b|, scaled for
+   extrapolation). A cell is *surely feasible* if the upper bounds pass every limit with 1e-6
+   to spare, *surely infeasible* if a lower bound or a closed-form limit fails, else *unknown*.
+3. **Candidates.** Per group, the unknown cells that could still come before the best surely
    feasible one (all unknown cells where none is) are checked exactly
    (``_kernels.cell_constraint_peaks``: the scan's expressions): the first 2,048 of the chunk,
    then 16,384 where that did not settle every group.
-3. **Verification.** The answer is the least (E_elec, index) among the surely feasible and the
+4. **Verification.** The answer is the least (E_elec, index) among the surely feasible and the
    checked feasible cells; it stands only if no unchecked unknown cell comes before it (and none
    is left where nothing is feasible). Groups it cannot certify — or an objective that is not
    finite — send the whole chunk to the full computation (every cell's peaks, the plain argmin),
@@ -125,7 +127,7 @@ def peak_bounds(a, b, n, *, probes: int = PROBES):
 
 def _cell_ratios(rows_of, row, g, n, motor_idx, motor, options):
     """Exact peak-current and voltage ratios of cells (K,) given by signal row, n index and motor
-    index, in blocks of CELL_BLOCK cells (their rows recomputed by ``rows_of``)."""
+    index, in blocks of CELL_BLOCK cells (their signal rows from ``rows_of``)."""
     K = row.shape[0]
     nb = -(-K // CELL_BLOCK)
     pad = nb * CELL_BLOCK - K
