@@ -162,15 +162,12 @@ def reduce_exact(met, rows_of, tile, reduce_dims, arr, options, objective: str):
         return every_cell(met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, objective)
     active = jnp.any(cheap_mgc, axis=1).reshape(-1)  # rows with a cell that can be feasible
     cap = max(1, int(B * ACTIVE_SHARE))
+    solve = lambda idx: _solve(idx, met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, objective)  # noqa: E731
     if cap >= B:
-        return _solve(jnp.arange(B, dtype=jnp.int32), met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, objective)
-    return jax.lax.cond(
-        jnp.sum(active) <= cap,
-        lambda _: _solve(jnp.nonzero(active, size=cap, fill_value=B)[0].astype(jnp.int32), met, cheap_mgc, rows_of,
-                         tile, reduce_dims, arr, options, objective),
-        lambda _: _solve(jnp.arange(B, dtype=jnp.int32), met, cheap_mgc, rows_of, tile, reduce_dims, arr, options,
-                         objective),
-        None)
+        return solve(jnp.arange(B, dtype=jnp.int32))
+    return jax.lax.cond(jnp.sum(active) <= cap,
+                        lambda _: solve(jnp.nonzero(active, size=cap, fill_value=B)[0].astype(jnp.int32)),
+                        lambda _: solve(jnp.arange(B, dtype=jnp.int32)), None)
 
 
 def _first_min(x, pos):

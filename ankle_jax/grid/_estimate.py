@@ -19,7 +19,7 @@ import numpy as np
 from ankle_jax import quantities
 from ankle_jax.errors import InputError
 from ankle_jax.grid._kernels import internal_axes
-from ankle_jax.grid._plan import choose_tile, is_lazy
+from ankle_jax.grid._plan import choose_tile, uses_bounds
 from ankle_jax.grid._spec import SPRING_AXES, GridSpec
 
 #: Bytes of one stored cell: every stored metric (float32; feasible uint8).
@@ -89,7 +89,7 @@ def estimate(spec: GridSpec) -> Estimate:
     configs = int(np.prod(tile))  # spring configurations of one chunk
     chunk_cells = motors * gears * configs
     memory = int(BASE_MEMORY + motors * configs * samples * BYTES_PER_SIGNAL + 3 * chunk_cells * CELL_BYTES)
-    if is_lazy(spec, "fast"):
+    if uses_bounds(spec, "fast"):
         seconds = (cells / gears) * samples * SECONDS_PER_SIGNAL_REDUCED
     else:
         seconds = cells * samples * SECONDS_PER_CELL_SAMPLE + (cells / gears) * samples * SECONDS_PER_SIGNAL

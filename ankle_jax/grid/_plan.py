@@ -120,6 +120,13 @@ def kept_rows(m: dict, tile) -> tuple[jax.Array, jax.Array, tuple]:
 PRUNE_MIN_CELLS = 64
 
 
+def uses_bounds(spec: GridSpec, kernel: str) -> bool:
+    """Whether a sweep's chunks take the reduced argmin by ``_argmin`` (a reduced E_elec sweep with
+    at least PRUNE_MIN_CELLS designs per group) rather than from every cell's peaks."""
+    sizes = {a: len(v) for a, v in internal_axes(spec).items()}
+    return is_lazy(spec, kernel) and int(np.prod([sizes[a] for a in spec.reduce])) >= PRUNE_MIN_CELLS
+
+
 def _lazy_reduced(origin, tile, arr: Arrays, options, reduce, reduce_dims, objective):
     """A reduced E_elec tile by the fast path: the argmin from the closed forms, the peak bounds and
     the candidates checked exactly (``_argmin.reduce_exact``), then every peak of the kept designs."""
@@ -129,11 +136,10 @@ def _lazy_reduced(origin, tile, arr: Arrays, options, reduce, reduce_dims, objec
     best, _ = reduce_exact(met, rows_of, tile, reduce_dims, arr, options, objective)
     later = ("peak_current_ratio", "voltage_ratio", "feasible", "P_elec_peak_W", "E_elec_noregen_J")  # kept cells only
     m = {k: v.reshape(v.shape[:2] + tile) for k, v in met._asdict().items() if k not in later}
-    valid = m.pop("valid")
-    m = with_cell_indices(m, valid.shape)
-    idx = _unravel(best, valid.shape, reduce_dims)
-    m = _take(m, best, reduce_dims)
-    kept_valid = _take({"v": valid}, best, reduce_dims)["v"]
+    shape = m["valid"].shape
+    idx = _unravel(best, shape, reduce_dims)
+    m = _take(with_cell_indices(m, shape), best, reduce_dims)
+    kept_valid = m.pop("valid")
     mi = m["_i0"].reshape(-1)
     row, ig, shape = kept_rows(m, tile)
     kept = rows_of(row.astype(jnp.int32))
@@ -163,8 +169,7 @@ def make_plan(spec: GridSpec, gait: Gait, catalog: Catalog, *, kernel: str = "fa
     objective = spec.objective
     lazy = is_lazy(spec, kernel)
 
-    prune = lazy and int(np.prod([tile[SPRING_AXES.index(a)] if a in SPRING_AXES else len(internal["n"])
-                                  for a in spec.reduce])) >= PRUNE_MIN_CELLS
+    prune = uses_bounds(spec, kernel)
 
     @jax.jit
     def fn(origin):
