@@ -9,7 +9,7 @@ import click
 from ankle_jax import workflows
 from ankle_jax.store import dataset as store
 from ankle_jax._json import jsonable
-from ankle_jax.cli._options import phase, write_json
+from ankle_jax.cli._options import phase, progress_bar, write_json
 
 
 def design_text(r) -> str:
@@ -32,11 +32,28 @@ def metrics_text(r) -> str:
             f"winding {r['winding_temperature_C']:.4g} °C" + bad)
 
 
-def best_drives(paths, by, max_energy, top, json_path) -> None:
+def best_drives(paths, by, max_energy, top, json_path, condition=None) -> None:
     out = []
     for p in paths:
-        with phase(f"best: {p} re-evaluated in float64"):
-            res = workflows.drive_best(p, by=by, max_energy=max_energy, top=top)
+        if condition is None:
+            with phase(f"best: {p} re-evaluated in float64"):
+                res = workflows.drive_best(p, by=by, max_energy=max_energy, top=top)
+        else:  # a sweep over the condition alone: a progress bar, as a sweep has, once the inputs are accepted
+            bar: dict = {}
+
+            def progress(done, total):
+                if not bar:
+                    bar["ctx"], bar["cb"] = progress_bar(f"best: {p}'s drives over {condition} alone", total, False,
+                                                         unit="designs")
+                    bar["ctx"].__enter__()
+                bar["cb"](done, total)
+
+            try:
+                res = workflows.drive_best(p, by=by, max_energy=max_energy, top=top, condition=condition,
+                                           progress=progress)
+            finally:
+                if bar:
+                    bar["ctx"].__exit__(None, None, None)
         out.append(res)
         day = res.answers.get("least_system_mass", 0) != 0  # a file over a gait set
         cap = f" under {max_energy:g} J per {'day' if day else 'stride'}" if max_energy is not None else ""
@@ -51,8 +68,26 @@ def best_drives(paths, by, max_energy, top, json_path) -> None:
         for k, r in res.answers.items():
             if r is not None:
                 click.echo(f"  {names[k]}: {design_text(r)}  {metrics_text(r)}")
+        if res.condition is not None:
+            _echo_alone(res.condition)
     if json_path:
         write_json(json_path, {"drive_files": jsonable([r.as_dict() for r in out])})
+
+
+def _echo_alone(c) -> None:
+    """The drive best for one condition alone, over the day."""
+    name, r = c["condition"], c["best"]
+    if r is None:
+        click.echo(f"  best for {name} alone: no drive of the file is feasible in {name} ({c['drives']} swept again)")
+        return
+    click.echo(f"  best for {name} alone ({c['drives']} drives swept again over {name}, {c['seconds']:.0f} s): "
+               f"{design_text(r)}  E {r['alone']['E_elec_J']:.4g} J per {name} stride; over the day: {metrics_text(r)}")
+    if "costs_on_day_J" in c:
+        d = c["costs_on_day_J"]
+        click.echo(f"  designing for {name} alone costs {d / 3600:+.3g} Wh/day on the day")
+    else:
+        click.echo(f"  the best drive for {name} alone is NOT feasible on the day "
+                   f"(binding {r['binding_condition']}, {r['binding_constraint']})")
 
 
 def pareto_drives(path, objectives, limit, json_path) -> None:

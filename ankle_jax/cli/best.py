@@ -64,13 +64,14 @@ def _clean(x):
 @click.option("--top", type=int, default=5, show_default=True, help="At most this many distinct designs per motor.")
 @click.option("--json", "json_path", type=click.Path(), help="Write the designs as JSON here.")
 @click.option("--condition", default=None,
-              help="Gait-set cubes: the condition to compare the day's best with (default the heaviest-weighted).")
+              help="Gait-set cubes: the condition to compare the day's best with (default the heaviest-weighted). "
+                   "Drive files over a day: sweep the file's drives again over this condition alone and compare.")
 @click.option("--by", default=None,
               help=f"Drive files: rank drives by {' or '.join(workflows.DRIVE_BY)} (default E_elec_J).")
 @click.option("--max-energy", type=float, default=None,
               help="Drive files: only designs with E_elec ≤ this, J per stride, or J per day for a drive file "
                    "over a gait set ('lightest drive under X J').")
-@flags({"top": "--top", "by": "--by", "max_energy": "--max-energy"})
+@flags({"top": "--top", "by": "--by", "max_energy": "--max-energy", "condition": "--condition"})
 def best_cmd(cubes, top, json_path, condition=None, by=None, max_energy=None):
     """Top distinct feasible designs per topology and motor, re-scored in float64, with a recommendation.
 
@@ -81,7 +82,7 @@ def best_cmd(cubes, top, json_path, condition=None, by=None, max_energy=None):
     if any(k in ("drive", "drive-1") for k in kinds):
         if not all(k in ("drive", "drive-1") for k in kinds):
             raise InputError("cubes", "drive files and other cubes cannot be mixed in one call")
-        return best_drives(cubes, by or "E_elec_J", max_energy, top, json_path)
+        return best_drives(cubes, by or "E_elec_J", max_energy, top, json_path, condition)
     if by is not None or max_energy is not None:
         raise InputError("--by" if by is not None else "--max-energy",
                          f"only for drive files, and {cubes[0]} is not a drive file (ankle-jax drives SPEC -o FILE.h5)")

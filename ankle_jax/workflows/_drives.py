@@ -216,6 +216,7 @@ class DriveBest:
     feasible_cells: int
     rows: list
     answers: dict
+    condition: dict | None = None  # over a set, with ``condition``: ``best_for_condition``'s answer
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -300,14 +301,23 @@ def answer_cells(view: dict, ok=None) -> dict:
     return cells
 
 
-def drive_best(path, *, by: str = "E_elec_J", max_energy: float | None = None, top: int = 10) -> DriveBest:
+def drive_best(path, *, by: str = "E_elec_J", max_energy: float | None = None, top: int = 10,
+               condition: str | None = None, progress=None) -> DriveBest:
     """Each drive's best stored cell by ``by`` (feasible, its energy ≤ ``max_energy`` when given: J
     per stride, or J per day for a file over a gait set), the ``top`` best drives re-evaluated in
     float64, and the answers a designer asks: the lowest-energy drive, the lightest, the lightest
-    under ``max_energy``, and over a set the least system mass (actuator + the day's battery)."""
+    under ``max_energy``, and over a set the least system mass (actuator + the day's battery).
+
+    ``condition`` (a file over a set only): also the drive best for that condition alone and what
+    it costs on the day (``best_for_condition``; ``progress`` as ``drive_sweep.sweep_drives``'s)."""
     ds, meta = _stored(path)
     v = _view(ds)
     unit = "J per day" if v["many"] else "J per stride"
+    if condition is not None and not v["many"]:
+        raise InputError("condition", f"{path} was swept over one gait, not a gait set: there is no condition to "
+                                      "compare the day's best with")
+    if condition is not None and condition not in meta["weights"]:
+        raise InputError("condition", f"{condition!r} is not a condition of {path} ({', '.join(meta['weights'])})")
     if by not in DRIVE_BY and not (v["many"] and by == "system_mass_kg"):
         raise InputError("by", f"one of {', '.join(DRIVE_BY + (('system_mass_kg',) if v['many'] else ()))}, "
                                f"got {by!r}")
@@ -332,8 +342,50 @@ def drive_best(path, *, by: str = "E_elec_J", max_energy: float | None = None, t
     rows = [_row(path, ds, meta, np.unravel_index(d * K + arg[d], v["shape"]), ctx) for d in order]
     answers = {name: _row(path, ds, meta, np.unravel_index(cell, v["shape"]), ctx) if cell is not None else None
                for name, cell in answer_cells(v, ok if max_energy is not None else None).items()}
+    alone = None
+    if condition is not None:
+        alone = best_for_condition(path, condition, ctx, progress=progress)
+        day = answers["lowest_energy"]
+        if alone["best"] is not None and alone["best"]["feasible"] == 1.0:
+            alone["costs_on_day_J"] = alone["best"]["E_elec_weighted_J"] - day["E_elec_weighted_J"]
     return DriveBest(str(path), meta["objective"], by, max_energy, ds.sizes["drive"], ds.sizes["stage_ratio"],
-                     int(feas.sum()), rows, answers)
+                     int(feas.sum()), rows, answers, alone)
+
+
+def best_for_condition(path, condition: str, context=None, *, progress=None) -> dict:
+    """The drive best for one condition of a day's drive file alone, and what it costs on the day.
+
+    The day's file keeps each (drive, stage ratio)'s designs for the day, not for one condition;
+    so the file's drives, stage ratios, springs, model and stage efficiency are swept again over
+    that condition's stride alone (``drive_sweep.sweep_drives``, the argmin of its E_elec per
+    stride, no cap: the file's cap is per day). The winner is re-evaluated in float64 over the
+    day (``evaluate_row`` over the set: feasible all day or not, the binding condition, Wh/day).
+    Returns ``condition``, ``drives`` swept, ``seconds``, ``best`` (that row, with ``E_elec_J``
+    and ``feasible`` in the condition alone under ``alone``; None where no drive is feasible in it);
+    ``drive_best`` adds ``costs_on_day_J`` where that design is feasible all day: its J/day beyond
+    the day's lowest-energy design.
+    """
+    cat, gait_set, options = context or _context(path)
+    meta = store.meta(path)
+    ds = store.open_dataset(path, variables=["best_config"])
+    configs = {k: ds[f"spring_{k}"].values for k in _SPRINGS}
+    pairs = tuple((str(m), _gearbox_key(str(g))) for m, g in zip(ds.motor.values, ds.gearbox.values))
+    stage, eff = ds.stage_ratio.values, meta.get("stage_efficiency", 1.0)
+    one = gait_set.conditions[list(gait_set.names).index(condition)].gait
+    res = drive_sweep.sweep_drives(cat, pairs, stage, configs, one, options, objective="E_elec_J",
+                                   stage_efficiency=eff, progress=progress)
+    s_best, c_best, v_best = res.per_drive()
+    out = {"condition": condition, "drives": len(pairs), "seconds": res.seconds, "best": None}
+    if not np.isfinite(v_best).any():
+        return out
+    d = int(np.argmin(v_best))
+    (mk, gk), r_s = pairs[d], float(stage[s_best[d]])
+    springs = {k: float(configs[k][c_best[d]]) for k in _SPRINGS}
+    row = evaluate_row(cat, mk, gk, r_s, springs, gait_set, options, stage_efficiency=eff)
+    alone = evaluate_row(cat, mk, gk, r_s, springs, one, options, stage_efficiency=eff)
+    out["best"] = {"drive": f"{mk}+{gk}", **row, "alone": {"E_elec_J": alone["E_elec_J"],
+                                                           "feasible": alone["feasible"]}}
+    return out
 
 
 def _parse_drive_objectives(spec: str, ds) -> tuple[tuple[str, ...], tuple[str, ...]]:

@@ -157,6 +157,8 @@ def test_drive_file_errors_are_one_line(drive_file, run_cli, tmp_path):
     assert r.one_line_error("--objective"), r.output
     r = run_cli("pareto", path, "--objectives", "E_elec_J,colour")
     assert r.one_line_error("--objectives", "colour"), r.output
+    r = run_cli("best", path, "--condition", "natural")  # one gait: no condition to compare with
+    assert r.one_line_error("--condition", "one gait"), r.output
     with pytest.raises(aj.InputError, match="not a drive file"):
         aj.drive_best(spec)
     bad = tmp_path / "nofolder" / "x.h5"

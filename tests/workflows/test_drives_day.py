@@ -122,3 +122,52 @@ def test_the_days_answers(day_file, run_cli, tmp_path):
     assert r.exit_code == 0, r.output
     r = run_cli("refine", path, "--objective", "actuator_mass_kg")  # refined for the day's energy alone
     assert r.one_line_error("--objective", "does not apply")
+
+
+def test_best_for_one_condition_alone_and_what_it_costs_on_the_day(day_file):
+    """The day's file keeps designs for the day; the best for one condition alone is swept again and
+    must be the float64 brute force over that condition's stride, then re-evaluated over the day."""
+    from ankle_jax import workflows
+    from ankle_jax.physics import model
+    from drives_oracle import _batch
+
+    path, spec = day_file
+    s = space.SweepSpec.load(spec)
+    cat, gs = mgdb.load(s.drive.catalog), s.conditions.load_set()
+    pairs, stage, configs = s.drive.select(cat), s.drive.stage_ratio, s.drive.configs
+    nat = gs.conditions[0].gait
+    best = (np.inf, None)
+    import ankle_jax as aj
+    with aj.float64():
+        for mk, gk in pairs:
+            m, g = cat.drive(mk, gk)
+            for st in stage:
+                des = model.Design.make(np.full(len(configs["k_s"]), float(g.gearbox_ratio) * st), **configs)
+                met, _ = _batch(des, m, g, nat, s.options)
+                e = np.where(np.asarray(met.feasible), np.asarray(met.E_elec_J), np.inf)
+                if e.min() < best[0]:
+                    best = (float(e.min()), f"{mk}+{gk}")
+    res = workflows.drive_best(path, condition="natural")
+    alone = res.condition
+    assert alone["condition"] == "natural" and alone["drives"] == len(pairs)
+    b = alone["best"]
+    assert b["drive"] == best[1] and b["alone"]["feasible"] == 1.0
+    assert b["alone"]["E_elec_J"] == pytest.approx(best[0], rel=1e-9)
+    assert set(b["conditions"]) == {"natural", "slow"}  # re-evaluated over the day
+    assert b["conditions"]["natural"]["E_elec_J"] == pytest.approx(best[0], rel=1e-9)
+    if b["feasible"] == 1.0:  # it cannot beat the day's best on the day
+        assert alone["costs_on_day_J"] >= -1e-9 * b["E_elec_weighted_J"]
+    else:
+        assert "costs_on_day_J" not in alone
+    with pytest.raises(aj.InputError, match="'stairs' is not a condition"):
+        workflows.drive_best(path, condition="stairs")
+
+
+def test_best_for_one_condition_cli(day_file, run_cli):
+    path, _ = day_file
+    r = run_cli("best", path, "--condition", "slow")
+    assert r.exit_code == 0, r.output
+    assert "best for slow alone (" in r.output and "drives swept again over slow" in r.output
+    assert "designing for slow alone costs" in r.output or "NOT feasible on the day" in r.output
+    r = run_cli("best", path, "--condition", "stairs")
+    assert r.one_line_error("--condition", "natural, slow"), r.output
