@@ -261,7 +261,8 @@ def _view(ds) -> dict:
 
 
 def _row(path, ds, meta, at, context) -> dict:
-    """One stored cell re-evaluated in float64 (over every condition of a set), with what was stored."""
+    """One stored cell re-evaluated in float64 (over every condition of a set), with what was stored
+    and its limit and edge flags (``_flags``)."""
     cat, gait, options = context
     at = tuple(int(i) for i in at)
     d, s = at[0], at[1]
@@ -271,7 +272,39 @@ def _row(path, ds, meta, at, context) -> dict:
     names = ("E_elec_weighted_J", "actuator_mass_day_kg") if "condition" in ds.dims else ("E_elec_J",
                                                                                            "actuator_mass_kg")
     return {"drive": str(ds.drive.values[d]), **({"front_point": at[2]} if len(at) > 2 else {}), **row,
-            "stored": {k: float(ds[k].values[at]) for k in names}}
+            "stored": {k: float(ds[k].values[at]) for k in names}, **_flags(ds, row, options)}
+
+
+def _flags(ds, row: dict, options: model.ModelOptions) -> dict:
+    """A drive row's flags, as ``best``'s on a grid: ``at_limit`` (the constraint ratios ≥
+    ``LIMIT_RATIO``, over a set with the condition where the largest is, the gearbox's and, with
+    ``thermal_limit``, the winding's included) and ``at_edge`` ('axis low|high' on the first or last
+    value of the stage ratio or a spring axis swept with more than one value)."""
+    from ankle_jax.workflows._best import LIMIT_RATIO
+
+    names = [*quantities.CONSTRAINTS, *quantities.DRIVE_CONSTRAINTS]
+    if not options.thermal_limit:
+        names.remove("winding_temperature_ratio")  # no constraint then; metrics_text flags it apart
+    per = row.get("conditions") or {"": row}
+    limits = []
+    for k in names:
+        vals = {c: m.get(k, math.nan) for c, m in per.items()}
+        c = max(vals, key=lambda c: -math.inf if math.isnan(vals[c]) else vals[c])
+        if vals[c] >= LIMIT_RATIO:
+            limits.append(f"{k} ({c})" if c else k)
+    edges = []
+    axes = {"stage_ratio": ds.stage_ratio.values, **{k: ds[f"spring_{k}"].values for k in _SPRINGS}}
+    for a, vals in axes.items():
+        finite = np.unique(np.asarray(vals, np.float64))
+        finite = finite[np.isfinite(finite)]
+        v = row[a]
+        if finite.size < 2 or not math.isfinite(v):
+            continue
+        if v == finite[0]:
+            edges.append(f"{a} low")
+        elif v == finite[-1]:
+            edges.append(f"{a} high")
+    return {"at_limit": limits, "at_edge": edges}
 
 
 def _context(path):

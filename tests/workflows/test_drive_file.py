@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import ankle_jax as aj
+from ankle_jax import workflows
 from ankle_jax.store import dataset as store
 from ankle_jax.physics import mgdb, model
 from ankle_jax._json import dumps
@@ -177,3 +178,21 @@ def test_answers_among_equal_values_take_the_better_other_objective():
     cells = answer_cells(view, ok=np.array([True, True, False, False]))
     assert cells == {"lowest_energy": 2, "lightest": 2, "lightest_under": 1, "least_system_mass": 1}
     assert answer_cells({**view, "feasible": np.zeros(4, bool)}, ok=np.zeros(4, bool))["lightest"] is None
+
+
+def test_best_rows_flag_limits_and_edges_the_stage_ratio_included(drive_file, run_cli):
+    """Every row's flags from its own float64 ratios and the spec's axes (k_s's rigid value is no edge;
+    theta_eq_deg has one value: no edge), and the CLI shows them."""
+    path = drive_file[0]
+    axes = {"stage_ratio": [1.0, 2.0, 3.5, 6.0, 10.0], "k_s": [400.0], "k_p": [0.0, 200.0, 400.0]}
+    res = aj.drive_best(path, by="actuator_mass_kg", top=20)
+    rows = res.rows + [r for r in res.answers.values() if r is not None]
+    for r in rows:
+        want = [f"{a} {'low' if r[a] == v[0] else 'high'}" for a, v in axes.items()
+                if len(v) > 1 and r[a] in (v[0], v[-1])]
+        assert r["at_edge"] == want
+        names = [*aj.quantities.CONSTRAINTS, "gearbox_torque_ratio", "gearbox_peak_torque_ratio"]
+        assert r["at_limit"] == [k for k in names if r[k] >= workflows.LIMIT_RATIO]
+    assert any(r["at_edge"] for r in rows)  # the lightest designs sit on the small stage ratios or k_p = 0
+    r = run_cli("best", path, "--by", "actuator_mass_kg")
+    assert r.exit_code == 0 and "edge: " in r.output, r.output
