@@ -75,6 +75,12 @@ def best_drives(paths, by, max_energy, top, json_path, condition=None) -> None:
                 click.echo(f"  {names[k]}: {design_text(r)}  {metrics_text(r)}")
         if res.condition is not None:
             _echo_alone(res.condition)
+        if res.closest:
+            click.echo(f"  none feasible; the least overloaded (largest limit ratio, of {res.closest_note}):")
+            for i, r in enumerate(res.closest, 1):
+                where = f" in {r['binding_condition']}" if "conditions" in r else ""
+                click.echo(f"  {i:<2d} {design_text(r)}  {r['binding_constraint']} {r['worst_ratio']:.3g}x{where}  "
+                           f"{metrics_text(r)}")
     if json_path:
         write_json(json_path, {"drive_files": jsonable([r.as_dict() for r in out])})
 

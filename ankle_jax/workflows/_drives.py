@@ -28,6 +28,12 @@ from ankle_jax._precision import float64
 from ankle_jax.engine.drive_sweep import DriveSweep, evaluate_row
 from ankle_jax.errors import InputError
 
+#: at most this many designs evaluated for the least overloaded where no feasible design is stored
+OVERLOADED_BUDGET = 4096
+#: least overloaded designs listed
+CLOSEST_ROWS = 5
+#: the ratios of a catalog drive's limits (``model.drive_feasible``)
+_LIMITS = (*quantities.CONSTRAINTS, "gearbox_torque_ratio", "gearbox_peak_torque_ratio")
 #: What ``best --by`` and ``refine --objective`` rank drives by.
 DRIVE_BY = ("E_elec_J", "actuator_mass_kg")
 DEFAULT_DRIVE_OBJECTIVES = ("E_elec_J", "actuator_mass_kg")
@@ -217,6 +223,8 @@ class DriveBest:
     rows: list
     answers: dict
     condition: dict | None = None  # over a set, with ``condition``: ``best_for_condition``'s answer
+    closest: list = dataclasses.field(default_factory=list)  # nothing feasible: the least overloaded designs
+    closest_note: str = ""  # which designs ``closest`` was chosen from
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -334,6 +342,59 @@ def answer_cells(view: dict, ok=None) -> dict:
     return cells
 
 
+def _least_overloaded(ds, meta, cat, gait, options) -> tuple[list, str]:
+    """The CLOSEST_ROWS designs with the smallest largest limit ratio (over the conditions of a set)
+    among every swept design, or an even sample of OVERLOADED_BUDGET of them, float64."""
+    D, S, C = ds.sizes["drive"], ds.sizes["stage_ratio"], ds.sizes["config"]
+    total = D * S * C
+    step = max(1, math.ceil(total / OVERLOADED_BUDGET))
+    flat = np.arange(0, total, step)
+    d, s, c = np.unravel_index(flat, (D, S, C))
+    group = d * S + s
+    first = np.searchsorted(group, group)  # flat is sorted: each (drive, stage) group is contiguous
+    j = np.arange(len(flat)) - first
+    which = np.full((D, S, int(j.max()) + 1), -1, np.int64)
+    which[d, s, j] = c
+    pairs = [(str(m), gearbox_key(str(g))) for m, g in zip(ds.motor.values, ds.gearbox.values)]
+    configs = {k: np.asarray(ds[f"spring_{k}"].values, np.float64) for k in ("k_s", "k_p", "theta_eq_deg")}
+    stage = np.asarray(ds.stage_ratio.values, np.float64)
+    eff = float(meta.get("stage_efficiency", 1.0))
+    cells = drive_sweep.block_cells(cat, pairs, stage, configs, which, gait, options, stage_efficiency=eff)
+    ratios = {k: np.asarray(cells[k], np.float64) for k in _LIMITS}
+    if options.thermal_limit:  # as drive_feasible: the winding temperature in place of the RMS limit where known
+        heat = np.asarray(cells["winding_temperature_ratio"], np.float64)
+        ratios["rms_torque_ratio"] = np.where(np.isnan(heat), ratios["rms_torque_ratio"], heat)
+    stack = np.stack(list(ratios.values()))  # (limit, [condition,] D, S, F)
+    stack = np.where(np.isnan(stack), np.inf, stack)
+    worst = stack.max(axis=0)
+    if "condition" in ds.dims:
+        worst = worst.max(axis=0)
+    worst = np.where(which >= 0, worst, np.inf)
+    order = np.argsort(worst, axis=None, kind="stable")[:CLOSEST_ROWS]
+    names = list(ratios)
+    rows = []
+    for flat_at in order:
+        at = np.unravel_index(int(flat_at), worst.shape)
+        if not np.isfinite(worst[at]):
+            break
+        cfg = int(which[at])
+        springs = {k: float(v[cfg]) for k, v in configs.items()}
+        dd = int(at[0])
+        row = drive_sweep.evaluate_row(cat, pairs[dd][0], pairs[dd][1], float(stage[at[1]]), springs, gait, options,
+                                       stage_efficiency=eff)
+        per = stack[(slice(None), slice(None), *at)] if "condition" in ds.dims else stack[(slice(None), *at)]
+        if "condition" in ds.dims:
+            cond = int(np.argmax(per.max(axis=0)))
+            row["binding_condition"] = str(ds.condition.values[cond])
+            per = per[:, cond]
+        row["binding_constraint"] = names[int(np.argmax(per))]
+        row["worst_ratio"] = float(worst[at])
+        rows.append({"drive": str(ds.drive.values[dd]), **row})
+    what = (f"every one of the {total:,} designs swept" if step == 1 else
+            f"an even sample of {len(flat):,} of the {total:,} designs swept (one in {step})")
+    return rows, what
+
+
 def drive_best(path, *, by: str = "E_elec_J", max_energy: float | None = None, top: int = 10,
                condition: str | None = None, progress=None) -> DriveBest:
     """Each drive's best stored cell by ``by`` (feasible, its energy ≤ ``max_energy`` when given: J
@@ -359,8 +420,15 @@ def drive_best(path, *, by: str = "E_elec_J", max_energy: float | None = None, t
     if max_energy is not None and not max_energy > 0:
         raise InputError("max_energy", f"must be > 0 {unit}, got {max_energy}")
     feas, energy = v["feasible"], v["energy"]
-    if not feas.any():
-        raise InputError("cube", f"{path}: no feasible design stored ({ds.sizes['drive']} drives)")
+    if not feas.any():  # the least overloaded of the swept designs instead, as on every kind of cube
+        if condition is not None or max_energy is not None:
+            raise InputError("condition" if condition is not None else "max_energy",
+                             f"{path}: no feasible design stored ({ds.sizes['drive']} drives) to compare with")
+        ds = ds.drop_vars(list(ds.data_vars))
+        cat, gait, options = _context(path)
+        closest, note = _least_overloaded(ds, meta, cat, gait, options)
+        return DriveBest(str(path), meta["objective"], by, max_energy, ds.sizes["drive"], ds.sizes["stage_ratio"], 0,
+                         [], {}, None, closest, note)
     ok = feas & (energy <= max_energy) if max_energy is not None else feas
     if not ok.any():
         raise InputError("max_energy", f"no feasible stored design under {max_energy:g} {unit} in {path} "
@@ -402,7 +470,7 @@ def best_for_condition(path, condition: str, context=None, *, progress=None) -> 
     meta = store.meta(path)
     ds = store.open_dataset(path, variables=["best_config"])
     configs = {k: ds[f"spring_{k}"].values for k in _SPRINGS}
-    pairs = tuple((str(m), _gearbox_key(str(g))) for m, g in zip(ds.motor.values, ds.gearbox.values))
+    pairs = tuple((str(m), gearbox_key(str(g))) for m, g in zip(ds.motor.values, ds.gearbox.values))
     stage, eff = ds.stage_ratio.values, meta.get("stage_efficiency", 1.0)
     one = gait_set.conditions[list(gait_set.names).index(condition)].gait
     res = drive_sweep.sweep_drives(cat, pairs, stage, configs, one, options, objective="E_elec_J",
@@ -558,8 +626,9 @@ def refine_drives(path, *, top: int = 3, objective: str = "E_elec_J", max_energy
     return out
 
 
-def _gearbox_key(key: str):
-    return None if key == "None" else key  # a drive without a gearbox is stored as "None"
+def gearbox_key(key: str):
+    """A stored gearbox key as the catalog's: a drive without a gearbox is stored as "None" (or "")."""
+    return None if key in ("", "None") else key
 
 
 def _day_box(ds, start: dict, r_g: float):
@@ -611,7 +680,7 @@ def _refine_day(path, ds, meta, *, top, objective, max_energy, bounds, iteration
     cat, gs, model_options = _context(path)
     eff = meta.get("stage_efficiency", 1.0)
     cap = math.inf if max_energy is None else max_energy
-    pairs = [(r["motor"], _gearbox_key(r["gearbox"])) for r in best.rows]
+    pairs = [(r["motor"], gearbox_key(r["gearbox"])) for r in best.rows]
     motors, gearing = cat.drives(pairs, stage_efficiency=eff)
     boxes, masks, stages = zip(*(_day_box(ds, r, float(g)) for r, g in zip(best.rows, gearing.gearbox_ratio)))
     starts = model.Design.make(np.array([r["n"] for r in best.rows]),

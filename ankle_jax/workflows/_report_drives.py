@@ -4,9 +4,9 @@ set, argmin or fronts kept: gathered in one pass over the drive workflows (no dr
 The answers are ``drive_best``'s and the front ``drive_pareto``'s, as ``best`` and ``pareto``
 give them; the binding map counts the stored ``binding_condition`` of the feasible cells; the
 stride curves of the recommended design are the explorer's float64 ``_curves`` (paper eqs. 1–7).
-A drive file keeps only feasible optima, so where none is feasible the least overloaded designs
-are evaluated here: every (drive, stage ratio, spring configuration) swept, or an even sample of
-``OVERLOADED_BUDGET`` of them, by ``drive_sweep.block_cells`` in float64.
+A drive file keeps only feasible optima, so where none is feasible ``drive_best`` answers the
+least overloaded designs of every (drive, stage ratio, spring configuration) swept (or an even
+sample), as ``best`` does.
 """
 
 from __future__ import annotations
@@ -17,23 +17,15 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ankle_jax import quantities
-from ankle_jax.engine import drive_sweep
 from ankle_jax.errors import InputError
 from ankle_jax.store import dataset as store
 from ankle_jax.workflows._drives import (DriveBest, _parse_drive_objectives, _stored, _view, default_objectives,
-                                         drive_best, drive_pareto)
+                                         drive_best, drive_pareto, gearbox_key)
 from ankle_jax.workflows._explore import _curves
 from ankle_jax.workflows._report import BACKGROUND_POINTS
 
-#: at most this many designs evaluated for the least overloaded where no feasible design is stored
-OVERLOADED_BUDGET = 4096
-#: least overloaded designs listed
-CLOSEST_ROWS = 5
 #: drives listed in the binding map (those with the most feasible cells)
 BINDING_DRIVES = 40
-#: the ratios of a catalog drive's limits (``model.drive_feasible``)
-_LIMITS = (*quantities.CONSTRAINTS, "gearbox_torque_ratio", "gearbox_peak_torque_ratio")
 
 
 class DriveReportContents(NamedTuple):
@@ -54,10 +46,6 @@ class DriveReportContents(NamedTuple):
     curves: dict | None  # ``_curves``'s dict of it, one entry per condition
     closest: list  # nothing feasible: the least overloaded designs (float64 rows + worst_ratio, binding_constraint)
     closest_note: str  # which designs ``closest`` was chosen from
-
-
-def _drive_pair(motor: str, gearbox: str) -> tuple[str, str | None]:
-    return motor, None if gearbox in ("", "None") else gearbox
 
 
 def _swept(ds, meta, gait) -> dict:
@@ -120,59 +108,6 @@ def _binding(path, ds, v, names) -> dict:
             "drives_with_feasible": len(order)}
 
 
-def _least_overloaded(ds, meta, cat, gait, options) -> tuple[list, str]:
-    """The CLOSEST_ROWS designs with the smallest largest limit ratio (over the conditions of a set)
-    among every swept design, or an even sample of OVERLOADED_BUDGET of them, float64."""
-    D, S, C = ds.sizes["drive"], ds.sizes["stage_ratio"], ds.sizes["config"]
-    total = D * S * C
-    step = max(1, math.ceil(total / OVERLOADED_BUDGET))
-    flat = np.arange(0, total, step)
-    d, s, c = np.unravel_index(flat, (D, S, C))
-    group = d * S + s
-    first = np.searchsorted(group, group)  # flat is sorted: each (drive, stage) group is contiguous
-    j = np.arange(len(flat)) - first
-    which = np.full((D, S, int(j.max()) + 1), -1, np.int64)
-    which[d, s, j] = c
-    pairs = [_drive_pair(str(m), str(g)) for m, g in zip(ds.motor.values, ds.gearbox.values)]
-    configs = {k: np.asarray(ds[f"spring_{k}"].values, np.float64) for k in ("k_s", "k_p", "theta_eq_deg")}
-    stage = np.asarray(ds.stage_ratio.values, np.float64)
-    eff = float(meta.get("stage_efficiency", 1.0))
-    cells = drive_sweep.block_cells(cat, pairs, stage, configs, which, gait, options, stage_efficiency=eff)
-    ratios = {k: np.asarray(cells[k], np.float64) for k in _LIMITS}
-    if options.thermal_limit:  # as drive_feasible: the winding temperature in place of the RMS limit where known
-        heat = np.asarray(cells["winding_temperature_ratio"], np.float64)
-        ratios["rms_torque_ratio"] = np.where(np.isnan(heat), ratios["rms_torque_ratio"], heat)
-    stack = np.stack(list(ratios.values()))  # (limit, [condition,] D, S, F)
-    stack = np.where(np.isnan(stack), np.inf, stack)
-    worst = stack.max(axis=0)
-    if "condition" in ds.dims:
-        worst = worst.max(axis=0)
-    worst = np.where(which >= 0, worst, np.inf)
-    order = np.argsort(worst, axis=None, kind="stable")[:CLOSEST_ROWS]
-    names = list(ratios)
-    rows = []
-    for flat_at in order:
-        at = np.unravel_index(int(flat_at), worst.shape)
-        if not np.isfinite(worst[at]):
-            break
-        cfg = int(which[at])
-        springs = {k: float(v[cfg]) for k, v in configs.items()}
-        dd = int(at[0])
-        row = drive_sweep.evaluate_row(cat, pairs[dd][0], pairs[dd][1], float(stage[at[1]]), springs, gait, options,
-                                       stage_efficiency=eff)
-        per = stack[(slice(None), slice(None), *at)] if "condition" in ds.dims else stack[(slice(None), *at)]
-        if "condition" in ds.dims:
-            cond = int(np.argmax(per.max(axis=0)))
-            row["binding_condition"] = str(ds.condition.values[cond])
-            per = per[:, cond]
-        row["binding_constraint"] = names[int(np.argmax(per))]
-        row["worst_ratio"] = float(worst[at])
-        rows.append({"drive": str(ds.drive.values[dd]), **row})
-    what = (f"every one of the {total:,} designs swept" if step == 1 else
-            f"an even sample of {len(flat):,} of the {total:,} designs swept (one in {step})")
-    return rows, what
-
-
 def drive_report_contents(path, *, objectives: str | None = None, top: int = 5) -> DriveReportContents:
     """The answers, front, binding map, curves and sweep description of a drive file.
 
@@ -197,17 +132,17 @@ def drive_report_contents(path, *, objectives: str | None = None, top: int = 5) 
     binding = _binding(path, ds, v, gait.names) if many and feasible else None
     ds = ds.drop_vars(list(ds.data_vars))  # the coordinates only: drive_pareto and drive_best read the cells again
     del v
+    res = drive_best(path, top=top)  # where nothing is feasible: the least overloaded designs
+    closest, note = res.closest, res.closest_note
     if feasible:
-        front = drive_pareto(path, spec)
-        best = drive_best(path, top=top)
-        rec, rec_as, closest, note = best.answers["lowest_energy"], "lowest energy", [], ""
+        front, best = drive_pareto(path, spec), res
+        rec, rec_as = best.answers["lowest_energy"], "lowest energy"
     else:
         front, best = None, None
-        closest, note = _least_overloaded(ds, meta, cat, gait, options)
         rec, rec_as = (closest[0], "least overloaded") if closest else (None, "")
     curves = None
     if rec is not None:
-        motors, _ = cat.drives([_drive_pair(rec["motor"], rec["gearbox"])],
+        motors, _ = cat.drives([(rec["motor"], gearbox_key(rec["gearbox"]))],
                                stage_efficiency=float(meta.get("stage_efficiency", 1.0)))
         limit = np.minimum(np.asarray(motors.current_max), options.driver_current)
         axes = {k: np.asarray([rec[k]], np.float64) for k in ("n", "k_s", "k_p", "theta_eq_deg")}

@@ -3,6 +3,7 @@ kept), and where nothing is feasible; the page's sections follow the file, its v
 ``drive_best``'s and ``drive_pareto``'s, its figures are labelled from the registry, and it renders
 in headless Chromium without a console error."""
 
+import json
 import re
 import shutil
 from pathlib import Path
@@ -190,10 +191,26 @@ def test_nothing_feasible_says_so_and_shows_the_least_overloaded(files, name):
         _local_files(page, out)
 
 
-def test_least_overloaded_of_a_sample_says_so(files, monkeypatch):
-    from ankle_jax.workflows import _report_drives
+@pytest.mark.parametrize("name", ["none", "none_day"])
+def test_best_on_a_drive_file_with_nothing_feasible_answers_the_least_overloaded(files, name, run_cli, tmp_path):
+    """As on a grid or a set cube: not an error, the least overloaded designs, said to be infeasible."""
+    path = files[name][0]
+    out = tmp_path / "b.json"
+    r = run_cli("best", path, "--json", out)
+    assert r.exit_code == 0, r.output
+    assert "none feasible; the least overloaded" in r.output and "every one of the 108 designs swept" in r.output
+    doc = json.loads(out.read_text())["drive_files"][0]
+    rc = workflows.drive_report_contents(path)
+    assert [c["worst_ratio"] for c in doc["closest"]] == pytest.approx([c["worst_ratio"] for c in rc.closest])
+    assert doc["rows"] == [] and doc["feasible_cells"] == 0
+    r = run_cli("best", path, "--max-energy", "1")
+    assert r.one_line_error("--max-energy", "no feasible design"), r.output
 
-    monkeypatch.setattr(_report_drives, "OVERLOADED_BUDGET", 50)
+
+def test_least_overloaded_of_a_sample_says_so(files, monkeypatch):
+    from ankle_jax.workflows import _drives
+
+    monkeypatch.setattr(_drives, "OVERLOADED_BUDGET", 50)
     rc = workflows.drive_report_contents(files["none"][0])
     assert rc.closest_note == "an even sample of 36 of the 108 designs swept (one in 3)"
     assert len(rc.closest) == 5
