@@ -21,7 +21,7 @@ import numpy as np
 from ankle_jax._data import data_path
 from ankle_jax._precision import in_float64
 from ankle_jax.errors import InputError, InputWarning, quote, read_toml, token
-from ankle_jax.physics.motor import Motor
+from ankle_jax.physics.motor import Gearing, Motor
 from ankle_jax.quantities import RPM_TO_RAD_S
 
 #: TOML field -> (Motor attribute, factor to SI, check, description of the check)
@@ -38,6 +38,14 @@ _FIELDS = {
     "max_current_A": ("current_max", 1.0, "pos"),
     "motor_efficiency": ("eta_m", 1.0, "eff"),
     "gearbox_efficiency": ("eta_tr", 1.0, "eff"),
+}
+#: Optional TOML fields -> (Gearing attribute, check, value when absent): what a paper motor adds as
+#: a drive of the drive engine (``Catalog.drives``). mass_kg: motor + gearbox, kg (absent: 0, the
+#: actuator mass is then the springs' alone); thermal_resistance_K_per_W: winding to ambient
+#: Rth1 + Rth2 (absent: unknown, the RMS limit stays).
+_OPTIONAL = {
+    "mass_kg": ("mass", "nonneg", 0.0),
+    "thermal_resistance_K_per_W": ("thermal_resistance", "pos", math.nan),
 }
 _CHECKS = {
     "pos": (lambda v: v > 0, "must be > 0"),
@@ -60,6 +68,8 @@ PLAUSIBLE = {
     "max_current_A": (0.05, 1000.0),
     "motor_efficiency": (0.3, 1.0),
     "gearbox_efficiency": (0.3, 1.0),
+    "mass_kg": (0.01, 20.0),
+    "thermal_resistance_K_per_W": (0.1, 100.0),
 }
 
 
@@ -99,6 +109,41 @@ class Catalog:
             tuple(self.entries[i] for i in idx),
         )
 
+    def drives(self, pairs, *, stage_efficiency: float = 1.0) -> tuple[Motor, Gearing]:
+        """Stacked ``Motor`` and ``Gearing`` of (motor name, None) pairs, NumPy float64: each paper
+        motor as a drive with an ideal gearbox, the interface of ``mgdb.MgdbCatalog.drives``.
+
+        The motor's own ``gearbox_efficiency`` is its η_tr (eq. 5) and its gearbox inertia its
+        J_tr, as ``model.evaluate`` takes them; the ideal gearbox adds r_g = 1 (so n = the ratio
+        axis itself), no torque limits (inf), stage efficiency ``stage_efficiency`` (1: η_tr
+        unchanged), the thermal resistance of the entry's ``thermal_resistance_K_per_W`` (nan:
+        unknown) and the mass of its ``mass_kg`` (motor + gearbox, kg; 0 where the entry has none,
+        so the actuator mass is the springs' alone).
+        """
+        if isinstance(stage_efficiency, bool) or not (isinstance(stage_efficiency, (int, float))
+                                                      and 0 < stage_efficiency <= 1):
+            raise InputError("stage_efficiency", f"must be in (0, 1], got {stage_efficiency!r}")
+        for m, g in pairs:
+            self[m]  # raises on unknown names
+            if g not in (None, ""):
+                raise InputError("gearbox", f"motor {token(m)} of a motor TOML has an ideal gearbox (none to name), "
+                                            f"got {quote(g)}")
+        idx = np.asarray([self.names.index(m) for m, _ in pairs], dtype=np.int64)
+        motor = jax.tree_util.tree_map(lambda x: np.asarray(x, np.float64)[idx], self.motors)
+        motor = dataclasses.replace(motor, eta_tr=motor.eta_tr * float(stage_efficiency))
+        opt = {attr: np.asarray([float(self.entries[i].get(field, none)) for i in idx], np.float64)
+               for field, (attr, _, none) in _OPTIONAL.items()}
+        ones = np.ones(len(idx))
+        gearing = Gearing(gearbox_ratio=ones, stage_efficiency=ones * float(stage_efficiency),
+                          gearbox_torque_cont=ones * math.inf, gearbox_torque_int=ones * math.inf, **opt)
+        return motor, gearing
+
+    def drive(self, motor_key: str, gearbox_key: str | None = None, *, stage_efficiency: float = 1.0
+              ) -> tuple[Motor, Gearing]:
+        """The ``Motor`` and ``Gearing`` of one paper motor as a drive (``drives``), float64."""
+        motors, gearing = self.drives([(motor_key, gearbox_key)], stage_efficiency=stage_efficiency)
+        return jax.tree_util.tree_map(lambda x: x[0], motors), jax.tree_util.tree_map(lambda x: x[0], gearing)
+
 
 @in_float64
 def motor_from_table(name: str, table: Mapping[str, Any]) -> Motor:
@@ -114,7 +159,16 @@ def motor_from_table(name: str, table: Mapping[str, Any]) -> Motor:
         if not ok(v):
             raise InputError("motor catalog", f"motor {token(name)}: field {field!r} {what}, got {v!r}")
         values[attr] = jnp.asarray(float(v) * factor)
-    unknown = set(table) - set(_FIELDS) - {"part_number", "note"}
+    for field, (_, check, _) in _OPTIONAL.items():
+        if field in table:
+            v = table[field]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise InputError("motor catalog", f"motor {token(name)}: field {field!r} must be a finite number, "
+                                                  f"got {token(repr(v))}")
+            ok, what = _CHECKS[check]
+            if not ok(v):
+                raise InputError("motor catalog", f"motor {token(name)}: field {field!r} {what}, got {v!r}")
+    unknown = set(table) - set(_FIELDS) - set(_OPTIONAL) - {"part_number", "note"}
     if unknown:
         raise InputError("motor catalog", f"motor {token(name)}: unknown field {quote(sorted(unknown)[0])}")
     return Motor(**values)
