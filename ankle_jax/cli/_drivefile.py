@@ -13,9 +13,10 @@ from ankle_jax.cli._options import phase, write_json
 
 
 def design_text(r) -> str:
-    """A drive design in one line: drive, stage ratio, n and springs."""
+    """A drive design in one line: drive, stage ratio, n and springs (a paper motor: n alone)."""
     ks = "rigid" if math.isinf(r["k_s"]) else f"{r['k_s']:.4g}"
-    return (f"{r['drive']}  stage {r['stage_ratio']:.4g} (n {r['n']:.4g})  k_s {ks} k_p {r['k_p']:.4g} "
+    ratio = f"n {r['n']:.4g}" if r.get("gearbox") == "" else f"stage {r['stage_ratio']:.4g} (n {r['n']:.4g})"
+    return (f"{r['drive']}  {ratio}  k_s {ks} k_p {r['k_p']:.4g} "
             f"θ_eq {r['theta_eq_deg']:+.3g}°")
 
 

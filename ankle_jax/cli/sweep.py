@@ -81,6 +81,44 @@ def _drives(config, output, gait_set, mass, overwrite, quiet, force, scheduler, 
                                        scheduler=scheduler, cluster=cluster)
 
 
+def _paper_front(config, output, gait_set, mass, overwrite, quiet, force, scheduler, cluster, given):
+    """A plain or set spec keeping the (energy, mass) front: the paper's motors as ideal-gearbox drives on
+    the drive engine, into a drive file (its ratio axis n; ``workflows.sweep``, the one writer)."""
+    for flag, value in given.items():
+        if value:
+            raise InputError(flag, "does not apply to a kept front (a drive file, written by blocks of one motor)")
+    spec = space.SweepSpec.load(config, gait_set=gait_set, mass=mass)
+    dask = chunk_source(scheduler, cluster)  # checked now, started once the inputs are read
+    if not output:
+        Path(DEFAULT_DIR).mkdir(exist_ok=True)
+        output = Path(DEFAULT_DIR) / f"{Path(config).stem}.h5"
+    grid, conds = spec.grid, spec.conditions
+    many = spec.kind == "set"
+    gs = conds.load_set(force=force) if many else None
+    sources = [c.gait.source for c in gs.conditions] if many else [grid.gait["source"]]
+    check_not_input(output, "output", [*sources, *grid.motors_files,
+                                       *([conds.gait_set or conds.strides] if many else [])])
+    D = len(grid.motors)
+    bar, progress = progress_bar(f"{grid.topology} front ({D} motors) -> {output}", D, quiet, unit="motors")
+    try:
+        with dask as source, bar:
+            res = workflows.sweep(spec, output, overwrite=overwrite, progress=progress, force=force, source=source,
+                                  on_estimate=lambda est: click.echo(f"{output}: estimate {est.summary()}", err=True))
+    except InputError as e:
+        raise InputError("-o" if e.field == "output" else e.field, e.message) from None
+    except workflows.Interrupted as e:
+        click.echo(f"\n{e}", err=True)
+        sys.exit(143 if e.signum == signal.SIGTERM else 130)
+    if res.front_truncated.any():
+        click.echo(f"warning: {int(res.front_truncated.sum())} fronts had more than {spec.front_size} points; their "
+                   "lowest-energy points are kept (raise [reduce] front_size for every point)", err=True)
+    S, C = len(res.stage_ratios), len(res.configs["k_s"])
+    click.echo(f"{output}: {grid.topology}, {D} motors x {S} n x {C} spring configurations"
+               + (f" x {len(gs)} conditions" if many else "") + f", the (energy, mass) front of each motor and n "
+               f"kept ({int((res.front >= 0).sum())} points, {int((res.front[..., 0] >= 0).sum())} of {D * S} "
+               f"(motor, n) with a feasible design); {res.seconds:.1f} s")
+
+
 @click.command("sweep")
 @click.argument("config", required=False, type=click.Path())
 @click.option("-o", "--output", type=click.Path(),
@@ -119,7 +157,11 @@ def sweep_cmd(config, output, topologies, overwrite, quiet, kernel, scheduler, c
         raise InputError("--shards", "only with CONFIG (one sweep, one shard directory)")
     if config is not None and topologies:
         raise InputError("--topology", "only without CONFIG (the config names its topology)")
-    kind = space.SweepSpec.load(config).kind if config is not None else "plain"
+    whole = space.SweepSpec.load(config) if config is not None else None
+    kind = whole.kind if whole is not None else "plain"
+    if whole is not None and whole.drives == "paper" and whole.keep == "front":
+        return _paper_front(config, output, gait_set, mass, overwrite, quiet, force, scheduler, cluster,
+                            {"--shards": shards, "--kernel": kernel != "fast"})
     if kind in ("drives", "drives_set"):
         return _drives(config, output, gait_set, mass, overwrite, quiet, force, scheduler, cluster,
                        {"--shards": shards, "--kernel": kernel != "fast"})

@@ -94,7 +94,9 @@ def _swept_html(rc) -> str:
     facts = [
         ("catalog", f"{s['catalog']}: {s['drives']} drives from {s['motors']} motors and {s['gearboxes']} gearboxes "
                     f"({s['selection']})"),
-        ("stage ratio r_s", _axis(s["stage_ratio"]) + " (n = gearbox ratio × r_s)"),
+        *((("gear ratio n", _axis(s["stage_ratio"]) + " (an ideal gearbox: r_g = 1)"),
+           ("actuator mass", s["actuator_mass"] or "motor mass_kg from the motor TOML + springs"))
+          if s.get("paper") else (("stage ratio r_s", _axis(s["stage_ratio"]) + " (n = gearbox ratio × r_s)"),)),
         *((f"spring axis {quantities.axis_label(k)}", _axis(v)) for k, v in s["springs"].items()),
         ("spring configurations", f"{s['configs']} (the product of the spring axes)"),
         ("sweep pass", f"objective {s['objective']}, energy cap {cap}, final-stage efficiency "

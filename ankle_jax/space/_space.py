@@ -18,6 +18,7 @@ one line naming both: the subject's mass is never silently replaced.
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 from typing import Any
 
@@ -228,8 +229,6 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
                                      and sorted(keep[1:]) == sorted(FRONT)):
             raise InputError("reduce.keep", f"'argmin' or [\"front\", \"{FRONT[0]}\", \"{FRONT[1]}\"], got {keep!r}")
         keep = "front" if keep != "argmin" else keep
-        if keep == "front" and not catalog:
-            raise InputError("reduce.keep", "a front per group is kept by sweeps over catalog drives only (so far)")
         front_size = red.get("front_size", FRONT_SIZE)
         if "front_size" in red and keep != "front":
             raise InputError("reduce.front_size", "only with keep = [\"front\", ...]")
@@ -277,9 +276,17 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
             raise InputError(seen[k], "a cap does not apply to a grid sweep over paper drives yet")
     if "chunk_drives" in doc:
         raise InputError("chunk_drives", "applies to sweeps over catalog drives (a grid's chunks: [run] chunk_cells)")
+    if keep == "front":
+        if metric != "E_elec_J":
+            raise InputError(seen.get("metric", "objective.metric"),
+                             f"the front kept is of {FRONT[0]} (with regeneration) against {FRONT[1]}; "
+                             f"{metric} does not apply to it")
+        if "run" in doc:
+            raise InputError("run", "does not apply to a front over paper drives (a drive file, written by blocks "
+                                    "of one motor)")
     gdoc = {k: doc[k] for k in ("topology", "axes", "model", "run") if k in doc}
     gdoc.update({k: drives[k] for k in ("motors", "motors_files") if k in drives})
-    gdoc.update(regen=metric == "E_elec_J", reduce=red, gait=gait_in)
+    gdoc.update(regen=metric == "E_elec_J", reduce=[] if keep == "front" else red, gait=gait_in)
     if set_src is not None:
         gdoc["gait"] = {k: v for k, v in gait_in.items() if k not in ("source", "stride_time")}
     try:
@@ -287,7 +294,30 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
     except InputError as e:
         raise InputError(seen.get(e.field.removeprefix("gait."), e.field), e.message) from None
     grid = dataclasses.replace(grid, source=doc)
-    return SweepSpec("paper", conditions, grid=grid, source=doc)
+    if keep == "front":
+        _paper_front(grid, red)
+    return SweepSpec("paper", conditions, grid=grid, keep=keep, front_size=front_size, source=doc)
+
+
+def _paper_front(grid: _spec.GridSpec, red) -> None:
+    """A front over paper drives runs on the drive engine (each motor a drive with an ideal gearbox,
+    its ratio axis n): it reduces over every spring axis, as a sweep over catalog drives does."""
+    from ankle_jax.space._drives import MAX_CONFIGS
+
+    springs_ = [a for a in grid.axes if a != "n"]
+    if not isinstance(red, list) or not all(isinstance(a, str) for a in red):
+        raise InputError("reduce.axes", "must be a list of axis names")
+    if red and sorted(red) != sorted(springs_):
+        raise InputError("reduce.axes", f"a front is kept over every spring axis of topology {grid.topology}: "
+                                        f"give [{', '.join(repr(a) for a in springs_)}] or leave axes out, "
+                                        f"got {red!r}")
+    n_cfg = math.prod(len(grid.axes[a]) for a in springs_)
+    if n_cfg > MAX_CONFIGS:
+        raise InputError("axes", f"{n_cfg:.3g} spring configurations, more than {MAX_CONFIGS:.0e} (bounded memory: "
+                                 "each keeps its stride's samples); use fewer values")
+    if grid.options.switch_width > 0:  # the drive kernel splits T_l by the hard switch of eq. (5)
+        raise InputError("model.switch_width", "not supported by a kept front (the drive engine uses the hard "
+                                               "efficiency switch); evaluate a design with it instead")
 
 
 def _set_path(src: str, base: Path | None) -> str:

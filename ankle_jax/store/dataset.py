@@ -10,6 +10,8 @@ file alone.
 
 from __future__ import annotations
 
+import dataclasses
+
 import json
 import os
 
@@ -253,8 +255,10 @@ def gait(path) -> gait_mod.Gait | gaitset_mod.GaitSet:
 
 
 def options(meta_: dict) -> model.ModelOptions:
-    """The model options of a file's ``meta``."""
-    return model.ModelOptions(**meta_["options"])
+    """The model options of a file's ``meta`` (a non-finite number is stored as "inf"/"nan", as JSON has none)."""
+    numeric = {f.name for f in dataclasses.fields(model.ModelOptions) if isinstance(f.default, float)}
+    return model.ModelOptions(**{k: float(v) if k in numeric and v in ("inf", "-inf", "nan") else v
+                                 for k, v in meta_["options"].items()})
 
 
 def set_catalog(meta_: dict) -> catalog_mod.Catalog:
@@ -262,10 +266,14 @@ def set_catalog(meta_: dict) -> catalog_mod.Catalog:
     return catalog_mod.from_tables(meta_["motor_tables"])
 
 
-def drive_catalog(path) -> MgdbCatalog:
-    """The catalog rows a drive file was swept with, as an ``MgdbCatalog`` of just those drives."""
+def drive_catalog(path) -> MgdbCatalog | catalog_mod.Catalog:
+    """The catalog rows a drive file was swept with, as an ``MgdbCatalog`` of just those drives; a
+    file of paper motors (``meta["drives"] == "paper"``) as the ``catalog.Catalog`` of their stored
+    TOML tables, whose ``drives`` are the same ideal-gearbox drives."""
     m = meta(path)
     rows = m["catalog_rows"]
+    if m.get("drives") == "paper":
+        return catalog_mod.from_tables(rows["motors"])
     fix = lambda row: {k: (float(v) if v in ("inf", "-inf", "nan") else v) for k, v in row.items()}  # noqa: E731
     pairs = tuple(sorted(tuple(p) for p in m["pairs"]))
     return MgdbCatalog(source=m["catalog"], motors={k: fix(r) for k, r in rows["motors"].items()},

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ankle_jax.store import cube, dataset as store
+from ankle_jax.physics import catalog as catalog_mod
 from ankle_jax.physics import gaitset as gaitset_mod
 from ankle_jax.physics import model
 from ankle_jax.engine import drive_sweep, grid, pareto, refinement
@@ -71,6 +72,15 @@ def _file_chunk(state, b: int):
     return b, {k: x.astype(np.uint8) if x.dtype == bool else x for k, x in (out | cells).items()}
 
 
+#: The ``catalog`` a drive file of paper motors records (its rows: the motors' TOML tables).
+PAPER = "paper"
+
+
+def _massless(names) -> str:
+    return (f"{', '.join(names)}: no mass_kg in the motor TOML, so the actuator mass is the springs' alone "
+            "(a constant motor mass leaves each (drive, n) front unchanged)")
+
+
 def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, options: model.ModelOptions, *,
                     objective: str = "E_elec_J", energy_cap: float = math.inf, stage_efficiency: float = 1.0,
                     chunk: int = 64, meta: dict | None = None, overwrite: bool = False, force: bool = False,
@@ -109,8 +119,13 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
     # time: measured rates on 2 cores, ~5e-8 s per design and condition for the argmin, ~1e-7 s keeping fronts
     est = dataclasses.replace(est, cells=D * S * C * len(gaits), seconds=D * S * C * len(gaits) * (1e-7 if F else 5e-8))
     grid.check_estimate(est, path, force=force)
-    rows = {"motors": {m: catalog.motors[m] for m in sorted({m for m, _ in pairs})},
-            "gearboxes": {g: catalog.gearboxes[g] for g in sorted({g for _, g in pairs if g is not None})}}
+    paper = isinstance(catalog, catalog_mod.Catalog)
+    if paper:  # the motors' TOML tables: the file rebuilds each ideal-gearbox drive from them
+        rows = {"motors": {m: dict(catalog.entries[catalog.names.index(m)]) for m in sorted({m for m, _ in pairs})},
+                "gearboxes": {}}
+    else:
+        rows = {"motors": {m: catalog.motors[m] for m in sorted({m for m, _ in pairs})},
+                "gearboxes": {g: catalog.gearboxes[g] for g in sorted({g for _, g in pairs if g is not None})}}
     opts = dataclasses.asdict(options)
     values = {t: {k: {f: v for f, v in r.items() if f != "where"} for k, r in rs.items()}  # not the file's path
               for t, rs in rows.items()}
@@ -124,9 +139,14 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
         parts["keep"] = ["front", F]
     ident = hash_parts(parts)
     full_meta = {**(meta or {}), "objective": objective, "max_energy_J": energy_cap,
-                 "stage_efficiency": stage_efficiency, "options": opts, "catalog": catalog.source,
-                 "catalog_rows": rows, "pairs": pairs, "cells": D * S * C, "identity": ident,
-                 "keep": "front" if F else "argmin"}
+                 "stage_efficiency": stage_efficiency, "options": opts,
+                 "catalog": PAPER if paper else catalog.source, "catalog_rows": rows, "pairs": pairs,
+                 "cells": D * S * C, "identity": ident, "keep": "front" if F else "argmin"}
+    massless = [m for m in rows["motors"] if paper and "mass_kg" not in rows["motors"][m]]
+    if paper:
+        full_meta |= {"drives": "paper", "ratio": "n (an ideal gearbox: r_g = 1, stage_ratio holds n)"}
+    if massless:
+        full_meta["actuator_mass"] = _massless(massless)
     if many:
         full_meta |= {"gait_set": gait.source, "gait_set_sha256": gait.sha256,
                       "weights": dict(zip(gait.names, gait.weights.tolist()))}
@@ -151,7 +171,8 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
         variables[k] = (cell if k in ("n", *_SPRINGS) else per, np.uint8 if flag else np.float64,
                         0 if flag else np.nan,
                         {"units": units(k), "comment": f"{what} re-evaluated in float64 (evaluate_drive)"
-                         + (" in each condition" if many and k not in ("n", *_SPRINGS) else "")}
+                         + (" in each condition" if many and k not in ("n", *_SPRINGS) else "")
+                         + (f"; {_massless(massless)}" if massless and k == "actuator_mass_kg" else "")}
                         | ({"bool": True} if flag else {}))
     if many:
         for k, dt, fill, unit, comment in (
@@ -159,16 +180,23 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
                 ("E_elec_noregen_weighted_J", np.float64, np.nan, "J day-1", "the day's energy without regeneration"),
                 ("feasible_all", np.uint8, 0, "", "within every limit in every condition"),
                 ("actuator_mass_day_kg", np.float64, np.nan, "kg", "the actuator's mass for the day: the largest "
-                                                                  "over conditions (the springs sized for each)"),
+                                                                  "over conditions (the springs sized for each)"
+                 + (f"; {_massless(massless)}" if massless else "")),
                 ("binding_condition", np.int64, -1, "1", "index into condition of the largest constraint ratio")):
             variables[k] = (cell, dt, fill, {"units": unit, "comment": comment} | ({"bool": True} if dt == np.uint8
                                                                                    else {}))
-    coords = {"drive": (("drive",), np.asarray([f"{m}+{g}" for m, g in pairs]), {"units": "",
-                                                                                "comment": "motor key + gearbox key"}),
-              "motor": (("drive",), np.asarray([m for m, _ in pairs]), {"units": "", "comment": "catalog motor key"}),
-              "gearbox": (("drive",), np.asarray([str(g) for _, g in pairs]), {"units": "",
-                                                                               "comment": "catalog gearbox key"}),
-              "stage_ratio": (("stage_ratio",), stage, {"units": "1", "comment": "final stage ratio r_s"}),
+    if paper:  # a paper motor is its own drive: no gearbox to name, its ratio axis is n itself
+        labels = {"drive": ([m for m, _ in pairs], "motor name (an ideal gearbox)"),
+                  "motor": ([m for m, _ in pairs], "motor name in the motor TOML"),
+                  "gearbox": (["" for _ in pairs], "none: an ideal gearbox (r_g = 1, no limits)")}
+        ratio = "the gear ratio n (an ideal gearbox: r_g = 1, n = stage_ratio)"
+    else:
+        labels = {"drive": ([f"{m}+{g}" for m, g in pairs], "motor key + gearbox key"),
+                  "motor": ([m for m, _ in pairs], "catalog motor key"),
+                  "gearbox": ([str(g) for _, g in pairs], "catalog gearbox key")}
+        ratio = "final stage ratio r_s"
+    coords = {k: (("drive",), np.asarray(v), {"units": "", "comment": c}) for k, (v, c) in labels.items()}
+    coords |= {"stage_ratio": (("stage_ratio",), stage, {"units": "1", "comment": ratio}),
               "config": (("config",), np.arange(C, dtype=np.int64), {"units": "1",
                                                                      "comment": "spring configuration index"})}
     coords |= {f"spring_{k}": (("config",), np.asarray(configs[k], np.float64),
@@ -474,7 +502,8 @@ def refine_drives(path, *, top: int = 3, objective: str = "E_elec_J", max_energy
 
 
 def _gearbox_key(key: str):
-    return None if key == "None" else key  # a drive without a gearbox is stored as "None"
+    # a catalog drive without a gearbox is stored as "None", a paper motor's ideal gearbox as ""
+    return None if key in ("", "None") else key
 
 
 def _day_box(ds, start: dict, r_g: float):

@@ -286,9 +286,9 @@ def _options_flags(options: model.ModelOptions) -> list[str]:
     return out
 
 
-def _design_flags(topology, row) -> list[str]:
+def _design_flags(topology, row, paper: bool = False) -> list[str]:
     out = ["--topology", topology]
-    if "stage_ratio" not in row:
+    if "stage_ratio" not in row or paper:
         out += ["--n", _num(row["n"])]
     if topology in ("sea", "sea_ups"):
         out += ["--ks", _num(row["k_s"])]
@@ -618,17 +618,22 @@ def _drive_metrics(vals: dict, many: bool, metrics) -> dict:
     return out
 
 
-def _drive_labels(pairs, dd, rows: dict) -> dict:
-    """Label columns of some drives (indices ``dd`` into ``pairs``): drive, motor, gearbox and the drive
-    family (motor type + gearbox type, from the catalog rows the file stores)."""
-    drive = np.asarray([f"{m}+{g}" for m, g in pairs])
-    fam = np.asarray([f"{rows['motors'][m].get('type', '?')} + "
-                      f"{rows['gearboxes'][g].get('type', '?') if g is not None else 'direct'}" for m, g in pairs])
-    return {"drive": drive[dd], "motor": np.asarray([m for m, _ in pairs])[dd],
-            "gearbox": np.asarray([str(g) for _, g in pairs])[dd], "drive_family": fam[dd]}
+def _drive_labels(ds, dd, rows: dict, paper: bool) -> dict:
+    """Label columns of some drives (indices ``dd`` into the file's ``drive``): drive, motor, gearbox and
+    the drive family (motor type + gearbox type, from the catalog rows the file stores; a paper motor's
+    is its ideal gearbox)."""
+    motor, gearbox = ds["motor"].values.astype(str), ds["gearbox"].values.astype(str)
+    if paper:
+        fam = np.asarray(["paper motor + ideal gearbox"] * len(motor))
+    else:
+        fam = np.asarray([f"{rows['motors'][m].get('type', '?')} + "
+                          f"{rows['gearboxes'][g].get('type', '?') if g != 'None' else 'direct'}"
+                          for m, g in zip(motor, gearbox)])
+    return {"drive": ds["drive"].values.astype(str)[dd], "motor": motor[dd], "gearbox": gearbox[dd],
+            "drive_family": fam[dd]}
 
 
-def _drive_recommendation(path, v: dict, pairs, stage, many: bool) -> tuple[int, str]:
+def _drive_recommendation(path, v: dict, names, stage, many: bool) -> tuple[int, str]:
     """(flat cell, text) of ``drive_best``'s answers, from the cells already read (``v``: ``_view``) and the
     file's float64 values there: the lowest energy (per stride, or for the day) is the recommendation; the
     lightest (and over a set the least system mass: actuator + the day's battery) are named beside it."""
@@ -646,7 +651,7 @@ def _drive_recommendation(path, v: dict, pairs, stage, many: bool) -> tuple[int,
     rows = {}
     for j, (key, cell) in enumerate(cells.items()):
         d, s = np.unravel_index(cell, v["shape"])[:2]
-        rows[key] = {"drive": "+".join(map(str, pairs[d])), "stage_ratio": float(stage[s]), "cell": int(cell),
+        rows[key] = {"drive": str(names[d]), "stage_ratio": float(stage[s]), "cell": int(cell),
                      "E": float(v["energy"][cell]), "kg": float(v["actuator_mass_kg"][cell]),
                      **{a: float(got[a][j]) for a in ("n", "k_s", "k_p", "theta_eq_deg")},
                      **({"system": float(v["system_mass_kg"][cell]),
@@ -748,6 +753,7 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
     cat, gait, options = store.drive_catalog(path), store.gait(path), store.options(meta)
     eff = float(meta.get("stage_efficiency", 1.0))
     pairs = [(m, None if g is None else str(g)) for m, g in meta["pairs"]]
+    paper = meta.get("drives") == "paper"  # paper motors as ideal-gearbox drives: the ratio axis is n
     stage = ds["stage_ratio"].values.astype(np.float64)
     conditions = tuple(str(c) for c in ds["condition"].values) if many else ()
     ratios = _drive_ratios(options)
@@ -763,7 +769,7 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
             raise InputError("include", f"design {int(bad[0])} of {path} has no feasible design stored")
         pool = np.flatnonzero(feas)
         f_ids = pool[_nondominated({n: _every_cell(path, n, v)[pool] for n in front}, front)]
-        rec_index, recommendation = _drive_recommendation(path, v, pairs, stage, many)
+        rec_index, recommendation = _drive_recommendation(path, v, ds["drive"].values.astype(str), stage, many)
         kept = np.unique(np.concatenate([f_ids, include, [rec_index]])).astype(np.int64)
         sampler, ids = _sample(pool, kept, max_points, True)
         want = [*per, *(("E_elec_weighted_J", "E_elec_noregen_weighted_J", "actuator_mass_day_kg",
@@ -789,7 +795,7 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
                           f"marked ({least:.3g}×)." if rec_row is not None else "No valid design.")
     columns = {"stage_ratio": stage[ss], **springs}
     axes = tuple(columns)
-    columns |= _drive_labels(pairs, dd, meta["catalog_rows"])
+    columns |= _drive_labels(ds, dd, meta["catalog_rows"], paper)
     labels = ("drive", "motor", "drive_family", "gearbox")
     if many:
         columns["binding_condition"] = np.asarray(conditions)[np.clip(np.asarray(vals["binding_condition"]), 0, None)]
@@ -800,7 +806,7 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
     columns |= _drive_metrics(vals, many, metrics)
     nd = np.isin(ids, f_ids) if feasible else _nondominated(columns, front)
     curve_rows = _curve_rows(ids, nd, columns[front[0]], rec_row, include)
-    pairs_c = [(str(columns["motor"][i]), None if columns["gearbox"][i] == "None" else str(columns["gearbox"][i]))
+    pairs_c = [(str(columns["motor"][i]), None if columns["gearbox"][i] in ("", "None") else str(columns["gearbox"][i]))
                for i in curve_rows]
     curves = {}
     if pairs_c:
@@ -808,7 +814,7 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
         cur = {a: columns[a][curve_rows] for a in ("n", "k_s", "k_p", "theta_eq_deg")}
         limit = np.minimum(np.asarray(motors.current_max), options.driver_current)
         curves = dict(zip(curve_rows.tolist(), _curves(cur, motors, _condition_gaits(gait), options, limit)))
-    base = ["--catalog", str(meta.get("catalog", "mgdb"))]
+    base = [] if paper else ["--catalog", str(meta.get("catalog", "mgdb"))]  # a paper motor: by name, n itself
     if eff != 1.0:
         base += ["--stage-efficiency", _num(eff)]
     base += _options_flags(options)
@@ -822,18 +828,23 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
     for i in range(len(ids)):
         row = {a: columns[a][i] for a in axes}
         g = columns["gearbox"][i]
-        commands.append(_command([*_design_flags(_topology_of(row["k_s"], row["k_p"]), row), "--motor",
+        ratio = ["--stage-ratio", _num(row["stage_ratio"])] if not paper else []
+        commands.append(_command([*_design_flags(_topology_of(row["k_s"], row["k_p"]), row, paper), "--motor",
                                   columns["motor"][i], *(["--gearbox", g] if g not in ("", "None") else []),
-                                  "--stage-ratio", _num(row["stage_ratio"]), *base]))
+                                  *ratio, *base]))
     over = (f"gait set {gait.source} ({len(conditions)} conditions: {', '.join(conditions)})" if many
             else f"gait {gait.source} ({gait.mass:g} kg)")
     kept_text = ("each cell a point of the (energy, actuator mass) front of its drive and stage ratio over the "
                  "swept springs" if fronts else f"each cell the best spring design of the sweep pass by "
                  f"{meta['objective']}")
     points = f" × up to {v['shape'][2]} front points" if fronts else ""
-    summary = (f"Drive file over the {meta.get('catalog', '')} catalog: {D:,} drives × {S} stage ratios{points}, "
-               f"{feasible_count:,} feasible{day} ({kept_text}); {over}.{note}")
-    title = f"{os.path.basename(str(path))}: catalog drives" + (f" over {gait.source}" if many else "")
+    what = (f"Drive file of paper motors (an ideal gearbox each): {D:,} motors × {S} gear ratios n" if paper else
+            f"Drive file over the {meta.get('catalog', '')} catalog: {D:,} drives × {S} stage ratios")
+    summary = f"{what}{points}, {feasible_count:,} feasible{day} ({kept_text}); {over}.{note}"
+    if paper and meta.get("actuator_mass"):
+        summary += f" Actuator mass: {meta['actuator_mass']}."
+    title = (f"{os.path.basename(str(path))}: {'paper motors' if paper else 'catalog drives'}"
+             + (f" over {gait.source}" if many else ""))
     return ExplorationTable(str(path), "drives", title, summary, axes, labels, metrics,
                             {n: quantity_info(n) for n in (*axes, *labels, *metrics)}, columns, ids, nd, front,
                             rec_row, recommendation, feasible, cells, feasible_count, rule, curves, commands,

@@ -65,7 +65,9 @@ def _swept(ds, meta, gait) -> dict:
     rows = meta.get("catalog_rows", {})
     spec = meta.get("spec") or {}
     explicit = spec.get("pairs") or (spec.get("drives") if isinstance(spec.get("drives"), dict) else {}).get("pairs")
-    if explicit:  # at the top of a drive spec, or in a sweep spec's [drives] table
+    if meta.get("drives") == "paper":
+        selection = "paper motors, each with an ideal gearbox (r_g = 1, no limits)"
+    elif explicit:  # at the top of a drive spec, or in a sweep spec's [drives] table
         selection = f"{len(explicit)} explicit (motor, gearbox) pairs"
     else:
         f = [f"{k.split('_')[0]} filter {meta[k]!r}" for k in ("motor_filter", "gearbox_filter") if meta.get(k)]
@@ -83,7 +85,8 @@ def _swept(ds, meta, gait) -> dict:
             "stage_efficiency": float(meta.get("stage_efficiency", 1.0)), "keep": meta.get("keep", "argmin"),
             "front_size": ds.sizes.get("front", 0), "body_mass_kg": mass,
             "energy_unit": "J per day" if many else "J per stride", "gait": None if many else str(gait.source),
-            "gait_set": str(meta.get("gait_set", "")) if many else None}
+            "gait_set": str(meta.get("gait_set", "")) if many else None,
+            "paper": meta.get("drives") == "paper", "actuator_mass": meta.get("actuator_mass", "")}
 
 
 def _background(path, ds, v, names) -> np.ndarray:

@@ -1,7 +1,9 @@
 """One entry point for a sweep of any kind: ``sweep(space, path=None)``.
 
 ``space`` is a ``space.SweepSpec`` (or a spec file, or a ``GridSpec`` over one gait); its kind
-chooses the engine (plain and set: the grid kernels; drives and drives_set: the drive engine),
+chooses the engine (plain and set: the grid kernels; drives and drives_set, and a plain or set
+space that keeps the (energy, mass) front: the drive engine, each paper motor a drive with an
+ideal gearbox),
 and every kind is written by the one cube writer. Without ``path`` the file is written to a
 temporary folder and read back as an in-memory ``xarray.Dataset`` (small spaces only).
 """
@@ -14,10 +16,13 @@ from pathlib import Path
 from ankle_jax import space as space_mod
 from ankle_jax.errors import InputError
 from ankle_jax.physics import gait as gait_mod
-from ankle_jax.physics import mgdb
+from ankle_jax.physics import catalog as catalog_mod
+from ankle_jax.physics import mgdb, model
 from ankle_jax.store import dataset as store
 from ankle_jax.workflows import _drives, _gaitset, _sweep
 
+#: Paper motors per block of a drive file (each block: one motor x every n x every spring configuration).
+PAPER_CHUNK = 1
 #: The largest space ``sweep(space)`` (no path) computes into memory: stored cells × conditions.
 MAX_IN_MEMORY = 20_000_000
 
@@ -49,9 +54,22 @@ def _drive_inputs(spec: space_mod.SweepSpec, force: bool):
     return catalog, d.select(catalog), gait
 
 
+def _paper_drive_inputs(spec: space_mod.SweepSpec, force: bool):
+    """A front over paper drives on the drive engine: the motors (a ``catalog.Catalog``, each an
+    ideal-gearbox drive), their (motor, None) pairs, the spring configurations (every product of
+    the topology's spring axes, absent ones at ``model.ABSENT``) and the gait (or set)."""
+    grid = spec.grid
+    cat = catalog_mod.load_catalog(*grid.motors_files).subset(grid.motors)
+    configs = space_mod.spring_configs(*(grid.axes.get(a, [model.ABSENT[a]]) for a in model.ABSENT))
+    conditions = spec.conditions.load_set(force=force) if spec.kind == "set" else spec.conditions.load_gait(force=force)
+    return cat, [(m, None) for m in grid.motors], configs, conditions
+
+
 def _stored_cells(spec: space_mod.SweepSpec, force: bool) -> int:
     """Cells the file stores per condition: the grid's, or drives x stage ratios (x front points)."""
     if spec.drive is None:
+        if spec.keep == "front":
+            return len(spec.grid.motors) * len(spec.grid.axes["n"]) * spec.front_size
         return int(spec.grid.cells)
     _, pairs, _ = _drive_inputs(spec, force)
     return len(pairs) * len(spec.drive.stage_ratio) * (spec.front_size if spec.keep == "front" else 1)
@@ -87,9 +105,18 @@ def sweep(space, path=None, *, overwrite: bool = False, progress=None, force: bo
             sweep(spec, out, overwrite=overwrite, progress=progress, force=force, kernel=kernel, source=source,
                   on_estimate=on_estimate, meta=meta, **plain)
             return store.open_dataset(out).load()
-    if spec.kind != "plain" and plain:
-        raise InputError(next(iter(plain)), f"only for a plain grid sweep (this space is of kind {spec.kind!r})")
+    if (spec.kind != "plain" or spec.keep == "front") and plain:
+        raise InputError(next(iter(plain)), f"only for a plain grid sweep (this space is of kind {spec.kind!r}"
+                                            f"{', keeping a front' if spec.keep == 'front' else ''})")
     common = dict(overwrite=overwrite, progress=progress, force=force, source=source, on_estimate=on_estimate)
+    if spec.drives == "paper" and spec.keep == "front":
+        if kernel != "fast":
+            raise InputError("kernel", "a front over paper drives runs on the drive engine (one kernel)")
+        cat, pairs, configs, conditions = _paper_drive_inputs(spec, force)
+        full = {"spec": _sweep.without_directories(spec.source), **(meta or {})}
+        return _drives.sweep_drives_to(path, cat, pairs, spec.grid.axes["n"], configs, conditions, spec.grid.options,
+                                       objective="E_elec_J", chunk=PAPER_CHUNK, meta=full, keep="front",
+                                       front_size=spec.front_size, **common)
     if spec.kind == "plain":
         if meta is not None:
             raise InputError("meta", "a plain cube records its own metadata (meta is for set and drive files)")

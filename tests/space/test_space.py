@@ -108,7 +108,17 @@ def test_a_set_file_that_gives_another_mass_is_refused(tmp_path):
     ({**DRIVES, "model": {"switch_width": 0.5}}, {}, "model.switch_width"),
     ({**GRID, "objective": {"metric": "actuator_mass_kg"}, "regen": None}, {}, "objective.metric"),
     ({**GRID, "reduce": {"axes": ["k_p"], "keep": "front"}}, {}, "reduce.keep"),
-    ({**GRID, "reduce": {"axes": ["k_p"], "keep": ["front", "E_elec_J", "actuator_mass_kg"]}}, {}, "reduce.keep"),
+    # a front over paper drives: of the energy with regeneration, over every spring axis, no [run] chunks
+    ({**GRID, "reduce": {"keep": ["front", "E_elec_J", "actuator_mass_kg"]}}, {}, "regen"),
+    ({**GRID, "regen": None, "reduce": {"axes": ["k_p"], "keep": ["front", "E_elec_J", "actuator_mass_kg"]}}, {},
+     "reduce.axes"),
+    ({**GRID, "regen": None, "reduce": {"axes": ["n", "k_s", "k_p", "theta_eq_deg"],
+                                        "keep": ["front", "E_elec_J", "actuator_mass_kg"]}}, {}, "reduce.axes"),
+    ({**GRID, "regen": None, "run": {"chunk_cells": 100}, "reduce": {"keep": ["front", "E_elec_J",
+                                                                               "actuator_mass_kg"]}}, {}, "run"),
+    ({**GRID, "regen": None, "model": {"switch_width": 0.5},
+      "reduce": {"keep": ["front", "E_elec_J", "actuator_mass_kg"]}}, {}, "model.switch_width"),
+    ({**GRID, "regen": None, "reduce": {"keep": ["front", "E_elec_J", "P_elec_peak_W"]}}, {}, "reduce.keep"),
     ({**DRIVES, "reduce": {"keep": ["front", "E_elec_J", "P_elec_peak_W"]}}, {}, "reduce.keep"),
     ({**DRIVES, "objective": {"max_energy_Wh_per_day": 30}}, {}, "objective.max_energy_Wh_per_day"),
     ({**DRIVES, "reduce": {"front_size": 8}}, {}, "reduce.front_size"),
@@ -164,3 +174,15 @@ def test_catalog_drives_over_a_day_keep_their_front_under_a_cap_per_day():
     assert s.kind == "drives_set" and s.keep == "front" and s.front_size == 32
     assert s.drive.max_energy_J == 30 * 3600.0  # J per day, the engine's objective over a set
     assert {c.gait.mass for c in s.conditions.load_set().conditions} == {80.0}
+
+
+@pytest.mark.parametrize("axes", [None, ["theta_eq_deg", "k_s", "k_p"]])
+def test_paper_drives_keep_their_front_over_every_spring_axis(axes):
+    """A plain or set spec keeping the (energy, mass) front per motor and n: the grid reduces nothing
+    itself (the drive engine reduces over every spring configuration)."""
+    red = {"keep": ["front", "actuator_mass_kg", "E_elec_J"], "front_size": 8} | ({"axes": axes} if axes else {})
+    doc = {**{k: v for k, v in GRID.items() if k != "regen"}, "reduce": red}
+    s = space.SweepSpec.from_dict(doc)
+    assert s.kind == "plain" and s.keep == "front" and s.front_size == 8 and s.grid.reduce == ()
+    s = space.SweepSpec.from_dict({**doc, "gait": {"samples": 120}}, gait_set="day")
+    assert s.kind == "set" and s.keep == "front"

@@ -1,0 +1,149 @@
+"""Plain and set specs keeping each (motor, n)'s (energy, actuator mass) front: the paper's motors as
+ideal-gearbox drives on the drive engine, written by the one writer as a drive file. Every stored
+front is the non-dominated filter of the full grid evaluated in float64 by ``model.evaluate``
+(the oracle: not the engine); best, pareto and report read the file; what does not apply is one line."""
+
+import json
+
+import jax
+import numpy as np
+import pytest
+
+import ankle_jax as aj
+from ankle_jax.physics import model, springs
+from ankle_jax.store import dataset as store
+from drives_oracle import front
+
+AXES = """[axes]
+n = {logspace = [80, 400, 10]}
+k_s = [250, 500, "rigid"]
+k_p = [0, 150, 300]
+theta_eq_deg = [-5, 5]
+"""
+KEEP = '[reduce]\nkeep = ["front", "E_elec_J", "actuator_mass_kg"]\n'
+PLAIN = 'topology = "sea_ups"\nmotors = ["RE50", "RE50kg"]\nmotors_files = ["mine.toml"]\n' \
+        '[conditions]\nsamples = 100\nmass = 60\n' + AXES + KEEP
+SET = 'topology = "sea_ups"\n[conditions]\ngait_set = "day.toml"\nmass = 60\n' + AXES + KEEP
+DAY = ('samples = 100\n[[condition]]\nname = "nat"\ngait = "bovi2011/level_natural"\nweight = 1000\n'
+       '[[condition]]\nname = "slow"\ngait = "bovi2011/level_slow"\nweight = 500\n')
+MOTOR_MASS = 0.3  # RE50kg: RE50 with a motor + gearbox mass
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory, run_cli):
+    d = tmp_path_factory.mktemp("paper_front")
+    ref = dict(aj.load_catalog().entries[aj.load_catalog().names.index("RE50")])
+    (d / "mine.toml").write_text("[RE50kg]\n" + "".join(
+        f"{k} = {json.dumps(v)}\n" for k, v in {**ref, "mass_kg": MOTOR_MASS}.items()))
+    (d / "day.toml").write_text(DAY)
+    (d / "plain.toml").write_text(PLAIN)
+    (d / "set.toml").write_text(SET)
+    out = {}
+    for kind in ("plain", "set"):
+        out[kind] = d / f"{kind}.h5"
+        r = run_cli("sweep", d / f"{kind}.toml", "-o", out[kind], "--quiet")
+        assert r.exit_code == 0, r.output
+        assert "front of each motor and n kept" in r.output
+    return d, out
+
+
+_EVAL = jax.jit(jax.vmap(model.evaluate, in_axes=(0, None, None, None)), static_argnums=3)
+
+
+@jax.jit
+def _spring_mass(design, motor, gait):
+    traj = jax.vmap(model.simulate, in_axes=(0, None, None))(design, motor, gait)
+    return jax.vmap(springs.spring_mass)(traj.load_torque, traj.torque, design.compliance, design.k_p)
+
+
+def _oracle(spec, motor, n, configs, motor_mass):
+    """(feasible, energy, mass) of every configuration at (motor, n), float64 ``model.evaluate``: over a
+    set feasible in every condition, Σ w·E_elec, the largest spring mass over the conditions."""
+    conds = ([(c.gait, c.weight) for c in spec.conditions.load_set().conditions] if spec.kind == "set"
+             else [(spec.conditions.load_gait(), 1.0)])
+    with aj.float64():
+        design = model.Design.make(np.full(len(configs["k_s"]), n), **configs)
+        runs = [(_EVAL(design, motor, g, spec.options), np.asarray(_spring_mass(design, motor, g)), w) for g, w in conds]
+    ok = np.all([np.asarray(m.feasible) for m, _, _ in runs], axis=0)
+    e = sum(w * np.asarray(m.E_elec_J) for m, _, w in runs)
+    return ok, e, motor_mass + np.max([ms for _, ms, _ in runs], axis=0)
+
+
+@pytest.mark.parametrize("kind", ["plain", "set"])
+def test_each_motor_and_n_keeps_the_exact_front_of_the_full_grid(files, kind):
+    d, out = files
+    spec = aj.SweepSpec.load(d / f"{kind}.toml")
+    ds = aj.open_dataset(out[kind])
+    many = kind == "set"
+    assert ds["E_elec_J"].dims == (("condition",) if many else ()) + ("drive", "stage_ratio", "front")
+    np.testing.assert_array_equal(ds.stage_ratio.values, spec.grid.axes["n"])  # the ratio axis is n itself
+    assert list(ds.gearbox.values) == ["", ""] and list(ds.drive.values) == list(spec.grid.motors)
+    configs = {k: ds[f"spring_{k}"].values for k in ("k_s", "k_p", "theta_eq_deg")}
+    assert sorted(zip(*configs.values())) == sorted(
+        (a, b, c) for a in spec.grid.axes["k_s"] for b in spec.grid.axes["k_p"] for c in spec.grid.axes["theta_eq_deg"])
+    cat = aj.load_catalog(*spec.grid.motors_files)
+    energy = ds["E_elec_weighted_J" if many else "E_elec_J"].values
+    mass = ds["actuator_mass_day_kg" if many else "actuator_mass_kg"].values
+    fc = ds.front_config.values
+    multi = 0
+    for i, name in enumerate(ds.drive.values):
+        for s, n in enumerate(ds.stage_ratio.values):
+            ok, e, ms = _oracle(spec, cat[str(name)], float(n), configs, MOTOR_MASS if name == "RE50kg" else 0.0)
+            want = front(ok, e, ms)
+            on = fc[i, s] >= 0
+            assert {int(c) for c in fc[i, s, on]} == want, (name, n)
+            np.testing.assert_allclose(energy[i, s, on], e[fc[i, s, on]], rtol=1e-12)
+            np.testing.assert_allclose(mass[i, s, on], ms[fc[i, s, on]], rtol=1e-12)
+            multi += len(want) > 1
+    assert multi >= 5 and not ds.front_truncated.values.any()
+    if kind == "plain":  # a constant motor mass moves no front point
+        np.testing.assert_array_equal(fc[0], fc[1])
+        assert "RE50:" in store.meta(out[kind])["actuator_mass"] and "RE50kg" not in store.meta(out[kind])[
+            "actuator_mass"]
+    else:
+        assert "springs' alone" in ds["actuator_mass_day_kg"].attrs["comment"]
+
+
+@pytest.mark.parametrize("kind", ["plain", "set"])
+def test_best_and_pareto_read_a_paper_drive_file(files, run_cli, kind):
+    _, out = files
+    r = run_cli("best", out[kind], "--top", "2")
+    assert r.exit_code == 0, r.output
+    assert "lowest-energy drive: RE" in r.output and "stage" not in r.output.split("lowest-energy")[1].split("\n")[0]
+    r = run_cli("pareto", out[kind])
+    assert r.exit_code == 0, r.output
+    assert "Pareto-optimal" in r.output
+
+
+def test_report_reads_a_paper_drive_file(files, run_cli):
+    d, out = files
+    r = run_cli("report", out["set"], "-o", d / "report")
+    assert r.exit_code == 0, r.output
+    page = (d / "report" / "index.html").read_text()
+    assert "gear ratio n" in page and "ideal gearbox" in page
+
+
+@pytest.mark.parametrize("change, words", [
+    ('[reduce]\naxes = ["k_p", "theta_eq_deg"]\nkeep = ["front", "E_elec_J", "actuator_mass_kg"]\n',
+     ["reduce.axes", "every spring axis", "'k_s', 'k_p', 'theta_eq_deg'"]),
+    ('[reduce]\nkeep = ["front", "E_elec_J", "P_elec_peak_W"]\n', ["reduce.keep", "actuator_mass_kg"]),
+    (KEEP + "[objective]\nmetric = \"E_elec_noregen_J\"\n", ["objective.metric", "with regeneration"]),
+    (KEEP + "[run]\nchunk_cells = 100\n", ["run", "does not apply"]),
+])
+def test_what_a_front_over_paper_drives_cannot_do_is_one_line(files, run_cli, change, words):
+    d, _ = files
+    spec = d / "bad.toml"
+    spec.write_text(PLAIN.replace(KEEP, change))
+    r = run_cli("sweep", spec, "-o", d / "bad.h5", "--quiet")
+    assert r.one_line_error(*words), r.output
+    assert not (d / "bad.h5").exists()
+
+
+def test_flags_of_a_plain_grid_are_refused_with_a_front(files, run_cli, tmp_path):
+    d, _ = files
+    r = run_cli("sweep", d / "plain.toml", "-o", tmp_path / "x.h5", "--shards", tmp_path / "s", "--quiet")
+    assert r.one_line_error("--shards", "front"), r.output
+    with pytest.raises(aj.InputError) as e:
+        aj.sweep(d / "plain.toml", tmp_path / "x.h5", max_chunks=1)
+    assert e.value.field == "max_chunks"
+    assert not list(tmp_path.iterdir())
