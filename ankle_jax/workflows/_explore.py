@@ -440,8 +440,9 @@ def _gait_flags(meta) -> list[str]:
 
 
 def _motor_flags(meta) -> list[str]:
-    spec = meta.get("grid_spec") or {}
-    files = spec.get("motors_files") or spec.get("motors_file") or []
+    spec = meta.get("grid_spec") or meta.get("spec") or {}  # a set cube's grid spec, a paper drive file's spec
+    drives = spec.get("drives") if isinstance(spec.get("drives"), dict) else {}
+    files = spec.get("motors_files") or spec.get("motors_file") or drives.get("motors_files") or []
     if isinstance(files, str):
         files = [files]
     return [w for f in files for w in ("--motors-file", f)]
@@ -814,7 +815,8 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
         cur = {a: columns[a][curve_rows] for a in ("n", "k_s", "k_p", "theta_eq_deg")}
         limit = np.minimum(np.asarray(motors.current_max), options.driver_current)
         curves = dict(zip(curve_rows.tolist(), _curves(cur, motors, _condition_gaits(gait), options, limit)))
-    base = [] if paper else ["--catalog", str(meta.get("catalog", "mgdb"))]  # a paper motor: by name, n itself
+    # a paper motor: by name (and its motor TOML), at n itself
+    base = _motor_flags(meta) if paper else ["--catalog", str(meta.get("catalog", "mgdb"))]
     if eff != 1.0:
         base += ["--stage-efficiency", _num(eff)]
     base += _options_flags(options)

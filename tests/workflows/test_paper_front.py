@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import ankle_jax as aj
+from ankle_jax import workflows
 from ankle_jax.physics import model, springs
 from ankle_jax.store import dataset as store
 from drives_oracle import front
@@ -147,3 +148,23 @@ def test_flags_of_a_plain_grid_are_refused_with_a_front(files, run_cli, tmp_path
         aj.sweep(d / "plain.toml", tmp_path / "x.h5", max_chunks=1)
     assert e.value.field == "max_chunks"
     assert not list(tmp_path.iterdir())
+
+
+def test_explore_labels_paper_drives_and_its_commands_evaluate_them(files, run_cli):
+    """The table names each paper motor as its own drive; each design's command is `evaluate` of that
+    motor at n (its motor TOML by name), which gives the stored energy."""
+    import shlex
+
+    d, out = files
+    t = workflows.exploration_table(out["plain"])
+    assert set(t.columns["drive"]) <= {"RE50", "RE50kg"} and set(t.columns["gearbox"]) == {""}
+    assert set(t.columns["drive_family"]) == {"paper motor + ideal gearbox"} and "paper motors" in t.title
+    i = int(np.flatnonzero(t.columns["drive"] == "RE50kg")[0])
+    words = shlex.split(t.commands[i])
+    assert "--n" in words and "--stage-ratio" not in words and "--catalog" not in words
+    assert words[words.index("--motors-file") + 1] == "mine.toml"
+    words[words.index("--motors-file") + 1] = str(d / "mine.toml")  # the file's name, as for a set cube
+    r = run_cli(*words[1:], "--json", d / "one.json")
+    assert r.exit_code == 0, r.output
+    got = json.loads((d / "one.json").read_text())
+    assert got["E_elec_J"] == pytest.approx(float(t.columns["E_elec_J"][i]), rel=1e-9)
