@@ -23,6 +23,10 @@ from catalogs import COMPAT3, GEARS3, MOTORS3, folder
 ROOT = Path(__file__).resolve().parents[2]
 KILLER = ROOT / "tests" / "killer.py"
 KINDS = ("plain", "set", "drive", "drive_set")
+#: Grid specs (one gait, a set) keeping each (motor, n)'s front: drive files of the paper's motors.
+#: Killed twice here over one gait (the set's on the Dask cluster, tests/workflows/test_dask_sweep.py):
+#: both are the drive file's writer and resume, as drive and drive_set are.
+FRONT_KINDS = ("plain_front",)
 WINTER = ROOT / "data" / "winter1991_natural_cadence_ankle.csv"
 
 GRID = """topology = "pea"
@@ -74,6 +78,10 @@ def _inputs(d: Path) -> dict:
     # over a set each condition names its gait: the grid's own [gait] source and stride time are refused
     (d / "setgrid.toml").write_text(GRID.format(csv=csv).replace(f'source = "{csv}"\nstride_time = 1.1396\n', ""))
     (d / "set.toml").write_text(SET.format(csv=csv))
+    front = GRID.format(csv=csv).replace("[run]\nchunk_cells = 100\n", "") + \
+        '[reduce]\nkeep = ["front", "E_elec_J", "actuator_mass_kg"]\n'
+    (d / "front.toml").write_text(front)
+    (d / "setfront.toml").write_text(front.replace(f'source = "{csv}"\nstride_time = 1.1396\n', ""))
     (d / "cat").mkdir(exist_ok=True)
     folder(d / "cat", MOTORS3, GEARS3, COMPAT3)
     (d / "drives.toml").write_text(DRIVES.format(cat=d / "cat", csv=csv))
@@ -83,7 +91,8 @@ def _inputs(d: Path) -> dict:
         f'[gait]\nsource = "{csv}"\nstride_time = 1.1396\nsamples = 100\n',
         f'[conditions]\ngait_set = "{d / "set.toml"}"\n[reduce]\nkeep = ["front", "E_elec_J", "actuator_mass_kg"]\n'))
     return {"csv": csv, "grid": d / "grid.toml", "setgrid": d / "setgrid.toml", "set": d / "set.toml",
-            "drives": d / "drives.toml", "drivesset": d / "drivesset.toml", "cat": d / "cat"}
+            "drives": d / "drives.toml", "drivesset": d / "drivesset.toml", "cat": d / "cat",
+            "front": d / "front.toml", "setfront": d / "setfront.toml"}
 
 
 def command(kind: str, inp: dict, out) -> list[str]:
@@ -92,6 +101,10 @@ def command(kind: str, inp: dict, out) -> list[str]:
         return ["sweep", str(inp["grid"]), "-o", str(out), "--quiet"]
     if kind == "set":
         return ["sweep", str(inp["setgrid"]), "--gait-set", str(inp["set"]), "-o", str(out), "--quiet"]
+    if kind == "plain_front":
+        return ["sweep", str(inp["front"]), "-o", str(out), "--quiet"]
+    if kind == "set_front":
+        return ["sweep", str(inp["setfront"]), "--gait-set", str(inp["set"]), "-o", str(out), "--quiet"]
     return ["drives", str(inp["drivesset" if kind == "drive_set" else "drives"]), "-o", str(out), "--quiet",
             "--top", "3"]
 
@@ -120,7 +133,7 @@ def files(tmp_path_factory, run_cli):
     d = tmp_path_factory.mktemp("one_writer")
     inp = _inputs(d / "in")
     ref = {}
-    for kind in KINDS:
+    for kind in KINDS + FRONT_KINDS:
         ref[kind] = d / f"ref_{kind}.h5"
         r = run_cli(*command(kind, inp, ref[kind]))
         assert r.exit_code == 0, r.output
@@ -152,7 +165,7 @@ def test_sigkill_then_the_same_command_gives_the_uninterrupted_file(files, run_c
     assert aj.open_dataset(out).sizes == aj.open_dataset(ref[kind]).sizes
 
 
-@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("kind", KINDS + FRONT_KINDS)
 def test_killed_twice_then_the_same_command_gives_the_uninterrupted_file(files, run_cli, tmp_path, kind):
     """SIGKILL mid-chunk, then SIGKILL again in the resumed run after its first chunk: the third run
     completes the file byte for byte as one uninterrupted run."""

@@ -151,7 +151,7 @@ def kinds(tmp_path_factory, run_cli):
     d = tmp_path_factory.mktemp("kinds")
     inp = _inputs(d / "in")
     ref = {}
-    for kind in ("set", "drive", "drive_set"):
+    for kind in ("set", "drive", "drive_set", "set_front"):
         ref[kind] = d / f"ref_{kind}.h5"
         r = run_cli(*command(kind, inp, ref[kind]))
         assert r.exit_code == 0, r.output
@@ -162,9 +162,10 @@ def _never_here(*a, **k):
     raise AssertionError("a chunk was computed in the writing process")
 
 
-@pytest.mark.parametrize("kind", ["set", "drive"])
+@pytest.mark.parametrize("kind", ["set", "drive", "set_front"])
 def test_every_kind_on_the_cluster_is_the_in_process_file(kinds, client, run_cli, tmp_path, monkeypatch, kind):
-    """``--scheduler ADDRESS`` (the shared LocalCluster) for a set sweep and a drive file over one gait:
+    """``--scheduler ADDRESS`` (the shared LocalCluster) for a set sweep, a drive file over one gait and the
+    paper motors' fronts over a set (a grid spec keeping the front):
     every dataset byte-identical to the in-process file (a drive file over a set with fronts kept:
     the last test, through a lost worker)."""
     from storage.test_one_writer import _same_as, command
