@@ -96,7 +96,7 @@ def _paper_front(config, output, gait_set, mass, overwrite, quiet, force, schedu
     many = spec.kind == "set"
     gs = conds.load_set(force=force) if many else None
     sources = [c.gait.source for c in gs.conditions] if many else [grid.gait["source"]]
-    check_not_input(output, "output", [*sources, *grid.motors_files,
+    check_not_input(output, "-o", [*sources, *grid.motors_files,
                                        *([conds.gait_set or conds.strides] if many else [])])
     D = len(grid.motors)
     bar, progress = progress_bar(f"{grid.topology} front ({D} motors) -> {output}", D, quiet, unit="motors")
@@ -146,7 +146,9 @@ def sweep_cmd(config, output, topologies, overwrite, quiet, kernel, scheduler, c
     """Evaluate every cell of a grid over (motor, n, k_s, k_p, θ_eq) into an HDF5 cube.
 
     CONFIG is a TOML spec (see the docs, "Grid sweeps"): a grid over the paper's motors, over one gait
-    or a gait set, or a sweep over catalog drives (as `ankle-jax drives CONFIG -o FILE`). Without it, the built-in default grids
+    or a gait set, or a sweep over catalog drives (as `ankle-jax drives CONFIG -o FILE`). A grid spec with
+    [reduce] keep = ["front", "E_elec_J", "actuator_mass_kg"] keeps each (motor, n)'s (energy, mass) front
+    over every spring design, in a drive file (the paper's motors as ideal-gearbox drives). Without it, the built-in default grids
     (the paper's ranges, >= 1e7 cells per topology, both catalog motors) run for sea, pea and
     sea_ups, one cube each. Rerunning the same command resumes an interrupted sweep. The estimated
     size, memory and time are printed first; a sweep that would not fit is refused unless --force.
