@@ -94,7 +94,9 @@ class SweepSpec:
     conditions: Conditions
     grid: _spec.GridSpec | None = None  # paper drives: motors, n and spring axes, options, reduction, run
     drive: DriveSpec | None = None  # catalog drives: pairs or filters, stage ratios, springs, objective
-    keep: str = "argmin"  # "argmin" | "front" (the (E_elec_J, actuator_mass_kg) front per drive and stage ratio)
+    # "argmin" | "front": the (E_elec_J, actuator_mass_kg) front per drive and ratio (catalog drives and
+    # stage ratio, or a paper motor and n: the paper's motors as ideal-gearbox drives of the drive engine)
+    keep: str = "argmin"
     front_size: int = FRONT_SIZE  # points kept per front (a longer one keeps its lowest-energy points, flagged)
     source: dict = dataclasses.field(default_factory=dict)
 

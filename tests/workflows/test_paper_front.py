@@ -97,6 +97,7 @@ def test_each_motor_and_n_keeps_the_exact_front_of_the_full_grid(files, kind):
             np.testing.assert_allclose(mass[i, s, on], ms[fc[i, s, on]], rtol=1e-12)
             multi += len(want) > 1
     assert multi >= 5 and not ds.front_truncated.values.any()
+    assert store.options(store.meta(out[kind])) == spec.options  # driver_current = inf, stored as "inf"
     if kind == "plain":  # a constant motor mass moves no front point
         np.testing.assert_array_equal(fc[0], fc[1])
         assert "RE50:" in store.meta(out[kind])["actuator_mass"] and "RE50kg" not in store.meta(out[kind])[
