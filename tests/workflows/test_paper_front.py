@@ -169,3 +169,24 @@ def test_explore_labels_paper_drives_and_its_commands_evaluate_them(files, run_c
     assert r.exit_code == 0, r.output
     got = json.loads((d / "one.json").read_text())
     assert got["E_elec_J"] == pytest.approx(float(t.columns["E_elec_J"][i]), rel=1e-9)
+
+
+def test_refine_a_paper_drive_file_keeps_each_motor_and_improves_in_float64(files, run_cli):
+    """Each motor fixed, n and the springs polished from its best stored design; the refined design
+    rechecked here by model.evaluate (the oracle, not the refinement's own evaluation)."""
+    d, out = files
+    js = d / "refined.json"
+    r = run_cli("refine", out["plain"], "--top", "2", "--json", js)
+    assert r.exit_code == 0, r.output
+    rows = json.loads(js.read_text())["refined"]
+    assert len(rows) == 2 and {row["refined"]["motor"] for row in rows} == {"RE50", "RE50kg"}
+    cat, gait = store.drive_catalog(out["plain"]), store.gait(out["plain"])
+    opts = store.options(store.meta(out["plain"]))
+    for row in rows:
+        x = row["refined"]
+        assert row["value"] <= row["start_value"]
+        motor, _ = cat.drive(x["motor"], None)
+        with aj.float64():
+            met = model.evaluate(model.Design.make(x["n"], k_s=x["k_s"], k_p=x["k_p"], theta_eq_deg=x["theta_eq_deg"]),
+                                 motor, gait, opts)
+        assert bool(met.feasible) and float(met.E_elec_J) == pytest.approx(row["value"], rel=1e-9)
