@@ -1,8 +1,9 @@
 """Sweep cubes: one HDF5 file per sweep (one topology, one gait, one or more motors).
 
-Layout (format "1"):
-  /                 attrs: ankle_jax_cube = "1", topology, meta (JSON), fingerprint, tile (JSON),
-                    grid_axes (JSON), reduced_over (JSON list)
+Layout (format "1.1"):
+  /                 attrs: ankle_jax_cube = "1.1", topology, fingerprint, and the JSON attributes meta,
+                    tile, grid_axes, reduced_over (JSON list), each with its sha256 beside it
+                    (``meta_sha256``, ...; ``_put_json``), checked on every read
   /motor, /n, /k_s, /k_p, /theta_eq_deg   the stored axes (those of the topology, less the
                     reduced ones), HDF5 dimension scales with a ``units`` attribute
   /<metric>         one dataset per metric (``quantities.METRICS``), float32, NaN where
@@ -11,7 +12,9 @@ Layout (format "1"):
   /argmin_<axis>    reduced cubes only: index into /grid/<axis> of the best design over the
                     reduced axes (-1 where not computed)
   /grid/<axis>      the full values of every grid axis (reduced ones included)
-  /done             uint8 per work chunk (tile), written after the chunk's data and flushed
+  /chunk            the work chunk ids (0..N-1), the dimension scale of /done
+  /done             uint8 per work chunk (tile), written after the chunk's data and flushed;
+                    Fletcher-32 checksummed
   /gait             the gait swept (angle, torque: (4, samples) float64; dt; source name, sha256,
                     mass, harmonics, samples, stride_time), so ``Cube.gait()`` needs no file
   /refined, /pareto extra groups written by other tools (write_group)
@@ -22,7 +25,10 @@ is flushed. A killed writer leaves HDF5's "open for write" superblock flag set; 
 reads in SWMR mode, and the resuming writer (holding the cube's lock file) clears the flag,
 as h5clear would. Before HDF5 writes a chunk, the writer reserves its disk space, so a full disk
 stops the sweep cleanly between chunks (HDF5 does not survive a failed write of its own). The
-file opens with h5py and with xarray (engine="h5netcdf").
+file opens with h5py and with xarray (engine="h5netcdf"), every dataset along named dims.
+
+Format "1" (earlier releases) is the same less /chunk, the checksum of /done and the JSON
+attributes' sha256: such cubes are read (their JSON unchecked) and resumed in their own layout.
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ import hashlib
 import itertools
 import json
 import os
+import time
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 
@@ -47,7 +54,12 @@ from ankle_jax._json import dumps
 from ankle_jax.errors import InputError, StorageError
 from ankle_jax.engine.grid._tiles import storage_slices, tile_grid
 
-FORMAT = "1"
+#: plain cubes: format "1" with /done along a ``chunk`` dimension scale (Fletcher-32) and the JSON
+#: attributes checksummed as format "2"'s
+FORMAT = "1.1"
+#: plain cubes of earlier releases: read (their JSON unchecked) and resumed in their own layout
+FORMAT1 = "1"
+PLAIN_FORMATS = (FORMAT, FORMAT1)
 #: set and drive sweeps (``CubeWriter.create_dataset``): named dims, JSON attributes checksummed
 FORMAT2 = "2"
 AXES = ("motor", *(q.name for q in quantities.AXES))
@@ -90,16 +102,17 @@ class Cube:
             if f.attrs.get("ankle_jax_cube") == FORMAT2:
                 raise InputError("cube", f"{path} is a {f.attrs.get('kind')} file, not a plain cube (read it with "
                                          "ankle_jax.open_dataset or the commands that take one)")
-            if f.attrs.get("ankle_jax_cube") != FORMAT:
+            fmt = f.attrs.get("ankle_jax_cube")
+            if fmt not in PLAIN_FORMATS:
                 raise InputError("cube", f"{path}: not an ankle-jax cube (no ankle_jax_cube={FORMAT!r} attribute)")
             if "meta" not in f.attrs:
                 raise InputError("cube", f"{path}: incomplete cube (no 'meta' attribute); remake it with the sweep")
+            #: "1.1", or "1" for a cube of an earlier release (its JSON attributes carry no sha256)
+            self.format = str(fmt)
             self.topology = str(f.attrs["topology"])
-            self.meta = json.loads(f.attrs["meta"])
+            self.meta, grid_axes, tile, reduced_over = _plain_json(f, path)
             self.fingerprint = str(f.attrs["fingerprint"])
-            self.grid_axes = tuple(json.loads(f.attrs["grid_axes"]))
-            self.tile = tuple(json.loads(f.attrs["tile"]))
-            self.reduced_over = tuple(json.loads(f.attrs["reduced_over"]))
+            self.grid_axes, self.tile, self.reduced_over = tuple(grid_axes), tuple(tile), tuple(reduced_over)
             self.grid = {a: _read_axis(f["grid"][a]) for a in self.grid_axes}
             self.axes = {a: self.grid[a] for a in self.grid_axes if a not in self.reduced_over}
             for a, v in self.axes.items():  # two copies of each stored axis (their datasets carry no checksum)
@@ -107,7 +120,7 @@ class Cube:
                     raise StorageError("cube", f"{path}: dataset {a!r} is damaged (differs from /grid/{a}); "
                                                "rerun the sweep with --overwrite")
             self.metric_names = tuple(m for m in METRICS if m in f)
-            self._done = f["done"][...].astype(bool)
+            self._done = self._read_done()
             self.grid_shape = tuple(len(self.grid[a]) for a in self.grid_axes)
             for name in self.metric_names:
                 if f[name].shape != self.shape:
@@ -122,6 +135,22 @@ class Cube:
                 raise InputError("cube", f"{path} is being written and could not be read yet "
                                          f"({type(e).__name__}: {e}); try again") from None
             raise InputError("cube", f"{path}: corrupted or incomplete cube ({type(e).__name__}: {e})") from None
+
+    def _read_done(self) -> np.ndarray:
+        """The done flags; StorageError when they fail their checksum (retried for ``READ_RETRY_S``
+        while a writer holds the lock: it may be rewriting the chunk being read)."""
+        deadline = time.monotonic() + _hdf5.READ_RETRY_S
+        while True:
+            try:
+                return self._f["done"][...].astype(bool)
+            except OSError:
+                if not _hdf5.being_written(self.path) or time.monotonic() > deadline:
+                    raise StorageError("cube", f"{self.path}: dataset 'done' is damaged (checksum mismatch or "
+                                               "unreadable chunk); remake the cube with the sweep and --overwrite"
+                                       ) from None
+                time.sleep(0.05)
+                with contextlib.suppress(Exception):
+                    self._f["done"].refresh()
 
     def _check_shards(self) -> None:
         """A sharded cube's finished chunks need their shard files (a cube copied without its
@@ -268,6 +297,13 @@ class Cube:
         return out
 
 
+def _plain_json(f: h5py.File, path) -> tuple:
+    """(meta, grid_axes, tile, reduced_over) of a plain cube, checked against their sha256 (format
+    "1.1"; format "1" stored none)."""
+    checked = f.attrs.get("ankle_jax_cube") != FORMAT1
+    return tuple(_get_json(f, k, path, checked=checked) for k in ("meta", "grid_axes", "tile", "reduced_over"))
+
+
 def _read_axis(ds):
     v = ds[...]
     if v.dtype.kind in "OS":
@@ -331,9 +367,10 @@ class CubeWriter:
         comp = _compression(compression)
         f = h5py.File(path, "w", libver="latest")
         try:
-            f.attrs.update(ankle_jax_cube=FORMAT, topology=topology, meta=dumps(meta), fingerprint=fingerprint,
-                           tile=json.dumps(list(map(int, tile))), grid_axes=json.dumps(list(grid_axes)),
-                           reduced_over=json.dumps(list(reduced_over)))
+            f.attrs.update(ankle_jax_cube=FORMAT, topology=topology, fingerprint=fingerprint)
+            for key, value in (("meta", meta), ("tile", list(map(int, tile))), ("grid_axes", list(grid_axes)),
+                               ("reduced_over", list(reduced_over))):
+                _put_json(f, key, value)
             g = f.create_group("grid")
             for a, v in grid.items():
                 g.create_dataset(a, data=_axis_data(v))
@@ -366,9 +403,8 @@ class CubeWriter:
             if gait is not None:
                 _write_gait(f, gait)
             n_chunks = int(np.prod(tile_grid(grid_shape, tile)))
-            d = f.create_dataset("done", shape=(n_chunks,), dtype=np.uint8, fillvalue=0,
-                                 chunks=(min(n_chunks, 1 << 16),))
-            d.attrs["comment"] = "1 where the work chunk (tile) is written; C order over the tiles"
+            _put_done(f, _put_chunk_scale(f, n_chunks),
+                      "1 where the work chunk (tile) is written; C order over the tiles")
             f.swmr_mode = True
         except BaseException:
             f.close()
@@ -398,8 +434,7 @@ class CubeWriter:
                 if tuple(dims) == (name,):
                     ds.make_scale(name)
             n_chunks = _n_chunks(chunking, sizes)
-            ds = _put(f, "chunk", np.arange(n_chunks, dtype=np.int64), {"units": "1", "comment": "work chunk id"})
-            ds.make_scale("chunk")
+            chunk = _put_chunk_scale(f, n_chunks)
             sizes["chunk"] = n_chunks
             all_dims = {n: list(d) for n, (d, *_) in coords.items()}
             for name, (dims, dt, fill, a) in variables.items():
@@ -410,14 +445,12 @@ class CubeWriter:
                                       **comp, **_CHECKSUM)
                 ds.attrs.update(a)
                 all_dims[name] = list(dims)
-            all_dims["done"] = ["chunk"]
-            d = f.create_dataset("done", shape=(n_chunks,), dtype=np.uint8, fillvalue=0,
-                                 chunks=(min(n_chunks, 1 << 16),), **_CHECKSUM)
-            d.attrs.update(units="1", comment="1 where the work chunk is written (after its data, flushed)")
+            _put_done(f, chunk, "1 where the work chunk is written (after its data, flushed)")
             for name, dims in all_dims.items():
                 for i, dim in enumerate(dims):
                     if name != dim:
                         f[name].dims[i].attach_scale(f[dim])
+            all_dims["done"] = ["chunk"]
             _put_json(f, "variables", {n: {"dims": d, "data": n in variables,
                                            "bool": n in variables and bool(variables[n][3].get("bool"))}
                                        for n, d in all_dims.items()})
@@ -450,8 +483,8 @@ class CubeWriter:
             if f.attrs.get("ankle_jax_cube") == FORMAT2:
                 w = cls(f)
             else:
-                w = cls(f, [len(f["grid"][a]) for a in json.loads(f.attrs["grid_axes"])], json.loads(f.attrs["tile"]),
-                        json.loads(f.attrs["grid_axes"]), json.loads(f.attrs["reduced_over"]))
+                _, grid_axes, tile, reduced_over = _plain_json(f, path)
+                w = cls(f, [len(f["grid"][a]) for a in grid_axes], tile, grid_axes, reduced_over)
             f.swmr_mode = True
         except BaseException:
             f.close()
@@ -806,6 +839,23 @@ def _put(g, name: str, v, attrs: dict) -> h5py.Dataset:
     return ds
 
 
+def _put_chunk_scale(f: h5py.File, n_chunks: int) -> h5py.Dataset:
+    """The ``chunk`` dimension scale (work chunk ids 0..n_chunks-1) that ``done`` lies along."""
+    ds = _put(f, "chunk", np.arange(n_chunks, dtype=np.int64), {"units": "1", "comment": "work chunk id"})
+    ds.make_scale("chunk")
+    return ds
+
+
+def _put_done(f: h5py.File, chunk: h5py.Dataset, comment: str) -> h5py.Dataset:
+    """The ``done`` flags (uint8, Fletcher-32) along the ``chunk`` scale; each is set after its chunk's
+    data is flushed (``CubeWriter.write_chunk``)."""
+    n = chunk.shape[0]
+    d = f.create_dataset("done", shape=(n,), dtype=np.uint8, fillvalue=0, chunks=(min(n, 1 << 16),), **_CHECKSUM)
+    d.attrs.update(units="1", comment=comment)
+    d.dims[0].attach_scale(chunk)
+    return d
+
+
 def _put_json(obj, key: str, value) -> None:
     """A JSON attribute and the sha256 of its text beside it (``key``_sha256), checked by ``_get_json``."""
     text = dumps(value)
@@ -813,14 +863,18 @@ def _put_json(obj, key: str, value) -> None:
     obj.attrs[f"{key}_sha256"] = hashlib.sha256(text.encode()).hexdigest()
 
 
-def _get_json(obj, key: str, path):
-    """A JSON attribute written by ``_put_json``; StorageError naming file and attribute when it does not match."""
+def _get_json(obj, key: str, path, *, checked: bool = True):
+    """A JSON attribute written by ``_put_json``; StorageError naming file and attribute when it does
+    not match its sha256 or has none (``checked`` False: a file of a format that stored none)."""
     text = obj.attrs.get(key)
     if text is None:
         raise InputError("cube", f"{path}: incomplete ankle-jax file (no {key!r} attribute at {obj.name}); "
                                  "remake it with the command that wrote it")
     text = text.decode() if isinstance(text, bytes) else str(text)
     want = obj.attrs.get(f"{key}_sha256")
+    if want is None and checked:
+        raise StorageError("cube", f"{path}: attribute {key!r} of {obj.name} is damaged (its {key}_sha256 is "
+                                   "missing); rerun the command that wrote it")
     if want is not None and hashlib.sha256(text.encode()).hexdigest() != (want.decode() if isinstance(want, bytes)
                                                                            else str(want)):
         raise StorageError("cube", f"{path}: attribute {key!r} of {obj.name} is damaged (sha256 mismatch); "
@@ -908,7 +962,8 @@ def check_writable(path: str | os.PathLike, field: str = "cube") -> None:
 
 def write_group(path: str | os.PathLike, name: str, arrays: dict[str, ArrayLike], attrs: dict) -> None:
     """(Re)write the top-level group ``name`` of an existing cube; the metrics are not touched."""
-    if name in AXES or name in METRICS or name in ("grid", "done", "gait") or name.startswith("argmin_") or "/" in name:
+    if name in AXES or name in METRICS or name in ("grid", "done", "chunk", "gait") or name.startswith("argmin_") \
+            or "/" in name:
         raise InputError("cube group", f"{name!r} is reserved")
     _check_cube(path)
     with writer_lock(path):

@@ -1,9 +1,11 @@
-"""The one reader: any ankle-jax file (plain cube "1", set or drive file "2") as an ``xarray.Dataset``.
+"""The one reader: any ankle-jax file (plain cube "1.1" or an earlier release's "1", set or drive
+file "2") as an ``xarray.Dataset``.
 
-``open_dataset(path)`` checks what it reads: a format "2" file's JSON attributes against their
-sha256, every dataset against its Fletcher-32 (a mismatch is a one-line ``StorageError`` naming
-the file and the dataset or attribute); an unfinished file says how far its writer got. Files of
-the retired formats "set-1" and "drive-1" are refused with the command that remakes them.
+``open_dataset(path)`` checks what it reads: the JSON attributes against their sha256 (all but
+those of a format "1" cube), every dataset against its Fletcher-32 (a mismatch is a one-line
+``StorageError`` naming the file and the dataset or attribute); an unfinished file says how far
+its writer got. Files of the retired formats "set-1" and "drive-1" are refused with the command
+that remakes them.
 ``gait_set``, ``gait``, ``options`` and ``catalog`` rebuild what a file was swept with from the
 file alone.
 """
@@ -19,7 +21,7 @@ from ankle_jax.errors import InputError, StorageError
 from ankle_jax.physics import catalog as catalog_mod, gait as gait_mod, gaitset as gaitset_mod, model
 from ankle_jax.physics.mgdb import MgdbCatalog
 from ankle_jax.store import _hdf5
-from ankle_jax.store.cube import FORMAT, FORMAT2, Cube, _get_json
+from ankle_jax.store.cube import FORMAT2, PLAIN_FORMATS, Cube, _get_json
 
 #: Retired layouts: their root attribute, and the command that writes the current one.
 LEGACY = {"ankle_jax_set_cube": ("set-1", "ankle-jax sweep SPEC --gait-set SET -o FILE --overwrite"),
@@ -31,7 +33,7 @@ def kind(path) -> str | None:
     try:
         with _hdf5.h5open(path) as f:
             fmt = f.attrs.get("ankle_jax_cube")
-            if fmt == FORMAT:
+            if fmt in PLAIN_FORMATS:
                 return "plain"
             if fmt == FORMAT2:
                 k = f.attrs.get("kind")

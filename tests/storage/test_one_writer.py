@@ -71,6 +71,7 @@ def _inputs(d: Path) -> dict:
     csv = d / "mine.csv"
     shutil.copy(WINTER, csv)
     (d / "grid.toml").write_text(GRID.format(csv=csv))
+    (d / "redgrid.toml").write_text(GRID.format(csv=csv).replace("[gait]", 'reduce = ["k_p", "theta_eq_deg"]\n[gait]'))
     # over a set each condition names its gait: the grid's own [gait] source and stride time are refused
     (d / "setgrid.toml").write_text(GRID.format(csv=csv).replace(f'source = "{csv}"\nstride_time = 1.1396\n', ""))
     (d / "set.toml").write_text(SET.format(csv=csv))
@@ -82,14 +83,15 @@ def _inputs(d: Path) -> dict:
     (d / "drivesset.toml").write_text(DRIVES.format(cat=d / "cat", csv=csv).replace("chunk_drives = 2", "chunk_drives = 1").replace(
         f'[gait]\nsource = "{csv}"\nstride_time = 1.1396\nsamples = 100\n',
         f'[conditions]\ngait_set = "{d / "set.toml"}"\n[reduce]\nkeep = ["front", "E_elec_J", "actuator_mass_kg"]\n'))
-    return {"csv": csv, "grid": d / "grid.toml", "setgrid": d / "setgrid.toml", "set": d / "set.toml",
+    return {"csv": csv, "grid": d / "grid.toml", "redgrid": d / "redgrid.toml", "setgrid": d / "setgrid.toml",
+            "set": d / "set.toml",
             "drives": d / "drives.toml", "drivesset": d / "drivesset.toml", "cat": d / "cat"}
 
 
 def command(kind: str, inp: dict, out) -> list[str]:
     """The command that writes ``out`` (the same command resumes it)."""
-    if kind == "plain":
-        return ["sweep", str(inp["grid"]), "-o", str(out), "--quiet"]
+    if kind in ("plain", "reduced"):
+        return ["sweep", str(inp["grid" if kind == "plain" else "redgrid"]), "-o", str(out), "--quiet"]
     if kind == "set":
         return ["sweep", str(inp["setgrid"]), "--gait-set", str(inp["set"]), "-o", str(out), "--quiet"]
     return ["drives", str(inp["drivesset" if kind == "drive_set" else "drives"]), "-o", str(out), "--quiet",
@@ -116,11 +118,11 @@ def _env():
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory, run_cli):
-    """The inputs and the uninterrupted file of each kind."""
+    """The inputs and the uninterrupted file of each kind (and a reduced plain cube)."""
     d = tmp_path_factory.mktemp("one_writer")
     inp = _inputs(d / "in")
     ref = {}
-    for kind in KINDS:
+    for kind in (*KINDS, "reduced"):
         ref[kind] = d / f"ref_{kind}.h5"
         r = run_cli(*command(kind, inp, ref[kind]))
         assert r.exit_code == 0, r.output
@@ -266,19 +268,108 @@ def test_random_bit_flips_never_give_another_answer(files, run_cli, tmp_path, ki
     assert outcomes["refused"] > 50, outcomes  # most bytes are metric data: their checksums catch the flip
 
 
-def test_a_damaged_json_attribute_is_one_line_naming_it(files, tmp_path):
+def test_a_damaged_json_attribute_is_one_line_naming_it(files, tmp_path, run_cli):
     _, ref = files
-    for kind in ("set", "drive"):
+    for kind in ("plain", "reduced", "set", "drive"):
         path = tmp_path / f"{kind}.h5"
         shutil.copy(ref[kind], path)
         data = bytearray(path.read_bytes())
-        at = data.find(b'"motor_tables"' if kind == "set" else b'"catalog_rows"')
+        at = data.find({"set": b'"motor_tables"', "drive": b'"catalog_rows"'}.get(kind, b'"identity"'))
         assert at > 0
         data[at + 3] ^= 0x01
         path.write_bytes(bytes(data))
         with pytest.raises(aj.StorageError, match="attribute 'meta'.*damaged") as e:
             aj.open_dataset(path)
         assert str(path) in str(e.value) and "\n" not in str(e.value)
+        r = run_cli("best", path)
+        assert r.one_line_error(str(path), "attribute 'meta'", "damaged"), r.output
+
+
+@pytest.mark.parametrize("key", ["meta", "tile", "grid_axes", "reduced_over"])
+def test_a_plain_cubes_json_is_checked_against_its_sha256(files, tmp_path, key):
+    """Each JSON attribute of a plain cube (format "1.1") is refused by name when its text no longer
+    matches its sha256, or when the sha256 is gone."""
+    _, ref = files
+    path = tmp_path / "c.h5"
+    for change in ("value", "checksum gone"):
+        shutil.copy(ref["plain"], path)
+        with h5py.File(path, "r+") as f:
+            if change == "value":  # still valid JSON, of the same kind: only the checksum tells
+                text = f.attrs[key]
+                f.attrs[key] = ('["x"]' if text == "[]" else "[1, " + text[1:] if text.startswith("[") else
+                                '{"x": 1, ' + text[1:])
+                json.loads(f.attrs[key])
+            else:
+                del f.attrs[f"{key}_sha256"]
+        with pytest.raises(aj.StorageError, match=f"attribute '{key}' of / is damaged") as e:
+            aj.open_dataset(path)
+        assert str(path) in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_plain_cubes_damaged_done_flags_are_one_line(files, run_cli, tmp_path, monkeypatch):
+    """The done flags carry Fletcher-32: a flipped bit is named, never a chunk silently undone or done."""
+    from ankle_jax.store import _hdf5
+
+    monkeypatch.setattr(_hdf5, "READ_RETRY_S", 0.2)  # the resuming sweep holds the lock: no writer to wait for
+    inp, ref = files
+    path = tmp_path / "c.h5"
+    shutil.copy(ref["plain"], path)
+    with h5py.File(path, "r") as f:
+        info = f["done"].id.get_chunk_info(0)
+    with open(path, "r+b") as f:
+        f.seek(info.byte_offset)
+        b = f.read(1)[0]
+        f.seek(info.byte_offset)
+        f.write(bytes([b ^ 0x01]))
+    with pytest.raises(aj.StorageError, match="dataset 'done' is damaged") as e:
+        aj.open_dataset(path)
+    assert str(path) in str(e.value) and "\n" not in str(e.value)
+    before = path.read_bytes()
+    r = run_cli(*command("plain", inp, path))
+    assert r.one_line_error(str(path), "'done' is damaged", "--overwrite"), r.output
+    assert path.read_bytes() == before
+
+
+def as_format1(path) -> None:
+    """Turn a plain cube of this release (format "1.1") into what earlier releases wrote (format "1",
+    tested equal by ``scripts/compare_release.py`` to a cube of the previous release): /done without
+    its checksum nor the ``chunk`` scale, the JSON attributes without their sha256."""
+    with h5py.File(path, "r+") as f:
+        done = f["done"][...]
+        del f["done"], f["chunk"]
+        d = f.create_dataset("done", data=done, chunks=(min(done.size, 1 << 16),), fillvalue=0)
+        d.attrs["comment"] = "1 where the work chunk (tile) is written; C order over the tiles"
+        for key in ("meta", "tile", "grid_axes", "reduced_over"):
+            del f.attrs[f"{key}_sha256"]
+        f.attrs["ankle_jax_cube"] = "1"
+
+
+@pytest.mark.parametrize("kind", ["plain", "reduced"])
+def test_a_format1_cube_of_earlier_releases_reads_and_resumes_in_its_layout(files, run_cli, tmp_path, kind):
+    inp, ref = files
+    path = tmp_path / "old.h5"
+    shutil.copy(ref[kind], path)
+    as_format1(path)
+    assert _equal(aj.open_dataset(path), aj.open_dataset(ref[kind]))
+    with aj.open_cube(path) as c:
+        assert c.format == "1" and c.complete
+    if kind == "plain":  # the commands read it through the same readers (report and refine: seconds of
+        # compilation more, for no other read of the file)
+        for args in (["best", path, "--json", tmp_path / "best.json"], ["pareto", path],
+                     ["explore", path, "-o", tmp_path / "x.html"],
+                     ["plot", "feasibility", path, "-o", tmp_path / "feasibility"]):
+            r = run_cli(*args)
+            assert r.exit_code == 0, (args, r.output)
+        assert cube.read_group(path, "pareto") is not None  # pareto wrote its group into the old cube
+    # a partial old cube: the same command computes the missing chunks and keeps the file's layout
+    with h5py.File(path, "r+") as f:
+        f["done"][1:] = 0
+    r = run_cli(*command(kind, inp, path))
+    assert r.exit_code == 0, r.output
+    assert _equal(aj.open_dataset(path), aj.open_dataset(ref[kind]))
+    with h5py.File(path, "r") as f:
+        assert f.attrs["ankle_jax_cube"] == "1" and "chunk" not in f and "meta_sha256" not in f.attrs
+        assert f["done"][...].all() and not f["done"].fletcher32
 
 
 @pytest.mark.parametrize("kind, change, names", [
@@ -368,19 +459,23 @@ def test_output_equal_to_an_input_file_is_refused(files, run_cli):
         assert target.read_bytes() == before
 
 
-@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("kind", (*KINDS, "reduced"))
 def test_xarray_opens_every_kind_with_named_dims(files, kind):
     xr = pytest.importorskip("xarray")
     _, ref = files
     with xr.open_dataset(ref[kind], engine="h5netcdf") as ds:
         dims = {name: v.dims for name, v in ds.variables.items()}
-    # a plain cube keeps format "1" unchanged: its /done flags have no dimension scale
-    phony = {n: d for n, d in dims.items() if any(x.startswith("phony_dim") for x in d) and
-             not (kind == "plain" and n == "done")}
+    phony = {n: d for n, d in dims.items() if any(x.startswith("phony_dim") for x in d)}
     assert not phony, phony
+    # the work chunks' flags lie along their own dim (not one of an axis of the same length: the plain
+    # cube's 10 chunks and 10 k_p values)
+    assert dims["done"] == ("chunk",) and dims["chunk"] == ("chunk",)
     want = {"plain": ("motor", "n", "k_p", "theta_eq_deg"), "set": ("condition", "motor", "n", "k_p", "theta_eq_deg"),
-            "drive": ("drive", "stage_ratio"), "drive_set": ("condition", "drive", "stage_ratio", "front")}[kind]
+            "drive": ("drive", "stage_ratio"), "drive_set": ("condition", "drive", "stage_ratio", "front"),
+            "reduced": ("motor", "n")}[kind]
     assert dims["E_elec_J"] == want
+    if kind == "reduced":
+        assert dims["argmin_k_p"] == dims["argmin_theta_eq_deg"] == want
     if kind in ("set", "drive_set"):
         assert dims["E_elec_weighted_J"] == want[1:]
     with h5py.File(ref[kind], "r") as f:
