@@ -14,7 +14,10 @@ outputs are compared:
   sweep CONFIG -o CUBE --quiet  the README's sea_ups grid, its reduced variant and a small pea grid:
                                 every group, dataset (dtype, shape, values with NaN equal to NaN,
                                 chunking and filters) and attribute equal; the root 'meta' JSON
-                                equal except its 'created' and 'version' keys
+                                equal except its 'created' and 'version' keys; a cube of format
+                                "1.1" against one of format "1" differs exactly as documented
+                                (docs/cube.md): its format, the /chunk scale of /done, /done's
+                                Fletcher-32, and the sha256 of each root JSON attribute, all checked
   best CUBES --json             identical except the cube paths
   pareto CUBE --json --no-store identical except the cube path (2 and 3 objectives)
   refine CUBE --top 4           on a copy of the pea cube: the 'refined' group's datasets identical,
@@ -31,6 +34,7 @@ changed (u_max 48.0 -> 47.0); it exits 0 only when that change is detected.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import io
 import json
 import math
@@ -103,6 +107,13 @@ META_VOLATILE = ("created", "version")
 REFINED_VOLATILE = ("seconds", "created", "version")
 #: dataset creation properties compared besides the values
 LAYOUT = ("chunks", "compression", "compression_opts", "shuffle", "fletcher32", "scaleoffset")
+#: plain cubes, format "1" -> "1.1" (docs/cube.md): the root JSON attributes that gained their sha256
+#: beside them, and what /done and its new /chunk scale hold (as ``_attr`` renders them)
+JSON_CHECKED = ("meta", "tile", "grid_axes", "reduced_over")
+DONE_NEW_ATTRS = {"DIMENSION_LIST": ["object", [1], [["object", [1], ["<ref /chunk>"]]]], "units": "1"}
+CHUNK_ATTRS = {"CLASS": "DIMENSION_SCALE", "NAME": "chunk", "units": "1", "comment": "work chunk id",
+               "REFERENCE_LIST": ["{'names': ['dataset', 'dimension'], 'formats': ['O', '<u4'], 'offsets': [0, 8], "
+                                  "'itemsize': 16}", [1], [["<ref /done>", ["uint32", 0]]]]}
 
 
 class Failed(Exception):
@@ -283,12 +294,12 @@ def _plain(v):
     return v
 
 
-def diff_dataset(a: h5py.Dataset, b: h5py.Dataset, where: str) -> str | None:
+def diff_dataset(a: h5py.Dataset, b: h5py.Dataset, where: str, *, layout=LAYOUT) -> str | None:
     if a.dtype != b.dtype:
         return f"{where}: dtype {a.dtype} vs {b.dtype}"
     if a.shape != b.shape:
         return f"{where}: shape {a.shape} vs {b.shape}"
-    for prop in LAYOUT:
+    for prop in layout:
         pa, pb = getattr(a, prop), getattr(b, prop)
         if pa != pb:
             return f"{where}: {prop} {pa!r} vs {pb!r}"
@@ -311,6 +322,35 @@ def diff_dataset(a: h5py.Dataset, b: h5py.Dataset, where: str) -> str | None:
     return None
 
 
+def format_1_1(fa: h5py.File, fb: h5py.File) -> str | None:
+    """Where a new plain cube of format "1.1" departs from the old one of format "1" otherwise than
+    documented, or None. Documented: the format; /chunk, int64 0..N-1, Fletcher-32, the dimension
+    scale of /done (and nothing else); /done Fletcher-32 with a ``units`` attribute; each root JSON
+    attribute's sha256, equal to that of its text (the texts themselves compared as before)."""
+    if "chunk" in fa or any(f"{k}_sha256" in fa.attrs for k in JSON_CHECKED):
+        return "/: the old cube of format '1' holds a part of format '1.1'"
+    for k in JSON_CHECKED:
+        want = hashlib.sha256(_attr(fb.attrs[k]).encode()).hexdigest() if k in fb.attrs else None
+        got = _attr(fb.attrs.get(f"{k}_sha256"))
+        if got != want:
+            return f"/@{k}_sha256: {got!r}, not the sha256 of /@{k} {want!r}"
+    c, d = fb.get("chunk"), fb["done"]
+    if not isinstance(c, h5py.Dataset):
+        return "/chunk: missing in new"
+    if c.dtype != np.int64 or not np.array_equal(c[()], np.arange(d.shape[0])) or not c.fletcher32:
+        return (f"/chunk: {c.dtype} {c[()]!r} (fletcher32 {c.fletcher32}), not int64 0..{d.shape[0] - 1} "
+                "with Fletcher-32")
+    got = {k: _plain(_attr(v, fb)) for k, v in c.attrs.items()}
+    if got != CHUNK_ATTRS:
+        return f"/chunk: attributes {got!r}, not {CHUNK_ATTRS!r}"
+    if fa["done"].fletcher32 or not d.fletcher32:
+        return f"/done: fletcher32 {fa['done'].fletcher32!r} vs {d.fletcher32!r}, not False vs True"
+    for k, v in DONE_NEW_ATTRS.items():
+        if k in fa["done"].attrs or k not in d.attrs or _plain(_attr(d.attrs[k], fb)) != v:
+            return f"/done@{k}: not only in new, as {v!r}"
+    return None
+
+
 def _members(f: h5py.File, under: str | None) -> dict[str, str]:
     """name -> 'group' / 'dataset' of everything in the file (or below group ``under``)."""
     out = {}
@@ -325,6 +365,14 @@ def diff_cube(pa: Path, pb: Path, *, group: str | None = None, skip_attrs=()) ->
     how many objects differ and which; None when there is none."""
     found: list[str] = []
     with h5py.File(pa, "r", locking=False) as fa, h5py.File(pb, "r", locking=False) as fb:
+        # a plain cube of format "1.1" against "1": the documented differences checked, then left out
+        new_format = group is None and _attr(fa.attrs.get("ankle_jax_cube")) == "1" and \
+            _attr(fb.attrs.get("ankle_jax_cube")) == "1.1"
+        skip_root, skip_done, done_layout = ("meta",), (), LAYOUT
+        if new_format:
+            found.append(format_1_1(fa, fb))
+            skip_root = ("meta", "ankle_jax_cube", *(f"{k}_sha256" for k in JSON_CHECKED))
+            skip_done, done_layout = tuple(DONE_NEW_ATTRS), tuple(p for p in LAYOUT if p != "fletcher32")
         if group is not None:
             missing = [label for f, label in ((fa, "old"), (fb, "new")) if group not in f]
             if missing:
@@ -334,6 +382,8 @@ def diff_cube(pa: Path, pb: Path, *, group: str | None = None, skip_attrs=()) ->
             ra, rb = fa, fb
         prefix = f"/{group}/" if group else "/"
         mema, memb = _members(fa, group), _members(fb, group)
+        if new_format and memb.get("chunk") == "dataset":
+            del memb["chunk"]  # checked by format_1_1
         if mema != memb:
             only_a = sorted(set(mema) - set(memb))
             only_b = sorted(set(memb) - set(mema))
@@ -342,14 +392,16 @@ def diff_cube(pa: Path, pb: Path, *, group: str | None = None, skip_attrs=()) ->
         common = sorted(k for k in set(mema) & set(memb) if mema[k] == memb[k])
         for name in common:  # the values first
             if mema[name] == "dataset":
-                found.append(diff_dataset(ra[name], rb[name], prefix + name))
+                found.append(diff_dataset(ra[name], rb[name], prefix + name,
+                                          layout=done_layout if prefix + name == "/done" else LAYOUT))
         for name in common:
-            found.append(diff_attrs(ra[name], rb[name], prefix + name))
+            found.append(diff_attrs(ra[name], rb[name], prefix + name,
+                                    skip=skip_done if prefix + name == "/done" else ()))
         if group is not None:
             found.append(diff_attrs(ra, rb, f"/{group}", skip=skip_attrs,
                                     json_keys=set(json.loads(_attr(ra.attrs.get("_json_attrs", "[]"))))))
         else:
-            found.append(diff_attrs(ra, rb, "/", skip=("meta",)))
+            found.append(diff_attrs(ra, rb, "/", skip=skip_root))
             ma, mb = (json.loads(_attr(r.attrs["meta"])) if "meta" in r.attrs else None for r in (ra, rb))
             for m in (ma, mb):
                 for k in META_VOLATILE:
