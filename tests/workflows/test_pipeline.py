@@ -69,6 +69,7 @@ def assert_same_cube(a, b):
                 assert np.array_equal(attrs_x[k], attrs_y[k]), (name, k)
         top_a, top_b = dict(fa.attrs), dict(fb.attrs)
         meta_a, meta_b = json.loads(top_a.pop("meta")), json.loads(top_b.pop("meta"))
+        top_a.pop("meta_sha256"), top_b.pop("meta_sha256")  # of the text, creation time included (checked on read)
         for m in (meta_a, meta_b):
             m.pop("created"), m.pop("version")
         assert meta_a == meta_b and top_a.keys() == top_b.keys()
