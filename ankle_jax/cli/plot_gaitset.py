@@ -24,7 +24,7 @@ from ankle_jax.errors import InputError, quote
 def conditions_cmd(topology, n, ks, kp, theta_eq, motor_name, u_max, smoothing, parallel, switch_width, motors_files,
                    gait_set, force_gait, output):
     """Electrical power and torque-angle of one design in every condition of a gait set."""
-    from ankle_jax.present import plots, plots_gaitset
+    from ankle_jax.present import plots
 
     check_design(topology, n, ks, kp, theta_eq)
     stem = figure_stem(output)
@@ -33,7 +33,7 @@ def conditions_cmd(topology, n, ks, kp, theta_eq, motor_name, u_max, smoothing, 
     gs = load_gait_set(gait_set, force_gait)
     design = model.Design.make(n, k_s=ks, k_p=kp, theta_eq_deg=theta_eq)
     title = plots.design_title(topology, motor_name, dict(n=n, k_s=ks, k_p=kp, theta_eq_deg=theta_eq))
-    save_figure(plots_gaitset.condition_overlay(design, motor, gs, options, title=f"{title}; gait set {gs.source}"),
+    save_figure(plots.condition_overlay(design, motor, gs, options, title=f"{title}; gait set {gs.source}"),
                 stem)
 
 
@@ -47,7 +47,7 @@ def conditions_cmd(topology, n, ks, kp, theta_eq, motor_name, u_max, smoothing, 
 @flags({"x": "--x", "y": "--y", "fix": "--fix"})
 def binding_cmd(cube_path, x, y, fix, output):
     """A set cube's grid shaded by the binding condition; designs feasible all day outlined."""
-    from ankle_jax.present import plots_gaitset
+    from ankle_jax.present import plots
     from ankle_jax.store import dataset as store
 
     stem = figure_stem(output)
@@ -60,7 +60,7 @@ def binding_cmd(cube_path, x, y, fix, output):
             raise InputError("--fix", f"expected AXIS=VALUE, got {quote(item)}")
         fixed[name.strip()] = value.strip()  # binding_map checks each (a motor of the cube, a number)
     ds = store.open_dataset(cube_path)
-    save_figure(plots_gaitset.binding_map(ds, x, y, fix=fixed), stem)
+    save_figure(plots.binding_map(ds, x, y, fix=fixed), stem)
 
 
 COMMANDS = ()  # subcommands of ``ankle-jax plot``

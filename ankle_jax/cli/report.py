@@ -1,4 +1,4 @@
-"""``ankle-jax report``: every figure of a cube or drive file plus one self-contained HTML page."""
+"""``ankle-jax report``: every figure of a cube, set cube or drive file plus one self-contained HTML page."""
 
 from __future__ import annotations
 
@@ -6,7 +6,10 @@ import click
 
 from ankle_jax import workflows
 from ankle_jax.cli._options import flags, phase
-from ankle_jax.errors import InputError
+
+#: what each kind's page holds, for the progress line
+_WHAT = {"set": "gait set: best for the day, robustness, front, figures",
+         "drive": "drive file: what was swept, best, front, curves"}
 
 
 @click.command("report")
@@ -15,11 +18,10 @@ from ankle_jax.errors import InputError
 @click.option("--objectives", default=None,
               help="Objectives of the Pareto front [default: " + ",".join(workflows.DEFAULT_OBJECTIVES)
                    + "; for a drive file energy against actuator mass, the day's over a gait set].")
-@click.option("--top", type=click.IntRange(min=1), default=5, show_default=True,
-              help="Best designs listed per motor (for a drive file: the best drives listed).")
-@click.pass_context
+@click.option("--top", type=click.IntRange(min=1), default=None,
+              help="Best designs listed per motor (for a drive file: the best drives listed) [default: 5].")
 @flags({"outdir": "-o", "objectives": "--objectives", "top": "--top"})
-def report_cmd(ctx, cube_path, outdir, objectives, top):
+def report_cmd(cube_path, outdir, objectives, top):
     """All figures of a cube plus a self-contained HTML page (best designs, Pareto table, figures).
 
     A gait-set cube gets the day's report: best for the day next to best for natural walking,
@@ -30,25 +32,9 @@ def report_cmd(ctx, cube_path, outdir, objectives, top):
     from ankle_jax.present import report_html
     from ankle_jax.store import dataset as store
 
-    kind = store.kind(cube_path)
-    if kind in ("set", "set-1"):  # a gait-set cube: the day's report
-        from ankle_jax.present import report_gaitset
-
-        given = [f for f, p in (("--objectives", "objectives"), ("--top", "top"))
-                 if ctx.get_parameter_source(p) is not click.core.ParameterSource.DEFAULT]
-        if given:  # the day's report lists the day's best and the set's own front: neither flag applies
-            raise InputError(given[0], "does not apply to a gait-set cube's report (it shows the day's best and "
-                                       "the set's front on the day's energy)")
-        with phase(f"report: {cube_path} (gait set: best for the day, robustness, front, figures)"):
-            out = report_gaitset.report_set(cube_path, outdir)
-    elif kind in ("drive", "drive-1"):
-        from ankle_jax.present import report_drives
-
-        with phase(f"report: {cube_path} (drive file: what was swept, best, front, curves)"):
-            out = report_drives.report_drives(cube_path, outdir, objectives=objectives, top=top)
-    else:
-        with phase(f"report: {cube_path} (best designs, Pareto front, figures)"):
-            out = report_html.report(cube_path, outdir, objectives=objectives, top=top)
+    kind = (store.kind(cube_path) or "plain").split("-")[0]
+    with phase(f"report: {cube_path} ({_WHAT.get(kind, 'best designs, Pareto front, figures')})"):
+        out = report_html.report(cube_path, outdir, objectives=objectives, top=top)
     click.echo(f"wrote {out.html} and {len(out.files) - 1} figure files")
 
 

@@ -1,14 +1,23 @@
-"""A cube's design report: every figure (PNG + PDF) and one self-contained HTML page.
+"""A file's report: its figures (PNG + PDF) and one self-contained HTML page, for every kind a sweep
+writes. ``report(path, outdir)`` reads the file's kind; the sections follow what it holds:
 
-The page opens with the recommendation of ``best_designs`` (the same text as ``ankle-jax best``),
-then lists the distinct best feasible designs per motor (re-scored in float64, with their limit
-and edge flags), in tables whose headers are the registry's labels with units and that fit the
-page,
-the exact Pareto front (the stored 'pareto' group when it matches), the refined designs when
-the cube has them, and the figures: the feasibility region, the front, and Figs. 2–4 of the
-best design of the smallest motor with a feasible design. What it shows is gathered by
-``workflows.report_contents``; this module draws and writes. It links only to files it wrote
-into the output directory (relative names), so the directory can be moved.
+plain cube   the recommendation of ``best_designs`` (the text of ``ankle-jax best``), the distinct
+             best feasible designs per motor (float64 re-scored, limit and edge flags), the exact
+             Pareto front (the stored 'pareto' group when it matches), the refined designs, and the
+             figures: the feasibility region, the front, Figs. 2–4 of the best design of the
+             smallest motor with a feasible design (``workflows.report_contents``);
+set cube     the conditions of the day, the day's best beside the best for one condition only with
+             each one's robustness table (every condition rechecked in float64) and what the
+             latter costs on the day, the set's front (feasible in every condition), the design in
+             every condition and the binding-condition map (``workflows.set_answers``);
+drive file   what was swept (catalog rows, axes, model options, body mass, units; over a set the
+             conditions), ``best``'s answers, ``pareto``'s front, over a set the binding map, the
+             float64 stride curves of the recommended design, and the least overloaded designs
+             where nothing is feasible (``workflows.drive_report_contents``).
+
+The page skeleton, the conditions table, tables (headers from the quantity registry) and the
+figures are written once here. The page links only to files written into the output directory
+(relative names), so the directory can be moved.
 """
 
 from __future__ import annotations
@@ -21,9 +30,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ankle_jax.physics import gaitset as gaitset_mod
 from ankle_jax.physics import model
 from ankle_jax.present import plots
-from ankle_jax import quantities
+from ankle_jax import quantities, workflows
 from ankle_jax.errors import InputError
 from ankle_jax.workflows import flag_text, report_contents
 
@@ -33,6 +43,7 @@ class ReportFiles(NamedTuple):
 
     html: Path
     files: list[Path]
+
 
 def _fmt(v) -> str:
     if isinstance(v, (bool, np.bool_)):
@@ -50,11 +61,28 @@ def _header(name: str) -> str:
     return html.escape(quantities.label(name)).replace("_", "_<wbr>").replace(" [", "<br>[")
 
 
-def _table_html(rows: list[dict], cols: list[str], cls: str = "", header=_header) -> str:
-    """A table of ``rows`` (dicts) on ``cols``, each header by ``header(name)`` (HTML), each value by ``_fmt``."""
+#: headers of the columns the registry does not name
+_LABELS = {"drive": "drive (motor + gearbox)", "answer": "answer", "#": "#", "feasible": "feasible (float64)",
+           "E_day_Wh": "electrical energy per day [Wh]", "binding": "binding condition (limit)",
+           "worst_ratio": "largest limit ratio", "binding_constraint": "binding limit",
+           "binding_condition": "binding condition", "condition": "condition", "total": "all conditions",
+           "motor": "motor", "weight": "weight [strides/day]", "stride_time": "stride time [s]", "source": "gait",
+           "mass": "body mass [kg]", "E_elec_day_J": "electrical energy on the day [J/day]"}
+
+
+def _head(name: str) -> str:
+    """A column's header: the registry's 'label symbol [unit]' (units on their own line)."""
+    q = quantities.REGISTRY.get(name[:-len("_worst")]) if name.endswith("_worst") else None
+    text = _LABELS.get(name) or (f"{q.label}, worst condition [{q.unit}]" if q else quantities.axis_label(name))
+    return html.escape(text).replace(" [", "<br>[")
+
+
+def _table_html(rows: list[dict], cols: list[str], cls: str = "", header=_header, marked=None) -> str:
+    """A table of ``rows`` (dicts) on ``cols``, each header by ``header(name)`` (HTML), each value by ``_fmt``;
+    the rows where ``marked(row)`` holds get the class 'bind'."""
     head = "".join(f"<th>{header(c)}</th>" for c in cols)
-    body = "".join("<tr>" + "".join(f"<td>{_fmt(r.get(c, float('nan')))}</td>" for c in cols) + "</tr>"
-                   for r in rows)
+    body = "".join(("<tr class=\"bind\">" if marked is not None and marked(r) else "<tr>")
+                   + "".join(f"<td>{_fmt(r.get(c, float('nan')))}</td>" for c in cols) + "</tr>" for r in rows)
     return f"<table{f' class={cls!r}' if cls else ''}><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
@@ -80,6 +108,30 @@ def _figures_html(figs) -> str:
         return f'<img src="{f[1]}" alt="{html.escape(f[0])}"{width}>'
     return "".join(f'<figure>{img(f)}<figcaption>{html.escape(f[0])} (<a href="{f[2]}">PDF</a>)</figcaption></figure>'
                    for f in figs)
+
+
+class _Figures:
+    """The figures of one page: each saved as PNG + PDF into ``out``, every path kept in ``files``."""
+
+    def __init__(self, out: Path):
+        self.out, self.files = out, []
+
+    def add(self, fig, stem: str, caption: str, *, sized: bool = True) -> tuple:
+        """Save ``fig`` as ``stem``.png/.pdf: (caption, png, pdf[, width]) for ``_figures_html``; ``sized``: shown
+        at 100 dpi, the figure's own size (the PNG's IHDR width)."""
+        paths = plots.save(fig, self.out / stem)
+        self.files.extend(paths)
+        if not sized:
+            return caption, paths[0].name, paths[1].name
+        width = int.from_bytes(paths[0].read_bytes()[16:20], "big")
+        return caption, paths[0].name, paths[1].name, width * 100 / plots.STYLE["savefig.dpi"]
+
+
+def _conditions_html(rows: list[dict]) -> str:
+    """The conditions of a day: name, weight (strides/day), stride time (s), gait and body mass (kg) each."""
+    head = {"condition": "condition", "weight": "weight<br>[strides/day]", "stride_time": "stride time<br>[s]",
+            "source": "gait", "mass": "body mass<br>[kg]"}
+    return "<h3>Conditions of the day</h3>" + _table_html(rows, list(head), "facts", header=lambda c: head[c])
 
 
 def _write_page(out: Path, title: str, body: str) -> Path:
@@ -109,32 +161,49 @@ def check_outdir(outdir: str | Path) -> Path:
     return out
 
 
-def report(cube_path: str | Path, outdir: str | Path, *, objectives: str | None = None,
-           top: int = 5) -> ReportFiles:
-    """Write a cube's figures (PNG + PDF) and ``index.html`` into ``outdir`` (``check_outdir``).
 
-    ``objectives``: the Pareto front's (default "E_elec_J,P_elec_peak_W"; for a drive file its
-    ``default_objectives``). A drive file gets ``report_drives.report_drives``'s page."""
+def report(cube_path: str | Path, outdir: str | Path, *, objectives: str | None = None, top: int | None = None,
+           condition: str | None = None) -> ReportFiles:
+    """Write a file's figures (PNG + PDF) and ``index.html`` into ``outdir`` (``check_outdir``), the
+    sections as the file's kind asks (module docstring).
+
+    ``objectives``: the Pareto front's (default "E_elec_J,P_elec_peak_W"; for a drive file
+    ``workflows.default_objectives``); ``top``: the designs listed per motor, the drives listed for a
+    drive file (default 5); ``condition``: a set cube's condition compared with the day (default
+    ``best_for_set``'s). A flag that does not apply to the file's kind is refused."""
     from ankle_jax.store import dataset as store
 
     out = check_outdir(outdir)
-    if Path(cube_path).is_file() and store.kind(cube_path) in ("drive", "drive-1"):
-        from ankle_jax.present import report_drives
+    kind = (store.kind(cube_path) if Path(cube_path).is_file() else None) or "plain"
+    given = {"objectives": objectives, "top": top, "condition": condition}
+    allowed = {"set": ("condition",), "drive": ("objectives", "top")}.get(kind.split("-")[0], ("objectives", "top"))
+    for name, value in given.items():
+        if value is not None and name not in allowed:
+            what = {"set": "a gait-set cube's report (it shows the day's best and the set's front on the day's "
+                           "energy)"}.get(kind.split("-")[0], f"the report of a {kind.split('-')[0]} file")
+            raise InputError(name, f"does not apply to {what}")
+    if kind in ("set", "set-1"):
+        return _set_report(cube_path, out, condition)
+    if kind in ("drive", "drive-1"):
+        return _drive_report(cube_path, out, objectives=objectives, top=5 if top is None else top)
+    return _plain_report(cube_path, out, objectives=objectives, top=5 if top is None else top)
 
-        return report_drives.report_drives(cube_path, out, objectives=objectives, top=top)
+
+# ---------------------------------------------------------------------------------------------
+# a plain cube
+
+def _plain_report(cube_path, out: Path, *, objectives: str | None, top: int) -> ReportFiles:
     rc = report_contents(cube_path, objectives=objectives or "E_elec_J,P_elec_peak_W", top=top)
     best, names, senses, table, sl = rc.best, rc.objectives, rc.senses, rc.front, rc.feasibility
     gait, catalog, options, topology, axes = rc.gait, rc.catalog, rc.options, rc.topology, rc.axes
     objective, background = best.objective, rc.background
     out.mkdir(exist_ok=True)
-    files: list[Path] = []
+    saved = _Figures(out)
     figs = []  # (title, png name, pdf name)
     label = topology.upper().replace("_", "+")
 
     def add(fig, stem, caption):
-        paths = plots.save(fig, out / stem)
-        files.extend(paths)
-        figs.append((caption, paths[0].name, paths[1].name))
+        figs.append(saved.add(fig, stem, caption, sized=False))
 
     if sl is not None:
         x, y = sl["x"], sl["y"]
@@ -208,6 +277,271 @@ limit), a value at the first or last value of a grid axis (the optimum may lie b
 <h2>Figures</h2>
 {_figures_html(figs)}"""
     page_path = _write_page(out, f"ankle-jax report: {Path(cube_path).name}", body)
-    files.append(page_path)
-    return ReportFiles(page_path, files)
+    return ReportFiles(page_path, [*saved.files, page_path])
 
+
+# ---------------------------------------------------------------------------------------------
+# a gait-set cube
+
+def _robustness_html(res: gaitset_mod.SetMetrics) -> str:
+    """One row per condition: its weight, energy per stride and on the day, constraint ratios, feasibility
+    (the binding condition's row marked)."""
+    cols = ["condition", "weight", "E_elec_J", "E_elec_day_J", *quantities.CONSTRAINTS, "feasible"]
+    return _table_html(res.table(), cols, header=_head, marked=lambda r: r["condition"] == res.binding_condition)
+
+
+def _set_report(path, out: Path, condition: str | None) -> ReportFiles:
+    a = workflows.set_answers(path, condition)
+    b, gs, topology = a.best, a.gait_set, a.topology
+    out.mkdir(exist_ok=True)  # after the checks: a refused report creates nothing
+    saved = _Figures(out)
+
+    def title(row):
+        return plots.design_title(topology, row["motor"], row)
+
+    labels = {"day": "Best for the day", "only": f"Best for {b.condition} only",
+              "closest": f"None feasible all day: the least overloaded (largest ratio "
+                         f"{b.closest['worst_ratio']:.3g})" if b.closest is not None else ""}
+    sections = []
+    for key, row in a.rows():
+        if row is None:
+            sections.append(f"<h2>{html.escape(labels[key])}</h2><p>"
+                            + ("No stored design is feasible in every condition." if key == "day" else
+                               "No stored design qualifies.") + "</p>")
+            continue
+        res = a.results[key]
+        sections.append(
+            f"<h2>{html.escape(labels[key])}</h2><p>{html.escape(title(row))}: "
+            f"{res.E_elec_weighted_J:.5g} J/day = {res.E_elec_weighted_Wh:.4g} Wh/day, battery "
+            f"{1000 * res.battery_mass_kg():.4g} g ({gaitset_mod.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG:g} Wh/kg cells); "
+            f"feasible in every condition: <b>{'yes' if res.feasible else 'no'}</b>; binding "
+            f"{html.escape(res.binding_condition)} ({html.escape(res.binding_constraint)}). Rechecked in float64.</p>"
+            + _robustness_html(res))
+    if a.extra_J_per_day is not None:
+        sections.append(f"<p>Designing for {html.escape(b.condition)} only costs {a.extra_J_per_day:+.4g} J/day on "
+                        f"the day{'' if a.results['only'].feasible else ' and is not feasible in every condition'}.</p>")
+    ds = a.dataset
+    front = workflows.set_pareto_front(ds) if ds["feasible_all"].values.any() else []
+    if front:
+        names = list(workflows.SET_DEFAULT_OBJECTIVES)
+        cols = [c for c in ("motor", *model.free_axes(topology)) if c in front[0]] + names + ["binding_condition"]
+        sections.append("<h2>Pareto front (feasible in every condition)</h2>"
+                        + _table_html(front[:40], cols, "front", header=_head))
+    figs = []
+    shown = next((row for key, row in a.rows() if row is not None), None)
+    if shown is not None:
+        fig = plots.condition_overlay(workflows.set_row_design(shown), a.catalog[shown["motor"]], gs, a.options,
+                                      title=title(shown))
+        figs.append(saved.add(fig, "conditions", "The design in every condition: electrical power and "
+                                                 "torque-angle"))
+    axes = [d for d in ds["E_elec_weighted_J"].dims if d != "motor"]
+    if len(axes) >= 2:
+        figs.append(saved.add(plots.binding_map(ds, axes[0], axes[1]), "binding", "Binding condition over the grid"))
+    conds = [{"condition": c.name, "weight": c.weight, "stride_time": c.gait.stride_time, "source": c.gait.source,
+              "mass": c.gait.mass} for c in gs.conditions]
+    body = f"""<h1>{html.escape(topology)} over the gait set {html.escape(gs.source)}</h1>
+<p>Set cube <code>{html.escape(Path(path).name)}</code>; {len(gs)} conditions, {sum(gs.weights):g} strides/day;
+objective: the day's electrical energy; a design is feasible iff feasible in every condition. Generated
+{_generated()}.</p>
+{_conditions_html(conds)}
+{''.join(sections)}
+<h2>Figures</h2>
+{_figures_html(figs)}"""
+    page_path = _write_page(out, f"ankle-jax gait-set report: {Path(path).name}", body)
+    return ReportFiles(page_path, [*saved.files, page_path])
+
+
+# ---------------------------------------------------------------------------------------------
+# a drive file
+
+_DESIGN = ["drive", "stage_ratio", "n", "k_s", "k_p", "theta_eq_deg"]
+_ANSWERS = {"lowest_energy": "lowest energy", "lightest": "lightest feasible", "lightest_under": "lightest under the cap",
+            "least_system_mass": "least system mass (actuator + the day's battery)"}
+
+
+def _count(k: int, noun: str) -> str:
+    return f"{k} {noun}{'' if k == 1 else 's'}"
+
+
+def _design(r: dict) -> str:
+    ks = "rigid" if math.isinf(r["k_s"]) else f"{r['k_s']:.4g} N·m/rad"
+    return (f"{r['drive']} at stage ratio {r['stage_ratio']:.4g} (n = {r['n']:.4g}), k_s = {ks}, "
+            f"k_p = {r['k_p']:.4g} N·m/rad, θ_eq = {r['theta_eq_deg']:+.3g}°")
+
+
+def _metrics(r: dict, many: bool) -> str:
+    if many:
+        return (f"{r['E_elec_weighted_J']:.5g} J per day ({r['E_elec_weighted_J'] / gaitset_mod.J_PER_WH:.4g} Wh), "
+                f"actuator {r['actuator_mass_kg']:.4g} kg, system {r['system_mass_kg']:.4g} kg, binding "
+                f"{r['binding_condition']} ({r['binding_constraint']})")
+    return f"{r['E_elec_J']:.5g} J per stride, actuator {r['actuator_mass_kg']:.4g} kg"
+
+
+def _row(r: dict, many: bool, **extra) -> dict:
+    """A drive_best row for a table: over a set the day's actuator mass and energy in Wh beside it."""
+    out = {**r, **extra, "feasible": bool(r["feasible"])}
+    if many:
+        out |= {"actuator_mass_day_kg": r["actuator_mass_kg"], "E_day_Wh": r["E_elec_weighted_J"] / gaitset_mod.J_PER_WH,
+                "binding": f"{r['binding_condition']} ({r['binding_constraint']})"}
+    return out
+
+
+def _metric_cols(many: bool) -> list[str]:
+    if many:
+        return ["E_elec_weighted_J", "E_day_Wh", "actuator_mass_day_kg", "system_mass_kg", "winding_temperature_C",
+                "binding", "feasible"]
+    return ["E_elec_J", "actuator_mass_kg", "P_elec_peak_W", "winding_temperature_C", "feasible"]
+
+
+def _table(rows, cols, cls="") -> str:
+    return _table_html(rows, cols, cls, header=_head)
+
+
+def _axis(v: np.ndarray) -> str:
+    v = np.asarray(v, np.float64)
+    shown = ", ".join(_fmt(x) for x in v) if len(v) <= 8 else f"{_fmt(v[0])} … {_fmt(v[-1])}"
+    return f"{len(v)} value{'s' if len(v) != 1 else ''}: {shown}"
+
+
+def _swept_html(rc) -> str:
+    s = rc.swept
+    o = s["options"]
+    cap = "none" if math.isinf(s["max_energy_J"]) else f"{s['max_energy_J']:g} {s['energy_unit']}"
+    kept = (f"each (drive, stage ratio)'s exact (energy, actuator mass) front, up to {s['front_size']} points"
+            if s["keep"] == "front" else "each (drive, stage ratio)'s optimum by the pass's objective")
+    mass = ", ".join(f"{m:g}" for m in s["body_mass_kg"])
+    facts = [
+        ("catalog", f"{s['catalog']}: {s['drives']} drives from {s['motors']} motors and {s['gearboxes']} gearboxes "
+                    f"({s['selection']})"),
+        ("stage ratio r_s", _axis(s["stage_ratio"]) + " (n = gearbox ratio × r_s)"),
+        *((f"spring axis {quantities.axis_label(k)}", _axis(v)) for k, v in s["springs"].items()),
+        ("spring configurations", f"{s['configs']} (the product of the spring axes)"),
+        ("sweep pass", f"objective {s['objective']}, energy cap {cap}, final-stage efficiency "
+                       f"{s['stage_efficiency']:g}; kept: {kept}"),
+        ("model options", ", ".join(f"{k} = {v}" for k, v in o.items())),
+        ("gait", f"gait set {s['gait_set']} ({len(rc.conditions)} conditions, below)" if rc.many else s["gait"]),
+        ("body mass", f"{mass} kg"),
+        ("units", f"energy in {s['energy_unit']}{' (and Wh per day)' if rc.many else ''}, masses in kg, "
+                  "stiffness in N·m/rad, angles in degrees, torque in N·m; every value re-evaluated in float64"),
+    ]
+    out = "<h2>What was swept</h2><table class=\"facts\"><tbody>" + "".join(
+        f"<tr><th>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>" for k, v in facts) + "</tbody></table>"
+    if rc.many:
+        out += _conditions_html([{"condition": c["name"], **c} for c in rc.conditions])
+    return out
+
+
+def _answers_html(rc) -> str:
+    b = rc.best
+    rows = [_row(r, rc.many, answer=_ANSWERS.get(k, k)) for k, r in b.answers.items() if r is not None]
+    cols = ["answer", *_DESIGN, *_metric_cols(rc.many)]
+    per = "all day (feasible in every condition)" if rc.many else "feasible"
+    out = (f"<h2>Answers (best)</h2><p>{b.feasible_cells} feasible stored cells of {b.drives} drives × "
+           f"{b.stage_ratios} stage ratios; each answer is the stored design that is best {per}, re-evaluated in "
+           f"float64 (as <code>ankle-jax best</code>).</p>" + _table(rows, cols, "answers"))
+    ranked = [_row(r, rc.many, **{"#": i}) for i, r in enumerate(b.rows, 1)]
+    by = quantities.get("E_elec_weighted_J" if rc.many else "E_elec_J").label if b.by == "E_elec_J" else \
+        quantities.axis_label(b.by)  # drive_best's energy is the day's over a set
+    out += (f"<h3>The best {_count(len(ranked), 'drive')} by {html.escape(by)}</h3>"
+            "<p>Each drive's best stored design.</p>" + _table(ranked, ["#", *_DESIGN, *_metric_cols(rc.many)]))
+    return out
+
+
+def _front_html(rc, figure: tuple | None) -> str:
+    f = rc.front
+    names = list(rc.objectives)
+    what = ", ".join(f"{s} {quantities.axis_label(o)}" for o, s in zip(names, rc.senses))
+    cols = [*_DESIGN, *[n for n in names if n not in _DESIGN]]
+    count = len(f["designs"])
+    return (f"<h2>Pareto front ({_count(count, 'design')}; {html.escape(what)})</h2>"
+            f"<p>The exact front of the {f['feasible_cells']} feasible stored cells"
+            + (" (every point of each (drive, stage ratio)'s energy–mass front: on those two objectives the exact "
+               "front of every spring design)" if f["kept"] == "front" else
+               " (each (drive, stage ratio)'s optimum of the pass, not every spring design)")
+            + f", as <code>ankle-jax pareto</code>.</p>{_figures_html([figure]) if figure else ''}"
+            f"<details{' open' if count <= 50 else ''}><summary>{_count(count, 'row')}, sorted by "
+            f"{html.escape(quantities.axis_label(names[0]))}</summary>{_table(f['designs'], cols, 'front')}</details>")
+
+
+def _binding_html(rc, figure) -> str:
+    b = rc.binding
+    conds = b["conditions"]
+    rows = [{"drive": "all feasible cells", **dict(zip(conds, b["total"])), "total": sum(b["total"])}]
+    rows += [{"drive": d, **dict(zip(conds, c)), "total": sum(c)} for d, c in b["per_drive"]]
+    more = b["drives_with_feasible"] - len(b["per_drive"])
+    head = {"drive": _head("drive"), **{c: html.escape(c) for c in conds}, "total": "all<br>conditions"}
+    return ("<h2>Binding map</h2><p>Which condition binds (holds the largest constraint ratio) for the feasible "
+            "stored designs: counts of the feasible cells per condition, in all and per drive (the drives with "
+            f"the most feasible cells first{f'; {more} more not listed' if more > 0 else ''}).</p>"
+            + (_figures_html([figure]) if figure else "")
+            + _table_html(rows, list(head), "binding", header=lambda c: head[c]))
+
+
+def _closest_html(rc) -> str:
+    where = "in every condition" if rc.many else "within every limit"
+    cols = [*_DESIGN, "worst_ratio", "binding_constraint", *(["binding_condition"] if rc.many else []),
+            *(["E_elec_weighted_J", "actuator_mass_day_kg"] if rc.many else ["E_elec_J", "actuator_mass_kg"])]
+    rows = [{**r, "actuator_mass_day_kg": r["actuator_mass_kg"]} for r in rc.closest]
+    return (f"<h2>Nothing is feasible</h2><p class=\"notice\">No stored design is feasible ({where}): a drive file "
+            "keeps only feasible optima, so there are no answers and no Pareto front. The least overloaded designs "
+            f"(the smallest largest limit ratio; 1 is at the limit), of {html.escape(rc.closest_note)}, re-evaluated "
+            "in float64:</p>" + (_table(rows, cols, "closest") if rows else "<p>None of them has a finite ratio.</p>"))
+
+
+def _peaks_html(c) -> str:
+    rows = [{"condition": name, "I": c["peak_I"][i], "I_max": c["I_max"], "U": c["peak_U"][i], "U_max": c["U_max"],
+             "P": c["peak_P"][i]} for i, name in enumerate(c["conditions"])]
+    head = {"condition": "condition", "I": "peak |current|<br>[A]", "I_max": "current limit<br>[A]",
+            "U": "peak |voltage|<br>[V]", "U_max": "supply voltage<br>[V]", "P": "peak |power|<br>[W]"}
+    return _table_html(rows, list(head), "peaks", header=lambda k: head[k])
+
+
+def _drive_report(path, out: Path, *, objectives: str | None, top: int) -> ReportFiles:
+    rc = workflows.drive_report_contents(path, objectives=objectives, top=top)
+    out.mkdir(exist_ok=True)  # after the checks: a refused report creates nothing
+    saved = _Figures(out)
+    fig = saved.add
+
+    name = html.escape(Path(path).name)
+    over = f"over the gait set {rc.swept['gait_set']} ({len(rc.conditions)} conditions)" if rc.many else \
+        f"over one gait ({rc.swept['gait']})"
+    parts = ["<h1>ankle-jax drive report</h1>"]
+    if rc.best is not None:
+        a = rc.best.answers
+        text = f"Lowest energy{' for the day' if rc.many else ''}: {_design(a['lowest_energy'])}: " \
+               f"{_metrics(a['lowest_energy'], rc.many)}."
+        if a.get("lightest") is not None:
+            text += f" Lightest feasible{' all day' if rc.many else ''}: {_design(a['lightest'])}: " \
+                    f"{_metrics(a['lightest'], rc.many)}."
+        parts.append(f'<p class="recommendation"><strong>Recommendation:</strong> {html.escape(text)}</p>')
+    else:
+        parts.append('<p class="recommendation"><strong>Recommendation:</strong> none: no design is feasible'
+                     f'{" in every condition" if rc.many else ""}; the least overloaded designs are listed below.</p>')
+    parts.append(f"<p>Drive file <code>{name}</code> {html.escape(over)}. Generated {_generated()}.</p>")
+    parts.append(_swept_html(rc))
+    if rc.best is not None:
+        parts.append(_answers_html(rc))
+        values = np.asarray([[r[n] for n in rc.objectives] for r in rc.front["designs"]], np.float64)
+        front_fig = fig(plots.pareto_front(values, rc.objectives, senses=rc.senses, background=rc.background,
+                                           title=f"Pareto front, {_count(len(values), 'design')}"), "pareto",
+                        "Exact Pareto front of the feasible stored designs (grey: the feasible stored designs).")
+        parts.append(_front_html(rc, front_fig))
+        if rc.binding is not None:
+            bfig = fig(plots.binding_counts(rc.binding), "binding",
+                       "Binding condition of the feasible stored designs, per drive.") if rc.binding["per_drive"] \
+                else None
+            parts.append(_binding_html(rc, bfig))
+    else:
+        parts.append(_closest_html(rc))
+    if rc.curves is not None:
+        r = rc.recommended
+        who = "the lowest-energy design" + (" for the day" if rc.many else "") if rc.recommended_as == "lowest energy" \
+            else "the least overloaded design (not feasible)"
+        cfig = fig(plots.stride_curves(rc.curves, title=_design(r)), "curves",
+                   f"Stride curves of {who}, {_design(r)}, in float64: torque on the foot with the parallel spring's "
+                   "share, motor current and voltage against their limits, electrical power"
+                   + ("; one line per condition." if rc.many else "."))
+        parts.append(f"<h2>Figures of {html.escape(who)}</h2>{_figures_html([cfig])}"
+                     f"<p>Peaks over the stride{' in each condition' if rc.many else ''}:</p>{_peaks_html(rc.curves)}")
+    page_path = _write_page(out, f"ankle-jax drive report: {Path(path).name}", "\n".join(parts))
+    return ReportFiles(page_path, [*saved.files, page_path])

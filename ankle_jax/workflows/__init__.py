@@ -30,7 +30,10 @@ from ankle_jax.workflows._gaitset import SetBest as SetBest
 from ankle_jax.workflows._gaitset import best_for_set as best_for_set
 from ankle_jax.workflows._gaitset import refine_set as refine_set
 from ankle_jax.workflows._gaitset import SetRefined as SetRefined
+from ankle_jax.workflows._gaitset import set_answers as set_answers
+from ankle_jax.workflows._gaitset import SetAnswers as SetAnswers
 from ankle_jax.workflows._gaitset import set_objective as set_objective
+from ankle_jax.workflows._gaitset import set_row_design as set_row_design
 from ankle_jax.workflows._gaitset import set_pareto_front as set_pareto_front
 from ankle_jax.workflows._gaitset import SetSweepResult as SetSweepResult
 from ankle_jax.workflows._gaitset import sweep_set as sweep_set

@@ -253,6 +253,66 @@ def best_for_set(ds, condition: str | None = None) -> SetBest:
     return SetBest(condition, day, only, closest)
 
 
+def set_row_design(row: dict):
+    """The ``model.Design`` of a set cube's row (``best_for_set``'s, a front's): the axes the topology
+    lacks take their neutral values (rigid series spring, no parallel spring)."""
+    from ankle_jax.physics import model
+
+    return model.Design.make(row["n"], k_s=row.get("k_s", np.inf), k_p=row.get("k_p", 0.0),
+                             theta_eq_deg=row.get("theta_eq_deg", 0.0))
+
+
+class SetAnswers(NamedTuple):
+    """``best`` of a set cube: ``best_for_set``'s rows, each rechecked in float64 in every condition.
+
+    ``results``: "day", "closest", "only" -> ``gaitset.SetMetrics`` of that row (absent where
+    ``best`` has no such row); ``options`` and ``catalog`` as stored; ``regen`` whether the sweep
+    counted regeneration; ``dataset`` the cube as ``store.open_dataset`` reads it."""
+
+    path: str
+    topology: str
+    objective: str
+    gait_set: GaitSet
+    best: SetBest
+    results: dict
+    options: object
+    catalog: object
+    regen: bool
+    dataset: object
+
+    def rows(self) -> list[tuple[str, dict | None]]:
+        """(key, row) in the order they are shown: the day's best, the least overloaded where nothing
+        is feasible all day, the best for one condition only."""
+        b = self.best
+        return [("day", b.day), *([("closest", b.closest)] if b.closest is not None else []), ("only", b.only)]
+
+    @property
+    def extra_J_per_day(self) -> float | None:
+        """What the best design for one condition costs on the day against the day's best (J/day, float64)."""
+        if "day" not in self.results or "only" not in self.results:
+            return None
+        return self.results["only"].E_elec_weighted_J - self.results["day"].E_elec_weighted_J
+
+
+def set_answers(path, condition: str | None = None) -> SetAnswers:
+    """Open a set cube and answer ``best_for_set(ds, condition)``, every row rechecked in float64
+    (``gaitset.evaluate_set``) in every condition with the stored options and catalog."""
+    import json
+
+    from ankle_jax.physics.gaitset import evaluate_set
+    from ankle_jax.store import dataset as store
+
+    ds = store.open_dataset(path)
+    gs = store.gait_set(path)
+    meta = json.loads(ds.attrs["meta"])
+    b = best_for_set(ds, condition)
+    cat, options = store.set_catalog(meta), store.options(meta)
+    results = {key: evaluate_set(set_row_design(row), cat[row["motor"]], gs, options)
+               for key, row in (("day", b.day), ("closest", b.closest), ("only", b.only)) if row is not None}
+    return SetAnswers(str(path), ds.attrs["topology"], ds.attrs["objective"], gs, b, results, options, cat,
+                      bool(meta.get("regen", True)), ds)
+
+
 #: Objectives of a set front: the day's aggregates, or ``<metric>_worst`` (the worst condition's value).
 SET_DEFAULT_OBJECTIVES = ("E_elec_weighted_J", "P_elec_peak_W_worst")
 
@@ -362,8 +422,7 @@ def refine_set(ds, gait_set: GaitSet, *, top: int = 4, bounds=None, options=None
     out = []
     for i, row in enumerate(rows):
         motor = catalog[row["motor"]]
-        start = model.Design.make(row["n"], k_s=row.get("k_s", np.inf), k_p=row.get("k_p", 0.0),
-                                  theta_eq_deg=row.get("theta_eq_deg", 0.0))
+        start = set_row_design(row)
         final = model.Design.make(float(res.design["n"][i]),
                                   **{k: float(res.design[k][i]) for k in ("k_s", "k_p", "theta_eq_deg")})
         axes = {k: float(v) for k, v in final.to_axes().items() if k in model.free_axes(topology)}

@@ -8,7 +8,7 @@ import xarray as xr
 
 import ankle_jax as aj
 from ankle_jax.physics import gaitset as gs_mod
-from ankle_jax.present import plots, plots_gaitset
+from ankle_jax.present import plots
 from ankle_jax.errors import InputError
 
 SET = """samples = 100
@@ -25,7 +25,7 @@ weight = 1
 
 def test_condition_overlay_draws_every_condition(tmp_path):
     s = gs_mod.from_toml(SET, name="t")
-    fig = plots_gaitset.condition_overlay(aj.Design.make(248, k_p=528, theta_eq_deg=-2), aj.load_catalog()["RE40"], s)
+    fig = plots.condition_overlay(aj.Design.make(248, k_p=528, theta_eq_deg=-2), aj.load_catalog()["RE40"], s)
     power, ta = fig.axes[:2]
     assert len(power.get_lines()) == 2 + 1  # two conditions and the zero line
     assert any("parallel spring" in t.get_text() for t in ta.get_legend().get_texts())
@@ -49,11 +49,11 @@ def _fake_set_dataset():
 
 
 def test_binding_map_shades_by_condition():
-    fig = plots_gaitset.binding_map(_fake_set_dataset(), "n", "k_p")
+    fig = plots.binding_map(_fake_set_dataset(), "n", "k_p")
     ax = fig.axes[0]
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["nat", "down"]
     with pytest.raises(InputError, match="x"):
-        plots_gaitset.binding_map(_fake_set_dataset(), "k_s", "k_p")
+        plots.binding_map(_fake_set_dataset(), "k_s", "k_p")
 
 
 @pytest.mark.parametrize("x, y, fix, field, words", [
@@ -64,7 +64,7 @@ def test_binding_map_shades_by_condition():
 ])
 def test_binding_map_bad_axes_and_fixes_are_one_line(x, y, fix, field, words):
     with pytest.raises(InputError) as e:
-        plots_gaitset.binding_map(_fake_set_dataset(), x, y, fix=fix)
+        plots.binding_map(_fake_set_dataset(), x, y, fix=fix)
     assert e.value.field == field and words in e.value.message and "\n" not in str(e.value)
 
 
@@ -78,7 +78,7 @@ def _curves(conditions, spring=True):
 
 @pytest.mark.parametrize("conditions", [["stride"], ["nat", "fast", "slow"]])
 def test_stride_curves_one_line_per_condition_with_the_limits(conditions, tmp_path):
-    fig = plots_gaitset.stride_curves(_curves(conditions), title="a design")
+    fig = plots.stride_curves(_curves(conditions), title="a design")
     torque, current, voltage, power = fig.axes
     k = len(conditions)
     assert len(torque.get_lines()) == 2 * k + 1  # T and T_s per condition, the zero line
@@ -91,13 +91,13 @@ def test_stride_curves_one_line_per_condition_with_the_limits(conditions, tmp_pa
     for ax in fig.axes:
         assert ax.get_ylabel()
     assert all(p.stat().st_size > 0 for p in plots.save(fig, tmp_path / "c"))
-    rigid = plots_gaitset.stride_curves(_curves(conditions, spring=False))
+    rigid = plots.stride_curves(_curves(conditions, spring=False))
     assert len(rigid.axes[0].get_lines()) == k + 1  # no parallel spring: no share drawn
 
 
 def test_binding_counts_stack_each_drives_conditions():
     b = {"conditions": ["nat", "fast"], "per_drive": [("A+G", [3, 1]), ("B+G", [0, 2])]}
-    fig = plots_gaitset.binding_counts(b)
+    fig = plots.binding_counts(b)
     ax = fig.axes[0]
     widths = [p.get_width() for p in ax.patches]
     assert widths == [3, 0, 1, 2]  # nat's bars, then fast's stacked on them
