@@ -27,6 +27,14 @@ def jsonable(x: Any) -> Any:
     return x
 
 
+def json_number(x) -> float | bool | None:
+    """One number for a command's JSON output: a float, inf and nan as None (null); bools stay bools."""
+    if isinstance(x, bool):
+        return x
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
 def dumps(x: Any) -> str:
     """Sorted-key JSON of ``jsonable(x)``: equal inputs give equal strings (fingerprints)."""
     return json.dumps(jsonable(x), sort_keys=True)

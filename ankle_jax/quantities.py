@@ -134,4 +134,7 @@ def label(name: str) -> str:
 def axis_label(name: str) -> str:
     """The registry's 'label symbol [unit]' for a figure axis (``name`` itself where not registered)."""
     q = REGISTRY.get(name)
+    base = REGISTRY.get(name[:-len("_worst")]) if q is None and name.endswith("_worst") else None
+    if base is not None:  # a set objective: the metric's worst condition
+        return f"{base.label}, worst condition" + (f" [{base.unit}]" if base.unit else "")
     return q.axis_label if q is not None else name

@@ -116,7 +116,6 @@ MODULES = (
     "pareto",
     "plot",
     "plot_design",
-    "plot_gaitset",
     "report",
     "explore",
     "catalog",

@@ -15,9 +15,14 @@ from pathlib import Path
 
 import click
 
+from ankle_jax._json import json_number
 from ankle_jax.physics import gait as gait_mod
+from ankle_jax.physics import gaitset as gaitset_mod
 from ankle_jax.physics import model
 from ankle_jax.errors import InputError
+
+#: a number for a command's JSON output (inf and nan as null)
+jsonable = json_number
 
 #: Library field -> flag, for the option groups below (a command adds its own).
 GAIT_FLAGS = {"gait": "--gait", "gait.mass": "--mass", "gait.stride_time": "--stride-time",
@@ -233,14 +238,6 @@ def write_texts(files: dict, field: str) -> None:
         os.replace(tmp, path)
 
 
-def jsonable(x):
-    """Floats for JSON: inf/nan become null, bools stay bools."""
-    if isinstance(x, bool):
-        return x
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
 #: Without a terminal (nohup, SLURM, a pipe): a progress line at least this often, and every 10 %.
 LINE_EVERY_S = 10.0
 
@@ -312,3 +309,84 @@ def phase(label: str):
     t0 = time.perf_counter()
     yield
     click.echo(f"{label}: done in {time.perf_counter() - t0:.1f} s", err=True)
+
+
+# --- gait sets: --gait-set and its companions ---------------------------------------------------
+
+#: The plain gait options; with --gait-set each condition sets its own in the file.
+_GAIT_PARAMS = {"gait_src": "--gait", "mass": "--mass", "stride_time": "--stride-time", "harmonics": "--harmonics",
+                "samples": "--samples"}
+
+gait_set_option = click.option(
+    "--gait-set", "gait_set", default=None,
+    help=f"A gait-set TOML (conditions with weights in strides/day; see the docs, gait sets) or a shipped set "
+         f"({', '.join(gaitset_mod.BUILTIN_SETS)}). Replaces --gait, --mass, --stride-time, --harmonics, --samples "
+         "(evaluate takes --mass as the set's default mass).")
+battery_option = click.option(
+    "--battery-wh-per-kg", "battery_wh_per_kg", type=float, default=gaitset_mod.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG,
+    show_default=True, help="Battery specific energy for the battery-mass estimate of a gait set, Wh/kg (cells).")
+
+
+#: The plain gait option that ``evaluate --gait-set`` takes as the set's default (the subject's mass, for every
+#: condition that gives none of its own, as a sweep spec's [conditions] does; a set file giving another is refused).
+SET_DEFAULT_PARAMS = ("mass",)
+
+
+def given_set_defaults(**values) -> dict:
+    """Of ``values`` (parameter -> value, among ``SET_DEFAULT_PARAMS``), those given on the command line."""
+    ctx = click.get_current_context()
+    return {k: v for k, v in values.items() if ctx.get_parameter_source(k) == click.core.ParameterSource.COMMANDLINE}
+
+
+def check_no_gait_flags(allow=()) -> None:
+    """With --gait-set, a plain gait flag given on the command line is an error (one line naming it);
+    ``allow``: the parameters the command takes as the set's defaults."""
+    ctx = click.get_current_context()
+    for param, flag in _GAIT_PARAMS.items():
+        if param not in allow and ctx.get_parameter_source(param) == click.core.ParameterSource.COMMANDLINE:
+            raise InputError("--gait-set", f"conflicts with {flag}: each condition of a gait set gives its own "
+                                           "(set it in the file)")
+
+
+def load_gait_set(source: str, force: bool = False, defaults: dict | None = None) -> gaitset_mod.GaitSet:
+    """The set of --gait-set; ``defaults``: its set-level mass where the command takes it (``given_set_defaults``)."""
+    check_no_gait_flags(allow=tuple(defaults or ()))
+    try:
+        return gaitset_mod.load(source, force=force, defaults=defaults or None)
+    except InputError as e:
+        field = f"--{e.field}" if e.field in SET_DEFAULT_PARAMS and defaults and e.field in defaults else e.field
+        raise InputError("--gait-set" if e.field == "gait_set" else field,
+                         e.message if e.field == "gait_set" else f"{source}: {e.message}") from None
+
+
+def set_design_text(row) -> str:
+    """A set cube's design in one line: motor, n and the springs the row has."""
+    ks = row.get("k_s")
+    parts = [row["motor"], f"n={row['n']:.4g}"]
+    if ks is not None:
+        parts.append("k_s=rigid" if not math.isfinite(ks) else f"k_s={ks:.4g}")
+    if "k_p" in row:
+        parts += [f"k_p={row['k_p']:.4g}", f"θ_eq={row['theta_eq_deg']:+.3g}°"]
+    return " ".join(parts)
+
+
+# --- drive files: one line per design ----------------------------------------------------------
+
+def drive_design_text(r) -> str:
+    """A drive design in one line: drive, stage ratio, n and springs."""
+    ks = "rigid" if math.isinf(r["k_s"]) else f"{r['k_s']:.4g}"
+    return (f"{r['drive']}  stage {r['stage_ratio']:.4g} (n {r['n']:.4g})  k_s {ks} k_p {r['k_p']:.4g} "
+            f"θ_eq {r['theta_eq_deg']:+.3g}°")
+
+
+def drive_metrics_text(r) -> str:
+    """A drive design's float64 energy, masses and winding temperature (the day's over a gait set)."""
+    bad = "" if r["feasible"] == 1.0 else "  INFEASIBLE in float64"
+    if r.get("winding_temperature_ratio", 0.0) > 1.0:  # NaN (no thermal data) compares False
+        bad += "  WINDING OVER ITS LIMIT" + (" (thermal_limit off: not a constraint)" if r["feasible"] == 1.0 else "")
+    if "conditions" in r:  # over a gait set: the day's energy, masses and the binding condition
+        return (f"E {r['E_elec_weighted_J'] / 3600:.4g} Wh/day  actuator {r['actuator_mass_kg']:.4g} kg  "
+                f"system {r['system_mass_kg']:.4g} kg  winding {r['winding_temperature_C']:.4g} °C  "
+                f"binding {r['binding_condition']} ({r['binding_constraint']})" + bad)
+    return (f"E {r['E_elec_J']:.4g} J  mass {r['actuator_mass_kg']:.4g} kg  "
+            f"winding {r['winding_temperature_C']:.4g} °C" + bad)

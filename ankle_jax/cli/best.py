@@ -7,11 +7,12 @@ import math
 import click
 import numpy as np
 
+from ankle_jax import _json
 from ankle_jax.store import dataset as store
 from ankle_jax import quantities, workflows
-from ankle_jax.cli._drivefile import best_drives
-from ankle_jax.cli._gaitset import best_set
-from ankle_jax.cli._options import flags, jsonable, phase, write_json
+from ankle_jax.physics import gaitset as gaitset_mod
+from ankle_jax.cli._options import (drive_design_text, drive_metrics_text, flags, jsonable, phase, set_design_text,
+                                    write_json)
 from ankle_jax.errors import InputError
 
 
@@ -81,7 +82,7 @@ def best_cmd(cubes, top, json_path, condition=None, by=None, max_energy=None):
     if any(k in ("drive", "drive-1") for k in kinds):
         if not all(k in ("drive", "drive-1") for k in kinds):
             raise InputError("cubes", "drive files and other cubes cannot be mixed in one call")
-        return best_drives(cubes, by or "E_elec_J", max_energy, top, json_path)
+        return _best_drives(cubes, by or "E_elec_J", max_energy, top, json_path)
     if by is not None or max_energy is not None:
         raise InputError("--by" if by is not None else "--max-energy",
                          f"only for drive files, and {cubes[0]} is not a drive file (ankle-jax drives SPEC -o FILE.h5)")
@@ -129,9 +130,66 @@ def _best_sets(cubes, condition, json_path):
     out = []
     for p in cubes:
         with phase(f"best: {p} rechecked in float64 in every condition"):
-            out.append(best_set(p, condition))
+            out.append(_best_set(p, condition))
     if json_path:
         write_json(json_path, {"set_cubes": _clean(out)})
+
+
+def _best_set(path, condition=None, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG) -> dict:
+    """Best for the day next to the best for one condition only (float64 rechecked in every condition)."""
+    a = workflows.set_answers(path, condition)
+    b, gs = a.best, a.gait_set
+    click.echo(f"{path}: {a.topology}, gait set {gs.source} ({len(gs)} conditions, "
+               f"{sum(gs.weights):g} strides/day), objective {a.objective} (float64 rechecked)")
+    out = {"path": str(path), "topology": a.topology, "condition": b.condition}
+    labels = {"day": "best for the day", "only": f"best for {b.condition} only",
+              "closest": f"least overloaded on the day (largest ratio {b.closest['worst_ratio']:.3g})"
+              if b.closest is not None else ""}
+    for key, row in a.rows():
+        if row is None:
+            click.echo(f"  {labels[key]}: no design in the cube is feasible "
+                       f"{'in every condition' if key == 'day' else 'in ' + b.condition}")
+            out[key] = None
+            continue
+        res = a.results[key]
+        e = res.E_elec_weighted_J if a.regen else res.E_elec_noregen_weighted_J
+        click.echo(f"  {labels[key]}: {set_design_text(row)}  ->  {e:.5g} J/day = {e / gaitset_mod.J_PER_WH:.4g} "
+                   f"Wh/day, battery {1000 * res.battery_mass_kg(battery_wh_per_kg, regen=a.regen):.4g} g; "
+                   f"feasible in every condition: {'yes' if res.feasible else 'NO'} (binding {res.binding_condition})")
+        click.echo(res.format_table())
+        out[key] = {**{k: jsonable(v) if isinstance(v, float) else v for k, v in row.items()},
+                    **workflows.set_json(res, gs, regen=a.regen, battery_wh_per_kg=battery_wh_per_kg)}
+    if b.only is not None and out["only"]["feasible"] and b.day is not None:
+        d = out["only"]["E_elec_weighted_J"] - out["day"]["E_elec_weighted_J"]
+        click.echo(f"  designing for {b.condition} only costs {d:+.4g} J/day ({d / gaitset_mod.J_PER_WH:+.3g} Wh) "
+                   "on the day")
+    elif b.only is not None and not out["only"]["feasible"]:
+        click.echo(f"  the best design for {b.condition} only is NOT feasible on the day "
+                   f"(binding {out['only']['binding_condition']}, {out['only']['binding_constraint']})")
+    return out
+
+
+def _best_drives(paths, by, max_energy, top, json_path) -> None:
+    out = []
+    for p in paths:
+        with phase(f"best: {p} re-evaluated in float64"):
+            res = workflows.drive_best(p, by=by, max_energy=max_energy, top=top)
+        out.append(res)
+        day = res.answers.get("least_system_mass", 0) != 0  # a file over a gait set
+        cap = f" under {max_energy:g} J per {'day' if day else 'stride'}" if max_energy is not None else ""
+        click.echo(f"{p}: {res.drives} drives × {res.stage_ratios} stage ratios, {res.feasible_cells} feasible "
+                   f"stored optima (of the sweep's {res.objective} pass); best {len(res.rows)} drives by {by}{cap} "
+                   f"(float64 re-evaluated):")
+        for i, r in enumerate(res.rows, 1):
+            click.echo(f"  {i:<2d} {drive_design_text(r)}  {drive_metrics_text(r)}")
+        names = {"lowest_energy": "lowest-energy drive", "lightest": "lightest feasible drive",
+                 "lightest_under": f"lightest feasible drive{cap}",
+                 "least_system_mass": "least system mass (actuator + the day's battery)"}
+        for k, r in res.answers.items():
+            if r is not None:
+                click.echo(f"  {names[k]}: {drive_design_text(r)}  {drive_metrics_text(r)}")
+    if json_path:
+        write_json(json_path, {"drive_files": _json.jsonable([r.as_dict() for r in out])})
 
 
 COMMANDS = (best_cmd,)

@@ -12,9 +12,8 @@ from ankle_jax import space
 from ankle_jax.physics import mgdb
 from ankle_jax.physics import gait as gait_mod
 from ankle_jax._data import data_path
-from ankle_jax.cli._drivefile import design_text, metrics_text
-from ankle_jax.cli._options import (DASK_FLAGS, check_not_input, chunk_source, dask_options, flags, jsonable,
-                                   phase, progress_bar, write_json)
+from ankle_jax.cli._options import (DASK_FLAGS, check_not_input, chunk_source, dask_options, drive_design_text,
+                                    drive_metrics_text, flags, jsonable, phase, progress_bar, write_json)
 from ankle_jax.errors import InputError, read_toml
 
 
@@ -132,7 +131,7 @@ def drives_cmd(spec_path, top, objective, max_energy, json_path, quiet, out_path
                + f", {result.seconds:.1f} s ({total / result.seconds:.3g} designs/s){kept}; best {len(rows)} by "
                + f"{objective}" + (f" under {cap:g} J per {per}" if math.isfinite(cap) else "") + ":")
     for r in rows:
-        click.echo(f"  {design_text(r)}  {metrics_text(r)}")
+        click.echo(f"  {drive_design_text(r)}  {drive_metrics_text(r)}")
     if json_path:
         used_m = sorted({r["motor"] for r in rows})
         used_g = sorted({r["gearbox"] for r in rows})

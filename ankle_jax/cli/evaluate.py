@@ -15,10 +15,10 @@ from ankle_jax.physics import gaitset as gaitset_mod
 from ankle_jax.physics import mgdb, model
 from ankle_jax.physics import trials as trials_mod
 from ankle_jax import quantities
-from ankle_jax.cli._gaitset import (battery_option, echo_set, gait_set_option, given_set_defaults, load_gait_set,
-                                   set_json)
-from ankle_jax.cli._options import (DESIGN_FLAGS, DRIVE_FLAGS, GAIT_FLAGS, MODEL_FLAGS, check_design, design_options,
-                                    drive_options, flags, gait_options, jsonable, load_gait, model_options, write_json)
+from ankle_jax.cli._options import (DESIGN_FLAGS, DRIVE_FLAGS, GAIT_FLAGS, MODEL_FLAGS, battery_option, check_design,
+                                    design_options, drive_options, flags, gait_options, gait_set_option,
+                                    given_set_defaults, jsonable, load_gait, load_gait_set, model_options, write_json)
+from ankle_jax.workflows import set_json
 from ankle_jax.errors import InputError
 
 
@@ -146,7 +146,7 @@ def _evaluate_set(topology, n, ks, kp, theta_eq, motor_name, motor, options, sou
     result = gaitset_mod.evaluate_set(design, motor, gait_set, options, gearing=gearing)
     drive = "" if gearing is None else f" gearbox={gearbox_key}"
     click.echo(f"{topology} n={n:g} k_s={ks:g} N·m/rad k_p={kp:g} N·m/rad θ_eq={theta_eq:g}° motor={motor_name}{drive}")
-    echo_set(result, gait_set, regen=not no_regen, battery_wh_per_kg=battery_wh_per_kg)
+    _echo_set(result, gait_set, regen=not no_regen, battery_wh_per_kg=battery_wh_per_kg)
     if json_path:
         write_json(json_path, {
             **set_json(result, gait_set, regen=not no_regen, battery_wh_per_kg=battery_wh_per_kg),
@@ -213,6 +213,20 @@ def _write_timeseries(path, series: dict):
             w.writerows(np.stack(list(table.values()), axis=1).tolist())
     except OSError as e:
         raise InputError("--timeseries", f"cannot write {path}: {e.strerror}") from None
+
+
+def _echo_set(result: gaitset_mod.SetMetrics, gait_set: gaitset_mod.GaitSet, *, regen: bool,
+             battery_wh_per_kg: float) -> None:
+    """The robustness table and the day's aggregates, for people."""
+    click.echo(f"gait set {gait_set.source}: {len(gait_set)} conditions, {sum(result.weights):g} strides/day")
+    click.echo(result.format_table())
+    e = result.E_elec_weighted_J if regen else result.E_elec_noregen_weighted_J
+    click.echo(f"  E_elec per day {e:.5g} J = {e / gaitset_mod.J_PER_WH:.4g} Wh"
+               f"{'' if regen else ' (no regeneration)'}; battery (cells, {battery_wh_per_kg:g} Wh/kg) "
+               f"{1000 * result.battery_mass_kg(battery_wh_per_kg, regen=regen):.4g} g")
+    click.echo(f"  feasible in every condition: {'yes' if result.feasible else 'no'}; binding: "
+               f"{result.binding_condition} ({result.binding_constraint} "
+               f"{result.conditions[result.binding_condition][result.binding_constraint]:.3f})")
 
 
 COMMANDS = (evaluate_cmd,)

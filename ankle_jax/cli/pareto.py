@@ -7,11 +7,11 @@ import math
 import click
 import numpy as np
 
+from ankle_jax import _json
 from ankle_jax.store import dataset as store
 from ankle_jax.engine import pareto
 from ankle_jax import quantities, workflows
-from ankle_jax.cli._drivefile import pareto_drives
-from ankle_jax.cli._options import flags, jsonable, write_json
+from ankle_jax.cli._options import drive_design_text, flags, jsonable, write_json
 
 FLAGS = {"objectives": "--objectives", "duplicates": "--duplicates"}
 
@@ -55,7 +55,7 @@ def pareto_cmd(cube_path, objectives, duplicates, limit, no_store, json_path):
     if kind in ("drive", "drive-1"):
         if objectives == ",".join(workflows.DEFAULT_OBJECTIVES):
             objectives = None  # the file's usual front (the day's energy and mass over a set)
-        return pareto_drives(cube_path, objectives, limit, json_path)
+        return _pareto_drives(cube_path, objectives, limit, json_path)
     if kind in ("set", "set-1"):
         return _set_front(cube_path, objectives, limit, json_path)
     f = workflows.pareto_front(cube_path, objectives, duplicates=duplicates, store=not no_store)
@@ -91,6 +91,20 @@ def _set_front(cube_path, objectives, limit, json_path):
         write_json(json_path, {"cube": str(cube_path), "objectives": names,
                                "designs": [{k: jsonable(v) if isinstance(v, float) else v for k, v in r.items()}
                                            for r in rows]})
+
+
+def _pareto_drives(path, objectives, limit, json_path) -> None:
+    f = workflows.drive_pareto(path, objectives)
+    names = f["objectives"]
+    click.echo(f"{path}: {len(f['designs'])} Pareto-optimal of {f['feasible_cells']} feasible stored optima "
+               f"(per drive and stage ratio, of the sweep's {f['pass_objective']} pass; not every spring design); "
+               + ", ".join(f"{s} {o}" for o, s in zip(names, f["senses"])))
+    for r in f["designs"][:limit]:
+        click.echo(f"  {drive_design_text(r)}  " + "  ".join(f"{n}={r[n]:.6g}" for n in names))
+    if len(f["designs"]) > limit:
+        click.echo(f"  ... {len(f['designs']) - limit} more (see --json)")
+    if json_path:
+        write_json(json_path, _json.jsonable(f))
 
 
 COMMANDS = (pareto_cmd,)

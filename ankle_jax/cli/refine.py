@@ -10,11 +10,12 @@ import click
 import numpy as np
 
 from ankle_jax.engine import refinement as rf
+from ankle_jax import _json
 from ankle_jax.store import dataset as store
 from ankle_jax import workflows
-from ankle_jax.cli._drivefile import refine_drives
-from ankle_jax.cli._gaitset import refine_set_cli
-from ankle_jax.cli._options import flags, jsonable, phase, write_json
+from ankle_jax.physics import gaitset as gaitset_mod
+from ankle_jax.cli._options import (drive_design_text, drive_metrics_text, flags, jsonable, phase, set_design_text,
+                                    write_json)
 from ankle_jax.errors import InputError
 
 FLAGS = {"top": "--top", "slack": "--slack", "gear_ratios": "--gear-ratios", "bounds": "--bounds",
@@ -77,7 +78,7 @@ def refine_cmd(cube_path, top, objective, weights, nearly_feasible, slack, integ
         if json_path is not None:
             _check_json_path(Path(json_path))
         opts = rf.RefineOptions(rounds=rounds, steps=steps) if {"--rounds", "--steps"} & given else None
-        return refine_drives(cube_path, top, objective or "E_elec_J", None, json_path,
+        return _refine_drives(cube_path, top, objective or "E_elec_J", None, json_path,
                              rf.Bounds.parse(bounds_spec) if bounds_spec else None, options=opts)
     if kind in ("set", "set-1"):
         given = _given(click.get_current_context())
@@ -87,7 +88,7 @@ def refine_cmd(cube_path, top, objective, weights, nearly_feasible, slack, integ
                                        "every condition's constraints, printed and --json only)")
         if json_path is not None:
             _check_json_path(Path(json_path))
-        return refine_set_cli(cube_path, top, bounds_spec, json_path,
+        return _refine_set(cube_path, top, bounds_spec, json_path,
                               rf.RefineOptions(rounds=rounds, steps=steps))
     if objective is not None and weights is not None:
         raise InputError("--weights", "give either --objective or --weights, not both")
@@ -166,6 +167,68 @@ def _payload(out) -> dict:
         })
     return {"cube": str(out.path), "objective": out.objective.label, "stored": bool(out.stored),
             "seconds": out.seconds, "starts": rows}
+
+
+def _refine_set(path, top: int, bounds_spec, json_path, refine_options=None) -> None:
+    """``refine SETCUBE``: the day's energy refined with every condition's constraints (optimizer, then
+    the exact pattern search), every result rechecked in float64."""
+    import json
+
+    ds = store.open_dataset(path)
+    gs = store.gait_set(path)
+    bounds = rf.Bounds.parse(bounds_spec) if bounds_spec else rf.Bounds()
+    meta = json.loads(ds.attrs["meta"])
+    rows = workflows.refine_set(ds, gs, top=top, bounds=bounds, options=store.options(meta),
+                                catalog=store.set_catalog(meta), refine_options=refine_options)
+    click.echo(f"{path}: {ds.attrs['topology']}, gait set {gs.source}: {len(rows)} start(s) feasible in every "
+               "condition, refined for the day's energy with every condition's constraints (optimizer, then the "
+               "exact pattern search; rechecked in float64)")
+    if not rows:
+        click.echo("  no stored design is feasible in every condition: nothing to refine")
+    for r in rows:
+        start, design = set_design_text({'motor': r.motor, **r.start}), set_design_text({'motor': r.motor, **r.design})
+        click.echo(f"  {r.motor}: {start} ({r.start_result.E_elec_weighted_J:.6g}"
+                   f" J/day) -> {design}: {r.result.E_elec_weighted_J:.6g} J/day "
+                   f"({r.result.E_elec_weighted_Wh:.4g} Wh, {100 * r.improvement:.2f} % better), feasible in every "
+                   f"condition: {'yes' if r.result.feasible else 'NO'}, binding {r.result.binding_condition}")
+    if rows:
+        best = min(rows, key=lambda r: r.result.E_elec_weighted_J if r.result.feasible else np.inf)
+        click.echo("  the best refined design in every condition:")
+        click.echo(best.result.format_table())
+    if json_path:
+        write_json(json_path, {"set_cube": str(path), "refined": [
+            {"motor": r.motor, "start": {k: jsonable(v) for k, v in r.start.items()},
+             "design": {k: jsonable(v) for k, v in r.design.items()}, "evaluations": r.evaluations,
+             "start_E_elec_weighted_J": r.start_result.E_elec_weighted_J,
+             **workflows.set_json(r.result, gs, regen=True,
+                                  battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG)}
+            for r in rows]})
+
+
+def _refine_drives(path, top, objective, max_energy, json_path, bounds=None, options=None) -> None:
+    day = "weights" in store.meta(path)
+    how = "the optimizer, then an exact pattern search" if day else "exact pattern search"
+    with phase(f"refine: {path}, {how} of the {top} best drives"):
+        rows = workflows.refine_drives(path, top=top, objective=objective, max_energy=max_energy, bounds=bounds,
+                                       options=options)
+    if day:
+        click.echo(f"{path}: {len(rows)} drives refined for the day's energy (each drive fixed; stage ratio and "
+                   f"springs within the file's axes; rechecked in float64 in every condition):")
+    else:
+        click.echo(f"{path}: {len(rows)} drives polished by {objective} (float64 evaluate_drive, every step feasible):")
+    for r in rows:
+        if not day:
+            tail = (f"(stored start {r['start_value']:.5g}, improvement {100 * r['improvement']:.2f} %, "
+                    f"{r['evaluations']} evaluations)")
+        elif r["feasible"]:
+            tail = (f"(stored {r['start_value'] / 3600:.5g} Wh/day, improvement {100 * r['improvement']:.2f} %, "
+                    f"from {r['source']}, {r['evaluations']} evaluations)")
+        else:
+            tail = "(not claimed: infeasible in the float64 recheck; the stored design stands)"
+        click.echo(f"  {drive_design_text(r['refined'])}  {drive_metrics_text(r['refined'])}  {tail}")
+    if json_path:
+        write_json(json_path, {"cube": str(path), "objective": rows[0]["objective"] if rows else objective,
+                               "refined": _json.jsonable(rows)})
 
 
 COMMANDS = (refine_cmd,)

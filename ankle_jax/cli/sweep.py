@@ -12,8 +12,8 @@ from ankle_jax import space
 from ankle_jax.physics import gaitset as gaitset_mod
 from ankle_jax.engine import grid
 from ankle_jax import workflows
-from ankle_jax.cli._gaitset import gait_set_option, run_set_sweep
-from ankle_jax.cli._options import DASK_FLAGS, check_not_input, chunk_source, dask_options, flags, progress_bar
+from ankle_jax.cli._options import (DASK_FLAGS, check_not_input, chunk_source, dask_options, flags, gait_set_option,
+                                    progress_bar)
 from ankle_jax.errors import InputError
 
 DEFAULT_DIR = "out"
@@ -151,8 +151,38 @@ def _set_sweep(config, output, gait_set, overwrite, quiet, kernel, scheduler, cl
     set_path = conds.strides or (conds.gait_set if conds.gait_set not in gaitset_mod.BUILTIN_SETS else None)
     gs = conds.load_set(force=force)
     with dask as source:
-        run_set_sweep(spec.grid, output, gs, overwrite=overwrite, quiet=quiet, force=force, kernel=kernel,
+        _run_set_sweep(spec.grid, output, gs, overwrite=overwrite, quiet=quiet, force=force, kernel=kernel,
                       set_path=set_path, source=source)
+
+
+def _run_set_sweep(spec, out, gait_set, *, overwrite: bool, quiet: bool, force: bool, kernel: str = "fast",
+                  set_path: str | None = None, source=None) -> None:
+    """``sweep CONFIG --gait-set SET``: every condition, chunk by chunk, into one resumable set cube
+    (``source``: a Dask chunk source, or None for this process)."""
+    from ankle_jax.store import dataset as store
+    from ankle_jax.workflows._sweep import without_directories
+
+    out = Path(out)
+    check_not_input(out, "output", [*([set_path] if set_path else []), *(c.gait.source for c in gait_set.conditions),
+                                    *spec.motors_files])
+    meta = {"grid_spec": without_directories(spec.source)}
+    bar, progress = progress_bar(f"{spec.topology} {spec.cells:.3g} designs x {len(gait_set)} conditions",
+                                 spec.cells, quiet, unit="designs")
+    try:
+        with bar:
+            res = workflows.sweep_set_to(out, spec, gait_set, meta=meta, kernel=kernel, overwrite=overwrite,
+                                         progress=progress, force=force, source=source,
+                                         on_estimate=lambda est: click.echo(f"{out}: estimate {est.summary()}",
+                                                                            err=True))
+    except workflows.Interrupted as e:
+        click.echo(f"\n{e}", err=True)
+        sys.exit(143 if e.signum == signal.SIGTERM else 130)
+    ds = store.open_dataset(out, variables=["feasible_all"])
+    n_feas = int(ds["feasible_all"].values.sum())
+    rate = spec.cells * len(gait_set) * res.computed_chunks / max(res.chunks, 1) / res.seconds if res.seconds else 0
+    click.echo(f"{out}: {spec.topology}, {spec.cells} designs x {len(gait_set)} conditions ({gait_set.source}); "
+               f"computed {res.computed_chunks} of {res.chunks} chunks in {res.seconds:.1f} s "
+               f"({rate:.3g} design-conditions/s); {n_feas} stored cells feasible in every condition")
 
 
 COMMANDS = (sweep_cmd,)

@@ -46,7 +46,7 @@ from matplotlib.ticker import FuncFormatter, MaxNLocator
 from numpy.typing import ArrayLike
 
 from ankle_jax.physics import model, springs
-from ankle_jax import quantities
+from ankle_jax import quantities, workflows
 from ankle_jax._precision import float64, in_float64
 from ankle_jax.errors import InputError, quote
 from ankle_jax.physics.gaitset import GaitSet
@@ -332,7 +332,7 @@ def pareto_front(values: ArrayLike, objectives: Sequence[str], *, senses: Sequen
         ax.set_ylabel(quantities.axis_label(objectives[j]))
     sense_txt = ""
     if senses is not None:
-        sense_txt = " (" + ", ".join(f"{s} {quantities.get(o).label if o in quantities.REGISTRY else o}"
+        sense_txt = " (" + ", ".join(f"{s} {quantities.get(o).label if o in quantities.REGISTRY else quantities.axis_label(o)}"
                                      for o, s in zip(objectives, senses)) + ")"
     fig.suptitle((title or f"Pareto front, {len(values)} designs") + sense_txt, fontsize=9)
     fig.tight_layout()
@@ -536,17 +536,7 @@ def binding_map(ds, x: str = "n", y: str | None = None, *, fix: dict | None = No
             raise InputError("fix", f"{quote(d)} is not a stored dimension ({', '.join(dims)})")
         if d in (x, y):
             raise InputError("fix", f"{d} is a plotted axis")
-        vals = ds[d].values
-        if d == "motor":
-            hit = np.flatnonzero(vals == str(v))
-            if not hit.size:
-                raise InputError("fix", f"motor {quote(v)} is not in the cube (motors: {', '.join(map(str, vals))})")
-            sel[d] = int(hit[0])
-            continue
-        try:
-            sel[d] = int(np.argmin(np.abs(vals - float(v))))
-        except (TypeError, ValueError):
-            raise InputError("fix", f"{d}={quote(v)} is not a number") from None
+        sel[d] = workflows.axis_index(d, ds[d].values, v)
     index = tuple(slice(None) if d in (x, y) else sel[d] for d in dims)
     order = [d for d in dims if d in (x, y)]
     bind = ds["binding_condition"].values[index]

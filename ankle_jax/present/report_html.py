@@ -56,28 +56,23 @@ def _fmt(v) -> str:
     return "–" if math.isnan(v) else f"{v:.4g}"
 
 
-def _header(name: str) -> str:
-    """The registry's 'name [unit]', breakable after each underscore (narrow columns, no overflow)."""
-    return html.escape(quantities.label(name)).replace("_", "_<wbr>").replace(" [", "<br>[")
-
-
 #: headers of the columns the registry does not name
 _LABELS = {"drive": "drive (motor + gearbox)", "answer": "answer", "#": "#", "feasible": "feasible (float64)",
            "E_day_Wh": "electrical energy per day [Wh]", "binding": "binding condition (limit)",
            "worst_ratio": "largest limit ratio", "binding_constraint": "binding limit",
            "binding_condition": "binding condition", "condition": "condition", "total": "all conditions",
            "motor": "motor", "weight": "weight [strides/day]", "stride_time": "stride time [s]", "source": "gait",
-           "mass": "body mass [kg]", "E_elec_day_J": "electrical energy on the day [J/day]"}
+           "mass": "body mass [kg]", "E_elec_day_J": "electrical energy on the day [J/day]", "flags": "flags",
+           "objective": "objective", "start_objective": "objective at the grid start", "improvement": "improvement"}
 
 
 def _head(name: str) -> str:
     """A column's header: the registry's 'label symbol [unit]' (units on their own line)."""
-    q = quantities.REGISTRY.get(name[:-len("_worst")]) if name.endswith("_worst") else None
-    text = _LABELS.get(name) or (f"{q.label}, worst condition [{q.unit}]" if q else quantities.axis_label(name))
+    text = _LABELS.get(name) or quantities.axis_label(name)
     return html.escape(text).replace(" [", "<br>[")
 
 
-def _table_html(rows: list[dict], cols: list[str], cls: str = "", header=_header, marked=None) -> str:
+def _table_html(rows: list[dict], cols: list[str], cls: str = "", header=_head, marked=None) -> str:
     """A table of ``rows`` (dicts) on ``cols``, each header by ``header(name)`` (HTML), each value by ``_fmt``;
     the rows where ``marked(row)`` holds get the class 'bind'."""
     head = "".join(f"<th>{header(c)}</th>" for c in cols)
@@ -111,7 +106,8 @@ def _figures_html(figs) -> str:
 
 
 class _Figures:
-    """The figures of one page: each saved as PNG + PDF into ``out``, every path kept in ``files``."""
+    """The files of one page: each figure saved as PNG + PDF into ``out`` (every path kept in ``files``),
+    then the page."""
 
     def __init__(self, out: Path):
         self.out, self.files = out, []
@@ -126,28 +122,26 @@ class _Figures:
         width = int.from_bytes(paths[0].read_bytes()[16:20], "big")
         return caption, paths[0].name, paths[1].name, width * 100 / plots.STYLE["savefig.dpi"]
 
-
-def _conditions_html(rows: list[dict]) -> str:
-    """The conditions of a day: name, weight (strides/day), stride time (s), gait and body mass (kg) each."""
-    head = {"condition": "condition", "weight": "weight<br>[strides/day]", "stride_time": "stride time<br>[s]",
-            "source": "gait", "mass": "body mass<br>[kg]"}
-    return "<h3>Conditions of the day</h3>" + _table_html(rows, list(head), "facts", header=lambda c: head[c])
-
-
-def _write_page(out: Path, title: str, body: str) -> Path:
-    """``out``/index.html: ``body`` (HTML) in the reports' page, written whole or not at all."""
-    page = f"""<!DOCTYPE html>
+    def page(self, title: str, body: str) -> ReportFiles:
+        """``out``/index.html: ``body`` (HTML) in the reports' page, written whole or not at all."""
+        page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
 <style>{_CSS}</style>
 </head><body>
 {body}
 </body></html>
 """
-    page_path = out / "index.html"
-    tmp = out / ".index.html.tmp"
-    tmp.write_text(page, encoding="utf-8")
-    tmp.replace(page_path)
-    return page_path
+        page_path, tmp = self.out / "index.html", self.out / ".index.html.tmp"
+        tmp.write_text(page, encoding="utf-8")
+        tmp.replace(page_path)
+        return ReportFiles(page_path, [*self.files, page_path])
+
+
+def _conditions_html(rows: list[dict]) -> str:
+    """The conditions of a day: name, weight (strides/day), stride time (s), gait and body mass (kg) each."""
+    head = {"condition": "condition", "weight": "weight<br>[strides/day]", "stride_time": "stride time<br>[s]",
+            "source": "gait", "mass": "body mass<br>[kg]"}
+    return "<h3>Conditions of the day</h3>" + _table_html(rows, list(head), "facts", header=lambda c: head[c])
 
 
 def check_outdir(outdir: str | Path) -> Path:
@@ -276,8 +270,7 @@ limit), a value at the first or last value of a grid axis (the optimum may lie b
 {front_html}
 <h2>Figures</h2>
 {_figures_html(figs)}"""
-    page_path = _write_page(out, f"ankle-jax report: {Path(cube_path).name}", body)
-    return ReportFiles(page_path, [*saved.files, page_path])
+    return saved.page(f"ankle-jax report: {Path(cube_path).name}", body)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -287,7 +280,7 @@ def _robustness_html(res: gaitset_mod.SetMetrics) -> str:
     """One row per condition: its weight, energy per stride and on the day, constraint ratios, feasibility
     (the binding condition's row marked)."""
     cols = ["condition", "weight", "E_elec_J", "E_elec_day_J", *quantities.CONSTRAINTS, "feasible"]
-    return _table_html(res.table(), cols, header=_head, marked=lambda r: r["condition"] == res.binding_condition)
+    return _table_html(res.table(), cols, marked=lambda r: r["condition"] == res.binding_condition)
 
 
 def _set_report(path, out: Path, condition: str | None) -> ReportFiles:
@@ -317,16 +310,18 @@ def _set_report(path, out: Path, condition: str | None) -> ReportFiles:
             f"feasible in every condition: <b>{'yes' if res.feasible else 'no'}</b>; binding "
             f"{html.escape(res.binding_condition)} ({html.escape(res.binding_constraint)}). Rechecked in float64.</p>"
             + _robustness_html(res))
-    if a.extra_J_per_day is not None:
-        sections.append(f"<p>Designing for {html.escape(b.condition)} only costs {a.extra_J_per_day:+.4g} J/day on "
-                        f"the day{'' if a.results['only'].feasible else ' and is not feasible in every condition'}.</p>")
+    if b.day is not None and b.only is not None:
+        only = a.results["only"]
+        sections.append(f"<p>Designing for {html.escape(b.condition)} only costs "
+                        f"{only.E_elec_weighted_J - a.results['day'].E_elec_weighted_J:+.4g} J/day on the day"
+                        f"{'' if only.feasible else ' and is not feasible in every condition'}.</p>")
     ds = a.dataset
     front = workflows.set_pareto_front(ds) if ds["feasible_all"].values.any() else []
     if front:
         names = list(workflows.SET_DEFAULT_OBJECTIVES)
         cols = [c for c in ("motor", *model.free_axes(topology)) if c in front[0]] + names + ["binding_condition"]
         sections.append("<h2>Pareto front (feasible in every condition)</h2>"
-                        + _table_html(front[:40], cols, "front", header=_head))
+                        + _table_html(front[:40], cols, "front"))
     figs = []
     shown = next((row for key, row in a.rows() if row is not None), None)
     if shown is not None:
@@ -347,8 +342,7 @@ objective: the day's electrical energy; a design is feasible iff feasible in eve
 {''.join(sections)}
 <h2>Figures</h2>
 {_figures_html(figs)}"""
-    page_path = _write_page(out, f"ankle-jax gait-set report: {Path(path).name}", body)
-    return ReportFiles(page_path, [*saved.files, page_path])
+    return saved.page(f"ankle-jax gait-set report: {Path(path).name}", body)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -393,10 +387,6 @@ def _metric_cols(many: bool) -> list[str]:
     return ["E_elec_J", "actuator_mass_kg", "P_elec_peak_W", "winding_temperature_C", "feasible"]
 
 
-def _table(rows, cols, cls="") -> str:
-    return _table_html(rows, cols, cls, header=_head)
-
-
 def _axis(v: np.ndarray) -> str:
     v = np.asarray(v, np.float64)
     shown = ", ".join(_fmt(x) for x in v) if len(v) <= 8 else f"{_fmt(v[0])} … {_fmt(v[-1])}"
@@ -438,12 +428,12 @@ def _answers_html(rc) -> str:
     per = "all day (feasible in every condition)" if rc.many else "feasible"
     out = (f"<h2>Answers (best)</h2><p>{b.feasible_cells} feasible stored cells of {b.drives} drives × "
            f"{b.stage_ratios} stage ratios; each answer is the stored design that is best {per}, re-evaluated in "
-           f"float64 (as <code>ankle-jax best</code>).</p>" + _table(rows, cols, "answers"))
+           f"float64 (as <code>ankle-jax best</code>).</p>" + _table_html(rows, cols, "answers"))
     ranked = [_row(r, rc.many, **{"#": i}) for i, r in enumerate(b.rows, 1)]
     by = quantities.get("E_elec_weighted_J" if rc.many else "E_elec_J").label if b.by == "E_elec_J" else \
         quantities.axis_label(b.by)  # drive_best's energy is the day's over a set
     out += (f"<h3>The best {_count(len(ranked), 'drive')} by {html.escape(by)}</h3>"
-            "<p>Each drive's best stored design.</p>" + _table(ranked, ["#", *_DESIGN, *_metric_cols(rc.many)]))
+            "<p>Each drive's best stored design.</p>" + _table_html(ranked, ["#", *_DESIGN, *_metric_cols(rc.many)]))
     return out
 
 
@@ -460,7 +450,7 @@ def _front_html(rc, figure: tuple | None) -> str:
                " (each (drive, stage ratio)'s optimum of the pass, not every spring design)")
             + f", as <code>ankle-jax pareto</code>.</p>{_figures_html([figure]) if figure else ''}"
             f"<details{' open' if count <= 50 else ''}><summary>{_count(count, 'row')}, sorted by "
-            f"{html.escape(quantities.axis_label(names[0]))}</summary>{_table(f['designs'], cols, 'front')}</details>")
+            f"{html.escape(quantities.axis_label(names[0]))}</summary>{_table_html(f['designs'], cols, 'front')}</details>")
 
 
 def _binding_html(rc, figure) -> str:
@@ -485,7 +475,7 @@ def _closest_html(rc) -> str:
     return (f"<h2>Nothing is feasible</h2><p class=\"notice\">No stored design is feasible ({where}): a drive file "
             "keeps only feasible optima, so there are no answers and no Pareto front. The least overloaded designs "
             f"(the smallest largest limit ratio; 1 is at the limit), of {html.escape(rc.closest_note)}, re-evaluated "
-            "in float64:</p>" + (_table(rows, cols, "closest") if rows else "<p>None of them has a finite ratio.</p>"))
+            "in float64:</p>" + (_table_html(rows, cols, "closest") if rows else "<p>None of them has a finite ratio.</p>"))
 
 
 def _peaks_html(c) -> str:
@@ -543,5 +533,4 @@ def _drive_report(path, out: Path, *, objectives: str | None, top: int) -> Repor
                    + ("; one line per condition." if rc.many else "."))
         parts.append(f"<h2>Figures of {html.escape(who)}</h2>{_figures_html([cfig])}"
                      f"<p>Peaks over the stride{' in each condition' if rc.many else ''}:</p>{_peaks_html(rc.curves)}")
-    page_path = _write_page(out, f"ankle-jax drive report: {Path(path).name}", "\n".join(parts))
-    return ReportFiles(page_path, [*saved.files, page_path])
+    return saved.page(f"ankle-jax drive report: {Path(path).name}", "\n".join(parts))

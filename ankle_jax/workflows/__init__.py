@@ -11,6 +11,7 @@ from ankle_jax.workflows._best import flag_text as flag_text
 from ankle_jax.workflows._best import recommend as recommend
 from ankle_jax.workflows._explore import ExplorationTable as ExplorationTable
 from ankle_jax.workflows._explore import exploration_table as exploration_table
+from ankle_jax.workflows._feasibility import axis_index as axis_index
 from ankle_jax.workflows._feasibility import default_y as default_y
 from ankle_jax.workflows._feasibility import feasibility_slice as feasibility_slice
 from ankle_jax.workflows._feasibility import parse_fix as parse_fix
@@ -32,6 +33,7 @@ from ankle_jax.workflows._gaitset import refine_set as refine_set
 from ankle_jax.workflows._gaitset import SetRefined as SetRefined
 from ankle_jax.workflows._gaitset import set_answers as set_answers
 from ankle_jax.workflows._gaitset import SetAnswers as SetAnswers
+from ankle_jax.workflows._gaitset import set_json as set_json
 from ankle_jax.workflows._gaitset import set_objective as set_objective
 from ankle_jax.workflows._gaitset import set_row_design as set_row_design
 from ankle_jax.workflows._gaitset import set_pareto_front as set_pareto_front
@@ -47,5 +49,6 @@ from ankle_jax.workflows._drives import drive_pareto as drive_pareto
 from ankle_jax.workflows._drives import sweep_drives_to as sweep_drives_to
 from ankle_jax.workflows._drives import refine_drives as refine_drives
 from ankle_jax.workflows._report_drives import DriveReportContents as DriveReportContents
+from ankle_jax.workflows._report_drives import drive_binding as drive_binding
 from ankle_jax.workflows._report_drives import drive_report_contents as drive_report_contents
 from ankle_jax.workflows._drives import default_objectives as default_objectives

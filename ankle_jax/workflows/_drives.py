@@ -93,11 +93,11 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
     only). Returns the sweep read back from the file.
     """
     from ankle_jax.physics.gaitset import GaitSet
-    from ankle_jax.workflows._sweep import (_check_output, _fingerprint, chunk_task, hash_parts, samples_hash,
-                                            write_sweep)
+    from ankle_jax.workflows._sweep import (check_output_path, chunk_task, hash_parts, identity_fingerprint,
+                                            samples_hash, write_sweep)
 
     path = Path(path)
-    _check_output(path)
+    check_output_path(path)
     pairs, stage = tuple(tuple(p) for p in pairs), np.asarray(stage_ratios, np.float64)
     drive_sweep.check_drive_sweep(stage, objective=objective, keep=keep)  # before any file is touched
     D, S, C = len(pairs), len(stage), len(configs["k_s"])
@@ -189,7 +189,7 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
     sweep = dict(objective=objective, energy_cap=energy_cap, stage_efficiency=stage_efficiency, chunk=chunk,
                  force=force, keep=keep, front_size=max(F, 1))
     timing: dict = {}  # of the blocks computed in this process
-    task = chunk_task(_fingerprint(ident), _file_state,
+    task = chunk_task(identity_fingerprint(ident), _file_state,
                       (catalog, pairs, stage, configs, gait, options, sweep, timing), _file_chunk)
     t0 = time.perf_counter()
     write_sweep(path, ident, create, task, overwrite=overwrite, source=source,
@@ -231,7 +231,7 @@ _READ = ("feasible", "feasible_all", "E_elec_J", "E_elec_weighted_J", "E_elec_no
          "actuator_mass_day_kg", "n", *_SPRINGS)
 
 
-def _stored(path, extra=()):
+def stored_cells(path, extra=()):
     if store.kind(path) not in ("drive", "drive-1"):
         raise InputError("cube", f"{path} is not a drive file (ankle-jax drives SPEC -o FILE.h5 writes one)")
     meta = store.meta(path)
@@ -242,7 +242,7 @@ def _stored(path, extra=()):
     return ds, meta
 
 
-def _view(ds) -> dict:
+def cell_view(ds) -> dict:
     """A drive file's stored cells, flat (drive slowest, then stage ratio, then front point): the
     energy (J per stride; over a gait set J per day), the actuator mass (over a set, the day's),
     feasibility (over a set, in every condition), the system mass (actuator + the day's battery,
@@ -288,7 +288,7 @@ def _best_cell(value, ok, tie) -> int | None:
 
 
 def answer_cells(view: dict, ok=None) -> dict:
-    """The flat cells of the answers a designer asks of a drive file (``view``: its ``_view``): the
+    """The flat cells of the answers a designer asks of a drive file (``view``: its ``cell_view``): the
     lowest energy, the lightest, with ``ok`` (the feasible cells under a cap) the lightest under it,
     and over a set the least system mass (actuator + the day's battery); None where nothing is feasible."""
     feas, energy, mass = view["feasible"], view["energy"], view["actuator_mass_kg"]
@@ -305,8 +305,8 @@ def drive_best(path, *, by: str = "E_elec_J", max_energy: float | None = None, t
     per stride, or J per day for a file over a gait set), the ``top`` best drives re-evaluated in
     float64, and the answers a designer asks: the lowest-energy drive, the lightest, the lightest
     under ``max_energy``, and over a set the least system mass (actuator + the day's battery)."""
-    ds, meta = _stored(path)
-    v = _view(ds)
+    ds, meta = stored_cells(path)
+    v = cell_view(ds)
     unit = "J per day" if v["many"] else "J per stride"
     if by not in DRIVE_BY and not (v["many"] and by == "system_mass_kg"):
         raise InputError("by", f"one of {', '.join(DRIVE_BY + (('system_mass_kg',) if v['many'] else ()))}, "
@@ -336,7 +336,7 @@ def drive_best(path, *, by: str = "E_elec_J", max_energy: float | None = None, t
                      int(feas.sum()), rows, answers)
 
 
-def _parse_drive_objectives(spec: str, ds) -> tuple[tuple[str, ...], tuple[str, ...]]:
+def parse_drive_objectives(spec: str, ds) -> tuple[tuple[str, ...], tuple[str, ...]]:
     cell = ds["feasible_all" if "condition" in ds.dims else "feasible"].dims
     allowed = [k for k, v in ds.data_vars.items() if v.dims == cell and v.dtype.kind == "f"
                and k != "objective_value"] + ["stage_ratio"] + (["system_mass_kg"] if "condition" in ds.dims else [])
@@ -370,9 +370,9 @@ def drive_pareto(path, objectives: str | None = None) -> dict:
     optima of the file's pass, or every point of their fronts where it kept them: over the fronts
     of energy against mass, the front on those two is the exact front of every spring design."""
     spec = objectives or default_objectives(path)
-    ds, meta = _stored(path, extra=[s.strip().partition(":")[0] for s in spec.split(",")])
-    names, senses = _parse_drive_objectives(spec, ds)
-    v = _view(ds)
+    ds, meta = stored_cells(path, extra=[s.strip().partition(":")[0] for s in spec.split(",")])
+    names, senses = parse_drive_objectives(spec, ds)
+    v = cell_view(ds)
     feas = v["feasible"]
     shape = ds["feasible_all" if v["many"] else "feasible"].shape
     cols = []
@@ -418,7 +418,7 @@ def refine_drives(path, *, top: int = 3, objective: str = "E_elec_J", max_energy
     """
     from ankle_jax.engine.refinement import Bounds
 
-    ds, meta = _stored(path)
+    ds, meta = stored_cells(path)
     if "weights" in meta:
         return _refine_day(path, ds, meta, top=top, objective=objective, max_energy=max_energy, bounds=bounds,
                            iterations=iterations, options=options)

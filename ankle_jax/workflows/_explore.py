@@ -199,7 +199,7 @@ def _thin_front(values: np.ndarray, limit: int) -> np.ndarray:
 
 # --- stride curves ---------------------------------------------------------------------------------
 
-def _curves(designs: dict, motors, gaits, options: model.ModelOptions, current_limit) -> list[dict]:
+def design_curves(designs: dict, motors, gaits, options: model.ModelOptions, current_limit) -> list[dict]:
     """Float64 stride curves of designs (axes dict of (m,) arrays) on motors (a batched ``Motor``,
     leaves (m,)) for each (condition name, gait): one dict per design."""
     import jax
@@ -383,7 +383,7 @@ def _plain(path, objectives, include, max_points) -> ExplorationTable:
            for a in ("n", "k_s", "k_p", "theta_eq_deg")}
     motors = _batched_motors(catalog, columns["motor"][curve_rows])
     limit = np.minimum(np.asarray(motors.current_max), options.driver_current)
-    curves = dict(zip(curve_rows.tolist(), _curves(cur, motors, _condition_gaits(gait), options, limit)))
+    curves = dict(zip(curve_rows.tolist(), design_curves(cur, motors, _condition_gaits(gait), options, limit)))
     base = _gait_flags(meta) + _options_flags(options) + _motor_flags(meta)
     commands = []
     for i in range(len(ids)):
@@ -514,7 +514,7 @@ def _set(path, objectives, include, max_points) -> ExplorationTable:
            for a in ("n", "k_s", "k_p", "theta_eq_deg")}
     motors = _batched_motors(catalog, columns["motor"][curve_rows])
     limit = np.minimum(np.asarray(motors.current_max), options.driver_current)
-    curves = dict(zip(curve_rows.tolist(), _curves(cur, motors, _condition_gaits(gs), options, limit)))
+    curves = dict(zip(curve_rows.tolist(), design_curves(cur, motors, _condition_gaits(gs), options, limit)))
     set_src = meta_.get("gait_set") or gs.source
     base = ["--gait-set", set_src, *_options_flags(options)]
     commands = []
@@ -577,7 +577,7 @@ def _worst_condition(values: np.ndarray, name: str) -> np.ndarray:
 
 
 def _every_cell(path, name: str, view: dict) -> np.ndarray:
-    """A table metric of a drive file over every stored cell (flat), from the view ``_drives._view``
+    """A table metric of a drive file over every stored cell (flat), from the view ``_drives.cell_view``
     read, or read for it alone (a metric at its worst condition: one variable, every condition)."""
     from ankle_jax.store import dataset as store
 
@@ -629,7 +629,7 @@ def _drive_labels(pairs, dd, rows: dict) -> dict:
 
 
 def _drive_recommendation(path, v: dict, pairs, stage, many: bool) -> tuple[int, str]:
-    """(flat cell, text) of ``drive_best``'s answers, from the cells already read (``v``: ``_view``) and the
+    """(flat cell, text) of ``drive_best``'s answers, from the cells already read (``v``: ``cell_view``) and the
     file's float64 values there: the lowest energy (per stride, or for the day) is the recommendation; the
     lightest (and over a set the least system mass: actuator + the day's battery) are named beside it."""
     from ankle_jax.store import dataset as store
@@ -731,7 +731,7 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
     energy in Wh and the actuator's mass for the day, each condition's metrics at their worst
     condition, the binding condition, stride curves per condition)."""
     from ankle_jax.store import dataset as store
-    from ankle_jax.workflows._drives import DEFAULT_DRIVE_OBJECTIVES, _view
+    from ankle_jax.workflows._drives import DEFAULT_DRIVE_OBJECTIVES, cell_view
 
     meta = store.meta(path)
     many, fronts = "weights" in meta, meta.get("keep") == "front"
@@ -743,7 +743,7 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
     # every cell's energy, mass and feasibility (the day's over a set); the rest only at the cells drawn
     ds = store.open_dataset(path, variables=["feasible_all", "E_elec_weighted_J", "actuator_mass_day_kg"] if many
                             else ["feasible", "E_elec_J", "actuator_mass_kg"])
-    v = _view(ds)
+    v = cell_view(ds)
     feas = v["feasible"]
     cat, gait, options = store.drive_catalog(path), store.gait(path), store.options(meta)
     eff = float(meta.get("stage_efficiency", 1.0))
@@ -807,7 +807,7 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
         motors, _ = cat.drives(pairs_c, stage_efficiency=eff)
         cur = {a: columns[a][curve_rows] for a in ("n", "k_s", "k_p", "theta_eq_deg")}
         limit = np.minimum(np.asarray(motors.current_max), options.driver_current)
-        curves = dict(zip(curve_rows.tolist(), _curves(cur, motors, _condition_gaits(gait), options, limit)))
+        curves = dict(zip(curve_rows.tolist(), design_curves(cur, motors, _condition_gaits(gait), options, limit)))
     base = ["--catalog", str(meta.get("catalog", "mgdb"))]
     if eff != 1.0:
         base += ["--stage-efficiency", _num(eff)]

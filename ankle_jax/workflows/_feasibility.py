@@ -29,8 +29,9 @@ def parse_fix(items) -> dict[str, str]:
     return out
 
 
-def _axis_index(cube, name, value) -> int:
-    vals = cube.axes[name]
+def axis_index(name: str, vals, value) -> int:
+    """The index in the axis ``name`` (values ``vals``) of ``value`` (text): a motor by name, a number at its
+    nearest value, "inf" at the rigid value; a one-line error on the field 'fix' otherwise."""
     value = str(value)
     if name == "motor":
         if value not in list(vals):
@@ -73,7 +74,7 @@ def feasibility_slice(cube, x: str, y: str | None = None, objective: str = "E_el
             raise InputError("fix", f"{a} is a plotted axis")
     if objective not in cube.metric_names:
         raise InputError("objective", f"metric {quote(objective)} is not stored in the cube")
-    fixed = {a: _axis_index(cube, a, v) for a, v in fix.items()}
+    fixed = {a: axis_index(a, cube.axes[a], v) for a, v in fix.items()}
     ix, iy = names.index(x), names.index(y)
     nx, ny = len(cube.axes[x]), len(cube.axes[y])
     best = np.full(nx * ny, np.inf)

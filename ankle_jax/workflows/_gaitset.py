@@ -20,6 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ankle_jax.physics import catalog as catalog_mod
+from ankle_jax.physics import gait as gait_mod
 from ankle_jax import space
 from ankle_jax.engine import grid
 from ankle_jax import quantities
@@ -123,10 +124,10 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
     them: the same file either way.
     """
     from ankle_jax.store import cube
-    from ankle_jax.workflows._sweep import _check_output, _fingerprint, chunk_task, write_sweep
+    from ankle_jax.workflows._sweep import check_output_path, identity_fingerprint, chunk_task, write_sweep
 
     path = Path(path)
-    _check_output(path)
+    check_output_path(path)
     catalog = catalog_mod.load_catalog(*spec.motors_files)
     plan = make_set_plan(spec, gait_set, catalog, kernel=kernel)
     ident = set_identity(spec, gait_set, catalog, plan, kernel)
@@ -165,7 +166,7 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
             attrs={"topology": spec.topology}, gaits={c.name: c.gait for c in gait_set.conditions},
             compression=spec.compression)
 
-    task = chunk_task(_fingerprint(ident), _set_state,
+    task = chunk_task(identity_fingerprint(ident), _set_state,
                       (spec, gait_set, catalog, kernel), _set_chunk, here=plan)
     cells_of = lambda cid: int(np.prod([t.stop - t.start for t in  # noqa: E731
                                         grid.tile_slices(cid, grid_shape, plan.base.cube_tile)]))
@@ -286,13 +287,6 @@ class SetAnswers(NamedTuple):
         b = self.best
         return [("day", b.day), *([("closest", b.closest)] if b.closest is not None else []), ("only", b.only)]
 
-    @property
-    def extra_J_per_day(self) -> float | None:
-        """What the best design for one condition costs on the day against the day's best (J/day, float64)."""
-        if "day" not in self.results or "only" not in self.results:
-            return None
-        return self.results["only"].E_elec_weighted_J - self.results["day"].E_elec_weighted_J
-
 
 def set_answers(path, condition: str | None = None) -> SetAnswers:
     """Open a set cube and answer ``best_for_set(ds, condition)``, every row rechecked in float64
@@ -311,6 +305,32 @@ def set_answers(path, condition: str | None = None) -> SetAnswers:
                for key, row in (("day", b.day), ("closest", b.closest), ("only", b.only)) if row is not None}
     return SetAnswers(str(path), ds.attrs["topology"], ds.attrs["objective"], gs, b, results, options, cat,
                       bool(meta.get("regen", True)), ds)
+
+
+def set_json(result, gait_set: GaitSet, *, regen: bool, battery_wh_per_kg: float) -> dict:
+    """A ``gaitset.SetMetrics`` as JSON (the aggregates, each condition's metrics, the battery and the set's
+    inputs), as ``evaluate --json``, ``best --json`` and ``refine --json`` write it."""
+    from ankle_jax._json import json_number as jsonable
+
+    battery = result.battery_mass_kg(battery_wh_per_kg, regen=regen)
+    return {
+        "conditions": {n: {k: jsonable(v) for k, v in m.items()} for n, m in result.conditions.items()},
+        "weights": dict(zip(result.names, result.weights)),
+        "E_elec_weighted_J": jsonable(result.E_elec_weighted_J),
+        "E_elec_weighted_Wh": jsonable(result.E_elec_weighted_Wh),
+        "E_elec_noregen_weighted_J": jsonable(result.E_elec_noregen_weighted_J),
+        "feasible": result.feasible,
+        "binding_condition": result.binding_condition,
+        "binding_constraint": result.binding_constraint,
+        "battery": {"specific_energy_Wh_per_kg": battery_wh_per_kg, "mass_kg": jsonable(battery),
+                    "energy": "E_elec_weighted_J" if regen else "E_elec_noregen_weighted_J"},
+        "gait_set": {"source": gait_set.source, "sha256": gait_set.sha256, "conditions": {
+            c.name: {"gait": c.gait.source if c.gait.source in gait_mod.BUILTIN else c.gait.source.rsplit("/", 1)[-1],
+                     "sha256": c.gait.sha256, "weight": c.weight, "mass_kg": c.gait.mass,
+                     "harmonics": c.gait.harmonics, "samples": c.gait.samples, "stride_time_s": c.gait.stride_time,
+                     "angle_offset_deg": c.gait.angle_offset_deg, "periodic": c.gait.periodic}
+            for c in gait_set.conditions}},
+    }
 
 
 #: Objectives of a set front: the day's aggregates, or ``<metric>_worst`` (the worst condition's value).

@@ -3,7 +3,7 @@ set, argmin or fronts kept: gathered in one pass over the drive workflows (no dr
 
 The answers are ``drive_best``'s and the front ``drive_pareto``'s, as ``best`` and ``pareto``
 give them; the binding map counts the stored ``binding_condition`` of the feasible cells; the
-stride curves of the recommended design are the explorer's float64 ``_curves`` (paper eqs. 1–7).
+stride curves of the recommended design are the explorer's float64 ``design_curves`` (paper eqs. 1–7).
 A drive file keeps only feasible optima, so where none is feasible the least overloaded designs
 are evaluated here: every (drive, stage ratio, spring configuration) swept, or an even sample of
 ``OVERLOADED_BUDGET`` of them, by ``drive_sweep.block_cells`` in float64.
@@ -21,9 +21,9 @@ from ankle_jax import quantities
 from ankle_jax.engine import drive_sweep
 from ankle_jax.errors import InputError
 from ankle_jax.store import dataset as store
-from ankle_jax.workflows._drives import (DriveBest, _parse_drive_objectives, _stored, _view, default_objectives,
+from ankle_jax.workflows._drives import (DriveBest, parse_drive_objectives, stored_cells, cell_view, default_objectives,
                                          drive_best, drive_pareto)
-from ankle_jax.workflows._explore import _curves
+from ankle_jax.workflows._explore import design_curves
 from ankle_jax.workflows._report import BACKGROUND_POINTS
 
 #: at most this many designs evaluated for the least overloaded where no feasible design is stored
@@ -51,7 +51,7 @@ class DriveReportContents(NamedTuple):
     binding: dict | None  # over a set: counts of the binding condition, in all and per drive
     recommended: dict | None  # the row whose stride curves are drawn
     recommended_as: str  # what it is ("lowest energy", "least overloaded")
-    curves: dict | None  # ``_curves``'s dict of it, one entry per condition
+    curves: dict | None  # ``design_curves``'s dict of it, one entry per condition
     closest: list  # nothing feasible: the least overloaded designs (float64 rows + worst_ratio, binding_constraint)
     closest_note: str  # which designs ``closest`` was chosen from
 
@@ -120,6 +120,18 @@ def _binding(path, ds, v, names) -> dict:
             "drives_with_feasible": len(order)}
 
 
+def drive_binding(path) -> dict:
+    """A drive file over a gait set: how often each condition binds among its feasible stored cells, in all and
+    per drive (``drive_report_contents``'s ``binding``). One gait, or nothing feasible: a one-line error."""
+    ds, meta = stored_cells(path)
+    v = cell_view(ds)
+    if not v["many"]:
+        raise InputError("cube", f"{path} is a drive file over one gait: no condition binds (sweep a gait set)")
+    if not v["feasible"].any():
+        raise InputError("cube", f"{path}: no stored design is feasible in every condition, so none binds")
+    return _binding(path, ds, v, store.gait(path).names)
+
+
 def _least_overloaded(ds, meta, cat, gait, options) -> tuple[list, str]:
     """The CLOSEST_ROWS designs with the smallest largest limit ratio (over the conditions of a set)
     among every swept design, or an even sample of OVERLOADED_BUDGET of them, float64."""
@@ -182,9 +194,9 @@ def drive_report_contents(path, *, objectives: str | None = None, top: int = 5) 
         raise InputError("top", f"must be an integer >= 1, got {top!r}")
     spec = objectives or (default_objectives(path) if store.kind(path) in ("drive", "drive-1") else "")
     # one read of the cells, with the variables the objectives name (checked as drive_pareto checks them)
-    ds, meta = _stored(path, extra=[x.strip().partition(":")[0] for x in spec.split(",")])
-    names, senses = _parse_drive_objectives(spec, ds)
-    v = _view(ds)
+    ds, meta = stored_cells(path, extra=[x.strip().partition(":")[0] for x in spec.split(",")])
+    names, senses = parse_drive_objectives(spec, ds)
+    v = cell_view(ds)
     many = v["many"]
     cat, gait, options = store.drive_catalog(path), store.gait(path), store.options(meta)
     conditions = ([{"name": c.name, "weight": float(c.weight), "stride_time": float(c.gait.stride_time),
@@ -211,6 +223,6 @@ def drive_report_contents(path, *, objectives: str | None = None, top: int = 5) 
                                stage_efficiency=float(meta.get("stage_efficiency", 1.0)))
         limit = np.minimum(np.asarray(motors.current_max), options.driver_current)
         axes = {k: np.asarray([rec[k]], np.float64) for k in ("n", "k_s", "k_p", "theta_eq_deg")}
-        curves = _curves(axes, motors, gaits, options, limit)[0]
+        curves = design_curves(axes, motors, gaits, options, limit)[0]
     return DriveReportContents(str(path), many, swept, conditions, best, names, senses, front, background, binding,
                                rec, rec_as, curves, closest, note)

@@ -115,13 +115,13 @@ def without_directories(doc: dict) -> dict:
     return doc
 
 
-def _fingerprint(ident: dict) -> str:
+def identity_fingerprint(ident: dict) -> str:
     return hashlib.sha256(dumps(ident).encode()).hexdigest()
 
 
 def plan_key(plan: grid.Plan) -> str:
     """The sweep's fingerprint (what a cube must match to be resumed), e.g. to key remote caches."""
-    return _fingerprint(identity(plan.spec, plan.gait, plan.catalog, plan))
+    return identity_fingerprint(identity(plan.spec, plan.gait, plan.catalog, plan))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -210,7 +210,7 @@ def in_process(plan: grid.Plan, todo: list[int]):
         pending = nxt
 
 
-def _check_output(path: Path):
+def check_output_path(path: Path):
     parent = path.parent if str(path.parent) else Path(".")
     if path.is_dir():
         raise InputError("output", f"{path} is a directory")
@@ -462,7 +462,7 @@ def sweep(spec: space.GridSpec, path, *, overwrite: bool = False, progress=None,
     inputs are accepted and the cube is open, before the first chunk.
     """
     path = Path(path)
-    _check_output(path)
+    check_output_path(path)
     est = grid.estimate(spec)
     grid.check_estimate(est, path, force=force)
     plan = plan_of(spec, kernel=kernel, force=force)
@@ -472,7 +472,7 @@ def sweep(spec: space.GridSpec, path, *, overwrite: bool = False, progress=None,
     shards = os.path.relpath(plan.shard_dir, path.resolve().parent) if plan.shard_dir else None
     create = lambda tmp: cube.CubeWriter.create(  # noqa: E731
         tmp, topology=plan.spec.topology, grid=plan.grid, tile=plan.cube_tile, reduced_over=plan.spec.reduce,
-        meta=meta, fingerprint=_fingerprint(meta["identity"]), compression=plan.spec.compression, shards=shards,
+        meta=meta, fingerprint=identity_fingerprint(meta["identity"]), compression=plan.spec.compression, shards=shards,
         gait=plan.gait)
     with cube.writer_lock(path):
         writer = open_writer(path, meta["identity"], create, overwrite=overwrite)

@@ -125,7 +125,7 @@ def test_drives_command_lists_the_best_drives(run_cli, tmp_path):
 
 def test_a_winding_over_its_limit_is_flagged_even_where_it_is_not_a_constraint():
     """best/drives lines: a winding temperature above max_winding_C is said, with thermal_limit off too."""
-    from ankle_jax.cli._drivefile import metrics_text
+    from ankle_jax.cli._options import drive_metrics_text as metrics_text
 
     row = {"E_elec_J": 20.0, "actuator_mass_kg": 0.5, "winding_temperature_C": 160.0,
            "winding_temperature_ratio": 1.3, "feasible": 1.0}

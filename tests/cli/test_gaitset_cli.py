@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from gaitsets import set_toml, NATURAL
 
 PEA = ("--topology", "pea", "--n", "248", "--kp", "528", "--theta-eq", "-2")
 
@@ -16,20 +17,8 @@ def _set(tmp_path, body, name="set.toml"):
     return p
 
 
-DAYLIKE = """samples = 200
-[[condition]]
-name = "level_natural"
-gait = "bovi2011/level_natural"
-weight = 1900
-[[condition]]
-name = "level_fast"
-gait = "bovi2011/level_fast"
-weight = 100
-[[condition]]
-name = "step_descent"
-gait = "bovi2011/step_descent"
-weight = 60
-"""
+DAYLIKE = set_toml(("level_natural", "bovi2011/level_natural", 1900), ("level_fast", "bovi2011/level_fast", 100),
+                   ("step_descent", "bovi2011/step_descent", 60), samples=200)
 
 
 def test_evaluate_gait_set_json(run_cli, tmp_path):
@@ -111,16 +100,7 @@ n = {logspace = [100, 400, 8]}
 k_p = {linspace = [0, 900, 6]}
 theta_eq_deg = {linspace = [-6, 6, 3]}
 """
-SET = """samples = 120
-[[condition]]
-name = "nat"
-gait = "bovi2011/level_natural"
-weight = 1000
-[[condition]]
-name = "medium"
-gait = "bovi2011/level_medium"
-weight = 100
-"""
+SET = set_toml(NATURAL, ("medium", "bovi2011/level_medium", 100), samples=120)
 
 
 def test_sweep_and_best_on_a_gait_set(run_cli, tmp_path):
@@ -168,6 +148,22 @@ def test_sweep_and_best_on_a_gait_set(run_cli, tmp_path):
     assert r.exit_code == 0, r.output
     page = (tmp_path / "rep" / "index.html").read_text()
     assert "Best for the day" in page and "binding.png" in page and (tmp_path / "rep" / "conditions.png").exists()
+    # the reports' one page: conditions with body mass, registry headers, figures with their PDF
+    assert "Conditions of the day" in page and "body mass<br>[kg]" in page and 'href="binding.pdf"' in page
+    assert "peak electrical power, worst condition<br>[W]" in page and "P_elec_peak_W_worst" not in page
+    assert "electrical energy per stride<br>[J]" in page and "<th>E_elec_J</th>" not in page
+    import ankle_jax as aj
+
+    other = aj.report(out, tmp_path / "rep2", condition="medium")  # the API's condition: the day against it
+    assert "Best for medium only" in other.html.read_text()
+    with pytest.raises(aj.InputError, match="objectives: does not apply to a gait-set cube"):
+        aj.report(out, tmp_path / "rep3", objectives="E_elec_J,P_elec_peak_W")
+    assert not (tmp_path / "rep3").exists()
+    # plot takes every kind: a set cube's front (feasible in every condition); a plain cube's figure refused
+    r = run_cli("plot", "pareto", out, "-o", tmp_path / "front")
+    assert r.exit_code == 0 and (tmp_path / "front.png").exists(), r.output
+    r = run_cli("plot", "feasibility", out, "-o", tmp_path / "bad")
+    assert r.one_line_error("cube", "gait-set cube", "plot binding") and not (tmp_path / "bad.png").exists()
     r = run_cli("plot", "binding", out, "--x", "n", "--y", "k_p", "--fix", "motor=RE50", "-o", tmp_path / "bind")
     assert r.exit_code == 0 and (tmp_path / "bind.png").exists(), r.output
     r = run_cli("plot", "binding", out, "--x", "k_s", "-o", tmp_path / "bad")

@@ -16,26 +16,12 @@ from ankle_jax.physics import model
 from ankle_jax import quantities
 from ankle_jax.physics.catalog import load_catalog
 from ankle_jax.errors import InputError
+from gaitsets import set_toml, NATURAL, FAST
 
 RE40 = load_catalog()["RE40"]
 PEA = model.Design.make(248.0, k_p=528.0, theta_eq_deg=-2.0)
 
-SET = """
-mass = 75.0
-samples = 200
-[[condition]]
-name = "nat"
-gait = "bovi2011/level_natural"
-weight = 1000
-[[condition]]
-name = "fast"
-gait = "bovi2011/level_fast"
-weight = 100
-[[condition]]
-name = "up"
-gait = "bovi2011/step_ascent"
-weight = 30
-"""
+SET = set_toml(NATURAL, FAST, ("up", "bovi2011/step_ascent", 30), mass=75.0, samples=200)
 
 
 @pytest.fixture(scope="module")

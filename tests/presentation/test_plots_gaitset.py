@@ -10,17 +10,10 @@ import ankle_jax as aj
 from ankle_jax.physics import gaitset as gs_mod
 from ankle_jax.present import plots
 from ankle_jax.errors import InputError
+from gaitsets import set_toml
 
-SET = """samples = 100
-[[condition]]
-name = "nat"
-gait = "bovi2011/level_natural"
-weight = 10
-[[condition]]
-name = "down"
-gait = "bovi2011/step_descent"
-weight = 1
-"""
+SET = set_toml(("nat", "bovi2011/level_natural", 10), ("down", "bovi2011/step_descent", 1),
+               samples=100)
 
 
 def test_condition_overlay_draws_every_condition(tmp_path):

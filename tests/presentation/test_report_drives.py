@@ -17,6 +17,7 @@ from ankle_jax.present.report_html import _fmt
 from ankle_jax.store import dataset as store
 from browser import check_page, chromium_or_skip
 from catalogs import COMPAT3, GEARS3, MOTORS3, folder
+from gaitsets import MINE_AND_NATURAL
 
 ROOT = Path(__file__).resolve().parents[2]
 WINTER = ROOT / "data" / "winter1991_natural_cadence_ankle.csv"
@@ -32,17 +33,7 @@ driver_current = 40.0
 u_max = {u_max}
 """
 ONE = '[gait]\nsource = "{csv}"\nstride_time = 1.1396\nsamples = 100\n'
-SET = """samples = 100
-[[condition]]
-name = "mine"
-gait = "{csv}"
-stride_time = 1.1396
-weight = 500
-[[condition]]
-name = "nat"
-gait = "bovi2011/level_natural"
-weight = 1000
-"""
+SET = MINE_AND_NATURAL
 DAY = '[conditions]\ngait_set = "{set}"\n[reduce]\nkeep = ["front", "E_elec_J", "actuator_mass_kg"]\n'
 
 
@@ -224,3 +215,23 @@ def test_drive_reports_render_in_chromium(files, tmp_path):
         assert not state["errors"], "console errors:\n" + "\n".join(state["errors"])
         assert state["scrollWidth"] <= state["innerWidth"], name
         assert state["recommendation"].startswith("Recommendation: ")
+
+
+
+def test_plot_takes_a_drive_file(files, run_cli, tmp_path):
+    """plot pareto draws a drive file's front, plot binding a day's counts per drive; the grid flags and a
+    file over one gait are refused in one line, and nothing is written."""
+    day, one = files["day"][0], files["one"][0]
+    r = run_cli("plot", "pareto", day, "-o", tmp_path / "front")
+    assert r.exit_code == 0 and (tmp_path / "front.png").is_file(), r.output
+    r = run_cli("plot", "binding", day, "-o", tmp_path / "bind")
+    assert r.exit_code == 0 and (tmp_path / "bind.pdf").is_file(), r.output
+    for args, words in ((("binding", day, "--x", "n"), ("--x", "does not apply to a drive file")),
+                        (("binding", day, "--fix", "k_p=0"), ("--fix", "does not apply")),
+                        (("binding", one), ("cube", "over one gait")),
+                        (("feasibility", one), ("cube", "drive file")),
+                        (("pareto", files["none"][0]), ("cube", "no feasible design"))):
+        r = run_cli("plot", *args, "-o", tmp_path / "bad")
+        assert r.one_line_error(*words), r.output
+    assert not (tmp_path / "bad.png").exists()
+

@@ -19,6 +19,7 @@ import pytest
 import ankle_jax as aj
 from ankle_jax.store import cube
 from catalogs import COMPAT3, GEARS3, MOTORS3, folder
+from gaitsets import MINE_AND_NATURAL
 
 ROOT = Path(__file__).resolve().parents[2]
 KILLER = ROOT / "tests" / "killer.py"
@@ -38,17 +39,7 @@ theta_eq_deg = [-5, 0, 5, 10]
 [run]
 chunk_cells = 100
 """
-SET = """samples = 100
-[[condition]]
-name = "mine"
-gait = "{csv}"
-stride_time = 1.1396
-weight = 500
-[[condition]]
-name = "nat"
-gait = "bovi2011/level_natural"
-weight = 1000
-"""
+SET = MINE_AND_NATURAL
 DRIVES = """catalog = "{cat}"
 chunk_drives = 2
 [axes]

@@ -9,22 +9,10 @@ import ankle_jax as aj
 from ankle_jax.physics import gait as gait_mod
 from ankle_jax.physics import gaitset as gs_mod
 from ankle_jax.workflows import best_for_set, sweep_set
+from gaitsets import set_toml, NATURAL, FAST
 
 AXES = {"n": {"logspace": [100, 400, 10]}, "k_p": {"linspace": [0, 900, 7]}, "theta_eq_deg": {"linspace": [-6, 6, 4]}}
-SET = """samples = 160
-[[condition]]
-name = "nat"
-gait = "bovi2011/level_natural"
-weight = 1000
-[[condition]]
-name = "fast"
-gait = "bovi2011/level_fast"
-weight = 100
-[[condition]]
-name = "down"
-gait = "bovi2011/step_descent"
-weight = 30
-"""
+SET = set_toml(NATURAL, FAST, ("down", "bovi2011/step_descent", 30), samples=160)
 
 
 def _spec(source="bovi2011/level_natural", **extra):

@@ -14,19 +14,10 @@ from ankle_jax.physics import gaitset, model
 from ankle_jax.store import dataset as store
 
 from catalogs import COMPAT3, GEARS3, MOTORS3, folder
+from gaitsets import set_toml
 
 #: A light day and a rare heavy one: the heavy condition's limits bind where the day's energy is least.
-SET = """samples = 100
-[[condition]]
-name = "natural"
-gait = "winter1991"
-weight = 1000
-[[condition]]
-name = "heavy"
-gait = "winter1991"
-mass = 100
-weight = 50
-"""
+SET = set_toml(("natural", "winter1991", 1000), ("heavy", "winter1991", 50, {"mass": 100}), samples=100)
 SPEC = """[conditions]
 gait_set = "{set}"
 mass = 80
