@@ -160,12 +160,11 @@ def _run_set_sweep(spec, out, gait_set, *, overwrite: bool, quiet: bool, force: 
     """``sweep CONFIG --gait-set SET``: every condition, chunk by chunk, into one resumable set cube
     (``source``: a Dask chunk source, or None for this process)."""
     from ankle_jax.store import dataset as store
-    from ankle_jax.workflows._sweep import without_directories
 
     out = Path(out)
     check_not_input(out, "output", [*([set_path] if set_path else []), *(c.gait.source for c in gait_set.conditions),
                                     *spec.motors_files])
-    meta = {"grid_spec": without_directories(spec.source)}
+    meta = {"grid_spec": workflows.without_directories(spec.source)}
     bar, progress = progress_bar(f"{spec.topology} {spec.cells:.3g} designs x {len(gait_set)} conditions",
                                  spec.cells, quiet, unit="designs")
     try:

@@ -26,6 +26,7 @@ from ankle_jax.workflows._report import ReportContents as ReportContents
 from ankle_jax.workflows._report import report_contents as report_contents
 from ankle_jax.workflows._sweep import Interrupted as Interrupted
 from ankle_jax.workflows._sweep import SweepResult as SweepResult
+from ankle_jax.workflows._sweep import without_directories as without_directories
 from ankle_jax.workflows._space import sweep as sweep
 from ankle_jax.workflows._gaitset import SetBest as SetBest
 from ankle_jax.workflows._gaitset import best_for_set as best_for_set
