@@ -199,9 +199,10 @@ def _thin_front(values: np.ndarray, limit: int) -> np.ndarray:
 
 # --- stride curves ---------------------------------------------------------------------------------
 
-def design_curves(designs: dict, motors, gaits, options: model.ModelOptions, current_limit) -> list[dict]:
+def design_curves(designs: dict, motors, gaits, options: model.ModelOptions) -> list[dict]:
     """Float64 stride curves of designs (axes dict of (m,) arrays) on motors (a batched ``Motor``,
-    leaves (m,)) for each (condition name, gait): one dict per design."""
+    leaves (m,)) for each (condition name, gait): one dict per design, its current limit ``I_max`` the
+    smaller of the motor's and the driver's."""
     import jax
 
     from ankle_jax._precision import float64
@@ -238,7 +239,7 @@ def design_curves(designs: dict, motors, gaits, options: model.ModelOptions, cur
                     o["peak_U"].append(float(np.max(np.abs(res[4][j]))))
                     o["peak_P"].append(float(np.max(np.abs(res[5][j]))))
     for j, o in enumerate(out):
-        o["I_max"] = float(current_limit[j])
+        o["I_max"] = float(min(float(np.asarray(motors.current_max)[j]), options.driver_current))
         o["U_max"] = float(options.u_max)
     return out
 
@@ -379,11 +380,7 @@ def _plain(path, objectives, include, max_points) -> ExplorationTable:
         "(smallest largest constraint ratio).")
     # curves: the front, the recommendation, the included designs
     curve_rows = _curve_rows(ids, nd, columns[front[0]], rec_row, include)
-    cur = {a: columns[a][curve_rows] if a in columns else np.full(len(curve_rows), model.ABSENT[a])
-           for a in ("n", "k_s", "k_p", "theta_eq_deg")}
-    motors = _batched_motors(catalog, columns["motor"][curve_rows])
-    limit = np.minimum(np.asarray(motors.current_max), options.driver_current)
-    curves = dict(zip(curve_rows.tolist(), design_curves(cur, motors, _condition_gaits(gait), options, limit)))
+    curves = _grid_curves(columns, curve_rows, catalog, gait, options)
     base = _gait_flags(meta) + _options_flags(options) + _motor_flags(meta)
     commands = []
     for i in range(len(ids)):
@@ -406,6 +403,14 @@ def _nondominated(columns, front) -> np.ndarray:
 
     vals = np.stack([columns[n] for n in front], axis=1)
     return pareto.nondominated(vals, _senses(front))
+
+
+def _grid_curves(columns: dict, rows: np.ndarray, catalog, gait, options) -> dict:
+    """The float64 stride curves of the table rows ``rows`` of a plain or set cube, keyed by row."""
+    cur = {a: columns[a][rows] if a in columns else np.full(len(rows), model.ABSENT[a])
+           for a in ("n", "k_s", "k_p", "theta_eq_deg")}
+    motors = _batched_motors(catalog, columns["motor"][rows])
+    return dict(zip(rows.tolist(), design_curves(cur, motors, _condition_gaits(gait), options)))
 
 
 def _curve_rows(ids, nd, first, rec_row, include) -> np.ndarray:
@@ -510,11 +515,7 @@ def _set(path, objectives, include, max_points) -> ExplorationTable:
     options = store.options(meta_)
     catalog = store.set_catalog(meta_)
     curve_rows = _curve_rows(ids, nd, columns[front[0]], rec_row, include)
-    cur = {a: columns[a][curve_rows] if a in columns else np.full(len(curve_rows), model.ABSENT[a])
-           for a in ("n", "k_s", "k_p", "theta_eq_deg")}
-    motors = _batched_motors(catalog, columns["motor"][curve_rows])
-    limit = np.minimum(np.asarray(motors.current_max), options.driver_current)
-    curves = dict(zip(curve_rows.tolist(), design_curves(cur, motors, _condition_gaits(gs), options, limit)))
+    curves = _grid_curves(columns, curve_rows, catalog, gs, options)
     set_src = meta_.get("gait_set") or gs.source
     base = ["--gait-set", set_src, *_options_flags(options)]
     commands = []
@@ -806,8 +807,7 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
     if pairs_c:
         motors, _ = cat.drives(pairs_c, stage_efficiency=eff)
         cur = {a: columns[a][curve_rows] for a in ("n", "k_s", "k_p", "theta_eq_deg")}
-        limit = np.minimum(np.asarray(motors.current_max), options.driver_current)
-        curves = dict(zip(curve_rows.tolist(), design_curves(cur, motors, _condition_gaits(gait), options, limit)))
+        curves = dict(zip(curve_rows.tolist(), design_curves(cur, motors, _condition_gaits(gait), options)))
     base = ["--catalog", str(meta.get("catalog", "mgdb"))]
     if eff != 1.0:
         base += ["--stage-efficiency", _num(eff)]

@@ -221,8 +221,7 @@ def drive_report_contents(path, *, objectives: str | None = None, top: int = 5) 
     if rec is not None:
         motors, _ = cat.drives([_drive_pair(rec["motor"], rec["gearbox"])],
                                stage_efficiency=float(meta.get("stage_efficiency", 1.0)))
-        limit = np.minimum(np.asarray(motors.current_max), options.driver_current)
         axes = {k: np.asarray([rec[k]], np.float64) for k in ("n", "k_s", "k_p", "theta_eq_deg")}
-        curves = design_curves(axes, motors, gaits, options, limit)[0]
+        curves = design_curves(axes, motors, gaits, options)[0]
     return DriveReportContents(str(path), many, swept, conditions, best, names, senses, front, background, binding,
                                rec, rec_as, curves, closest, note)
