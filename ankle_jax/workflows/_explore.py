@@ -199,9 +199,10 @@ def _thin_front(values: np.ndarray, limit: int) -> np.ndarray:
 
 # --- stride curves ---------------------------------------------------------------------------------
 
-def _curves(designs: dict, motors, gaits, options: model.ModelOptions, current_limit) -> list[dict]:
+def design_curves(designs: dict, motors, gaits, options: model.ModelOptions) -> list[dict]:
     """Float64 stride curves of designs (axes dict of (m,) arrays) on motors (a batched ``Motor``,
-    leaves (m,)) for each (condition name, gait): one dict per design."""
+    leaves (m,)) for each (condition name, gait): one dict per design, its current limit ``I_max`` the
+    smaller of the motor's and the driver's."""
     import jax
 
     from ankle_jax._precision import float64
@@ -238,7 +239,7 @@ def _curves(designs: dict, motors, gaits, options: model.ModelOptions, current_l
                     o["peak_U"].append(float(np.max(np.abs(res[4][j]))))
                     o["peak_P"].append(float(np.max(np.abs(res[5][j]))))
     for j, o in enumerate(out):
-        o["I_max"] = float(current_limit[j])
+        o["I_max"] = float(min(float(np.asarray(motors.current_max)[j]), options.driver_current))
         o["U_max"] = float(options.u_max)
     return out
 
@@ -379,11 +380,7 @@ def _plain(path, objectives, include, max_points) -> ExplorationTable:
         "(smallest largest constraint ratio).")
     # curves: the front, the recommendation, the included designs
     curve_rows = _curve_rows(ids, nd, columns[front[0]], rec_row, include)
-    cur = {a: columns[a][curve_rows] if a in columns else np.full(len(curve_rows), model.ABSENT[a])
-           for a in ("n", "k_s", "k_p", "theta_eq_deg")}
-    motors = _batched_motors(catalog, columns["motor"][curve_rows])
-    limit = np.minimum(np.asarray(motors.current_max), options.driver_current)
-    curves = dict(zip(curve_rows.tolist(), _curves(cur, motors, _condition_gaits(gait), options, limit)))
+    curves = _grid_curves(columns, curve_rows, catalog, gait, options)
     base = _gait_flags(meta) + _options_flags(options) + _motor_flags(meta)
     commands = []
     for i in range(len(ids)):
@@ -406,6 +403,14 @@ def _nondominated(columns, front) -> np.ndarray:
 
     vals = np.stack([columns[n] for n in front], axis=1)
     return pareto.nondominated(vals, _senses(front))
+
+
+def _grid_curves(columns: dict, rows: np.ndarray, catalog, gait, options) -> dict:
+    """The float64 stride curves of the table rows ``rows`` of a plain or set cube, keyed by row."""
+    cur = {a: columns[a][rows] if a in columns else np.full(len(rows), model.ABSENT[a])
+           for a in ("n", "k_s", "k_p", "theta_eq_deg")}
+    motors = _batched_motors(catalog, columns["motor"][rows])
+    return dict(zip(rows.tolist(), design_curves(cur, motors, _condition_gaits(gait), options)))
 
 
 def _curve_rows(ids, nd, first, rec_row, include) -> np.ndarray:
@@ -511,11 +516,7 @@ def _set(path, objectives, include, max_points) -> ExplorationTable:
     options = store.options(meta_)
     catalog = store.set_catalog(meta_)
     curve_rows = _curve_rows(ids, nd, columns[front[0]], rec_row, include)
-    cur = {a: columns[a][curve_rows] if a in columns else np.full(len(curve_rows), model.ABSENT[a])
-           for a in ("n", "k_s", "k_p", "theta_eq_deg")}
-    motors = _batched_motors(catalog, columns["motor"][curve_rows])
-    limit = np.minimum(np.asarray(motors.current_max), options.driver_current)
-    curves = dict(zip(curve_rows.tolist(), _curves(cur, motors, _condition_gaits(gs), options, limit)))
+    curves = _grid_curves(columns, curve_rows, catalog, gs, options)
     set_src = meta_.get("gait_set") or gs.source
     base = ["--gait-set", set_src, *_options_flags(options)]
     commands = []
@@ -578,7 +579,7 @@ def _worst_condition(values: np.ndarray, name: str) -> np.ndarray:
 
 
 def _every_cell(path, name: str, view: dict) -> np.ndarray:
-    """A table metric of a drive file over every stored cell (flat), from the view ``_drives._view``
+    """A table metric of a drive file over every stored cell (flat), from the view ``_drives.cell_view``
     read, or read for it alone (a metric at its worst condition: one variable, every condition)."""
     from ankle_jax.store import dataset as store
 
@@ -635,7 +636,7 @@ def _drive_labels(ds, dd, rows: dict, paper: bool) -> dict:
 
 
 def _drive_recommendation(path, v: dict, names, stage, many: bool) -> tuple[int, str]:
-    """(flat cell, text) of ``drive_best``'s answers, from the cells already read (``v``: ``_view``) and the
+    """(flat cell, text) of ``drive_best``'s answers, from the cells already read (``v``: ``cell_view``) and the
     file's float64 values there: the lowest energy (per stride, or for the day) is the recommendation; the
     lightest (and over a set the least system mass: actuator + the day's battery) are named beside it."""
     from ankle_jax.store import dataset as store
@@ -737,7 +738,7 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
     energy in Wh and the actuator's mass for the day, each condition's metrics at their worst
     condition, the binding condition, stride curves per condition)."""
     from ankle_jax.store import dataset as store
-    from ankle_jax.workflows._drives import DEFAULT_DRIVE_OBJECTIVES, _view
+    from ankle_jax.workflows._drives import DEFAULT_DRIVE_OBJECTIVES, cell_view
 
     meta = store.meta(path)
     many, fronts = "weights" in meta, meta.get("keep") == "front"
@@ -749,7 +750,7 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
     # every cell's energy, mass and feasibility (the day's over a set); the rest only at the cells drawn
     ds = store.open_dataset(path, variables=["feasible_all", "E_elec_weighted_J", "actuator_mass_day_kg"] if many
                             else ["feasible", "E_elec_J", "actuator_mass_kg"])
-    v = _view(ds)
+    v = cell_view(ds)
     feas = v["feasible"]
     cat, gait, options = store.drive_catalog(path), store.gait(path), store.options(meta)
     eff = float(meta.get("stage_efficiency", 1.0))
@@ -813,8 +814,7 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
     if pairs_c:
         motors, _ = cat.drives(pairs_c, stage_efficiency=eff)
         cur = {a: columns[a][curve_rows] for a in ("n", "k_s", "k_p", "theta_eq_deg")}
-        limit = np.minimum(np.asarray(motors.current_max), options.driver_current)
-        curves = dict(zip(curve_rows.tolist(), _curves(cur, motors, _condition_gaits(gait), options, limit)))
+        curves = dict(zip(curve_rows.tolist(), design_curves(cur, motors, _condition_gaits(gait), options)))
     # a paper motor: by name (and its motor TOML), at n itself
     base = _motor_flags(meta) if paper else ["--catalog", str(meta.get("catalog", "mgdb"))]
     if eff != 1.0:

@@ -20,6 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ankle_jax.physics import catalog as catalog_mod
+from ankle_jax.physics import gait as gait_mod
 from ankle_jax import space
 from ankle_jax.engine import grid
 from ankle_jax import quantities
@@ -123,10 +124,10 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
     them: the same file either way.
     """
     from ankle_jax.store import cube
-    from ankle_jax.workflows._sweep import _check_output, _fingerprint, chunk_task, write_sweep
+    from ankle_jax.workflows._sweep import check_output_path, identity_fingerprint, chunk_task, write_sweep
 
     path = Path(path)
-    _check_output(path)
+    check_output_path(path)
     catalog = catalog_mod.load_catalog(*spec.motors_files)
     plan = make_set_plan(spec, gait_set, catalog, kernel=kernel)
     ident = set_identity(spec, gait_set, catalog, plan, kernel)
@@ -165,7 +166,7 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
             attrs={"topology": spec.topology}, gaits={c.name: c.gait for c in gait_set.conditions},
             compression=spec.compression)
 
-    task = chunk_task(_fingerprint(ident), _set_state,
+    task = chunk_task(identity_fingerprint(ident), _set_state,
                       (spec, gait_set, catalog, kernel), _set_chunk, here=plan)
     cells_of = lambda cid: int(np.prod([t.stop - t.start for t in  # noqa: E731
                                         grid.tile_slices(cid, grid_shape, plan.base.cube_tile)]))
@@ -251,6 +252,85 @@ def best_for_set(ds, condition: str | None = None) -> SetBest:
         if np.isfinite(worst).any():
             closest = _row(ds, int(np.argmin(worst)), condition) | {"worst_ratio": float(np.min(worst))}
     return SetBest(condition, day, only, closest)
+
+
+def set_row_design(row: dict):
+    """The ``model.Design`` of a set cube's row (``best_for_set``'s, a front's): the axes the topology
+    lacks take their neutral values (rigid series spring, no parallel spring)."""
+    from ankle_jax.physics import model
+
+    return model.Design.make(row["n"], k_s=row.get("k_s", np.inf), k_p=row.get("k_p", 0.0),
+                             theta_eq_deg=row.get("theta_eq_deg", 0.0))
+
+
+class SetAnswers(NamedTuple):
+    """``best`` of a set cube: ``best_for_set``'s rows, each rechecked in float64 in every condition.
+
+    ``results``: "day", "closest", "only" -> ``gaitset.SetMetrics`` of that row (absent where
+    ``best`` has no such row); ``options`` and ``catalog`` as stored; ``regen`` whether the sweep
+    counted regeneration; ``dataset`` the cube as ``store.open_dataset`` reads it."""
+
+    path: str
+    topology: str
+    objective: str
+    gait_set: GaitSet
+    best: SetBest
+    results: dict
+    options: object
+    catalog: object
+    regen: bool
+    dataset: object
+
+    def rows(self) -> list[tuple[str, dict | None]]:
+        """(key, row) in the order they are shown: the day's best, the least overloaded where nothing
+        is feasible all day, the best for one condition only."""
+        b = self.best
+        return [("day", b.day), *([("closest", b.closest)] if b.closest is not None else []), ("only", b.only)]
+
+
+def set_answers(path, condition: str | None = None) -> SetAnswers:
+    """Open a set cube and answer ``best_for_set(ds, condition)``, every row rechecked in float64
+    (``gaitset.evaluate_set``) in every condition with the stored options and catalog."""
+    import json
+
+    from ankle_jax.physics.gaitset import evaluate_set
+    from ankle_jax.store import dataset as store
+
+    ds = store.open_dataset(path)
+    gs = store.gait_set(path)
+    meta = json.loads(ds.attrs["meta"])
+    b = best_for_set(ds, condition)
+    cat, options = store.set_catalog(meta), store.options(meta)
+    results = {key: evaluate_set(set_row_design(row), cat[row["motor"]], gs, options)
+               for key, row in (("day", b.day), ("closest", b.closest), ("only", b.only)) if row is not None}
+    return SetAnswers(str(path), ds.attrs["topology"], ds.attrs["objective"], gs, b, results, options, cat,
+                      bool(meta.get("regen", True)), ds)
+
+
+def set_json(result, gait_set: GaitSet, *, regen: bool, battery_wh_per_kg: float) -> dict:
+    """A ``gaitset.SetMetrics`` as JSON (the aggregates, each condition's metrics, the battery and the set's
+    inputs), as ``evaluate --json``, ``best --json`` and ``refine --json`` write it."""
+    from ankle_jax._json import json_number as jsonable
+
+    battery = result.battery_mass_kg(battery_wh_per_kg, regen=regen)
+    return {
+        "conditions": {n: {k: jsonable(v) for k, v in m.items()} for n, m in result.conditions.items()},
+        "weights": dict(zip(result.names, result.weights)),
+        "E_elec_weighted_J": jsonable(result.E_elec_weighted_J),
+        "E_elec_weighted_Wh": jsonable(result.E_elec_weighted_Wh),
+        "E_elec_noregen_weighted_J": jsonable(result.E_elec_noregen_weighted_J),
+        "feasible": result.feasible,
+        "binding_condition": result.binding_condition,
+        "binding_constraint": result.binding_constraint,
+        "battery": {"specific_energy_Wh_per_kg": battery_wh_per_kg, "mass_kg": jsonable(battery),
+                    "energy": "E_elec_weighted_J" if regen else "E_elec_noregen_weighted_J"},
+        "gait_set": {"source": gait_set.source, "sha256": gait_set.sha256, "conditions": {
+            c.name: {"gait": c.gait.source if c.gait.source in gait_mod.BUILTIN else c.gait.source.rsplit("/", 1)[-1],
+                     "sha256": c.gait.sha256, "weight": c.weight, "mass_kg": c.gait.mass,
+                     "harmonics": c.gait.harmonics, "samples": c.gait.samples, "stride_time_s": c.gait.stride_time,
+                     "angle_offset_deg": c.gait.angle_offset_deg, "periodic": c.gait.periodic}
+            for c in gait_set.conditions}},
+    }
 
 
 #: Objectives of a set front: the day's aggregates, or ``<metric>_worst`` (the worst condition's value).
@@ -362,8 +442,7 @@ def refine_set(ds, gait_set: GaitSet, *, top: int = 4, bounds=None, options=None
     out = []
     for i, row in enumerate(rows):
         motor = catalog[row["motor"]]
-        start = model.Design.make(row["n"], k_s=row.get("k_s", np.inf), k_p=row.get("k_p", 0.0),
-                                  theta_eq_deg=row.get("theta_eq_deg", 0.0))
+        start = set_row_design(row)
         final = model.Design.make(float(res.design["n"][i]),
                                   **{k: float(res.design[k][i]) for k in ("k_s", "k_p", "theta_eq_deg")})
         axes = {k: float(v) for k, v in final.to_axes().items() if k in model.free_axes(topology)}
