@@ -17,8 +17,11 @@ feasible the group keeps the least E_elec over all its designs (NaN as +inf), as
 
 Float32 rounding differs from the grid's closed forms in n (n·a + b/n, n²A + B + D/n²): a design
 within rounding of a limit, or two designs within rounding in E_elec, may be decided differently
-by the two formulations (``tests/engines/test_quadform.py`` checks the argmins agree on small
-grids; ``benchmarks/quadform_bench.py`` counts disagreements on the benchmark grid).
+by the two formulations; and cᵀGc, a sum of terms of opposite signs, carries float32 errors well
+above the closed forms' (3e-5 relative measured), enough to reorder two feasible designs. So the
+argmins equal the grid engine's on the tests' grids (``tests/engines/test_quadform.py``) but not on
+every grid (``benchmarks/quadform_bench.py`` lists the groups that differ). Slower than the grid
+engine on paper grids (benchmarks/README.md); not used by the sweeps.
 """
 
 from __future__ import annotations
