@@ -38,7 +38,7 @@ def grid_doc(n_ks: int) -> dict:
             "run": {"chunk_cells": 2000000}}
 
 
-def child(method: str, n_ks: int, out: Path):
+def child(method: str, n_ks: int, out: Path, dtype: str = "float32"):
     import ankle_jax as aj
     from ankle_jax import space
     from ankle_jax.engine import grid
@@ -57,9 +57,12 @@ def child(method: str, n_ks: int, out: Path):
         res = {k: np.concatenate([o[k] for o in outs], axis=-1) for k in keys}
     else:
         warm = space.GridSpec.from_dict({**grid_doc(2), "axes": {**grid_doc(2)["axes"], "k_s": [300.0]}})
-        _quadform.reduced_argmin(warm, gait, catalog)  # compiles (the deeper check too, where one is needed)
+        import jax.numpy as jnp
+
+        dt = getattr(jnp, dtype)
+        _quadform.reduced_argmin(warm, gait, catalog, dtype=dt)  # compiles (the deeper check too, where one is needed)
         t0 = time.perf_counter()
-        res = _quadform.reduced_argmin(spec, gait, catalog, stats=stats)
+        res = _quadform.reduced_argmin(spec, gait, catalog, stats=stats, dtype=dt)
         secs = time.perf_counter() - t0
     np.savez(out.with_suffix(".npz"), **{k: np.asarray(v) for k, v in res.items()})
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
@@ -74,11 +77,12 @@ def main():
     ap.add_argument("--out", help=argparse.SUPPRESS)
     ap.add_argument("--k-s", type=int, default=10, help="k_s values (the last rigid): 10 -> 2e7 designs, 100 -> 2e8.")
     ap.add_argument("--methods", default="numpy,grid,quadform")
+    ap.add_argument("--quadform-dtype", default="float32", choices=("float32", "float64"))
     ap.add_argument("--name", default=None)
     ap.add_argument("--results-dir", default=str(HERE / "results"))
     args = ap.parse_args()
     if args.child:
-        return child(args.child, args.k_s, Path(args.out))
+        return child(args.child, args.k_s, Path(args.out), args.quadform_dtype)
     env = {**os.environ, "PYTHONPATH": str(HERE.parent)}
     results, uptime = {}, {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -88,7 +92,8 @@ def main():
             if m == "numpy":  # sweep_bench's own baseline (its 520,000-cell grid, float64)
                 cmd = [sys.executable, str(HERE / "sweep_bench.py"), "--child", "numpy", "--out", str(out)]
             else:
-                cmd = [sys.executable, __file__, "--child", m, "--k-s", str(args.k_s), "--out", str(out)]
+                cmd = [sys.executable, __file__, "--child", m, "--k-s", str(args.k_s), "--out", str(out),
+                       "--quadform-dtype", args.quadform_dtype]
             if subprocess.run(cmd, env=env).returncode == 0:
                 results[m] = json.loads(out.read_text())
                 print(f"{m:9s} {results[m]['rate']:11.4g} designs/s  {results[m]['seconds']:8.1f} s  "
@@ -112,7 +117,7 @@ def main():
     doc = dict(created=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                machine=dict(platform=platform.platform(), cpus=os.cpu_count(), uptime_before=uptime,
                             note="2-core CPU shared with other jobs"),
-               grid=grid_doc(args.k_s), methods=results, ratios=ratios, differ=agree)
+               grid=grid_doc(args.k_s), quadform_dtype=args.quadform_dtype, methods=results, ratios=ratios, differ=agree)
     path = Path(args.results_dir) / f"{args.name or datetime.datetime.now().strftime('%Y%m%dT%H%M%S')}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(doc, indent=2) + "\n")

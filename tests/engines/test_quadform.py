@@ -108,3 +108,32 @@ def test_ideal_drives_are_the_paper_motors(catalog):
 def test_supports_only_the_argmin_over_k_p_and_theta(g400, catalog):
     assert not _quadform.supports(space.GridSpec.from_dict({**GRID, "model": {"switch_width": 2.0}}))
     assert not _quadform.supports(space.GridSpec.from_dict({**GRID, "reduce": ["k_p"]}))
+
+
+def test_float32_reorders_a_feasible_group_float64_does_not(g400, catalog, x64):
+    """A group of the 2e8-design benchmark grid (RE50, n = 50·16^(26/99), k_s = 100·20^(86/98), every
+    k_p and θ_eq of it): in float64 the quadratic forms keep the grid engine's design (k_p index 39);
+    in float32 they kept index 38 on the benchmark machine, 3.3e-5 above it in E_elec (cᵀGc's float32
+    rounding, not the formulation): whatever float32 keeps is feasible and within 1e-4 of it."""
+    n, ks = 50.0 * 16.0 ** (26 / 99), 100.0 * 20.0 ** (86 / 98)
+    doc = {"topology": "sea_ups", "reduce": ["k_p", "theta_eq_deg"], "gait": {"samples": 400},
+           "axes": {"n": [n], "k_s": [ks], "k_p": {"linspace": [0, 1500, 100]},
+                    "theta_eq_deg": {"linspace": [-10, 10, 100]}}}
+    spec = space.GridSpec.from_dict(doc)
+    assert spec.motors[1] == "RE50"
+    plan = grid.make_plan(spec, g400, catalog, dtype=jnp.float64)
+    want = grid.compute_chunk(plan, 0)
+    assert (int(want["argmin_k_p"][1, 0, 0]), int(want["argmin_theta_eq_deg"][1, 0, 0])) == (39, 45)
+    got = _quadform.reduced_argmin(spec, g400, catalog, dtype=jnp.float64)
+    assert (int(got["argmin_k_p"][1, 0, 0]), int(got["argmin_theta_eq_deg"][1, 0, 0])) == (39, 45)
+    got = _quadform.reduced_argmin(spec, g400, catalog, dtype=jnp.float32)
+    ax = grid.internal_axes(spec)
+
+    def energy(ip, iq):
+        m = model.evaluate(model.Design(jnp.float64(n), jnp.float64(1.0 / ks), jnp.float64(ax["k_p"][ip]),
+                                        jnp.float64(np.deg2rad(ax["theta_eq_deg"][iq]))), catalog["RE50"], g400)
+        assert bool(m.feasible)
+        return float(m.E_elec_J)
+
+    e32 = energy(int(got["argmin_k_p"][1, 0, 0]), int(got["argmin_theta_eq_deg"][1, 0, 0]))
+    assert energy(39, 45) <= e32 <= energy(39, 45) * (1 + 1e-4)
