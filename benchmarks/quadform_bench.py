@@ -3,7 +3,7 @@
 Same grid, same process layout: each method in its own subprocess (its peak RSS its own), after a
 warm-up (compilation excluded), and the NumPy baseline of ``sweep_bench.py`` (its comparison
 grid, float64) in the same run. ``grid``: ``engine.grid`` plans (closed forms in n, peak bounds
-and candidates, the default of a reduced sweep); ``quadform``: ``engine.grid._quadform`` (one
+and candidates, the default of a reduced sweep); ``quadform``: ``_quadform_prototype`` (beside this script) (one
 series spring at a time, the drive engine's quadratic forms). The argmins of the two are compared
 group by group. Results go to benchmarks/results/<name>.json.
 
@@ -42,7 +42,8 @@ def child(method: str, n_ks: int, out: Path, dtype: str = "float32"):
     import ankle_jax as aj
     from ankle_jax import space
     from ankle_jax.engine import grid
-    from ankle_jax.engine.grid import _quadform
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import _quadform_prototype as _quadform
 
     spec = space.GridSpec.from_dict(grid_doc(n_ks))
     gait, catalog = aj.load_gait(samples=400), aj.load_catalog()

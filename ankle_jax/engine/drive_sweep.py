@@ -111,18 +111,6 @@ class DriveArrays:
                    r_g=g.gearbox_ratio, gb_cont=g.gearbox_torque_cont, gb_int=g.gearbox_torque_int, mass=g.mass,
                    eta_s=g.stage_efficiency, rth=g.thermal_resistance)
 
-    @classmethod
-    def ideal(cls, motors: motor_mod.Motor, driver_current: float) -> "DriveArrays":
-        """Paper motors (a ``Motor`` with a motor axis, e.g. ``Catalog.motors``) as drives with an
-        ideal gearbox: ratio 1 (so a drive's ratio axis is n), no gearbox limits, stage efficiency
-        1, no gearbox mass, thermal resistance unknown (the RMS limit applies)."""
-        m = {f.name: np.atleast_1d(np.asarray(getattr(motors, f.name), float)) for f in dataclasses.fields(motors)}
-        one, inf = np.ones_like(m["k_t"]), np.full_like(m["k_t"], np.inf)
-        return cls(k_t=m["k_t"], R=m["R"], L=m["L"], J=m["J_m"] + m["J_tr"], nu=m["nu"], eta=m["eta_tr"],
-                   speed_max=m["speed_max"], i_cont=m["torque_cont"] / m["k_t"],
-                   i_max=np.minimum(m["current_max"], driver_current), r_g=one, gb_cont=inf, gb_int=inf,
-                   mass=np.zeros_like(one), eta_s=one, rth=np.full_like(one, np.nan))
-
     def take(self, idx) -> "DriveArrays":
         return DriveArrays(**{f.name: getattr(self, f.name)[idx] for f in dataclasses.fields(self)})
 

@@ -1,7 +1,8 @@
-"""A plain grid's sweep reduced over (k_p, θ_eq), on the drive engine's quadratic forms.
+"""A prototype measured, not part of the package: a plain grid's sweep reduced over (k_p, θ_eq) on
+the drive engine's quadratic forms (``quadform_bench.py`` runs it against the grid engine).
 
-A paper motor is a drive with an ideal gearbox (``DriveArrays.ideal``: r_g = 1, no gearbox
-limits, stage efficiency 1), so its ratio axis is n itself. For one series spring k_s (a kept
+A paper motor is a drive with an ideal gearbox (``physics.catalog.Catalog.drives``: r_g = 1, no
+gearbox limits, stage efficiency 1), so its ratio axis is n itself. For one series spring k_s (a kept
 value) the configurations are k_p × θ_eq (k_p major, as the grid's flattened reduced axes), and
 per (motor, n) the energy of every configuration is one quadratic form (eq. 7 as k_t·I = c·s,
 ``drive_sweep``): E_elec = dt·(R/k_t²·cᵀGc + n·c·g), with the 4×4 Gram matrix G of
@@ -19,8 +20,8 @@ Float32 rounding differs from the grid's closed forms in n (n·a + b/n, n²A + B
 within rounding of a limit, or two designs within rounding in E_elec, may be decided differently
 by the two formulations; and cᵀGc, a sum of terms of opposite signs, carries float32 errors well
 above the closed forms' (3e-5 relative measured), enough to reorder two feasible designs. So the
-argmins equal the grid engine's on the tests' grids (``tests/engines/test_quadform.py``) but not on
-every grid (``benchmarks/quadform_bench.py`` lists the groups that differ). Slower than the grid
+argmins equal the grid engine's on most groups but not on every grid (``quadform_bench.py`` lists
+the groups that differ, each rechecked in float64). Slower than the grid
 engine on paper grids (benchmarks/README.md); not used by the sweeps.
 """
 
@@ -153,7 +154,7 @@ def reduced_argmin(spec, gait, catalog, *, ks_block: int = KS_BLOCK, dtype=jnp.f
     comp = np.where(np.isinf(ks), 0.0, 1.0 / ks)
     kp_c, th_c = np.repeat(kpv, Cq), np.tile(thv, len(kpv))  # k_p major: the grid's flat reduced index
     C = len(kp_c)
-    drives = DriveArrays.ideal(catalog.subset(list(spec.motors)).motors, options.driver_current)
+    drives = DriveArrays.of(catalog, [(m, None) for m in spec.motors], 1.0, options.driver_current)
     cast = lambda x: jnp.asarray(x, dtype)  # noqa: E731
     d = {f: cast(getattr(drives, f)) for f in ("k_t", "R", "L", "J", "nu", "eta", "speed_max", "i_cont", "i_max")}
     n = cast(ax["n"])
