@@ -818,8 +818,13 @@ def _virtual(f, name, shape, dt, fill, shards, grid_shape, tile, grid_axes, redu
     return f.create_virtual_dataset(name, layout, fillvalue=fill)
 
 
+#: a whole array written at once above this size is deflated (gzip 4): the coordinates of many drives
+_COMPRESS_WHOLE_BYTES = 1 << 16
+
+
 def _put(g, name: str, v, attrs: dict) -> h5py.Dataset:
-    """A whole array as a chunked, Fletcher-32 checksummed dataset (strings as fixed-length UTF-8)."""
+    """A whole array as a chunked, Fletcher-32 checksummed dataset (strings as fixed-length UTF-8;
+    deflated above ``_COMPRESS_WHOLE_BYTES``)."""
     v = np.asarray(v)
     if v.dtype.kind in "UO":
         enc = [str(x).encode() for x in v.reshape(-1)]
@@ -828,8 +833,9 @@ def _put(g, name: str, v, attrs: dict) -> h5py.Dataset:
         dt = h5py.string_dtype("utf-8", n)
     else:
         dt = np.uint8 if v.dtype == bool else v.dtype
+    big = v.nbytes > _COMPRESS_WHOLE_BYTES  # e.g. 84k drive names: 8 MB as they are, ~0.2 MB deflated
     ds = g.create_dataset(name, shape=v.shape, dtype=dt, chunks=v.shape if v.size else None,
-                          **(_CHECKSUM if v.size else {}))
+                          **(_CHECKSUM if v.size else {}), **(dict(compression="gzip", compression_opts=4) if big else {}))
     if v.size:  # bytes written as they are, the file's UTF-8 type their memory type
         ds.id.write(h5py.h5s.ALL, h5py.h5s.ALL, np.ascontiguousarray(v.astype(dt) if v.dtype.kind != "S" else v),
                     mtype=ds.id.get_type())

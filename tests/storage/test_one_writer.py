@@ -14,6 +14,7 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+import xarray as xr
 import pytest
 
 import ankle_jax as aj
@@ -615,3 +616,23 @@ def test_one_entry_point_refuses_what_does_not_apply(files, tmp_path):
     with pytest.raises(aj.InputError) as e:
         aj.sweep(42, tmp_path / "x.h5")
     assert e.value.field == "space"
+
+
+def test_large_coordinates_are_deflated_and_read_back_exactly(tmp_path):
+    """Tens of thousands of drive names are written once, deflated (not 8 MB as they are), and read
+    back through h5py and xarray unchanged; small coordinates stay as they are."""
+    from ankle_jax.store import cube
+
+    names = np.asarray([f"MM_{i:08d}+FH_GEARBOX_{i % 97:03d}_R{i % 13}:1" for i in range(20_000)])
+    coords = {"drive": (("drive",), names, {"units": "", "comment": "motor key + gearbox key"}),
+              "stage_ratio": (("stage_ratio",), np.array([2.0, 5.0]), {"units": "1", "comment": "r_s"})}
+    variables = {"x": (("drive", "stage_ratio"), np.float64, np.nan, {"units": "1", "comment": "a value"})}
+    w = cube.CubeWriter.create_dataset(tmp_path / "c.h5", kind="drive", coords=coords, variables=variables,
+                                       chunking={"blocks": {"dim": "drive", "size": 64}}, meta={}, identity={})
+    w.close()
+    with h5py.File(tmp_path / "c.h5") as f:
+        assert f["drive"].compression == "gzip" and f["drive"].id.get_storage_size() < names.nbytes / 10
+        assert f["stage_ratio"].compression is None
+    ds = xr.open_dataset(tmp_path / "c.h5", engine="h5netcdf")
+    assert list(ds["drive"].values) == list(names)
+    ds.close()
