@@ -39,7 +39,7 @@ GRID = {"topology": "sea_ups", "gait": {"samples": 400},
         "axes": {"n": {"logspace": [50, 800, 100]}, "k_s": {"logspace": [100, 2000, 9], "rigid": True},
                  "k_p": {"linspace": [0, 1500, 20]}, "theta_eq_deg": {"linspace": [-10, 10, 13]}}}
 
-#: End-to-end CLI sweeps (TOML text): the acceptance list's 1e8 full and 1e9 reduced grids.
+#: End-to-end CLI sweeps (TOML text): the acceptance list's 1e8 full and 1e9 reduced grids, and 2e8 reduced.
 E2E = {
     "1e8": """topology = "sea_ups"
 [gait]
@@ -62,6 +62,18 @@ theta_eq_deg = {linspace = [-10, 10, 100]}
 [run]
 chunk_cells = 2000000
 """,  # 2 x 100 x 500 x 100 x 100 = 1.0e9 cells, min over k_p and θ_eq kept (1e5-cell cube)
+    "2e8r": """topology = "sea_ups"
+reduce = ["k_p", "theta_eq_deg"]
+[gait]
+samples = 400
+[axes]
+n = {logspace = [50, 800, 100]}
+k_s = {logspace = [100, 2000, 99], rigid = true}
+k_p = {linspace = [0, 1500, 100]}
+theta_eq_deg = {linspace = [-10, 10, 100]}
+[run]
+chunk_cells = 2000000
+""",  # 2 x 100 x 100 x 100 x 100 = 2.0e8 cells reduced over k_p and θ_eq, the one-design-space target's grid
 }
 
 

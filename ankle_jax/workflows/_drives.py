@@ -325,6 +325,9 @@ def _flags(ds, row: dict, options: model.ModelOptions) -> dict:
     limits = []
     for k in names:
         vals = {c: m.get(k, math.nan) for c, m in per.items()}
+        if k == "rms_torque_ratio" and options.thermal_limit:  # the winding's limit replaces it where known
+            vals = {c: v if math.isnan(per[c].get("winding_temperature_ratio", math.nan)) else math.nan
+                    for c, v in vals.items()}
         c = max(vals, key=lambda c: -math.inf if math.isnan(vals[c]) else vals[c])
         if vals[c] >= LIMIT_RATIO:
             limits.append(f"{k} ({c})" if c else k)

@@ -196,3 +196,28 @@ def test_best_rows_flag_limits_and_edges_the_stage_ratio_included(drive_file, ru
     assert any(r["at_edge"] for r in rows)  # the lightest designs sit on the small stage ratios or k_p = 0
     r = run_cli("best", path, "--by", "actuator_mass_kg")
     assert r.exit_code == 0 and "edge: " in r.output, r.output
+
+
+def test_limit_flags_follow_the_limits_that_apply():
+    """With thermal_limit the winding's ratio replaces the RMS one where the thermal data is known (as
+    model.drive_feasible does), so an RMS ratio at 1 is no limit flag there; over a set the flag names
+    the condition of the largest ratio. Edges: the first and last value swept, a single value none."""
+    import xarray as xr
+    from ankle_jax.workflows import _drives
+
+    ds = xr.Dataset(coords={"stage_ratio": [2.0, 5.0, 9.0], "spring_k_s": ("config", [300.0, np.inf]),
+                            "spring_k_p": ("config", [0.0, 200.0]), "spring_theta_eq_deg": ("config", [0.0, 0.0])})
+    ratios = {"speed_ratio": 0.5, "rms_torque_ratio": 0.999, "peak_current_ratio": 0.2, "voltage_ratio": 0.997,
+              "gearbox_torque_ratio": 0.1, "gearbox_peak_torque_ratio": 0.1, "winding_temperature_ratio": 0.6}
+    row = {"stage_ratio": 9.0, "k_s": np.inf, "k_p": 0.0, "theta_eq_deg": 0.0, **ratios}
+    off, on = model.ModelOptions(), model.ModelOptions(thermal_limit=True)
+    assert _drives._flags(ds, row, off) == {"at_limit": ["rms_torque_ratio", "voltage_ratio"],
+                                            "at_edge": ["stage_ratio high", "k_p low"]}
+    assert _drives._flags(ds, row, on)["at_limit"] == ["voltage_ratio"]
+    unknown = {**row, "winding_temperature_ratio": float("nan")}  # no thermal data: the RMS limit stands
+    assert _drives._flags(ds, unknown, on)["at_limit"] == ["rms_torque_ratio", "voltage_ratio"]
+    hot = {**row, "winding_temperature_ratio": 1.2}
+    assert _drives._flags(ds, hot, on)["at_limit"] == ["voltage_ratio", "winding_temperature_ratio"]
+    assert "winding_temperature_ratio" not in _drives._flags(ds, hot, off)["at_limit"]  # said apart, not a limit
+    day = {**row, "conditions": {"slow": {**ratios, "voltage_ratio": 0.5}, "fast": ratios}}
+    assert _drives._flags(ds, day, off)["at_limit"] == ["rms_torque_ratio (slow)", "voltage_ratio (fast)"]
