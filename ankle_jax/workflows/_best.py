@@ -166,11 +166,16 @@ def _flags(c: cube.Cube, row: dict) -> dict:
     """``at_limit``: constraint ratios >= LIMIT_RATIO; ``at_edge``: 'axis low|high' where the
     value is the first or last finite value of a grid axis with more than one value."""
     limits = [k for k in quantities.CONSTRAINTS if row[k] >= LIMIT_RATIO]
+    return {"at_limit": limits, "at_edge": axis_edges({a: v for a, v in c.grid.items() if a != "motor"}, row)}
+
+
+def axis_edges(axes: dict, row: dict) -> list[str]:
+    """'axis low|high' for each axis (name -> values swept, repeats allowed: a drive file's spring
+    values per configuration) on whose first or last finite value the row's value sits, axes of
+    fewer than two distinct finite values left out."""
     edges = []
-    for a, vals in c.grid.items():
-        if a == "motor":
-            continue
-        finite = np.asarray(vals, dtype=np.float64)
+    for a, vals in axes.items():
+        finite = np.unique(np.asarray(vals, dtype=np.float64))
         finite = finite[np.isfinite(finite)]
         v = row[a]
         if finite.size < 2 or not np.isfinite(v):
@@ -179,7 +184,7 @@ def _flags(c: cube.Cube, row: dict) -> dict:
             edges.append(f"{a} low")
         elif v == finite.max():
             edges.append(f"{a} high")
-    return {"at_limit": limits, "at_edge": edges}
+    return edges
 
 
 _TOPOLOGY = {"sea": "SEA", "pea": "PEA", "sea_ups": "SEA+UPS", "rigid": "rigid"}

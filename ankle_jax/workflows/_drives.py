@@ -316,7 +316,7 @@ def _flags(ds, row: dict, options: model.ModelOptions) -> dict:
     ``LIMIT_RATIO``, over a set with the condition where the largest is, the gearbox's and, with
     ``thermal_limit``, the winding's included) and ``at_edge`` ('axis low|high' on the first or last
     value of the stage ratio or a spring axis swept with more than one value)."""
-    from ankle_jax.workflows._best import LIMIT_RATIO
+    from ankle_jax.workflows._best import LIMIT_RATIO, axis_edges
 
     names = [*quantities.CONSTRAINTS, *quantities.DRIVE_CONSTRAINTS]
     if not options.thermal_limit:
@@ -331,18 +331,8 @@ def _flags(ds, row: dict, options: model.ModelOptions) -> dict:
         c = max(vals, key=lambda c: -math.inf if math.isnan(vals[c]) else vals[c])
         if vals[c] >= LIMIT_RATIO:
             limits.append(f"{k} ({c})" if c else k)
-    edges = []
     axes = {"stage_ratio": ds.stage_ratio.values, **{k: ds[f"spring_{k}"].values for k in _SPRINGS}}
-    for a, vals in axes.items():
-        finite = np.unique(np.asarray(vals, np.float64))
-        finite = finite[np.isfinite(finite)]
-        v = row[a]
-        if finite.size < 2 or not math.isfinite(v):
-            continue
-        if v == finite[0]:
-            edges.append(f"{a} low")
-        elif v == finite[-1]:
-            edges.append(f"{a} high")
+    edges = axis_edges(axes, row)
     return {"at_limit": limits, "at_edge": edges}
 
 
