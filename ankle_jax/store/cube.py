@@ -17,7 +17,7 @@ Layout (format "1.1"):
                     Fletcher-32 checksummed
   /gait             the gait swept (angle, torque: (4, samples) float64; dt; source name, sha256,
                     mass, harmonics, samples, stride_time), so ``Cube.gait()`` needs no file
-  /refined, /pareto extra groups written by other tools (write_group)
+  /refined, /pareto extra groups written by other tools (write_group; set cubes and drive files too)
 
 Crash safety: the writer keeps the file in HDF5 SWMR mode, so a killed writer leaves a file
 whose datasets are readable up to the last flush; ``done`` is set only after the chunk's data
@@ -62,6 +62,8 @@ FORMAT1 = "1"
 PLAIN_FORMATS = (FORMAT, FORMAT1)
 #: set and drive sweeps (``CubeWriter.create_dataset``): named dims, JSON attributes checksummed
 FORMAT2 = "2"
+#: The groups ``write_group`` may add to any ankle-jax file: a front (``pareto``), refined designs (``refined``).
+EXTRA_GROUPS = ("pareto", "refined")
 AXES = ("motor", *(q.name for q in quantities.AXES))
 METRICS = quantities.METRIC_NAMES
 writer_lock = _hdf5.writer_lock
@@ -948,11 +950,6 @@ def stored_identity(path) -> dict:
     return ident
 
 
-def _check_cube(path):
-    with Cube(path):
-        pass
-
-
 def check_writable(path: str | os.PathLike, field: str = "cube") -> None:
     """InputError unless a group could be written into the cube now: the file is writable and no
     sweep holds its lock (so a long computation can check before it starts)."""
@@ -966,19 +963,30 @@ def check_writable(path: str | os.PathLike, field: str = "cube") -> None:
         raise InputError(field, e.message) from None
 
 
+def _group_file(path, mode: str = "r"):
+    """The open h5py file of any ankle-jax file (plain cube, set cube, drive file) for its extra groups."""
+    if mode == "r":
+        try:
+            with _hdf5.h5open(path) as f:
+                two = f.attrs.get("ankle_jax_cube") == FORMAT2
+        except OSError:
+            two = False
+        return _hdf5.h5open(path) if two else Cube(path)._f
+    try:
+        return _hdf5.h5write(path)
+    except OSError as e:
+        raise InputError("cube", f"{path}: cannot open for writing ({str(e).split('(')[0].strip()})") from None
+
+
 def write_group(path: str | os.PathLike, name: str, arrays: dict[str, ArrayLike], attrs: dict) -> None:
-    """(Re)write the top-level group ``name`` of an existing cube; the metrics are not touched."""
-    if name in AXES or name in METRICS or name in ("grid", "done", "chunk", "gait") or name.startswith("argmin_") \
-            or "/" in name:
-        raise InputError("cube group", f"{name!r} is reserved")
-    _check_cube(path)
+    """(Re)write the top-level group ``name`` (``EXTRA_GROUPS``) of an existing cube, set cube or drive
+    file; nothing else in the file is touched."""
+    if name not in EXTRA_GROUPS:
+        raise InputError("cube group", f"{name!r} is reserved (extra groups: {', '.join(EXTRA_GROUPS)})")
+    _group_file(path).close()  # a readable ankle-jax file, else its one-line error
     with writer_lock(path):
         _hdf5.clear_write_flags(path)
-        try:
-            f = _hdf5.h5write(path)
-        except OSError as e:
-            raise InputError("cube", f"{path}: cannot open for writing ({str(e).split('(')[0].strip()})") from None
-        with f:
+        with _group_file(path, "w") as f:
             _write_group(f, name, arrays, attrs)
 
 
@@ -1004,8 +1012,7 @@ def _write_group(f, name, arrays, attrs):
 
 def read_group(path: str | os.PathLike, name: str) -> tuple[dict[str, np.ndarray], dict] | None:
     """(arrays, attrs) of an extra group, or None when the cube has no such group."""
-    with Cube(path) as c:
-        f = c._f
+    with _group_file(path) as f:
         if name not in f or not isinstance(f[name], h5py.Group):
             return None
         g = f[name]
