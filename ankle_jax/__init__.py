@@ -64,14 +64,11 @@ from ankle_jax.workflows import RefinedCube as RefinedCube
 from ankle_jax.workflows import SetSweepResult as SetSweepResult
 from ankle_jax.workflows import SweepResult as SweepResult
 from ankle_jax.workflows import DriveBest as DriveBest
-from ankle_jax.workflows import best_designs as best_designs
-from ankle_jax.workflows import drive_best as drive_best
-from ankle_jax.workflows import drive_pareto as drive_pareto
-from ankle_jax.workflows import refine_drives as refine_drives
 from ankle_jax.workflows import feasibility_slice as feasibility_slice
-from ankle_jax.workflows import pareto_front as pareto_front
 from ankle_jax.workflows import recommend as recommend
-from ankle_jax.workflows import refine_cube as refine_cube
+from ankle_jax.workflows import best as best
+from ankle_jax.workflows import pareto as pareto
+from ankle_jax.workflows import refine as refine_cube
 from ankle_jax.workflows import sweep as sweep
 
 __all__ = [
@@ -109,10 +106,8 @@ __all__ = [
     "SetSweepResult",
     "SweepResult",
     "SweepSpec",
-    "best_designs",
     "DriveBest",
-    "drive_best",
-    "drive_pareto",
+    "best",
     "enable_compilation_cache",
     "evaluate",
     "evaluate_drive",
@@ -130,12 +125,11 @@ __all__ = [
     "load_mgdb",
     "load_strides",
     "open_cube",
-    "pareto_front",
     "recommend",
+    "pareto",
     "quantities",
     "refine",
     "refine_cube",
-    "refine_drives",
     "report",
     "reproduce_table2",
     "sweep",

@@ -7,7 +7,7 @@ time of generating them is reported separately from the front's time.
 
     PYTHONPATH=. python3 benchmarks/pareto_bench.py [--cells 1e8] [--objectives 2] [--block 2097152]
 
-With ``--cube PATH`` it instead times ``aj.pareto_front`` on a real cube file (the cube read in
+With ``--cube PATH`` it instead times ``workflows.pareto_front`` (``aj.pareto``'s plain-cube path) on a real cube file (the cube read in
 blocks, the front and its designs' table; not stored in the cube).
 """
 
@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-import ankle_jax as aj
+from ankle_jax import workflows
 from ankle_jax.engine import pareto
 
 
@@ -51,7 +51,7 @@ def main():
     if a.cube:
         names = ("E_elec_J", "P_elec_peak_W", "reflected_inertia_kgm2", "rms_torque_ratio")[:a.objectives]
         t0 = time.perf_counter()
-        f = aj.pareto_front(a.cube, [f"{n}:min" for n in names], store=False, block_cells=a.block)
+        f = workflows.pareto_front(a.cube, [f"{n}:min" for n in names], store=False, block_cells=a.block)
         print(f"cube {a.cube}: {f.cells:.3g} cells, {len(f)} front points, {time.perf_counter() - t0:.1f} s")
         return
     cells, k = int(a.cells), a.objectives

@@ -8,7 +8,6 @@ import click
 import numpy as np
 
 from ankle_jax import _json
-from ankle_jax.store import dataset as store
 from ankle_jax import quantities, workflows
 from ankle_jax.physics import gaitset as gaitset_mod
 from ankle_jax.cli._options import (drive_design_text, drive_metrics_text, flags, jsonable, phase, progress_bar,
@@ -63,13 +62,16 @@ def _clean(x):
 
 @click.command("best")
 @click.argument("cubes", nargs=-1, required=True, type=click.Path())
-@click.option("--top", type=int, default=5, show_default=True, help="At most this many distinct designs per motor.")
+@click.option("--top", type=int, default=None,
+              help="At most this many distinct designs per motor, or drives of a drive file  [default: 5]; "
+                   "a gait-set cube answers one design for the day and one for a condition.")
 @click.option("--json", "json_path", type=click.Path(), help="Write the designs as JSON here.")
 @click.option("--condition", default=None,
               help="Gait-set cubes: the condition to compare the day's best with (default the heaviest-weighted). "
                    "Drive files over a day: sweep the file's drives again over this condition alone and compare.")
 @click.option("--by", default=None,
-              help=f"Drive files: rank drives by {' or '.join(workflows.DRIVE_BY)} (default E_elec_J).")
+              help=f"Drive files: rank drives by {' or '.join(workflows.DRIVE_BY)} (default E_elec_J), "
+                   "over a day also system_mass_kg.")
 @click.option("--max-energy", type=float, default=None,
               help="Drive files: only designs with E_elec ≤ this, J per stride, or J per day for a drive file "
                    "over a gait set ('lightest drive under X J').")
@@ -79,26 +81,28 @@ def best_cmd(cubes, top, json_path, condition=None, by=None, max_energy=None):
 
     Designs within one grid step on every axis of a better one are not listed (the same design);
     'limit' flags a constraint ratio >= 0.995, 'edge' a design on the first or last value of an axis.
+    Every kind of file: plain cubes, gait-set cubes, drive files (``workflows.best``).
     """
-    kinds = [store.kind(p) for p in cubes]
-    if any(k in ("drive", "drive-1") for k in kinds):
-        if not all(k in ("drive", "drive-1") for k in kinds):
-            raise InputError("cubes", "drive files and other cubes cannot be mixed in one call")
-        return _best_drives(cubes, by or "E_elec_J", max_energy, top, json_path, condition)
-    if by is not None or max_energy is not None:
-        raise InputError("--by" if by is not None else "--max-energy",
-                         f"only for drive files, and {cubes[0]} is not a drive file (ankle-jax drives SPEC -o FILE.h5)")
-    if any(k in ("set", "set-1") for k in kinds):
-        return _best_sets(cubes, condition, json_path)
+    kinds = {workflows.kind_of(p) for p in cubes}
+    if len(kinds) > 1:
+        raise InputError("cubes", "plain cubes, gait-set cubes and drive files cannot be mixed in one call "
+                                  f"({', '.join(str(p) for p in cubes)})")
+    kind = kinds.pop()
+    given = {"top": top, "condition": condition, "by": by, "max_energy": max_energy}
+    if kind == "drive":
+        return _best_drives(cubes, given, json_path)
+    if kind == "set":
+        return _best_sets(cubes, given, json_path)
     results = []
     for i, p in enumerate(cubes, 1):
         with phase(f"best: [{i}/{len(cubes)}] {p} re-scored in float64"):
-            results.append(workflows.best_designs(p, top))
+            results.append(workflows.best(p, **given))
     for res in results:
         obj = res.objective
         click.echo(f"{res.path}: {res.topology}, {res.cells} cells{'' if res.complete else ' (INCOMPLETE)'}, "
                    f"objective {obj} (float64 re-scored)"
                    + (f", reduced over {', '.join(res.reduced_over)}" if res.reduced_over else ""))
+        top = 5 if top is None else top
         for name, rows in res.motors.items():
             flag = "  <- smallest motor with a feasible design" if name == res.smallest_feasible_motor else ""
             click.echo(f"  {name}:{flag}" if rows else f"  {name}: {res.none_found()}")
@@ -125,21 +129,19 @@ def best_cmd(cubes, top, json_path, condition=None, by=None, max_energy=None):
                                "recommendation": workflows.recommend(results)})
 
 
-def _best_sets(cubes, condition, json_path):
+def _best_sets(cubes, given, json_path):
     """Gait-set cubes: the best design for the day next to the best for one condition only."""
-    if not all(store.kind(p) in ("set", "set-1") for p in cubes):
-        raise InputError("cubes", "gait-set cubes and plain cubes cannot be mixed in one call")
     out = []
     for p in cubes:
         with phase(f"best: {p} rechecked in float64 in every condition"):
-            out.append(_best_set(p, condition))
+            out.append(_best_set(p, given))
     if json_path:
         write_json(json_path, {"set_cubes": _clean(out)})
 
 
-def _best_set(path, condition=None, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG) -> dict:
+def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG) -> dict:
     """Best for the day next to the best for one condition only (float64 rechecked in every condition)."""
-    a = workflows.set_answers(path, condition)
+    a = workflows.best(path, **given)
     b, gs = a.best, a.gait_set
     click.echo(f"{path}: {a.topology}, gait set {gs.source} ({len(gs)} conditions, "
                f"{sum(gs.weights):g} strides/day), objective {a.objective} (float64 rechecked)")
@@ -161,6 +163,7 @@ def _best_set(path, condition=None, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPE
         click.echo(res.format_table())
         out[key] = {**{k: jsonable(v) if isinstance(v, float) else v for k, v in row.items()},
                     **workflows.set_json(res, gs, regen=a.regen, battery_wh_per_kg=battery_wh_per_kg)}
+    _echo_refined(a.refined, lambda r: f"{set_design_text(r)}  {r['objective']:.6g} J/day")
     if b.only is not None and out["only"]["feasible"] and b.day is not None:
         d = out["only"]["E_elec_weighted_J"] - out["day"]["E_elec_weighted_J"]
         click.echo(f"  designing for {b.condition} only costs {d:+.4g} J/day ({d / gaitset_mod.J_PER_WH:+.3g} Wh) "
@@ -171,12 +174,13 @@ def _best_set(path, condition=None, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPE
     return out
 
 
-def _best_drives(paths, by, max_energy, top, json_path, condition=None) -> None:
+def _best_drives(paths, given, json_path) -> None:
+    by, max_energy, condition = given["by"] or "E_elec_J", given["max_energy"], given["condition"]
     out = []
     for p in paths:
         if condition is None:
             with phase(f"best: {p} re-evaluated in float64"):
-                res = workflows.drive_best(p, by=by, max_energy=max_energy, top=top)
+                res = workflows.best(p, **given)
         else:  # a sweep over the condition alone: a progress bar, as a sweep has, once the inputs are accepted
             bar: dict = {}
 
@@ -188,8 +192,7 @@ def _best_drives(paths, by, max_energy, top, json_path, condition=None) -> None:
                 bar["cb"](done, total)
 
             try:
-                res = workflows.drive_best(p, by=by, max_energy=max_energy, top=top, condition=condition,
-                                           progress=progress)
+                res = workflows.best(p, **given, progress=progress)
             finally:
                 if bar:
                     bar["ctx"].__exit__(None, None, None)
@@ -209,6 +212,7 @@ def _best_drives(paths, by, max_energy, top, json_path, condition=None) -> None:
                 click.echo(f"  {names[k]}: {drive_design_text(r)}  {drive_metrics_text(r)}")
         if res.condition is not None:
             _echo_alone(res.condition)
+        _echo_refined(res.refined, lambda r: f"{drive_design_text(r)}  objective {r['objective']:.6g}")
         if res.closest:
             click.echo(f"  none feasible; the least overloaded (largest limit ratio, of {res.closest_note}):")
             for i, r in enumerate(res.closest, 1):
@@ -217,6 +221,15 @@ def _best_drives(paths, by, max_energy, top, json_path, condition=None) -> None:
                            f"{where}  {drive_metrics_text(r)}")
     if json_path:
         write_json(json_path, {"drive_files": _json.jsonable([r.as_dict() for r in out])})
+
+
+def _echo_refined(rows, text) -> None:
+    """The file's refined designs (``refine``'s 'refined' group), one line each, with the start's value."""
+    if rows:
+        click.echo("  refined (ankle-jax refine):")
+    for r in rows:
+        click.echo(f"    {text(r)} (stored start {r['start_objective']:.6g}, improvement "
+                   f"{100 * r['improvement']:.2f} %)")
 
 
 def _echo_alone(c) -> None:

@@ -19,7 +19,8 @@ from ankle_jax.cli._options import (drive_design_text, drive_metrics_text, flags
 from ankle_jax.errors import InputError
 
 FLAGS = {"top": "--top", "slack": "--slack", "gear_ratios": "--gear-ratios", "bounds": "--bounds",
-         "objective": "--objective", "weights": "--weights", "refine options": "--rounds/--steps"}
+         "objective": "--objective", "weights": "--weights", "refine options": "--rounds/--steps",
+         "integer_n": "--integer-n", "nearly_feasible": "--nearly-feasible"}
 
 
 def _ratios(text: str) -> np.ndarray:
@@ -38,7 +39,8 @@ def _fmt(v):
 
 @click.command("refine")
 @click.argument("cube_path", metavar="CUBE", type=click.Path())
-@click.option("--top", "top", type=int, default=8, show_default=True, help="Starting cells per motor.")
+@click.option("--top", "top", type=int, default=8, show_default=True,
+              help="Starting cells per motor, or drives of a drive file.")
 @click.option("--objective", default=None, help="Metric to minimize (default: the cube's battery energy).")
 @click.option("--weights", default=None, help='Weighted sum to minimize, e.g. "E_elec_J=1,P_elec_peak_W=0.01".')
 @click.option("--nearly-feasible", is_flag=True, help="Also start from the best slightly infeasible cells.")
@@ -66,46 +68,36 @@ def refine_cmd(cube_path, top, objective, weights, nearly_feasible, slack, integ
     actuator_mass_kg). Over a gait set: the day's energy, the optimizer (--rounds, --steps) then
     the exact pattern search, within the file's axes, every condition's limits rechecked."""
     for flag, v in (("--top", top), ("--rounds", rounds), ("--steps", steps)):
-        if v < 1:
+        if v is not None and v < 1:
             raise InputError(flag, f"must be >= 1, got {v}")
-    kind = store.kind(cube_path)
-    if kind in ("drive", "drive-1"):
+    if json_path is not None:
+        _check_json_path(Path(json_path))
+    kind = workflows.kind_of(cube_path)
+    if kind in ("drive", "set"):
         given = _given(click.get_current_context())
-        for flag in ("--weights", "--nearly-feasible", "--slack", "--integer-n", "--gear-ratios"):
-            if flag in given:  # the drive is fixed and only its stage ratio and springs move, for one objective
-                raise InputError(flag, "does not apply to a drive file (refine polishes each drive's stage ratio "
-                                       "and springs for --objective)")
-        if json_path is not None:
-            _check_json_path(Path(json_path))
+        if weights is not None:  # a weighted sum is the plain cube's objective
+            what = "a drive file" if kind == "drive" else "a gait-set cube"
+            raise InputError("--weights", f"does not apply to {what} ({cube_path}): one objective is refined")
         opts = rf.RefineOptions(rounds=rounds, steps=steps) if {"--rounds", "--steps"} & given else None
-        return _refine_drives(cube_path, top, objective or "E_elec_J", None, json_path,
-                             rf.Bounds.parse(bounds_spec) if bounds_spec else None, options=opts)
-    if kind in ("set", "set-1"):
-        given = _given(click.get_current_context())
-        for flag in ("--objective", "--weights", "--nearly-feasible", "--slack", "--integer-n", "--gear-ratios"):
-            if flag in given:  # the day's energy, feasible in every condition (--no-store holds: nothing is stored)
-                raise InputError(flag, "does not apply to a gait-set cube (refine minimizes the day's energy with "
-                                       "every condition's constraints, printed and --json only)")
-        if json_path is not None:
-            _check_json_path(Path(json_path))
-        return _refine_set(cube_path, top, bounds_spec, json_path,
-                              rf.RefineOptions(rounds=rounds, steps=steps))
+        kw = dict(top=top, objective=objective, nearly_feasible=nearly_feasible,
+                  slack=slack if "--slack" in given else None, integer_n=integer_n,
+                  gear_ratios=None if gear_ratios is None else _ratios(gear_ratios), bounds=bounds_spec, options=opts,
+                  store=not no_store)
+        return (_refine_drives if kind == "drive" else _refine_set)(cube_path, kw, json_path)
     if objective is not None and weights is not None:
         raise InputError("--weights", "give either --objective or --weights, not both")
     if weights is not None and "=" not in weights:
         raise InputError("--weights", f"expected METRIC=WEIGHT pairs, got {weights!r}")
     if integer_n and gear_ratios is not None:
         raise InputError("--gear-ratios", "give either --integer-n or --gear-ratios, not both")
-    if json_path is not None:
-        _check_json_path(Path(json_path))
     not_stored = None
     try:
         with phase(f"refine: {cube_path}, {rounds} rounds x {steps} steps"):
-            out = workflows.refine_cube(cube_path, top=top, objective=weights if weights is not None else objective,
-                                        nearly_feasible=nearly_feasible, slack=slack, integer_n=integer_n,
-                                        gear_ratios=None if gear_ratios is None else _ratios(gear_ratios),
-                                        bounds=bounds_spec, options=rf.RefineOptions(rounds=rounds, steps=steps),
-                                        store=not no_store)
+            out = workflows.refine(cube_path, top=top, objective=weights if weights is not None else objective,
+                                   nearly_feasible=nearly_feasible, slack=slack, integer_n=integer_n,
+                                   gear_ratios=None if gear_ratios is None else _ratios(gear_ratios),
+                                   bounds=bounds_spec, options=rf.RefineOptions(rounds=rounds, steps=steps),
+                                   store=not no_store)
     except workflows.NotStoredError as e:  # the work is done: show it, then say why it is not in the cube
         out, not_stored = e.result, e
     except InputError as e:
@@ -169,17 +161,12 @@ def _payload(out) -> dict:
             "seconds": out.seconds, "starts": rows}
 
 
-def _refine_set(path, top: int, bounds_spec, json_path, refine_options=None) -> None:
+def _refine_set(path, kw, json_path) -> None:
     """``refine SETCUBE``: the day's energy refined with every condition's constraints (optimizer, then
     the exact pattern search), every result rechecked in float64."""
-    import json
-
     ds = store.open_dataset(path)
     gs = store.gait_set(path)
-    bounds = rf.Bounds.parse(bounds_spec) if bounds_spec else rf.Bounds()
-    meta = json.loads(ds.attrs["meta"])
-    rows = workflows.refine_set(ds, gs, top=top, bounds=bounds, options=store.options(meta),
-                                catalog=store.set_catalog(meta), refine_options=refine_options)
+    rows, not_stored = _refined(path, kw)
     click.echo(f"{path}: {ds.attrs['topology']}, gait set {gs.source}: {len(rows)} start(s) feasible in every "
                "condition, refined for the day's energy with every condition's constraints (optimizer, then the "
                "exact pattern search; rechecked in float64)")
@@ -203,14 +190,15 @@ def _refine_set(path, top: int, bounds_spec, json_path, refine_options=None) -> 
              **workflows.set_json(r.result, gs, regen=True,
                                   battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG)}
             for r in rows]})
+    _stored_or_not(path, kw, not_stored)
 
 
-def _refine_drives(path, top, objective, max_energy, json_path, bounds=None, options=None) -> None:
+def _refine_drives(path, kw, json_path) -> None:
     day = "weights" in store.meta(path)
+    objective = kw["objective"] or "E_elec_J"
     how = "the optimizer, then an exact pattern search" if day else "exact pattern search"
-    with phase(f"refine: {path}, {how} of the {top} best drives"):
-        rows = workflows.refine_drives(path, top=top, objective=objective, max_energy=max_energy, bounds=bounds,
-                                       options=options)
+    with phase(f"refine: {path}, {how} of the {kw['top']} best drives"):
+        rows, not_stored = _refined(path, kw)
     if day:
         click.echo(f"{path}: {len(rows)} drives refined for the day's energy (each drive fixed; stage ratio and "
                    f"springs within the file's axes; rechecked in float64 in every condition):")
@@ -229,6 +217,24 @@ def _refine_drives(path, top, objective, max_energy, json_path, bounds=None, opt
     if json_path:
         write_json(json_path, {"cube": str(path), "objective": rows[0]["objective"] if rows else objective,
                                "refined": _json.jsonable(rows)})
+    _stored_or_not(path, kw, not_stored)
+
+
+def _refined(path, kw):
+    """(rows, None), or (rows, the NotStoredError) where the work is done but could not be stored."""
+    try:
+        return workflows.refine(path, **kw), None
+    except workflows.NotStoredError as e:
+        return e.result, e
+
+
+def _stored_or_not(path, kw, not_stored) -> None:
+    """The line saying where the feasible refined designs went; an error after the table if they could not."""
+    if not_stored is not None:
+        raise InputError(not_stored.field, f"{not_stored.message} (the table above is all there is; "
+                                           f"--json PATH keeps it)")
+    where = f"written to {path}:/refined" if kw["store"] else "not stored in the file"
+    click.echo(f"  the feasible refined designs: {where}")
 
 
 COMMANDS = (refine_cmd,)

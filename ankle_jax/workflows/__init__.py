@@ -3,6 +3,11 @@
 Each takes a cube path (or an open cube) and returns a named result; none draws or prints.
 """
 
+from ankle_jax.workflows._answers import best as best
+from ankle_jax.workflows._answers import front_values as front_values
+from ankle_jax.workflows._answers import kind_of as kind_of
+from ankle_jax.workflows._answers import pareto as pareto
+from ankle_jax.workflows._answers import refine as refine
 from ankle_jax.workflows._best import BestDesigns as BestDesigns
 from ankle_jax.workflows._best import LIMIT_RATIO as LIMIT_RATIO
 from ankle_jax.workflows._best import best_designs as best_designs
@@ -17,7 +22,6 @@ from ankle_jax.workflows._feasibility import feasibility_slice as feasibility_sl
 from ankle_jax.workflows._feasibility import parse_fix as parse_fix
 from ankle_jax.workflows._pareto import DEFAULT_OBJECTIVES as DEFAULT_OBJECTIVES
 from ankle_jax.workflows._pareto import ParetoFront as ParetoFront
-from ankle_jax.workflows._pareto import front_values as front_values
 from ankle_jax.workflows._pareto import pareto_front as pareto_front
 from ankle_jax.workflows._refine import NotStoredError as NotStoredError
 from ankle_jax.workflows._refine import RefinedCube as RefinedCube

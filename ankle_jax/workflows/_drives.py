@@ -253,6 +253,7 @@ class DriveBest:
     condition: dict | None = None  # over a set, with ``condition``: ``best_for_condition``'s answer
     closest: list = dataclasses.field(default_factory=list)  # nothing feasible: the least overloaded designs
     closest_note: str = ""  # which designs ``closest`` was chosen from
+    refined: list = dataclasses.field(default_factory=list)  # the file's 'refined' group (``refine``), as rows
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -538,11 +539,12 @@ def default_objectives(path) -> str:
             else ",".join(DEFAULT_DRIVE_OBJECTIVES))
 
 
-def drive_pareto(path, objectives: str | None = None) -> dict:
+def drive_pareto(path, objectives: str | None = None, *, duplicates: str = "first") -> dict:
     """The exact Pareto front (``pareto.front``) of the feasible stored cells on ``objectives``
     (stored float64 values; default ``default_objectives``). The cells are the (drive, stage ratio)
     optima of the file's pass, or every point of their fronts where it kept them: over the fronts
-    of energy against mass, the front on those two is the exact front of every spring design."""
+    of energy against mass, the front on those two is the exact front of every spring design.
+    ``duplicates``: cells with identical objective values, the lowest flat index or all."""
     spec = objectives or default_objectives(path)
     ds, meta = stored_cells(path, extra=[s.strip().partition(":")[0] for s in spec.split(",")])
     names, senses = parse_drive_objectives(spec, ds)
@@ -558,18 +560,18 @@ def drive_pareto(path, objectives: str | None = None) -> dict:
             cols.append(v[n] if n == "system_mass_kg" else ds[n].values.reshape(-1))
     values = np.stack(cols, axis=1)
     idx = np.flatnonzero(feas)
-    f = pareto.front(values[idx], senses, index=idx)
+    f = pareto.front(values[idx], senses, index=idx, duplicates=duplicates)
     rows = []
     for flat in f.index:
         at = tuple(int(i) for i in np.unravel_index(int(flat), v["shape"]))
         d, s = at[0], at[1]
-        rows.append({"drive": str(ds.drive.values[d]), "motor": str(ds.motor.values[d]),
+        rows.append({"flat_index": int(flat), "drive": str(ds.drive.values[d]), "motor": str(ds.motor.values[d]),
                      "gearbox": str(ds.gearbox.values[d]), "stage_ratio": float(ds.stage_ratio.values[s]),
                      **{k: float(ds[k].values[at]) for k in _AXES[1:]},
                      **{n: float(values[flat, j]) for j, n in enumerate(names)}})
     rows.sort(key=lambda r: (r[names[0]] * (1 if senses[0] == "min" else -1), r["drive"]))
     return {"cube": str(path), "pass_objective": meta["objective"], "objectives": list(names),
-            "senses": list(senses), "feasible_cells": int(feas.sum()), "kept": meta.get("keep", "argmin"),
+            "senses": list(senses), "cells": int(feas.size), "feasible_cells": int(feas.sum()), "kept": meta.get("keep", "argmin"),
             "designs": rows}
 
 

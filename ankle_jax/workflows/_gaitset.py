@@ -280,6 +280,7 @@ class SetAnswers(NamedTuple):
     catalog: object
     regen: bool
     dataset: object
+    refined: tuple | list = ()  # the cube's 'refined' group (``refine``), as rows
 
     def rows(self) -> list[tuple[str, dict | None]]:
         """(key, row) in the order they are shown: the day's best, the least overloaded where nothing
@@ -351,9 +352,11 @@ def set_objective(ds, name: str) -> tuple[np.ndarray, str]:
     raise InputError("objectives", f"unknown set objective {name!r} (known: {', '.join(known)})")
 
 
-def set_pareto_front(ds, objectives=SET_DEFAULT_OBJECTIVES) -> list[dict]:
+def set_pareto_front(ds, objectives=SET_DEFAULT_OBJECTIVES, *, duplicates: str = "first") -> list[dict]:
     """The exact Pareto front of the designs feasible in every condition, on set objectives; one
-    dict per front design (its axes and objective values), sorted by the first objective."""
+    dict per front design (its axes, objective values and flat index), sorted by the first objective.
+    ``duplicates``: designs with identical objective values, the lowest flat index or all
+    (``pareto.nondominated``)."""
     from ankle_jax.engine import pareto
 
     names = list(objectives)
@@ -363,7 +366,7 @@ def set_pareto_front(ds, objectives=SET_DEFAULT_OBJECTIVES) -> list[dict]:
     feas = ds["feasible_all"].values.reshape(-1)
     vals = np.stack([c[0].reshape(-1) for c in cols], axis=1)
     rows = np.flatnonzero(feas)
-    mask = pareto.nondominated(vals[rows], [c[1] for c in cols])
+    mask = pareto.nondominated(vals[rows], [c[1] for c in cols], duplicates=duplicates, index=rows)
     front = rows[mask]
     front = front[np.argsort(vals[front, 0], kind="stable")]
     out = []
@@ -371,7 +374,7 @@ def set_pareto_front(ds, objectives=SET_DEFAULT_OBJECTIVES) -> list[dict]:
         r = _row(ds, int(flat), str(ds["condition"].values[0]))
         out.append({**{k: r[k] for k in r if k in ("motor", "n", "k_s", "k_p", "theta_eq_deg")},
                     **{n: float(vals[flat, i]) for i, n in enumerate(names)},
-                    "binding_condition": r["binding_condition"]})
+                    "binding_condition": r["binding_condition"], "flat_index": int(flat)})
     return out
 
 

@@ -25,8 +25,9 @@ class ParetoFront(NamedTuple):
     objectives: tuple[str, ...]
     senses: tuple[str, ...]
     table: dict  # flat_index, motor, n, k_s, k_p, theta_eq_deg, one column per objective
-    cells: int  # of the cube
+    cells: int  # of the cube (stored cells: a reduced cube's, a drive file's optima or front points)
     complete: bool  # False while a sweep is unfinished: finished cells only
+    kind: str = "plain"  # of the file: "plain" (every feasible cell), "set" (feasible in every condition), "drive"
 
     def __len__(self) -> int:
         return len(self.table["flat_index"])
@@ -129,35 +130,3 @@ def stored_front(path, names, senses) -> dict | None:
     if list(attrs.get("objectives", [])) != list(names) or list(attrs.get("senses", [])) != list(senses):
         return None
     return arrays
-
-
-def front_values(path, objectives: str | None = None) -> tuple[tuple[str, ...], tuple[str, ...], np.ndarray]:
-    """(names, senses, values (m, k) float64) of any file's exact front: a plain cube's (the stored one when it
-    matches, else computed, not stored; default ``DEFAULT_OBJECTIVES``), a set cube's designs feasible in
-    every condition (``set_pareto_front``), a drive file's stored optima (``drive_pareto``). An empty front
-    is a one-line error."""
-    from ankle_jax.store import dataset as store
-
-    kind = store.kind(path) or "plain"  # not an ankle-jax file: the plain cube's reader says what is wrong
-    if kind.startswith("set"):
-        from ankle_jax.workflows._gaitset import SET_DEFAULT_OBJECTIVES, set_objective, set_pareto_front
-
-        ds = store.open_dataset(path)
-        names = tuple(o.strip() for o in (objectives or ",".join(SET_DEFAULT_OBJECTIVES)).split(","))
-        rows = set_pareto_front(ds, names)
-        senses = tuple(set_objective(ds, n)[1] for n in names)
-    elif kind.startswith("drive"):
-        from ankle_jax.workflows._drives import drive_pareto
-
-        f = drive_pareto(path, objectives)
-        names, senses, rows = tuple(f["objectives"]), tuple(f["senses"]), f["designs"]
-    else:
-        names, senses = pareto.parse_objectives(objectives or ",".join(DEFAULT_OBJECTIVES))
-        table = stored_front(path, names, senses)
-        if table is None:
-            table = pareto_front(path, names, store=False).table
-        return names, senses, np.stack([np.asarray(table[o], dtype=np.float64) for o in names], axis=1)
-    if not rows:
-        raise InputError("cube", f"{path}: no feasible design{' in every condition' if kind.startswith('set') else ''}"
-                                 ", so no front")
-    return names, senses, np.asarray([[r[n] for n in names] for r in rows], np.float64)

@@ -129,14 +129,40 @@ def test_sweep_and_best_on_a_gait_set(run_cli, tmp_path):
     brute = [i for i in ok if not np.any((e[ok] <= e[i]) & (p[ok] <= p[i]) & ((e[ok] < e[i]) | (p[ok] < p[i])))]
     assert len(front) == len({(e[i], p[i]) for i in brute})
     assert {round(d["E_elec_weighted_J"], 3) for d in front} == {round(float(e[i]), 3) for i in brute}
+    from ankle_jax import workflows
+    from ankle_jax.store import cube as cube_mod
+
+    arrays, attrs = cube_mod.read_group(out, "pareto")  # stored in the set cube, as in a plain cube
+    assert attrs["duplicates"] == "first" and len(arrays["flat_index"]) == len(front)
+    assert sorted(arrays["flat_index"].tolist()) == sorted(d["flat_index"] for d in front)
+    r = run_cli("pareto", out, "--duplicates", "all", "--no-store", "--json", pj)
+    assert r.exit_code == 0, r.output
+    assert sorted(d["flat_index"] for d in json.loads(pj.read_text())["designs"]) == sorted(int(i) for i in brute)
+    assert cube_mod.read_group(out, "pareto")[1]["duplicates"] == "first"  # --no-store: the stored front stands
+    # a copy of a front design's day (another feasible design given its values): kept only with "all"
+    dup = ds.load().copy(deep=True)
+    f0, f1 = front[0]["flat_index"], next(int(i) for i in ok if int(i) not in {d["flat_index"] for d in front})
+    for name in ("E_elec_weighted_J", "P_elec_peak_W"):
+        v = dup[name].values.reshape(dup[name].shape[:1] + (-1,) if name == "P_elec_peak_W" else (-1,))
+        v[..., f1] = v[..., f0]
+    first = workflows.set_pareto_front(dup, duplicates="first")
+    every = workflows.set_pareto_front(dup, duplicates="all")
+    assert len(first) == len(front) and len(every) == len(front) + 1
+    assert {f0, f1} <= {d["flat_index"] for d in every} and {min(f0, f1)} <= {d["flat_index"] for d in first}
     rj = tmp_path / "r.json"
     r = run_cli("refine", out, "--top", "1", "--json", rj)  # constraints in every condition, exact
     assert r.exit_code == 0, r.output
     refined = json.loads(rj.read_text())["refined"]
     assert refined and all(x["feasible"] and all(c["feasible"] for c in x["conditions"].values()) for x in refined)
     assert all(x["E_elec_weighted_J"] <= x["start_E_elec_weighted_J"] for x in refined)
-    r = run_cli("refine", out, "--top", "1", "--rounds", "2", "--steps", "5")  # the optimizer's settings apply
+    arrays, attrs = cube_mod.read_group(out, "refined")  # the set cube keeps them, as a plain cube does
+    assert attrs["objective"] == "E_elec_weighted_J" and len(arrays["motor"]) == len(refined)
+    assert sorted(arrays["objective"].tolist()) == sorted(x["E_elec_weighted_J"] for x in refined)
+    r = run_cli("best", out)
+    assert r.exit_code == 0 and "refined (ankle-jax refine):" in r.output and "J/day" in r.output, r.output
+    r = run_cli("refine", out, "--top", "1", "--rounds", "2", "--steps", "5", "--no-store")  # the optimizer's settings
     assert r.exit_code == 0 and "optimizer, then the exact pattern search" in r.output, r.output
+    assert cube_mod.read_group(out, "refined")[1]["created"] == attrs["created"]  # --no-store: left as it was
     for flag in (["--weights", "E_elec_J=1"], ["--objective", "P_elec_peak_W"], ["--integer-n"]):
         r = run_cli("refine", out, *flag)  # what does not apply to a set cube is refused, not ignored
         assert r.one_line_error(flag[0], "does not apply to a gait-set cube"), r.output

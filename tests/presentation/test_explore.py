@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import ankle_jax as aj
+from ankle_jax import workflows
 from ankle_jax import quantities
 from ankle_jax.workflows import exploration_table, pareto_front
 
@@ -37,7 +38,7 @@ def test_plain_cube_table_front_recommendation_and_commands(pea_cube, pea_table,
     assert t.rule.startswith(f"All {len(feasible):,} feasible designs")
     front = pareto_front(pea_cube, ("E_elec_J", "P_elec_peak_W"), store=False)
     np.testing.assert_array_equal(t.ids[t.nondominated], np.sort(front.table["flat_index"]))
-    best = aj.best_designs(pea_cube, top=1)
+    best = aj.best(pea_cube, top=1)
     low = min((r for rs in best.motors.values() for r in rs), key=lambda r: r["E_elec_J"])
     assert t.ids[t.recommended] == low["flat_index"] and t.recommendation == best.recommendation
     for n in t.metrics:  # labels and units come from the registry
@@ -222,13 +223,13 @@ def test_day_drive_file_table_is_its_float64_cells_and_each_command_re_evaluates
     np.testing.assert_array_equal(t.columns["drive"], ds.drive.values[d])
     assert set(t.columns["drive_family"]) <= {"BLDC + planetary", "DC + planetary"}
     # the non-dominated: the exact front of every feasible point on the day's energy and mass (drive_pareto)
-    front = aj.drive_pareto(path, "E_elec_weighted_J,actuator_mass_day_kg")["designs"]
+    front = workflows.drive_pareto(path, "E_elec_weighted_J,actuator_mass_day_kg")["designs"]
     got = sorted(zip(t.columns["E_elec_weighted_Wh"][t.nondominated], t.columns["actuator_mass_day_kg"][t.nondominated]))
     assert len(got) == len(front) >= 2
     for (e, m), r in zip(got, sorted(front, key=lambda r: r["E_elec_weighted_J"])):
         assert e == pytest.approx(r["E_elec_weighted_J"] / 3600, rel=1e-14) and m == r["actuator_mass_day_kg"]
     # the recommendation: best's lowest energy for the day
-    low = aj.drive_best(path).answers["lowest_energy"]
+    low = aj.best(path).answers["lowest_energy"]
     r = t.recommended
     assert (t.columns["drive"][r], t.columns["stage_ratio"][r]) == (low["drive"], low["stage_ratio"])
     assert t.columns["E_elec_weighted_Wh"][r] * 3600 == pytest.approx(low["E_elec_weighted_J"], rel=1e-12)

@@ -37,7 +37,7 @@ def test_report_writes_figures_and_self_contained_html(pea_cube, tmp_path):
     assert not re.search(r"url\(", page)  # no external CSS resources
     assert str(pea_cube.parent) not in page  # the cube by name: no user directories in a report
     # the page holds the best designs and the Pareto table, matching the cube's front
-    f = aj.pareto_front(pea_cube, ("E_elec_J", "P_elec_peak_W"), store=False)
+    f = aj.pareto(pea_cube, ("E_elec_J", "P_elec_peak_W"), store=False)
     assert f"Pareto front ({len(f)} designs" in page
     assert "smallest motor with a feasible design" in page
     best = f"{np.min(f.table['E_elec_J']):.4g}"

@@ -20,7 +20,7 @@ def _index(path, rows):
 
 
 def test_best_rows_are_distinct_local_optima(pea_cube):
-    res = aj.best_designs(pea_cube, top=5)
+    res = aj.best(pea_cube, top=5)
     for motor, rows in res.motors.items():
         assert rows, motor
         idx = _index(pea_cube, rows)
@@ -33,7 +33,7 @@ def test_best_rows_are_distinct_local_optima(pea_cube):
 
 def test_flags_limit_and_edge(make_cube):
     path = make_cube("sea_ups", SEA_UPS_AXES)
-    res = aj.best_designs(path, top=5)
+    res = aj.best(path, top=5)
     rows = [r for rows in res.motors.values() for r in rows]
     for r in rows:
         assert r["at_limit"] == [k for k in quantities.CONSTRAINTS if r[k] >= 0.995]
@@ -45,7 +45,7 @@ def test_flags_limit_and_edge(make_cube):
 
 
 def test_recommendation_across_cubes_and_motors(pea_cube, make_cube):
-    a, b = aj.best_designs(pea_cube), aj.best_designs(make_cube("sea_ups", SEA_UPS_AXES))
+    a, b = aj.best(pea_cube), aj.best(make_cube("sea_ups", SEA_UPS_AXES))
     text = aj.recommend([a, b])
     cands = [(res.topology, m, rows[0]["E_elec_J"]) for res in (a, b) for m, rows in res.motors.items()]
     low = min(cands, key=lambda x: x[2])
@@ -66,7 +66,7 @@ def test_best_cli_labels_every_column(pea_cube, run_cli):
     assert "rms=" not in r.output and "I=" not in r.output
     assert any(ln.startswith("Recommendation: Lowest E_elec_J overall") for ln in r.lines)
     assert any(ln.startswith("best: [1/1] ") and "done in" in ln for ln in r.lines)
-    res = aj.best_designs(pea_cube, top=3)
+    res = aj.best(pea_cube, top=3)
     for motor, rows in res.motors.items():
         note = f"({len(rows)} distinct of the {res.examined[motor]} best feasible cells"
         assert (note in r.output) == (len(rows) < 3), (motor, r.output)
@@ -78,7 +78,7 @@ def test_nothing_feasible_answers_with_the_least_overloaded(make_cube, run_cli, 
     from ankle_jax.store import cube
 
     path = make_cube("pea", model={"u_max": 2.0})  # 2 V: nothing meets the voltage limit
-    res = aj.best_designs(path, top=3)
+    res = aj.best(path, top=3)
     assert res.smallest_feasible_motor is None and len(res.closest) == 3
     worst = [r["worst_ratio"] for r in res.closest]
     assert worst == sorted(worst) and worst[0] > 1 and res.closest[0]["binding_constraint"] in quantities.CONSTRAINTS
@@ -92,3 +92,18 @@ def test_nothing_feasible_answers_with_the_least_overloaded(make_cube, run_cli, 
     assert r.exit_code == 0, r.output
     page = (tmp_path / "rep" / "index.html").read_text()
     assert "None feasible: the least overloaded designs" in page and (tmp_path / "rep" / "power.png").exists()
+
+
+@pytest.mark.parametrize("call, words", [
+    (lambda p: aj.best(p, condition="level_fast"), "condition: does not apply to a plain cube"),
+    (lambda p: aj.best(p, by="actuator_mass_kg"), "by: does not apply to a plain cube"),
+    (lambda p: aj.best(p, max_energy=30.0), "max_energy: does not apply to a plain cube"),
+    (lambda p: aj.pareto(p, duplicates="some"), "duplicates: must be 'first' or 'all'"),
+    (lambda p: aj.refine_cube(p, iterations=10), "iterations: does not apply to a plain cube"),
+    (lambda p: aj.refine_cube(p, max_energy=30.0), "max_energy: does not apply to a plain cube"),
+])
+def test_one_entry_per_answer_refuses_what_does_not_apply(pea_cube, call, words):
+    """aj.best / aj.pareto / aj.refine_cube take every kind of file and name the option that does not apply."""
+    with pytest.raises(aj.InputError) as e:
+        call(pea_cube)
+    assert str(e.value).startswith(words), str(e.value)

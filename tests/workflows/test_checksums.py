@@ -60,7 +60,7 @@ def test_damaged_chunk_is_one_line_and_a_resume_recomputes_it(checked_cube, tmp_
     _damage(bad, "peak_current_ratio", [3])
 
     with pytest.raises(aj.StorageError) as e:
-        aj.best_designs(bad)
+        aj.best(bad)
     assert "bad.h5" in str(e.value) and "'E_elec_J'" in str(e.value) and "damaged" in str(e.value)
     assert "\n" not in str(e.value)
     r = run_cli("best", bad)

@@ -97,7 +97,7 @@ def test_best_per_drive_is_the_brute_force(drive_file, by, cap):
             v, s = min(vals)
             want.append((v, lab, float(c["stage_ratio"][s])))
     want.sort()
-    res = aj.drive_best(path, by=by, max_energy=cap, top=20)
+    res = aj.best(path, by=by, max_energy=cap, top=20)
     assert [(r["drive"], r["stage_ratio"]) for r in res.rows] == [(w[1], w[2]) for w in want]
     np.testing.assert_allclose([r[by] for r in res.rows], [w[0] for w in want], rtol=1e-12)
     assert all(r["feasible"] == 1.0 for r in res.rows)
@@ -144,6 +144,16 @@ def test_best_and_refine_cli(drive_file, run_cli, tmp_path):
     assert row["improvement"] > 0.01  # the springs and stage between the grid's values do better
     lo, hi = 1.0, 10.0
     assert lo <= row["refined"]["stage_ratio"] <= hi and math.isfinite(row["value"])
+    from ankle_jax.store import cube as cube_mod
+
+    arrays, attrs = cube_mod.read_group(path, "refined")  # stored in the drive file, as refine does on every kind
+    assert attrs["objective"] == "E_elec_J" and list(arrays["drive"]) == [row["drive"]]
+    assert arrays["objective"][0] == row["value"] and arrays["stage_ratio"][0] == row["refined"]["stage_ratio"]
+    r = run_cli("best", path)
+    assert r.exit_code == 0 and "refined (ankle-jax refine):" in r.output and row["drive"] in r.output, r.output
+    r = run_cli("refine", path, "--top", "2", "--no-store")
+    assert r.exit_code == 0 and "not stored" in r.output, r.output
+    assert cube_mod.read_group(path, "refined")[1]["created"] == attrs["created"]  # --no-store: left as it was
 
 
 def test_drive_file_errors_are_one_line(drive_file, run_cli, tmp_path):
@@ -153,15 +163,15 @@ def test_drive_file_errors_are_one_line(drive_file, run_cli, tmp_path):
     r = run_cli("best", path, "--max-energy", "1")
     assert r.one_line_error("--max-energy", "no feasible", "1 J per stride"), r.output
     r = run_cli("best", spec, "--by", "E_elec_J")
-    assert r.one_line_error("--by", "not a drive file"), r.output
+    assert r.one_line_error("--by", "not a gait-set cube or drive file"), r.output
     r = run_cli("refine", path, "--objective", "P_elec_peak_W")
     assert r.one_line_error("--objective"), r.output
     r = run_cli("pareto", path, "--objectives", "E_elec_J,colour")
     assert r.one_line_error("--objectives", "colour"), r.output
     r = run_cli("best", path, "--condition", "natural")  # one gait: no condition to compare with
     assert r.one_line_error("--condition", "one gait"), r.output
-    with pytest.raises(aj.InputError, match="not a drive file"):
-        aj.drive_best(spec)
+    with pytest.raises(aj.InputError, match="by: does not apply to a file that is not a gait-set cube or drive file"):
+        aj.best(spec, by="E_elec_J")
     bad = tmp_path / "nofolder" / "x.h5"
     r = run_cli("drives", spec, "-o", bad, "--quiet")
     assert r.one_line_error("--output") and not bad.exists(), r.output
@@ -185,7 +195,7 @@ def test_best_rows_flag_limits_and_edges_the_stage_ratio_included(drive_file, ru
     theta_eq_deg has one value: no edge), and the CLI shows them."""
     path = drive_file[0]
     axes = {"stage_ratio": [1.0, 2.0, 3.5, 6.0, 10.0], "k_s": [400.0], "k_p": [0.0, 200.0, 400.0]}
-    res = aj.drive_best(path, by="actuator_mass_kg", top=20)
+    res = aj.best(path, by="actuator_mass_kg", top=20)
     rows = res.rows + [r for r in res.answers.values() if r is not None]
     for r in rows:
         want = [f"{a} {'low' if r[a] == v[0] else 'high'}" for a, v in axes.items()

@@ -34,7 +34,7 @@ def user_gait_cube(tmp_path_factory):
     cube = d / "c.h5"
     aj.sweep(_spec(csv), cube)
     original = aj.load_gait(str(csv), mass=70.0, harmonics=7, samples=240)
-    before = aj.best_designs(cube, top=3), _refined(cube)
+    before = aj.best(cube, top=3), _refined(cube)
     return d, csv, cube, original, before
 
 
@@ -52,7 +52,7 @@ def test_cube_works_after_the_csv_is_gone(user_gait_cube, tmp_path, run_cli):
     assert (g.mass, g.harmonics, g.samples, g.sha256) == (original.mass, original.harmonics, original.samples,
                                                          original.sha256)
     assert g.source == "subject 7.csv"
-    again = aj.best_designs(moved, top=3)
+    again = aj.best(moved, top=3)
     assert again.motors == best.motors
     obj, n = _refined(moved)
     assert obj.tobytes() == refined[0].tobytes() and n.tobytes() == refined[1].tobytes()

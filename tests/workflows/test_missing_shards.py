@@ -25,7 +25,7 @@ def sharded(tmp_path_factory):
 
 def test_cube_without_its_shard_folder_names_what_is_missing(sharded, tmp_path, run_cli):
     path, chunks = sharded
-    assert aj.best_designs(path).smallest_feasible_motor is not None
+    assert aj.best(path).smallest_feasible_motor is not None
     lone = tmp_path / "x.h5"
     shutil.copy(path, lone)  # copied without shards/
     with pytest.raises(aj.InputError) as e:
@@ -45,4 +45,4 @@ def test_some_shards_missing(sharded, tmp_path):
         (tmp_path / "shards" / f"chunk_{cid:07d}.h5").unlink()
     with pytest.raises(aj.InputError, match=f"2 of {chunks} shard files missing under shards/ "
                                             r"\(first: chunk_0000002.h5\)"):
-        aj.best_designs(tmp_path / "x.h5")
+        aj.best(tmp_path / "x.h5")

@@ -4,13 +4,14 @@ import numpy as np
 import pytest
 
 import ankle_jax as aj
+from ankle_jax import workflows
 from ankle_jax.store import cube as cube_mod
 from oracle import brute_force, first_per_vector
 
 
 def test_front_is_exact_and_stored(pea_cube, copy_cube):
     path = copy_cube(pea_cube)
-    f = aj.pareto_front(path, "E_elec_J,P_elec_peak_W,k_p:max")
+    f = aj.pareto(path, "E_elec_J,P_elec_peak_W,k_p:max")
     assert f.senses == ("min", "min", "max") and f.complete and len(f) == len(f.table["flat_index"])
     with cube_mod.open(path) as c:
         vals = {k: np.asarray(c[k][...]).reshape(-1) for k in ("E_elec_J", "P_elec_peak_W", "feasible")}
@@ -24,15 +25,15 @@ def test_front_is_exact_and_stored(pea_cube, copy_cube):
     assert sorted(arrays["flat_index"].tolist()) == sorted(f.table["flat_index"].tolist())
     for k in ("motor", "n", "k_s", "k_p", "theta_eq_deg", "E_elec_J", "P_elec_peak_W"):
         assert k in arrays
-    derived = aj.pareto_front(path, ("E_elec_J", "motor_speed_peak_rpm"), store=False)  # a derived objective
+    derived = aj.pareto(path, ("E_elec_J", "motor_speed_peak_rpm"), store=False)  # a derived objective
     assert np.all(derived.table["motor_speed_peak_rpm"] > 0)
 
 
 def test_front_independent_of_block_size(pea_cube):
     """Many small blocks (per-block fronts merged) give the same front as one block."""
     names = ("E_elec_J", "P_elec_peak_W", "reflected_inertia_kgm2")
-    one = aj.pareto_front(pea_cube, names, store=False, block_cells=1 << 24)
-    many = aj.pareto_front(pea_cube, names, store=False, block_cells=300)
+    one = workflows.pareto_front(pea_cube, names, store=False, block_cells=1 << 24)
+    many = workflows.pareto_front(pea_cube, names, store=False, block_cells=300)
     for k in one.table:
         assert np.array_equal(one.table[k], many.table[k]), k
 
@@ -45,13 +46,13 @@ def test_front_independent_of_block_size(pea_cube):
 ])
 def test_bad_objectives_name_the_item(pea_cube, objectives, field, words):
     with pytest.raises(aj.InputError) as e:
-        aj.pareto_front(pea_cube, objectives, store=False)
+        aj.pareto(pea_cube, objectives, store=False)
     assert e.value.field == field and words in str(e.value)
 
 
 def test_no_feasible_design_writes_nothing(infeasible_cube, tmp_path):
     with pytest.raises(aj.InputError, match="no feasible design"):
-        aj.pareto_front(infeasible_cube)
+        aj.pareto(infeasible_cube)
     assert cube_mod.read_group(infeasible_cube, "pareto") is None
     with pytest.raises(aj.InputError, match="no such file"):
-        aj.pareto_front(tmp_path / "missing.h5")
+        aj.pareto(tmp_path / "missing.h5")

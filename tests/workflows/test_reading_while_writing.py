@@ -89,7 +89,7 @@ def test_unfinished_cube_says_none_yet(unfinished_infeasible, tmp_path, run_cli)
         r = run_cli(*args)
         assert r.one_line_error("none yet (1 of 2 chunks done)"), (args, r.output)
     with pytest.raises(aj.InputError, match=r"none yet \(1 of 2 chunks done\)"):
-        aj.pareto_front(p, store=False)
+        aj.pareto(p, store=False)
 
 
 def test_finished_cube_without_feasible_design_is_final(infeasible_cube, run_cli):

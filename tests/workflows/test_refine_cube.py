@@ -58,7 +58,7 @@ def test_refine_cube_stores_feasible_rows(pea):
     assert attrs["top"] == 3 and attrs["free"] == ["n", "k_p", "theta_eq"]
     assert np.all(np.isinf(arrays["k_s"]))
     assert arrays["objective_history"].shape[1] == 6 * 30
-    assert aj.best_designs(pea, 1).refined_attrs["objective"] == "E_elec_J"
+    assert aj.best(pea, top=1).refined_attrs["objective"] == "E_elec_J"
 
 
 def test_weights_gear_ratios_nearly_feasible(sea):

@@ -96,8 +96,8 @@ def _check_rows(path, rows):
 
 def test_refine_a_day_file_lowers_the_days_energy_and_holds_every_condition(day_files):
     path = day_files["argmin"]
-    rows = aj.refine_drives(path, top=2, options=OPTS, iterations=30)
-    assert [r["drive"] for r in rows] == [r["drive"] for r in aj.drive_best(path, top=2).rows]
+    rows = aj.refine_cube(path, top=2, options=OPTS, iterations=30)
+    assert [r["drive"] for r in rows] == [r["drive"] for r in aj.best(path, top=2).rows]
     _check_rows(path, rows)
 
 
@@ -177,7 +177,7 @@ def test_a_design_that_fails_the_recheck_is_reported_and_not_claimed(day_files, 
 
     monkeypatch.setattr(_drives.refinement, "refine", overloaded)
     path = day_files["argmin"]
-    rows = aj.refine_drives(path, top=2, options=OPTS, iterations=30)
+    rows = aj.refine_cube(path, top=2, options=OPTS, iterations=30)
     assert rows and not any(r["feasible"] for r in rows)
     assert all(r["value"] is None and r["improvement"] is None and r["refined"]["feasible"] == 0.0 for r in rows)
     r = run_cli("refine", path, "--top", "2", "--rounds", OPTS.rounds, "--steps", OPTS.steps)

@@ -262,7 +262,7 @@ def test_bad_output_untouched(tmp_path, kind):
     if before is not None:
         assert _sha(out) == before
         with pytest.raises(aj.InputError, match="^cube: "):
-            aj.best_designs(out)
+            aj.best(out)
 
 
 @pytest.mark.parametrize("topology,motor,axes", [
@@ -278,7 +278,7 @@ def test_best_matches_reproduce(tmp_path, gait, catalog, topology, motor, axes):
     cfg = write_toml(tmp_path / "p.toml", f'topology = "{topology}"\nmotors = ["{motor}"]\n'
                                           f'[gait]\nsamples = {gait.samples}\n' + axes)
     aj.sweep(space.GridSpec.load(cfg), tmp_path / "p.h5")
-    res = aj.best_designs(tmp_path / "p.h5", 3)
+    res = aj.best(tmp_path / "p.h5", top=3)
     assert res.smallest_feasible_motor == motor and 1 <= len(res.motors[motor]) <= 3
     top = res.motors[motor][0]
     assert top["feasible"] is True
@@ -302,7 +302,7 @@ def test_best_shows_refined_group(small_cube, tmp_path, run_cli):
                                        "k_p": np.array([560.0]), "theta_eq_deg": np.array([-1.2]),
                                        "objective": np.array([35.1]), "start_objective": np.array([35.6]),
                                        "improvement": np.array([0.014])}, {"objective": "E_elec_J"})
-    assert aj.best_designs(copy, 1).refined[0]["improvement"] == 0.014
+    assert aj.best(copy, top=1).refined[0]["improvement"] == 0.014
     r = run_cli("best", copy, "--top", "1")
     assert r.exit_code == 0, r.output
     assert "refined (E_elec_J)" in r.output and "improvement 1.40 %" in r.output
