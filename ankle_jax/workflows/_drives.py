@@ -228,7 +228,7 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
     t0 = time.perf_counter()
     write_sweep(path, ident, create, task, overwrite=overwrite, source=source,
                 on_start=None if on_estimate is None else lambda: on_estimate(est),
-                on_chunk=None if progress is None else lambda cid, done: progress(min(int(done.sum()) * chunk, D), D))
+                cells_of=lambda cid: chunk, progress=None if progress is None else lambda n: progress(min(n, D), D))
     ds = store.open_dataset(path, variables=["best_config", "objective_value", "front_config", "front_truncated"])
     return DriveSweep(pairs, stage, configs, objective, ds.best_config.values, ds.objective_value.values,
                       time.perf_counter() - t0, D * S * C, timing, tuple(gait.names) if many else (),

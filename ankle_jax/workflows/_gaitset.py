@@ -124,7 +124,8 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
     them: the same file either way.
     """
     from ankle_jax.store import cube
-    from ankle_jax.workflows._sweep import check_output_path, identity_fingerprint, chunk_task, write_sweep
+    from ankle_jax.workflows._sweep import (check_output_path, chunk_cells, chunk_task, identity_fingerprint,
+                                            write_sweep)
 
     path = Path(path)
     check_output_path(path)
@@ -168,22 +169,12 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
 
     task = chunk_task(identity_fingerprint(ident), _set_state,
                       (spec, gait_set, catalog, kernel), _set_chunk, here=plan)
-    cells_of = lambda cid: int(np.prod([t.stop - t.start for t in  # noqa: E731
-                                        grid.tile_slices(cid, grid_shape, plan.base.cube_tile)]))
-    done_cells = []
-
-    def on_chunk(cid, done):
-        if not done_cells:
-            done_cells.append(sum(cells_of(c) for c in np.flatnonzero(done)))
-        else:
-            done_cells[0] += cells_of(cid)
-        if progress is not None:
-            progress(done_cells[0], spec.cells)
-
     t0 = time.perf_counter()
-    computed, complete = write_sweep(path, ident, create, task, overwrite=overwrite, on_chunk=on_chunk,
-                                     source=source, on_start=None if on_estimate is None else lambda: on_estimate(est))
-    return SetSweepResult(str(path), plan.n_chunks, computed, time.perf_counter() - t0, complete)
+    w = write_sweep(path, ident, create, task, overwrite=overwrite, source=source,
+                    cells_of=chunk_cells(plan.grid, plan.base.cube_tile),
+                    on_start=None if on_estimate is None else lambda: on_estimate(est),
+                    progress=None if progress is None else lambda done: progress(done, spec.cells))
+    return SetSweepResult(str(path), plan.n_chunks, w.chunks, time.perf_counter() - t0, w.complete)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,8 +1,9 @@
 """Running a plain grid sweep: the single, resumable writer of a cube.
 
 ``sweep(spec, path)`` computes the chunks of ``grid.make_plan`` (in process, or from any chunk
-source such as Dask) and is the only writer of the cube: resume, progress, interruption and
-the cube's metadata live here. The public entry point for every kind, in memory too, is
+source such as Dask) into a plain cube; ``write_sweep`` is the one writer loop of every kind
+(plain, set and drive files): resume, progress, interruption live there, the plain cube's
+metadata here. The public entry point for every kind, in memory too, is
 ``workflows._space.sweep``.
 """
 
@@ -210,6 +211,12 @@ def in_process(plan: grid.Plan, todo: list[int]):
         pending = nxt
 
 
+def chunk_cells(axes: dict, cube_tile) -> Callable[[int], int]:
+    """Chunk id -> the grid cells of its tile (``grid.tile_slices`` over the grid ``axes``), for progress."""
+    shape = [len(v) for v in axes.values()]
+    return lambda cid: int(np.prod([s.stop - s.start for s in grid.tile_slices(cid, shape, cube_tile)]))
+
+
 def check_output_path(path: Path):
     parent = path.parent if str(path.parent) else Path(".")
     if path.is_dir():
@@ -276,37 +283,57 @@ def open_writer(path: Path, identity: dict, create, *, overwrite: bool) -> cube.
     return writer
 
 
-def write_sweep(path: Path, identity: dict, create, task: ChunkTask, *, overwrite: bool, on_chunk=None,
-                source=None, on_start=None) -> tuple[int, bool]:
-    """Holding the lock: open the one writer (``open_writer``), verify a resumed file's chunks, write
-    the chunks not done, computed by ``source(task, todo)`` (default ``run_here``; e.g.
-    ``dask_sweep.chunk_source``, whose chunks are written behind their computation, as
-    ``sweep``'s), stop after the chunk in which SIGINT/SIGTERM came (``Interrupted``), close.
-    ``on_start()`` once the file is open and verified (its inputs accepted), before the first chunk;
-    ``on_chunk(cid, done)`` after each chunk is stored. Returns (chunks written, complete)."""
+class Written(NamedTuple):
+    """What one ``write_sweep`` call did."""
+
+    chunks: int  # written by this call
+    cells: int  # in the chunks written by this call (``cells_of``)
+    complete: bool
+    damaged: int  # finished chunks of a resumed file that failed their checksums, recomputed
+    seconds: float  # from the first chunk's computation to the file's close
+
+
+def write_sweep(path: Path, identity: dict, create, task: ChunkTask, *, overwrite: bool, source=None, here=None,
+                on_start=None, progress=None, cells_of=None, max_chunks: int | None = None,
+                plan: grid.Plan | None = None) -> Written:
+    """The one writer loop of every kind. Holding the lock: open the one writer (``open_writer``),
+    verify a resumed file's chunks (the damaged ones are recomputed), write the first ``max_chunks``
+    (default all) chunks not done, computed by ``source(task, todo)`` (default ``here``, else
+    ``run_here``; e.g. ``dask_sweep.chunk_source``, whose chunks are written behind their
+    computation, ``_write_behind``), a sharded ``plan``'s to their shard files, stop after the chunk
+    in which SIGINT/SIGTERM came (``Interrupted``), close. ``on_start()`` once the file is open and
+    verified (its inputs accepted), before the first chunk; ``progress(done)`` after each chunk is
+    stored, ``done`` the cells of the file's finished chunks (``cells_of(cid)``, default 1 a chunk)."""
+    cells_of = cells_of or (lambda cid: 1)
     with cube.writer_lock(path):
         writer = open_writer(path, identity, create, overwrite=overwrite)
-        written = [0]
+        counts = [0, 0, None]  # chunks and cells written, the file's finished cells (for progress)
 
         def stored(cid):
-            written[0] += 1
-            if on_chunk is not None:
-                on_chunk(cid, writer.done)
+            counts[0] += 1
+            counts[1] += cells_of(cid)
+            if progress is not None:
+                counts[2] += cells_of(cid)
+                progress(counts[2])
 
         try:
-            writer.verify()  # a resumed file's damaged chunks are recomputed
+            damaged = writer.verify()
             if on_start is not None:
                 on_start()
-            todo = [int(c) for c in np.flatnonzero(~writer.done)]
+            todo = [int(c) for c in np.flatnonzero(~writer.done)][:max_chunks]
+            if progress is not None:
+                counts[2] = sum(cells_of(c) for c in np.flatnonzero(writer.done))
+            t0 = time.perf_counter()
             with _stop_on_signals() as stop:
                 if todo:
-                    _store(writer, (source or run_here)(task, todo), stop, stored, behind=_write_behind(source))
+                    chunks = (source or here or run_here)(task, todo)
+                    _store(writer, chunks, stop, stored, behind=_write_behind(source), plan=plan)
         finally:
-            writer.close()
+            writer.close()  # everything flushed so far stays valid
     if stop:
         raise Interrupted(f"interrupted: {int(writer.done.sum())} of {writer.done.size} chunks are in {path}; "
                           "rerun the same command to resume", stop[0])
-    return written[0], bool(writer.done.all())
+    return Written(counts[0], counts[1], bool(writer.done.all()), len(damaged), time.perf_counter() - t0)
 
 
 @contextlib.contextmanager
@@ -474,40 +501,10 @@ def sweep(spec: space.GridSpec, path, *, overwrite: bool = False, progress=None,
         tmp, topology=plan.spec.topology, grid=plan.grid, tile=plan.cube_tile, reduced_over=plan.spec.reduce,
         meta=meta, fingerprint=identity_fingerprint(meta["identity"]), compression=plan.spec.compression, shards=shards,
         gait=plan.gait)
-    with cube.writer_lock(path):
-        writer = open_writer(path, meta["identity"], create, overwrite=overwrite)
-        try:
-            damaged = writer.verify()  # a resumed cube's damaged chunks are recomputed
-            if on_estimate is not None:
-                on_estimate(est)
-        except BaseException:
-            writer.close()
-            raise
-        grid_shape = [len(v) for v in plan.grid.values()]
-        cells_of = lambda cid: int(np.prod([s.stop - s.start for s in  # noqa: E731
-                                            grid.tile_slices(cid, grid_shape, plan.cube_tile)]))
-        todo = [int(c) for c in np.flatnonzero(~writer.done)][:max_chunks]
-        done = [sum(cells_of(c) for c in np.flatnonzero(writer.done))]
-        before = done[0]
-
-        def on_chunk(cid):
-            done[0] += cells_of(cid)
-            if progress is not None:
-                progress(done[0], spec.cells)
-
-        t0 = time.perf_counter()
-        try:
-            with _stop_on_signals() as stop:
-                if todo:
-                    chunks = source(plain_task(plan), todo) if source is not None else in_process(plan, todo)
-                    _store(writer, chunks, stop, on_chunk, behind=_write_behind(source), plan=plan)
-            complete = bool(writer.done.all())
-            finished = int(writer.done.sum())
-        finally:
-            writer.close()  # everything flushed so far stays valid
-        if stop:
-            raise Interrupted(f"interrupted: {finished} of {plan.n_chunks} chunks are in {path}; "
-                              f"rerun the same command to resume", signum=stop[0])
-    return SweepResult(str(path), spec.topology, spec.cells, plan.n_chunks, done[0] - before,
-                       time.perf_counter() - t0, complete, len(damaged))
+    w = write_sweep(path, meta["identity"], create, plain_task(plan), overwrite=overwrite, source=source,
+                    here=lambda task, todo: in_process(plan, todo), plan=plan, max_chunks=max_chunks,
+                    on_start=None if on_estimate is None else lambda: on_estimate(est),
+                    cells_of=chunk_cells(plan.grid, plan.cube_tile),
+                    progress=None if progress is None else lambda done: progress(done, spec.cells))
+    return SweepResult(str(path), spec.topology, spec.cells, plan.n_chunks, w.cells, w.seconds, w.complete, w.damaged)
 
