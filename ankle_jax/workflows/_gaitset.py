@@ -1,7 +1,7 @@
 """Sweeps over a gait set: per-condition metrics along a ``condition`` dimension and the day's aggregates.
 
-``sweep_set(spec, gait_set)`` runs ``grid.make_set_plan``'s chunks into an ``xarray.Dataset``
-(grids that fit in memory): every metric of ``quantities.METRICS`` with
+``sweep_set(spec, gait_set)`` runs the chunks of ``grid.make_plan`` over the set into an
+``xarray.Dataset`` (grids that fit in memory): every metric of ``quantities.METRICS`` with
 dimensions (condition, motor, <axes>), and the aggregates ``E_elec_weighted_J`` (Σ w·E_elec_J,
 J per day), ``E_elec_noregen_weighted_J``, ``feasible_all`` (feasible in every condition) and
 ``binding_condition`` (index into the ``condition`` coordinate of the condition with the largest
@@ -27,7 +27,6 @@ from ankle_jax import quantities
 from ankle_jax._precision import in_float64
 from ankle_jax.errors import InputError
 from ankle_jax.physics.gaitset import GaitSet
-from ankle_jax.engine.grid._setplan import AGGREGATES, compute_set_chunk, make_set_plan
 
 
 #: units and comments of the day's aggregates (the per-condition metrics carry quantities' units)
@@ -83,7 +82,7 @@ def set_identity(spec: space.GridSpec, gait_set: GaitSet, catalog, plan, kernel:
               "motors (catalog rows)": {"names": list(sub.names), "entries": list(sub.entries)},
               "model": spec.options.asdict() | {"regen": spec.regen},
               "objective": spec.objective, "reduction": list(spec.reduce),
-              "chunking": [kernel, list(plan.base.tile), list(plan.base.cube_tile)]}
+              "chunking": [kernel, list(plan.tile), list(plan.cube_tile)]}
     return hash_parts(parts)
 
 
@@ -97,13 +96,12 @@ def set_estimate(spec: space.GridSpec, n_conditions: int):
 
 
 def _set_state(spec: space.GridSpec, gait_set: GaitSet, catalog, kernel: str):
-    return make_set_plan(spec, gait_set, catalog, kernel=kernel)
+    return grid.make_plan(spec, gait_set, catalog, kernel=kernel)
 
 
 def _set_chunk(plan, cid: int):
     """One chunk of a set cube: every condition's slabs and the day's aggregates."""
-    per, agg = compute_set_chunk(plan, cid)
-    return cid, per | agg
+    return cid, grid.compute_chunk(plan, cid)
 
 
 @in_float64
@@ -130,7 +128,7 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
     path = Path(path)
     check_output_path(path)
     catalog = catalog_mod.load_catalog(*spec.motors_files)
-    plan = make_set_plan(spec, gait_set, catalog, kernel=kernel)
+    plan = grid.make_plan(spec, gait_set, catalog, kernel=kernel)
     ident = set_identity(spec, gait_set, catalog, plan, kernel)
     motors = catalog.subset(list(spec.motors))
     full_meta = {**(meta or {}), "gait_set": gait_set.source, "gait_set_sha256": gait_set.sha256,
@@ -154,11 +152,11 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
                  for m in quantities.METRICS}
     variables |= {n: (axes, np.uint8 if n == "feasible_all" else np.int32 if n == "binding_condition" else np.float32,
                       0 if n == "feasible_all" else -1 if n == "binding_condition" else np.nan, _AGG_ATTRS[n])
-                  for n in AGGREGATES}
+                  for n in grid.AGGREGATES}
     variables |= {f"argmin_{a}": (axes, np.int32, -1, {"units": "1", "comment": f"index into grid_{a}"})
                   for a in spec.reduce}
     grid_shape = [len(v) for v in plan.grid.values()]
-    chunking = {"tile": {"grid_shape": grid_shape, "tile": list(map(int, plan.base.cube_tile)),
+    chunking = {"tile": {"grid_shape": grid_shape, "tile": list(map(int, plan.cube_tile)),
                          "grid_axes": list(plan.grid), "reduced_over": list(spec.reduce)}}
 
     def create(tmp):
@@ -171,7 +169,7 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
                       (spec, gait_set, catalog, kernel), _set_chunk, here=plan)
     t0 = time.perf_counter()
     w = write_sweep(path, ident, create, task, overwrite=overwrite, source=source,
-                    cells_of=chunk_cells(plan.grid, plan.base.cube_tile),
+                    cells_of=chunk_cells(plan.grid, plan.cube_tile),
                     on_start=None if on_estimate is None else lambda: on_estimate(est),
                     progress=None if progress is None else lambda done: progress(done, spec.cells))
     return SetSweepResult(str(path), plan.n_chunks, w.chunks, time.perf_counter() - t0, w.complete)

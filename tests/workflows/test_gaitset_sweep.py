@@ -110,13 +110,13 @@ def test_set_cube_chunk_by_chunk_resumes_after_a_signal_to_the_in_memory_arrays(
     import h5py
 
     from ankle_jax.store import dataset as store
-    from ankle_jax.engine.grid import _setplan
+    from ankle_jax.engine import grid
     from ankle_jax.workflows import _gaitset as wg
 
     spec = _spec(reduce=["theta_eq_deg"], run={"chunk_cells": 200})
     mem = sweep_set(spec, day)
     path = tmp_path / "day.h5"
-    orig, calls, killed = _setplan.compute_set_chunk, [], []
+    orig, calls, killed = grid.compute_chunk, [], []
 
     def compute(plan, cid):
         calls.append(cid)
@@ -125,7 +125,7 @@ def test_set_cube_chunk_by_chunk_resumes_after_a_signal_to_the_in_memory_arrays(
             os.kill(os.getpid(), signal.SIGINT)  # recorded by the sweep's handler; it stops after this chunk
         return orig(plan, cid)
 
-    monkeypatch.setattr(wg, "compute_set_chunk", compute)
+    monkeypatch.setattr(grid, "compute_chunk", compute)  # the set writer computes through it
     with pytest.raises(aj.workflows.Interrupted, match="2 of"):
         wg.sweep_set_to(path, spec, day, meta={"objective": "weighted E_elec_J", "reduced_over": ["theta_eq_deg"]})
     with h5py.File(path, "r") as f:

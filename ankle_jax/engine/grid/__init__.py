@@ -14,6 +14,7 @@ from ankle_jax.engine.grid._kernels import electrical_peaks as electrical_peaks
 from ankle_jax.engine.grid._kernels import fast_tile as fast_tile
 from ankle_jax.engine.grid._kernels import internal_axes as internal_axes
 from ankle_jax.engine.grid._kernels import reference_tile as reference_tile
+from ankle_jax.engine.grid._plan import AGGREGATES as AGGREGATES
 from ankle_jax.engine.grid._plan import Plan as Plan
 from ankle_jax.engine.grid._plan import chunk_origin as chunk_origin
 from ankle_jax.engine.grid._plan import compute_chunk as compute_chunk
@@ -22,6 +23,3 @@ from ankle_jax.engine.grid._plan import make_plan as make_plan
 from ankle_jax.engine.grid._tiles import tile_grid as tile_grid
 from ankle_jax.engine.grid._tiles import storage_slices as storage_slices
 from ankle_jax.engine.grid._tiles import tile_slices as tile_slices
-from ankle_jax.engine.grid._setplan import SetPlan as SetPlan
-from ankle_jax.engine.grid._setplan import compute_set_chunk as compute_set_chunk
-from ankle_jax.engine.grid._setplan import make_set_plan as make_set_plan

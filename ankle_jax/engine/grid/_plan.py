@@ -1,13 +1,23 @@
-"""Chunk planning: the pure per-chunk function of a sweep (chunk id -> NumPy arrays).
+"""Chunk planning: the pure per-chunk function of a sweep (chunk id -> NumPy arrays), over one
+gait or a gait set.
 
 A chunk is a fixed-shape tile of spring configurations (k_s, k_p, θ_eq) times all motors and
 gear ratios, decoded from the tile origin inside jit, so each topology compiles once. The
 product of the axes is never materialized. ``make_plan`` builds the jitted chunk function;
 ``compute_chunk(plan, cid)`` is pure (no file access), so any process can run it.
+
+Over a gait set the plan is one gait's layout (grid, tile, chunk ids) with a tile of
+``chunk_cells / C`` cells, so a chunk's memory is about that of one gait's, and a chunk function
+that runs the same tile kernel once per condition (``lax.map`` over the stacked strides: one
+compilation, C times the work of one gait), then forms the aggregates of ``gaitset``: the
+weighted energy Σ w_c·E_c (J per day), feasibility in every condition, and the binding condition
+(largest constraint ratio). A reduced set sweep takes the argmin of the *weighted* objective among
+designs feasible in every condition, and keeps each condition's metrics at that design.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from collections.abc import Callable
 
@@ -16,9 +26,11 @@ import jax.numpy as jnp
 import numpy as np
 from jax.typing import DTypeLike
 
+from ankle_jax import quantities
 from ankle_jax._precision import in_float64
 from ankle_jax.physics.catalog import Catalog
 from ankle_jax.physics.gait import Gait
+from ankle_jax.physics.gaitset import GaitSet
 from ankle_jax.engine.grid._argmin import argmin_feasible, flatten, reduce_exact
 from ankle_jax.engine.grid._kernels import (KERNELS, Arrays, _decode, _fast_parts, cell_constraint_peaks, electrical_peaks,
                                      internal_axes, peak_ratios, signal_rows)
@@ -47,7 +59,8 @@ def choose_tile(spec: GridSpec) -> tuple[int, int, int]:
 
 @dataclasses.dataclass
 class Plan:
-    """Everything a chunk needs; ``compute_chunk(plan, cid)`` is pure (no file access)."""
+    """Everything a chunk needs; ``compute_chunk(plan, cid)`` is pure (no file access). A set plan's
+    ``spec`` is the one its tile was chosen for (``chunk_cells / C``)."""
 
     spec: GridSpec
     grid: dict[str, np.ndarray]  # cube grid axes (storage order, motor first) -> values
@@ -56,7 +69,7 @@ class Plan:
     n_chunks: int
     fn: Callable[[np.ndarray], dict]  # jitted: tile origin -> dict of device arrays
     kernel: str
-    gait: Gait | None = None  # what the plan was built from, so a remote worker can rebuild it
+    gait: Gait | GaitSet | None = None  # what the plan was built from, so a remote worker can rebuild it
     catalog: Catalog | None = None
     shard_dir: str | None = None  # absolute; set by ankle_jax.sweep for sharded cubes (chunk writers write there)
 
@@ -154,9 +167,16 @@ def _lazy_reduced(origin, tile, arr: Arrays, options, reduce, reduce_dims, objec
     return m
 
 
+#: Aggregate outputs of a set chunk (no condition axis); the per-condition ones are METRIC_NAMES.
+AGGREGATES = ("E_elec_weighted_J", "E_elec_noregen_weighted_J", "feasible_all", "binding_condition")
+
+
 @in_float64
-def make_plan(spec: GridSpec, gait: Gait, catalog: Catalog, *, kernel: str = "fast",
+def make_plan(spec: GridSpec, gait: Gait | GaitSet, catalog: Catalog, *, kernel: str = "fast",
               dtype: DTypeLike = jnp.float32) -> Plan:
+    """The plan of ``spec`` over one gait, or over every condition of a ``GaitSet`` (``_set_plan``)."""
+    if isinstance(gait, GaitSet):
+        return _set_plan(spec, gait, catalog, kernel, dtype)
     arr = Arrays(spec, gait, catalog, dtype)
     tile = choose_tile(spec)
     internal = internal_axes(spec)
@@ -190,6 +210,62 @@ def make_plan(spec: GridSpec, gait: Gait, catalog: Catalog, *, kernel: str = "fa
     return Plan(spec, grid, tile, cube_tile, n_chunks, fn, kernel, gait, catalog)
 
 
+def _set_plan(spec: GridSpec, gait_set: GaitSet, catalog: Catalog, kernel: str, dtype: DTypeLike) -> Plan:
+    """One gait's layout (a tile of ``chunk_cells / C`` cells) and the set's chunk function:
+    tile origin -> (per-condition metrics, each with a leading condition axis; the aggregates)."""
+    C = len(gait_set)
+    stacked = gait_set.stacked()  # one sample count in every condition
+    per_spec = dataclasses.replace(spec, chunk_cells=max(1, spec.chunk_cells // C))
+    base = make_plan(per_spec, gait_set.gaits[0], catalog, kernel=kernel, dtype=dtype)  # layout; its fn unused
+    arr0 = Arrays(per_spec, gait_set.gaits[0], catalog, dtype)
+    strides = (jnp.asarray(stacked.angle, dtype), jnp.asarray(stacked.torque, dtype), jnp.asarray(stacked.dt, dtype))
+    weights = jnp.asarray(gait_set.weights, dtype)
+    tile, options = base.tile, spec.options
+    reduce_dims = tuple(DIM_OF[a] for a in spec.reduce)
+    lazy = is_lazy(spec, kernel)
+
+    @jax.jit
+    def fn(origin):
+        def one(args):
+            arr = copy.copy(arr0)
+            arr.angle, arr.torque, arr.dt = args
+            return tile_metrics(origin, tile, arr, options, kernel, lazy)
+
+        per, rows = jax.lax.map(one, strides)  # each (C, M, G, ts, tp, tq)
+        worst = jnp.max(jnp.stack([per[k] for k in quantities.CONSTRAINTS]), axis=0)
+        agg = {
+            "E_elec_weighted_J": jnp.tensordot(weights, per["E_elec_J"], axes=1),
+            "E_elec_noregen_weighted_J": jnp.tensordot(weights, per["E_elec_noregen_J"], axes=1),
+            "feasible_all": jnp.all(per["feasible"], axis=0),
+            "binding_condition": jnp.argmax(jnp.where(jnp.isnan(worst), jnp.inf, worst), axis=0).astype(jnp.int32),
+        }
+        if not reduce_dims:
+            return per, agg
+        objective = "E_elec_weighted_J" if spec.objective == "E_elec_J" else "E_elec_noregen_weighted_J"
+        m = {**agg, "feasible": agg["feasible_all"]}
+        m.update({f"{k}@{c}": per[k][c] for k in per for c in range(C)})
+        if lazy:
+            m = with_cell_indices(m, agg[objective].shape)
+        m, idx = _reduce(m, reduce_dims, objective)
+        m.pop("feasible")
+        per_out = {k: jnp.stack([m.pop(f"{k}@{c}") for c in range(C)]) for k in per}
+        if lazy:
+            row, ig, shape = kept_rows(m, tile)
+            n_kept = arr0.n[ig]
+
+            def peaks(r, dt):
+                return electrical_peaks(*(x[row] for x in r), n_kept, dt)
+
+            pk, ep = jax.vmap(peaks)(rows, strides[2])  # (C, K)
+            per_out["P_elec_peak_W"] = pk.reshape((C,) + shape)
+            per_out["E_elec_noregen_J"] = ep.reshape((C,) + shape)
+            m["E_elec_noregen_weighted_J"] = jnp.tensordot(weights, per_out["E_elec_noregen_J"], axes=1)
+        m.update({f"argmin_{a}": idx[d].astype(jnp.int32) for a, d in zip(spec.reduce, reduce_dims)})
+        return per_out, m
+
+    return dataclasses.replace(base, fn=fn, gait=gait_set)
+
+
 def chunk_origin(plan: Plan, cid: int) -> np.ndarray:
     internal = internal_axes(plan.spec)
     counts = tile_grid([len(internal[a]) for a in SPRING_AXES], plan.tile)
@@ -219,5 +295,14 @@ def finish_chunk(plan: Plan, cid: int, raw: dict) -> dict[str, np.ndarray]:
 
 @in_float64
 def compute_chunk(plan: Plan, cid: int) -> dict[str, np.ndarray]:
-    """The pure per-chunk function: chunk id -> {dataset name: NumPy slab} (storage order)."""
-    return finish_chunk(plan, cid, jax.device_get(plan.fn(chunk_origin(plan, cid))))
+    """The pure per-chunk function: chunk id -> {dataset name: NumPy slab} (storage order); a set
+    plan's per-condition slabs carry a leading condition axis, followed by the day's aggregates."""
+    raw = jax.device_get(plan.fn(chunk_origin(plan, cid)))
+    if not isinstance(plan.gait, GaitSet):
+        return finish_chunk(plan, cid, raw)
+    per, agg = raw
+    per_c = [finish_chunk(plan, cid, {k: np.asarray(v)[c] for k, v in per.items()}) for c in range(len(plan.gait))]
+    out = {k: np.stack([p[k] for p in per_c]) for k in per_c[0]}
+    out |= finish_chunk(plan, cid, {k: np.asarray(v) for k, v in agg.items()})
+    out["feasible_all"] = out["feasible_all"].astype(np.uint8)
+    return out
