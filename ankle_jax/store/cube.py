@@ -160,16 +160,13 @@ class Cube:
         ds = next((self._f[n] for n in self.metric_names if self._f[n].is_virtual), None)
         if ds is None:
             return
-        base = self.path.resolve().parent
-        by_cid = {}
-        for src in ds.virtual_sources():
-            name = Path(src.file_name)
-            if name.name.startswith("chunk_") and name.suffix == ".h5":
-                by_cid[int(name.stem[6:])] = name
+        by_cid = _shard_files(ds, self.path)
         needed = [by_cid[c] for c in np.flatnonzero(self._done) if c in by_cid]
-        missing = [p for p in needed if not (p if p.is_absolute() else base / p).is_file()]
+        missing = [p for p in needed if not p.is_file()]
         if missing:
             folder = missing[0].parent
+            with contextlib.suppress(ValueError):  # named as the cube names it: beside it, or absolute
+                folder = folder.relative_to(self.path.resolve().parent)
             raise InputError("cube", f"{self.path}: {len(missing)} of {len(needed)} shard files missing under "
                                      f"{folder}/ (first: {missing[0].name}); copy the shard folder along with "
                                      f"the cube")
@@ -564,9 +561,17 @@ class CubeWriter:
         read again, not even to merge the part of an edge chunk outside the grid).
         """
         datasets = {n: self._f[n] for n in self._chunked_names()}
+        # a sharded cube's chunks are their shard files, read there (HDF5 cannot read virtual sources
+        # through a file open for SWMR writing)
+        sharded = [n for n, ds in datasets.items() if ds.is_virtual]
+        shards = _shard_files(datasets[sharded[0]], self.path) if sharded else {}
+        datasets = {n: ds for n, ds in datasets.items() if not ds.is_virtual}
         stored = {n: self._checksummed_last(ds) for n, ds in datasets.items()}
         bad = []
         for cid in np.flatnonzero(self.done):
+            if sharded and not _shard_readable(shards.get(int(cid)), sharded):
+                bad.append(int(cid))
+                continue
             for n, ds in datasets.items():
                 sl = self.slab(cid, n)
                 try:
@@ -808,6 +813,30 @@ def write_shard(path: str | os.PathLike, arrays: dict[str, np.ndarray], compress
             tmp.unlink()
         raise StorageError("shards", _write_failure(path, e, 0, 0).replace("; 0 of 0 chunks are stored and kept", "")
                            ) from None
+
+
+def _shard_files(ds: h5py.Dataset, cube_path) -> dict[int, Path]:
+    """Chunk id -> the shard file (resolved against the cube's folder) of a sharded cube's virtual dataset."""
+    base = Path(cube_path).resolve().parent
+    out = {}
+    for src in ds.virtual_sources():
+        name = Path(src.file_name)
+        if name.name.startswith("chunk_") and name.suffix == ".h5":
+            out[int(name.stem[6:])] = name if name.is_absolute() else base / name
+    return out
+
+
+def _shard_readable(path: Path | None, names) -> bool:
+    """Whether a shard file holds every one of ``names``, read whole with its checksums verified."""
+    if path is None or not path.is_file():
+        return False
+    try:
+        with h5py.File(path, "r") as f:
+            for n in names:
+                f[n][()]
+    except (OSError, KeyError):
+        return False
+    return True
 
 
 def _virtual(f, name, shape, dt, fill, shards, grid_shape, tile, grid_axes, reduced_over):

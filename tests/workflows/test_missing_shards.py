@@ -46,3 +46,28 @@ def test_some_shards_missing(sharded, tmp_path):
     with pytest.raises(aj.InputError, match=f"2 of {chunks} shard files missing under shards/ "
                                             r"\(first: chunk_0000002.h5\)"):
         aj.best(tmp_path / "x.h5")
+
+
+def test_resuming_a_sharded_cube_recomputes_only_a_damaged_shard(sharded, tmp_path):
+    """The resume reads each finished chunk's shard file back: whole shards are kept, a damaged one is
+    recomputed (its chunk alone), and the cube reads as before."""
+    import h5py
+    import numpy as np
+
+    path, chunks = sharded
+    shutil.copy(path, tmp_path / "x.h5")
+    shutil.copytree(path.parent / "shards", tmp_path / "shards")
+    cube, shard = tmp_path / "x.h5", tmp_path / "shards" / "chunk_0000001.h5"
+    res = aj.sweep(_spec(), cube, shards=tmp_path / "shards")
+    assert res.complete and res.recomputed_damaged == 0 and res.computed_cells == 0
+    before = shard.read_bytes()
+    with h5py.File(shard, "r") as f:
+        offset = f["E_elec_J"].id.get_offset() or f["E_elec_J"].id.get_chunk_info(0).byte_offset
+    raw = bytearray(before)
+    raw[offset + 8:offset + 24] = bytes(16)  # inside the stored chunk: its Fletcher-32 no longer matches
+    shard.write_bytes(bytes(raw))
+    res = aj.sweep(_spec(), cube, shards=tmp_path / "shards")
+    assert res.recomputed_damaged == 1 and 0 < res.computed_cells < res.cells and res.complete
+    with h5py.File(shard, "r") as f, h5py.File(path.parent / "shards" / shard.name, "r") as g:
+        for k in g:
+            np.testing.assert_array_equal(f[k][()], g[k][()])
