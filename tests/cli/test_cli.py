@@ -240,18 +240,6 @@ def test_report_cli(pea_cube, infeasible_cube, run_cli, tmp_path):
     assert run_cli("report", pea_cube, "-o", tmp_path / "file").one_line_error("-o: ", "not a directory")
 
 
-def test_reproduce_markdown_is_the_validation_page(run_cli, tmp_path):
-    """`ankle-jax reproduce --markdown` prints exactly the table of docs/validation.md."""
-    r = run_cli("reproduce", "--markdown", "--json", tmp_path / "t.json")
-    assert r.exit_code == 0, r.output
-    assert any(ln.startswith("reproduce: Table II") and "done in" in ln for ln in r.lines), r.output
-    table = [ln for ln in r.output.splitlines() if ln.startswith("|")]
-    page = (ROOT / "docs" / "validation.md").read_text().splitlines()
-    start = page.index(table[0])
-    assert page[start:start + len(table)] == table
-    assert len(json.loads((tmp_path / "t.json").read_text())["rows"]) == len(table) - 2
-
-
 # --- sizes, units and names at the boundary ---------------------------------------------------
 
 HUGE = """

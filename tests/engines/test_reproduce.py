@@ -1,14 +1,43 @@
-"""Table II reproduced within the acceptance tolerances of the validation page (docs/validation.md)."""
+"""Table II reproduced within the acceptance tolerances of the validation page (docs/validation.md),
+and `ankle-jax reproduce --markdown` printing exactly that page's table (one computation for both)."""
+
+import json
+from pathlib import Path
 
 import pytest
+from click.testing import CliRunner
 
-import ankle_jax as aj
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
-def rows(gait, catalog):
-    _, table = aj.reproduce_table2(catalog, gait)
-    return {(x["topology"], x["criterion"], x["quantity"]): x for x in table}
+def cli_run(tmp_path_factory):
+    """`ankle-jax reproduce --markdown --json` once: (its output, its JSON rows)."""
+    from ankle_jax.cli import main
+
+    out = tmp_path_factory.mktemp("reproduce") / "t.json"
+    r = CliRunner().invoke(main, ["reproduce", "--markdown", "--json", str(out)])
+    assert r.exit_code == 0, r.output
+    return r.output, json.loads(out.read_text())["rows"]
+
+
+@pytest.fixture(scope="module")
+def rows(cli_run):
+    inf = lambda v: float("inf") if v is None else v  # noqa: E731  (the JSON's rigid k_s)
+    return {(x["topology"], x["criterion"], x["quantity"]): {**x, "value": inf(x["value"]), "paper": inf(x["paper"])}
+            for x in cli_run[1]}
+
+
+def test_markdown_is_the_validation_page(cli_run):
+    """`ankle-jax reproduce --markdown` prints exactly the table of docs/validation.md."""
+    output, json_rows = cli_run
+    lines = [ln for ln in output.splitlines() if ln.strip()]
+    assert any(ln.startswith("reproduce: Table II") and "done in" in ln for ln in lines), output
+    table = [ln for ln in output.splitlines() if ln.startswith("|")]
+    page = (ROOT / "docs" / "validation.md").read_text().splitlines()
+    start = page.index(table[0])
+    assert page[start:start + len(table)] == table
+    assert len(json_rows) == len(table) - 2
 
 
 def rel(x):
