@@ -58,11 +58,12 @@ def _fmt(v):
 @flags(FLAGS)
 def refine_cmd(cube_path, top, objective, weights, nearly_feasible, slack, integer_n, gear_ratios, bounds_spec,
                rounds, steps, no_store, json_path):
-    """Refine the best cells of CUBE with gradients; results go into its 'refined' group (unless --no-store).
+    """Refine the best designs of CUBE (any kind of file); the feasible results go into its 'refined' group
+    (unless --no-store), which ``best`` lists.
 
     On a gait-set cube (``sweep --gait-set``): from the best cells feasible in every condition, the
     optimizer (--rounds, --steps) on the day's energy with every condition's constraints, then the
-    exact float64 pattern search, every condition rechecked (printed and --json only).
+    exact float64 pattern search, every condition rechecked.
     On a drive file (``drives SPEC -o``) over one gait: an exact float64 pattern search of the
     stage ratio and springs of the best --top drives by --objective (E_elec_J or
     actuator_mass_kg). Over a gait set: the day's energy, the optimizer (--rounds, --steps) then

@@ -43,7 +43,6 @@ MAX_CURVES = 300
 #: at most this many samples per stride curve (every k-th of the gait's samples; peaks stated exactly)
 CURVE_SAMPLES = 100
 _BLOCK_CELLS = 1 << 20
-_KINDS = ("cube", "set", "drives")
 
 
 @dataclasses.dataclass(frozen=True)
