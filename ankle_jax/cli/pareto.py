@@ -71,8 +71,8 @@ def pareto_cmd(cube_path, objectives, duplicates, limit, no_store, json_path):
     if count > limit:
         click.echo(f"  ... {count - limit} more (see --json or the file's 'pareto' group)")
     if json_path:
-        write_json(json_path, {"cube": str(cube_path), "kind": f.kind, "objectives": list(names),
-                               "senses": list(senses), "duplicates": duplicates, "designs": _rows(table)})
+        write_json(json_path, {"cube": str(cube_path), "objectives": list(names), "senses": list(senses),
+                               "duplicates": duplicates, "designs": _rows(table)})
 
 
 COMMANDS = (pareto_cmd,)
