@@ -164,6 +164,7 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
         out[key] = {**{k: jsonable(v) if isinstance(v, float) else v for k, v in row.items()},
                     **workflows.set_json(res, gs, regen=a.regen, battery_wh_per_kg=battery_wh_per_kg)}
     _echo_refined(a.refined, lambda r: f"{set_design_text(r)}  {r['objective']:.6g} J/day")
+    out["recommendation"] = a.recommendation
     if b.only is not None and out["only"]["feasible"] and b.day is not None:
         d = out["only"]["E_elec_weighted_J"] - out["day"]["E_elec_weighted_J"]
         click.echo(f"  designing for {b.condition} only costs {d:+.4g} J/day ({d / gaitset_mod.J_PER_WH:+.3g} Wh) "
@@ -171,6 +172,7 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
     elif b.only is not None and not out["only"]["feasible"]:
         click.echo(f"  the best design for {b.condition} only is NOT feasible on the day "
                    f"(binding {out['only']['binding_condition']}, {out['only']['binding_constraint']})")
+    click.echo(f"  Recommendation: {a.recommendation}")
     return out
 
 
@@ -219,6 +221,7 @@ def _best_drives(paths, given, json_path) -> None:
                 where = f" in {r['binding_condition']}" if "conditions" in r else ""
                 click.echo(f"  {i:<2d} {drive_design_text(r)}  {r['binding_constraint']} {r['worst_ratio']:.3g}x"
                            f"{where}  {drive_metrics_text(r)}")
+        click.echo(f"  Recommendation: {res.recommendation}")
     if json_path:
         write_json(json_path, {"drive_files": _json.jsonable([r.as_dict() for r in out])})
 

@@ -335,6 +335,7 @@ def _set_report(path, out: Path, condition: str | None) -> ReportFiles:
     conds = [{"condition": c.name, "weight": c.weight, "stride_time": c.gait.stride_time, "source": c.gait.source,
               "mass": c.gait.mass} for c in gs.conditions]
     body = f"""<h1>{html.escape(topology)} over the gait set {html.escape(gs.source)}</h1>
+<p class="recommendation"><strong>Recommendation:</strong> {html.escape(a.recommendation)}</p>
 <p>Set cube <code>{html.escape(Path(path).name)}</code>; {len(gs)} conditions, {sum(gs.weights):g} strides/day;
 objective: the day's electrical energy; a design is feasible iff feasible in every condition. Generated
 {_generated()}.</p>
@@ -361,14 +362,6 @@ def _design(r: dict) -> str:
     ks = "rigid" if math.isinf(r["k_s"]) else f"{r['k_s']:.4g} N·m/rad"
     return (f"{r['drive']} at stage ratio {r['stage_ratio']:.4g} (n = {r['n']:.4g}), k_s = {ks}, "
             f"k_p = {r['k_p']:.4g} N·m/rad, θ_eq = {r['theta_eq_deg']:+.3g}°")
-
-
-def _metrics(r: dict, many: bool) -> str:
-    if many:
-        return (f"{r['E_elec_weighted_J']:.5g} J per day ({r['E_elec_weighted_J'] / gaitset_mod.J_PER_WH:.4g} Wh), "
-                f"actuator {r['actuator_mass_kg']:.4g} kg, system {r['system_mass_kg']:.4g} kg, binding "
-                f"{r['binding_condition']} ({r['binding_constraint']})")
-    return f"{r['E_elec_J']:.5g} J per stride, actuator {r['actuator_mass_kg']:.4g} kg"
 
 
 def _row(r: dict, many: bool, **extra) -> dict:
@@ -498,14 +491,9 @@ def _drive_report(path, out: Path, *, objectives: str | None, top: int) -> Repor
     over = f"over the gait set {rc.swept['gait_set']} ({len(rc.conditions)} conditions)" if rc.many else \
         f"over one gait ({rc.swept['gait']})"
     parts = ["<h1>ankle-jax drive report</h1>"]
-    if rc.best is not None:
-        a = rc.best.answers
-        text = f"Lowest energy{' for the day' if rc.many else ''}: {_design(a['lowest_energy'])}: " \
-               f"{_metrics(a['lowest_energy'], rc.many)}."
-        if a.get("lightest") is not None:
-            text += f" Lightest feasible{' all day' if rc.many else ''}: {_design(a['lightest'])}: " \
-                    f"{_metrics(a['lightest'], rc.many)}."
-        parts.append(f'<p class="recommendation"><strong>Recommendation:</strong> {html.escape(text)}</p>')
+    if rc.best is not None:  # best's own paragraph, as `ankle-jax best` prints it
+        parts.append(f'<p class="recommendation"><strong>Recommendation:</strong> '
+                     f'{html.escape(rc.best.recommendation)}</p>')
     else:
         parts.append('<p class="recommendation"><strong>Recommendation:</strong> none: no design is feasible'
                      f'{" in every condition" if rc.many else ""}; the least overloaded designs are listed below.</p>')

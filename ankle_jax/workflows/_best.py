@@ -187,7 +187,8 @@ def axis_edges(axes: dict, row: dict) -> list[str]:
     return edges
 
 
-_TOPOLOGY = {"sea": "SEA", "pea": "PEA", "sea_ups": "SEA+UPS", "rigid": "rigid"}
+#: How a topology is named in the answers' text.
+TOPOLOGY_NAMES = {"sea": "SEA", "pea": "PEA", "sea_ups": "SEA+UPS", "rigid": "rigid"}
 
 
 def design_text(row: dict) -> str:
@@ -255,7 +256,7 @@ def recommend(results: list["BestDesigns"]) -> str:
         text = "No feasible design: no motor meets every limit anywhere on the grid."
         if close:
             res, r = min(close, key=lambda x: x[1]["worst_ratio"])
-            text += (f" The least overloaded is {_TOPOLOGY.get(res.topology, res.topology)} with {r['motor']} "
+            text += (f" The least overloaded is {TOPOLOGY_NAMES.get(res.topology, res.topology)} with {r['motor']} "
                      f"({design_text(r)}): its {r['binding_constraint']} is {r['worst_ratio']:.3g}x its limit.")
         return text
     objs = {res.objective for res, _, _ in cands}
@@ -263,7 +264,7 @@ def recommend(results: list["BestDesigns"]) -> str:
     unit = quantities.get(obj).unit
 
     def where(res, m, r):
-        return f"{_TOPOLOGY.get(res.topology, res.topology)} with {m} ({design_text(r)})"
+        return f"{TOPOLOGY_NAMES.get(res.topology, res.topology)} with {m} ({design_text(r)})"
 
     best = min(cands, key=lambda x: x[2][obj])
     power = {m: p for res in results for m, p in res.motor_power_W.items()}

@@ -255,8 +255,54 @@ class DriveBest:
     closest_note: str = ""  # which designs ``closest`` was chosen from
     refined: list = dataclasses.field(default_factory=list)  # the file's 'refined' group (``refine``), as rows
 
+    @property
+    def recommendation(self) -> str:
+        """One paragraph from the float64 answers: the lowest-energy drive, the lightest feasible one (and
+        over a day the least system mass), or where nothing is feasible the least overloaded design."""
+        rows = [*self.rows, *self.closest]
+        day = bool(rows) and "E_elec_weighted_J" in rows[0]  # a file over a gait set
+        if not self.answers or self.answers.get("lowest_energy") is None:
+            if not self.closest:
+                return "No feasible design stored."
+            r = self.closest[0]
+            where = f" in {r['binding_condition']}" if day else ""
+            return (f"No feasible design{' in every condition' if day else ''}: the least overloaded is "
+                    f"{_recommended(r)}, its {r['binding_constraint']} {r['worst_ratio']:.3g}x its limit{where}.")
+        low = self.answers["lowest_energy"]
+        text = f"Lowest energy{' for the day' if day else ''}: {_recommended(low)}, {_amounts(low, day)}."
+        names = [("lightest", f"Lightest feasible{' all day' if day else ''}"),
+                 ("least_system_mass", "Least system mass (actuator + the day's battery)")]
+        if self.max_energy_J is not None:
+            names.insert(1, ("lightest_under", f"Lightest under {self.max_energy_J:g} J per {'day' if day else 'stride'}"))
+        said = [("lowest-energy design", low)]
+        for key, name in names:
+            r = self.answers.get(key)
+            if r is None:
+                continue
+            same = next((who for who, x in said if all(r[k] == x[k] for k in
+                                                       ("drive", "stage_ratio", "k_s", "k_p", "theta_eq_deg"))), None)
+            text += f" {name}: the {same}." if same else f" {name}: {_recommended(r)}, {_amounts(r, day)}."
+            said.append((f"{name[0].lower()}{name[1:].split(' (')[0]}", r))
+        return text
+
     def as_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        return {**dataclasses.asdict(self), "recommendation": self.recommendation}
+
+
+def _recommended(r: dict) -> str:
+    """'DRIVE at stage ratio 9.75 (n=..., k_s=..., ...)' of a drive row (a paper motor: n alone)."""
+    from ankle_jax.workflows._best import design_text
+
+    where = "" if r.get("gearbox") == "" else f" at stage ratio {r['stage_ratio']:.4g}"
+    return f"{r['drive']}{where} ({design_text(r)})"
+
+
+def _amounts(r: dict, day: bool) -> str:
+    """A drive row's energy and masses (the day's: Wh per day, the actuator and with the battery)."""
+    if day:
+        return (f"{r['E_elec_weighted_J'] / gaitset_mod.J_PER_WH:.4g} Wh per day, actuator {r['actuator_mass_kg']:.3g} "
+                f"kg, system {r['system_mass_kg']:.3g} kg; binding {r['binding_condition']} ({r['binding_constraint']})")
+    return f"{r['E_elec_J']:.4g} J per stride, actuator {r['actuator_mass_kg']:.3g} kg"
 
 
 def _check_by(by: str, field: str = "by") -> None:

@@ -33,6 +33,7 @@ import numpy as np
 from ankle_jax import quantities
 from ankle_jax.errors import InputError
 from ankle_jax.physics import model
+from ankle_jax.workflows._best import TOPOLOGY_NAMES
 
 #: at most this many points drawn (the front, the recommendation and the included designs first)
 MAX_POINTS = 20_000
@@ -386,15 +387,14 @@ def _plain(path, objectives, include, max_points) -> ExplorationTable:
         row = {a: columns[a][i] if a in columns else model.ABSENT[a] for a in ("n", "k_s", "k_p", "theta_eq_deg")}
         commands.append(_command([*_design_flags(topology, row), "--motor", columns["motor"][i], *base]))
     motors_all = ", ".join(catalog.names)
-    summary = (f"{_TOPO.get(topology, topology)} cube, motors {motors_all}, {cells:,} designs, "
+    summary = (f"{TOPOLOGY_NAMES.get(topology, topology)} cube, motors {motors_all}, {cells:,} designs, "
                f"{feasible_count:,} feasible; gait {meta['gait']['source']} ({meta['gait']['mass']:g} kg).")
-    return ExplorationTable(str(path), "cube", f"{os.path.basename(str(path))}: {_TOPO.get(topology, topology)}",
+    return ExplorationTable(str(path), "cube", f"{os.path.basename(str(path))}: {TOPOLOGY_NAMES.get(topology, topology)}",
                             summary, axes, ("motor", "binding_limit"), metrics,
                             {n: quantity_info(n) for n in (*axes, "motor", "binding_limit", *metrics)}, columns, ids,
                             nd, front, rec_row, recommendation, feasible, cells, feasible_count, rule, curves, commands)
 
 
-_TOPO = {"sea": "SEA", "pea": "PEA", "sea_ups": "SEA+UPS", "rigid": "rigid"}
 
 
 def _nondominated(columns, front) -> np.ndarray:
@@ -455,8 +455,7 @@ def _motor_flags(meta) -> list[str]:
 def _set(path, objectives, include, max_points) -> ExplorationTable:
     """A gait-set cube: per-condition metrics and the day's aggregates."""
     from ankle_jax.store import dataset as store
-    from ankle_jax.workflows._best import design_text
-    from ankle_jax.workflows._gaitset import SET_DEFAULT_OBJECTIVES, best_for_set, set_objective
+    from ankle_jax.workflows._gaitset import SET_DEFAULT_OBJECTIVES, best_for_set, set_objective, set_recommendation
 
     ds = store.open_dataset(path)
     metrics = ("E_elec_weighted_J", "E_elec_noregen_weighted_J",
@@ -480,7 +479,7 @@ def _set(path, objectives, include, max_points) -> ExplorationTable:
         rec = best.day
         rec_index = _flat_of(ds, rec, dims) if rec else None
         pool = np.flatnonzero(feas)
-        recommendation = _set_text(best, ds.attrs["topology"], design_text)
+        recommendation = set_recommendation(best, ds.attrs["topology"])
     else:
         pool = _least_overloaded(worst)
         kept_ids = pool
@@ -522,10 +521,10 @@ def _set(path, objectives, include, max_points) -> ExplorationTable:
     for i in range(len(ids)):
         row = {a: columns[a][i] if a in columns else model.ABSENT[a] for a in ("n", "k_s", "k_p", "theta_eq_deg")}
         commands.append(_command([*_design_flags(topology, row), "--motor", columns["motor"][i], *base]))
-    summary = (f"{_TOPO.get(topology, topology)} gait-set cube over {len(conditions)} conditions "
+    summary = (f"{TOPOLOGY_NAMES.get(topology, topology)} gait-set cube over {len(conditions)} conditions "
                f"({', '.join(conditions)}), motors {', '.join(ds['motor'].values.astype(str))}, {cells:,} designs, "
                f"{int(feas.sum()):,} feasible in every condition.")
-    return ExplorationTable(str(path), "set", f"{os.path.basename(str(path))}: {_TOPO.get(topology, topology)}, "
+    return ExplorationTable(str(path), "set", f"{os.path.basename(str(path))}: {TOPOLOGY_NAMES.get(topology, topology)}, "
                             f"gait set {set_src}", summary, axes, ("motor", "binding_condition"), metrics,
                             {n: quantity_info(n) for n in (*axes, "motor", "binding_condition", *metrics)},
                             columns, ids, nd, front, rec_row, recommendation, feasible, cells, int(feas.sum()), rule,
@@ -539,21 +538,6 @@ def _flat_of(ds, row, dims) -> int:
         idx.append(int(np.flatnonzero(vals.astype(str) == row[d])[0]) if d == "motor"
                    else int(np.argmin(np.abs(vals.astype(np.float64) - row[d]))))
     return int(np.ravel_multi_index(idx, ds["E_elec_weighted_J"].shape))
-
-
-def _set_text(best, topology, design_text) -> str:
-    day, only = best.day, best.only
-    if day is None:
-        return "No design is feasible in every condition."
-    row = {"k_s": math.inf, "k_p": 0.0, "theta_eq_deg": 0.0, **day}
-    text = (f"Lowest energy for the day: {_TOPO.get(topology, topology)} with {day['motor']} ({design_text(row)}), "
-            f"{day['E_elec_weighted_Wh']:.4g} Wh per day; binding condition {day['binding_condition']}.")
-    if best.extra_J_per_day is not None:
-        text += (f" The best design for {best.condition} only costs {best.extra_J_per_day / 3600:+.3g} Wh per day "
-                 "more.")
-    elif only is not None:
-        text += f" The best design for {best.condition} only is not feasible all day."
-    return text
 
 
 #: the day's aggregates a table of a drive file over a gait set shows (registry names)

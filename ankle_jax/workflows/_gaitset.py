@@ -13,6 +13,7 @@ condition only, with what the latter costs on the day.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from pathlib import Path
 from typing import NamedTuple
@@ -271,11 +272,38 @@ class SetAnswers(NamedTuple):
     dataset: object
     refined: tuple | list = ()  # the cube's 'refined' group (``refine``), as rows
 
+    @property
+    def recommendation(self) -> str:
+        """One paragraph: ``set_recommendation`` of the answer."""
+        return set_recommendation(self.best, self.topology)
+
     def rows(self) -> list[tuple[str, dict | None]]:
         """(key, row) in the order they are shown: the day's best, the least overloaded where nothing
         is feasible all day, the best for one condition only."""
         b = self.best
         return [("day", b.day), *([("closest", b.closest)] if b.closest is not None else []), ("only", b.only)]
+
+
+def set_recommendation(best: SetBest, topology: str) -> str:
+    """One paragraph from a set cube's best rows: the lowest energy for the day (Wh per day, binding condition)
+    and what designing for ``best.condition`` only costs on the day, or the least overloaded design."""
+    from ankle_jax.workflows._best import TOPOLOGY_NAMES, design_text
+
+    day, only, name = best.day, best.only, TOPOLOGY_NAMES.get(topology, topology)
+    if day is None:
+        c = best.closest
+        return ("No design is feasible in every condition." if c is None else
+                f"No design is feasible in every condition: the least overloaded is {name} with {c['motor']} "
+                f"({design_text({'k_s': math.inf, 'k_p': 0.0, 'theta_eq_deg': 0.0, **c})}), its largest constraint "
+                f"ratio {c['worst_ratio']:.3g}x its limit.")
+    row = {"k_s": math.inf, "k_p": 0.0, "theta_eq_deg": 0.0, **day}
+    text = (f"Lowest energy for the day: {name} with {day['motor']} ({design_text(row)}), "
+            f"{day['E_elec_weighted_Wh']:.4g} Wh per day; binding condition {day['binding_condition']}.")
+    if best.extra_J_per_day is not None:
+        text += f" The best design for {best.condition} only costs {best.extra_J_per_day / 3600:+.3g} Wh per day more."
+    elif only is not None:
+        text += f" The best design for {best.condition} only is not feasible all day."
+    return text
 
 
 def set_answers(path, condition: str | None = None) -> SetAnswers:

@@ -117,6 +117,9 @@ def test_sweep_and_best_on_a_gait_set(run_cli, tmp_path):
     r = run_cli("best", out, "--json", js)
     assert r.exit_code == 0, r.output
     assert "best for the day" in r.output and "best for nat only" in r.output
+    doc_rec = json.loads(js.read_text())["set_cubes"][0]["recommendation"]
+    assert f"Recommendation: {doc_rec}" in r.output
+    assert doc_rec.startswith("Lowest energy for the day: ") or doc_rec.startswith("No design is feasible")
     doc = json.loads(js.read_text())["set_cubes"][0]
     assert doc["condition"] == "nat" and (doc["day"] is None or doc["day"]["feasible"] is True)
     pj = tmp_path / "p.json"

@@ -93,7 +93,8 @@ def test_one_gait_page_holds_the_sweep_the_answers_the_front_and_the_curves(file
         a = best.answers[key]
         assert rows[label][1:4] == [a["drive"], _fmt(a["stage_ratio"]), _fmt(a["n"])]
         assert _fmt(a["E_elec_J"]) in rows[label] and _fmt(a["actuator_mass_kg"]) in rows[label]
-    assert f"{best.answers['lowest_energy']['E_elec_J']:.5g} J per stride" in page  # the recommendation
+    assert f"Recommendation:</strong> {best.recommendation}" in page  # best's own paragraph
+    assert f"{best.answers['lowest_energy']['E_elec_J']:.4g} J per stride" in best.recommendation
     front = workflows.drive_pareto(path)
     got = _rows(page, "front")
     assert len(got) == len(front["designs"]) > 0

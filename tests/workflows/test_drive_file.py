@@ -101,6 +101,9 @@ def test_best_per_drive_is_the_brute_force(drive_file, by, cap):
     assert [(r["drive"], r["stage_ratio"]) for r in res.rows] == [(w[1], w[2]) for w in want]
     np.testing.assert_allclose([r[by] for r in res.rows], [w[0] for w in want], rtol=1e-12)
     assert all(r["feasible"] == 1.0 for r in res.rows)
+    low = res.answers["lowest_energy"]  # one paragraph from the float64 answers, as best prints it
+    assert res.recommendation.startswith(f"Lowest energy: {low['drive']} at stage ratio {low['stage_ratio']:.4g}")
+    assert f"{low['E_elec_J']:.4g} J per stride" in res.recommendation
     lightest = min(zip(c["actuator_mass_kg"][ok], c["E_elec_J"][ok]))
     key = "lightest_under" if cap is not None else "lightest"
     assert res.answers[key]["actuator_mass_kg"] == pytest.approx(lightest[0], rel=1e-12)
