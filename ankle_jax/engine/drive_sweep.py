@@ -315,6 +315,26 @@ def estimate(n_drives: int, n_stage: int, n_configs: int, samples: int, chunk: i
     return Estimate(cells, n_drives * n_stage, -(-n_drives // chunk), raw, raw, memory, cells * 1e-8)
 
 
+#: Seconds of a drive sweep on 2 CPU cores, measured from 12 designs to 6.7e9, and 3e8 designs x 7
+#: conditions (within about ±15 %, a 1 kg-motor day +2 %, ``benchmarks/README.md``): compilation; the
+#: configuration terms (per configuration and sample of every condition, float64); then the larger of
+#: the designs' cost (per design and condition: the argmin's, or keeping fronts) and the chunks' (per
+#: chunk, and per chunk and stage ratio: the peaks' candidates, the float64 re-evaluation of the optima).
+COMPILE_SECONDS = 4.0
+SECONDS_PER_CONFIG_SAMPLE = 3.8e-6
+SECONDS_PER_DESIGN = {"argmin": 5e-8, "front": 1e-7}
+SECONDS_PER_CHUNK = 0.015
+SECONDS_PER_CHUNK_STAGE = 0.0045
+
+
+def sweep_seconds(n_drives: int, n_stage: int, n_configs: int, samples: int, conditions: int = 1, chunk: int = 64,
+                  keep: str = "argmin") -> float:
+    """The estimated seconds of a drive sweep on 2 CPU cores (``samples``: summed over the conditions)."""
+    designs = n_drives * n_stage * n_configs * conditions * SECONDS_PER_DESIGN[keep]
+    chunks = -(-n_drives // chunk) * (SECONDS_PER_CHUNK + SECONDS_PER_CHUNK_STAGE * n_stage)
+    return COMPILE_SECONDS + n_configs * samples * SECONDS_PER_CONFIG_SAMPLE + max(designs, chunks)
+
+
 @dataclasses.dataclass
 class DrivePlan:
     """What every block of a drive sweep needs, built once per process (``drive_plan``): the

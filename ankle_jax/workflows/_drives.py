@@ -122,8 +122,8 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
     F = front_size if keep == "front" else 0
     n_samples = sum(int(g.samples) for g in gaits.values())
     est = drive_sweep.estimate(D, S * max(F, 1) * len(gaits), C, n_samples, chunk)
-    # time: measured rates on 2 cores, ~5e-8 s per design and condition for the argmin, ~1e-7 s keeping fronts
-    est = dataclasses.replace(est, cells=D * S * C * len(gaits), seconds=D * S * C * len(gaits) * (1e-7 if F else 5e-8))
+    est = dataclasses.replace(est, cells=D * S * C * len(gaits),
+                              seconds=drive_sweep.sweep_seconds(D, S, C, n_samples, len(gaits), chunk, keep))
     grid.check_estimate(est, path, force=force)
     paper = isinstance(catalog, catalog_mod.Catalog)
     if paper:  # the motors' TOML tables: the file rebuilds each ideal-gearbox drive from them
