@@ -145,7 +145,7 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
     b, gs = a.best, a.gait_set
     click.echo(f"{path}: {a.topology}, gait set {gs.source} ({len(gs)} conditions, "
                f"{sum(gs.weights):g} strides/day), objective {a.objective} (float64 rechecked)")
-    out = {"path": str(path), "topology": a.topology, "condition": b.condition}
+    out = a.as_dict(battery_wh_per_kg)
     labels = {"day": "best for the day", "only": f"best for {b.condition} only",
               "closest": f"least overloaded on the day (largest ratio {b.closest['worst_ratio']:.3g})"
               if b.closest is not None else ""}
@@ -153,7 +153,6 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
         if row is None:
             click.echo(f"  {labels[key]}: no design in the cube is feasible "
                        f"{'in every condition' if key == 'day' else 'in ' + b.condition}")
-            out[key] = None
             continue
         res = a.results[key]
         e = res.E_elec_weighted_J if a.regen else res.E_elec_noregen_weighted_J
@@ -161,10 +160,7 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
                    f"Wh/day, battery {1000 * res.battery_mass_kg(battery_wh_per_kg, regen=a.regen):.4g} g; "
                    f"feasible in every condition: {'yes' if res.feasible else 'NO'} (binding {res.binding_condition})")
         click.echo(res.format_table())
-        out[key] = {**{k: jsonable(v) if isinstance(v, float) else v for k, v in row.items()},
-                    **workflows.set_json(res, gs, regen=a.regen, battery_wh_per_kg=battery_wh_per_kg)}
     _echo_refined(a.refined, lambda r: f"{set_design_text(r)}  {r['objective']:.6g} J/day")
-    out["recommendation"] = a.recommendation
     if b.only is not None and out["only"]["feasible"] and b.day is not None:
         d = out["only"]["E_elec_weighted_J"] - out["day"]["E_elec_weighted_J"]
         click.echo(f"  designing for {b.condition} only costs {d:+.4g} J/day ({d / gaitset_mod.J_PER_WH:+.3g} Wh) "

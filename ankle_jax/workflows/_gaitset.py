@@ -27,6 +27,7 @@ from ankle_jax.engine import grid
 from ankle_jax import quantities
 from ankle_jax._precision import in_float64
 from ankle_jax.errors import InputError
+from ankle_jax.physics import gaitset as gaitset_mod
 from ankle_jax.physics.gaitset import GaitSet
 
 
@@ -276,6 +277,18 @@ class SetAnswers(NamedTuple):
     def recommendation(self) -> str:
         """One paragraph: ``set_recommendation`` of the answer."""
         return set_recommendation(self.best, self.topology)
+
+    def as_dict(self, battery_wh_per_kg: float = gaitset_mod.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG) -> dict:
+        """The answer as ``best --json`` writes it: each row (None where none qualifies) with its float64
+        recheck in every condition (``set_json``), the refined designs and the recommendation."""
+        from ankle_jax._json import json_number
+
+        out = {"path": self.path, "topology": self.topology, "condition": self.best.condition}
+        for key, row in self.rows():
+            out[key] = None if row is None else {
+                **{k: json_number(v) if isinstance(v, float) else v for k, v in row.items()},
+                **set_json(self.results[key], self.gait_set, regen=self.regen, battery_wh_per_kg=battery_wh_per_kg)}
+        return out | {"refined": list(self.refined), "recommendation": self.recommendation}
 
     def rows(self) -> list[tuple[str, dict | None]]:
         """(key, row) in the order they are shown: the day's best, the least overloaded where nothing
