@@ -121,6 +121,9 @@ def test_sweep_and_best_on_a_gait_set(run_cli, tmp_path):
     assert f"Recommendation: {doc_rec}" in r.output
     assert doc_rec.startswith("Lowest energy for the day: ") or doc_rec.startswith("No design is feasible")
     doc = json.loads(js.read_text())["set_cubes"][0]
+    import ankle_jax as aj
+
+    assert json.loads(json.dumps(aj.best(out).as_dict())) == doc  # the API's answer is the command's document
     assert doc["condition"] == "nat" and (doc["day"] is None or doc["day"]["feasible"] is True)
     pj = tmp_path / "p.json"
     r = run_cli("pareto", out, "--json", pj)  # day's energy against the worst condition's peak power
