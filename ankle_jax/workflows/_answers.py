@@ -30,7 +30,7 @@ import numpy as np
 
 from ankle_jax._version import __version__
 from ankle_jax.engine import pareto as pareto_mod
-from ankle_jax.errors import InputError
+from ankle_jax.errors import InputError, check_count
 from ankle_jax.store import cube as cube_mod
 from ankle_jax.store import dataset
 from ankle_jax.workflows._best import best_designs
@@ -143,21 +143,21 @@ def refine(path, *, top: int | None = None, objective=None, nearly_feasible: boo
     """Refine the best designs of any file; see the table in the module docstring for what comes back.
 
     ``top`` (default 8): starting cells per motor, or drives. A plain cube (``refine_cube``): each
-    motor's best cells, optax then the
-    exact check, the feasible results stored as its ``refined`` group; ``objective`` a metric or
-    weights, ``nearly_feasible``/``slack``, ``integer_n``/``gear_ratios``, ``bounds``, ``options``
+    motor's best cells, optax then the exact check; ``objective`` a metric or weights,
+    ``nearly_feasible``/``slack``, ``integer_n``/``gear_ratios``, ``bounds``, ``options``
     (``RefineOptions``). A set cube (``refine_set``): each motor's best cells feasible in every
-    condition, for the day's energy with every condition's limits (optax, then
-    the exact pattern search); ``bounds``, ``options``. A drive file (``refine_drives``): the
-    best drives' stage ratio and springs, each drive fixed; ``objective``
-    (``DRIVE_BY``), ``bounds``, ``options`` over a day, ``max_energy`` (a cap on E_elec, J per
-    stride; default the sweep's own). ``iterations``: steps of the exact pattern search (set cubes,
-    default 60; drive files, default 80). Set cubes and drive files are not written:
-    the feasible refined designs go into the file's ``refined`` group too (unless ``store=False``;
-    ``best`` lists them), the file checked writable before the work.
+    condition, for the day's energy with every condition's limits (optax, then the exact pattern
+    search); ``bounds``, ``options``. A drive file (``refine_drives``): the best drives' stage ratio
+    and springs, each drive fixed; ``objective`` (``DRIVE_BY``), ``bounds``, ``options`` over a day,
+    ``max_energy`` (a cap on E_elec, J per stride; default the sweep's own). ``iterations``: steps of
+    the exact pattern search (set cubes, default 60; drive files, default 80). On every kind the
+    feasible refined designs go into the file's ``refined`` group (``best`` lists them) unless
+    ``store=False``; the file is checked writable before the work.
     """
     from ankle_jax.engine import refinement as rf
 
+    if top is not None:
+        check_count("top", top)
     k = kind_of(path)
     if isinstance(bounds, str):
         bounds = rf.Bounds.parse(bounds)
