@@ -312,9 +312,12 @@ def _set_report(path, out: Path, condition: str | None) -> ReportFiles:
             + _robustness_html(res))
     if b.day is not None and b.only is not None:
         only = a.results["only"]
-        sections.append(f"<p>Designing for {html.escape(b.condition)} only costs "
-                        f"{only.E_elec_weighted_J - a.results['day'].E_elec_weighted_J:+.4g} J/day on the day"
-                        f"{'' if only.feasible else ' and is not feasible in every condition'}.</p>")
+        d = only.E_elec_weighted_J - a.results["day"].E_elec_weighted_J
+        sections.append(f"<p>Designing for {html.escape(b.condition)} only costs {d:+.4g} J/day on the day.</p>"
+                        if only.feasible else
+                        f"<p>The best design for {html.escape(b.condition)} only is not feasible in every "
+                        f"condition (binding {html.escape(only.binding_condition)}), whatever it saves "
+                        f"({d:+.4g} J/day).</p>")
     ds = a.dataset
     front = workflows.set_pareto_front(ds) if ds["feasible_all"].values.any() else []
     if front:

@@ -180,6 +180,8 @@ def test_sweep_and_best_on_a_gait_set(run_cli, tmp_path):
     assert r.exit_code == 0, r.output
     page = (tmp_path / "rep" / "index.html").read_text()
     assert "Best for the day" in page and "binding.png" in page and (tmp_path / "rep" / "conditions.png").exists()
+    # the one-condition design: its cost on the day where it is feasible all day, else that it is not
+    assert ("only costs" in page) != ("only is not feasible in every condition (binding" in page)
     # the reports' one page: conditions with body mass, registry headers, figures with their PDF
     assert "Conditions of the day" in page and "body mass<br>[kg]" in page and 'href="binding.pdf"' in page
     assert "peak electrical power, worst condition<br>[W]" in page and "P_elec_peak_W_worst" not in page
