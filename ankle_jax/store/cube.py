@@ -996,11 +996,13 @@ def _group_file(path, mode: str = "r"):
     """The open h5py file of any ankle-jax file (plain cube, set cube, drive file) for its extra groups."""
     if mode == "r":
         try:
-            with _hdf5.h5open(path) as f:
-                two = f.attrs.get("ankle_jax_cube") == FORMAT2
-        except OSError:
-            two = False
-        return _hdf5.h5open(path) if two else Cube(path)._f
+            f = _hdf5.h5open(path)
+        except OSError:  # the plain reader names what is wrong
+            return Cube(path)._f
+        if f.attrs.get("ankle_jax_cube") == FORMAT2:
+            return f
+        f.close()
+        return Cube(path)._f  # a plain cube, checked as its reader checks it
     try:
         return _hdf5.h5write(path)
     except OSError as e:

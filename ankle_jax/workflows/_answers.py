@@ -31,13 +31,14 @@ import numpy as np
 from ankle_jax._version import __version__
 from ankle_jax.engine import pareto as pareto_mod
 from ankle_jax.errors import InputError, check_count
+from ankle_jax.physics import model
 from ankle_jax.store import cube as cube_mod
 from ankle_jax.store import dataset
-from ankle_jax.workflows._best import best_designs
+from ankle_jax.workflows._best import best_designs, refined_rows
 from ankle_jax.workflows._drives import DRIVE_BY, drive_best, drive_pareto, refine_drives
 from ankle_jax.workflows._gaitset import SET_DEFAULT_OBJECTIVES, refine_set, set_answers, set_objective, set_pareto_front
 from ankle_jax.workflows._pareto import DEFAULT_OBJECTIVES, ParetoFront, pareto_front, stored_front
-from ankle_jax.workflows._refine import NotStoredError, refine_cube
+from ankle_jax.workflows._refine import NotStoredError, check_storable, refine_cube
 
 #: What each kind is called in a refusal (None: not a file of a sweep; its reader says what is wrong).
 _WHAT = {"plain": "a plain cube", "set": "a gait-set cube", "drive": "a drive file",
@@ -128,13 +129,14 @@ def pareto(path, objectives=None, *, duplicates: str = "first", store: bool = Tr
 def front_values(path, objectives=None) -> tuple[tuple[str, ...], tuple[str, ...], np.ndarray]:
     """(names, senses, values (m, k) float64) of any file's exact front: ``pareto``'s, not stored (a plain
     cube's stored front where it holds these objectives and senses)."""
+    table = None
     if kind_of(path) in ("plain", None):
         names, senses = pareto_mod.parse_objectives(objectives or ",".join(DEFAULT_OBJECTIVES))
         table = stored_front(path, names, senses)
-        if table is not None:
-            return names, senses, np.stack([np.asarray(table[o], dtype=np.float64) for o in names], axis=1)
-    f = pareto(path, objectives, store=False)
-    return f.objectives, f.senses, np.stack([np.asarray(f.table[o], dtype=np.float64) for o in f.objectives], axis=1)
+    if table is None:
+        f = pareto(path, objectives, store=False)
+        names, senses, table = f.objectives, f.senses, f.table
+    return names, senses, np.stack([np.asarray(table[o], dtype=np.float64) for o in names], axis=1)
 
 
 def refine(path, *, top: int | None = None, objective=None, nearly_feasible: bool = False, slack: float | None = None,
@@ -175,7 +177,7 @@ def refine(path, *, top: int | None = None, objective=None, nearly_feasible: boo
         _refuse(path, k, "each drive is fixed and only its stage ratio and springs move, for one objective",
                 **grid_only)
     if store:
-        _check_storable(path)
+        check_storable(path)
     t0 = time.perf_counter()
     if k == "set":
         import json
@@ -201,19 +203,10 @@ def refine(path, *, top: int | None = None, objective=None, nearly_feasible: boo
     return rows
 
 
-def _check_storable(path) -> None:
-    """Before the work: the file can take a 'refined' group now (writable, no sweep's lock)."""
-    try:
-        cube_mod.check_writable(path)
-    except InputError as e:
-        raise InputError("cube", f"{e.message}: the refined designs could not be stored "
-                                 "(refine with store=False to only compute them)") from None
-
-
 def _set_refined(rows) -> tuple[dict, dict]:
     """A set cube's 'refined' group: the designs feasible in every condition, the day's energy (J/day)."""
     ok = [r for r in rows if r.result.feasible]
-    design = [{"k_s": np.inf, "k_p": 0.0, "theta_eq_deg": 0.0, **r.start, **r.design} for r in ok]
+    design = [{**model.ABSENT, **r.start, **r.design} for r in ok]
     arrays = {"motor": np.asarray([r.motor for r in ok], dtype=np.str_),
               **{a: np.asarray([d[a] for d in design], np.float64) for a in ("n", "k_s", "k_p", "theta_eq_deg")},
               "objective": np.asarray([r.result.E_elec_weighted_J for r in ok], np.float64),
@@ -237,13 +230,3 @@ def _drive_refined(rows, objective: str) -> tuple[dict, dict]:
                "evaluations": np.asarray([r["evaluations"] for r in ok], np.int64)}
     name = rows[0]["objective"] if rows else objective
     return arrays, {"objective": name, "starts": len(rows), "reported": len(ok)}
-
-
-def refined_rows(path) -> tuple[list[dict], dict | None]:
-    """The rows and attributes of a file's 'refined' group (``refine``'s stored designs), or ([], None)."""
-    got = cube_mod.read_group(path, "refined")
-    if got is None:
-        return [], None
-    arrays, attrs = got
-    count = len(next(iter(arrays.values()))) if arrays else 0
-    return [{k: v[i].item() for k, v in arrays.items() if np.ndim(v) == 1} for i in range(count)], attrs

@@ -294,6 +294,17 @@ def recommend(results: list["BestDesigns"]) -> str:
     return " ".join(text)
 
 
+def refined_rows(path) -> tuple[list[dict], dict | None]:
+    """The rows (one value per 1-D column) and attributes of any file's 'refined' group (``refine``'s stored
+    designs), or ([], None)."""
+    got = cube.read_group(path, "refined")
+    if got is None:
+        return [], None
+    arrays, attrs = got
+    count = len(next(iter(arrays.values()))) if arrays else 0
+    return [{k: v[i].item() for k, v in arrays.items() if np.ndim(v) == 1} for i in range(count)], attrs
+
+
 @in_float64
 def best_designs(path: str | os.PathLike, top: int = 5) -> BestDesigns:
     """The ``top`` best feasible designs of each motor of a cube, re-scored in float64.
@@ -326,19 +337,12 @@ def best_designs(path: str | os.PathLike, top: int = 5) -> BestDesigns:
                 r["binding_constraint"] = max(ratios, key=lambda k: -np.inf if np.isnan(ratios[k]) else ratios[k])
                 r["worst_ratio"] = ratios[r["binding_constraint"]]
             closest = sorted(rows, key=lambda r: r["worst_ratio"])
-        refined = cube.read_group(path, "refined")
-        ref_rows = []
-        if refined is not None:
-            arrays, attrs = refined
-            count = len(next(iter(arrays.values()))) if arrays else 0
-            for i in range(count):
-                ref_rows.append({k: (v[i].item() if np.ndim(v[i]) == 0 else None) for k, v in arrays.items()
-                                 if np.ndim(v) == 1})
+        ref_rows, ref_attrs = refined_rows(path)
         power = {n: float(np.asarray(catalog[n].rated_power)) for n in catalog.names}
         res = BestDesigns(path=str(path), topology=c.topology, objective=objective, regen=c.regen,
                           complete=c.complete, cells=int(np.prod(c.shape)), reduced_over=list(c.reduced_over),
                           motors=motors, smallest_feasible_motor=smallest, refined=ref_rows,
-                          refined_attrs=refined[1] if refined is not None else None,
+                          refined_attrs=ref_attrs,
                           progress="" if c.complete else c.progress, motor_power_W=power, examined=examined,
                           closest=closest)
         return dataclasses.replace(res, recommendation=recommend([res]))

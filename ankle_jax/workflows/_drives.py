@@ -267,9 +267,9 @@ class DriveBest:
             r = self.closest[0]
             where = f" in {r['binding_condition']}" if day else ""
             return (f"No feasible design{' in every condition' if day else ''}: the least overloaded is "
-                    f"{_recommended(r)}, its {r['binding_constraint']} {r['worst_ratio']:.3g}x its limit{where}.")
+                    f"{drive_text(r)}, its {r['binding_constraint']} {r['worst_ratio']:.3g}x its limit{where}.")
         low = self.answers["lowest_energy"]
-        text = f"Lowest energy{' for the day' if day else ''}: {_recommended(low)}, {_amounts(low, day)}."
+        text = f"Lowest energy{' for the day' if day else ''}: {drive_text(low)}, {_amounts(low, day)}."
         names = [("lightest", f"Lightest feasible{' all day' if day else ''}"),
                  ("least_system_mass", "Least system mass (actuator + the day's battery)")]
         if self.max_energy_J is not None:
@@ -281,7 +281,7 @@ class DriveBest:
                 continue
             same = next((who for who, x in said if all(r[k] == x[k] for k in
                                                        ("drive", "stage_ratio", "k_s", "k_p", "theta_eq_deg"))), None)
-            text += f" {name}: the {same}." if same else f" {name}: {_recommended(r)}, {_amounts(r, day)}."
+            text += f" {name}: the {same}." if same else f" {name}: {drive_text(r)}, {_amounts(r, day)}."
             said.append((f"{name[0].lower()}{name[1:].split(' (')[0]}", r))
         return text
 
@@ -289,8 +289,9 @@ class DriveBest:
         return {**dataclasses.asdict(self), "recommendation": self.recommendation}
 
 
-def _recommended(r: dict) -> str:
-    """'DRIVE at stage ratio 9.75 (n=..., k_s=..., ...)' of a drive row (a paper motor: n alone)."""
+def drive_text(r: dict) -> str:
+    """'DRIVE at stage ratio 9.75 (n=..., k_s=..., ...)' of a drive row, for the answers' text (a paper
+    motor, gearbox "": n alone)."""
     from ankle_jax.workflows._best import design_text
 
     where = "" if r.get("gearbox") == "" else f" at stage ratio {r['stage_ratio']:.4g}"

@@ -623,8 +623,7 @@ def _drive_recommendation(path, v: dict, names, stage, many: bool) -> tuple[int,
     file's float64 values there: the lowest energy (per stride, or for the day) is the recommendation; the
     lightest (and over a set the least system mass: actuator + the day's battery) are named beside it."""
     from ankle_jax.store import dataset as store
-    from ankle_jax.workflows._best import design_text
-    from ankle_jax.workflows._drives import answer_cells
+    from ankle_jax.workflows._drives import answer_cells, drive_text
 
     cells = answer_cells(v)
     flat = np.asarray(list(cells.values()), np.int64)
@@ -643,21 +642,18 @@ def _drive_recommendation(path, v: dict, names, stage, many: bool) -> tuple[int,
                          "binding": str(conditions[max(int(got["binding_condition"][j]), 0)])} if many else {})}
     low = rows["lowest_energy"]
 
-    def what(r):
-        return f"{r['drive']} at stage ratio {r['stage_ratio']:.4g} ({design_text(r)})"
-
     if not many:
         r = rows["lightest"]
         return low["cell"], (f"Lowest-energy drive: {low['drive']} at stage ratio {low['stage_ratio']:.4g}, "
                              f"{low['E']:.4g} J per stride, {low['kg']:.3g} kg. Lightest: {r['drive']} at stage "
                              f"ratio {r['stage_ratio']:.4g}, {r['kg']:.3g} kg, {r['E']:.4g} J per stride.")
-    text = (f"Lowest energy for the day: {what(low)}, {low['E'] / 3600:.4g} Wh per day, actuator {low['kg']:.3g} kg; "
+    text = (f"Lowest energy for the day: {drive_text(low)}, {low['E'] / 3600:.4g} Wh per day, actuator {low['kg']:.3g} kg; "
             f"binding condition {low['binding']}.")
     for key, name in (("lightest", "Lightest feasible all day"),
                       ("least_system_mass", "Least system mass (actuator + the day's battery)")):
         r = rows[key]
         text += (f" {name}: the same design." if r["cell"] == low["cell"] else
-                 f" {name}: {what(r)}, {r['kg']:.3g} kg actuator, {r['system']:.3g} kg with the battery, "
+                 f" {name}: {drive_text(r)}, {r['kg']:.3g} kg actuator, {r['system']:.3g} kg with the battery, "
                  f"{r['E'] / 3600:.4g} Wh per day.")
     return low["cell"], text
 

@@ -13,7 +13,6 @@ condition only, with what the latter costs on the day.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from pathlib import Path
 from typing import NamedTuple
@@ -28,6 +27,7 @@ from ankle_jax import quantities
 from ankle_jax._precision import in_float64
 from ankle_jax.errors import InputError
 from ankle_jax.physics import gaitset as gaitset_mod
+from ankle_jax.physics import model
 from ankle_jax.physics.gaitset import GaitSet
 
 
@@ -248,8 +248,6 @@ def best_for_set(ds, condition: str | None = None) -> SetBest:
 def set_row_design(row: dict):
     """The ``model.Design`` of a set cube's row (``best_for_set``'s, a front's): the axes the topology
     lacks take their neutral values (rigid series spring, no parallel spring)."""
-    from ankle_jax.physics import model
-
     return model.Design.make(row["n"], k_s=row.get("k_s", np.inf), k_p=row.get("k_p", 0.0),
                              theta_eq_deg=row.get("theta_eq_deg", 0.0))
 
@@ -307,9 +305,9 @@ def set_recommendation(best: SetBest, topology: str) -> str:
         c = best.closest
         return ("No design is feasible in every condition." if c is None else
                 f"No design is feasible in every condition: the least overloaded is {name} with {c['motor']} "
-                f"({design_text({'k_s': math.inf, 'k_p': 0.0, 'theta_eq_deg': 0.0, **c})}), its largest constraint "
+                f"({design_text({**model.ABSENT, **c})}), its largest constraint "
                 f"ratio {c['worst_ratio']:.3g}x its limit.")
-    row = {"k_s": math.inf, "k_p": 0.0, "theta_eq_deg": 0.0, **day}
+    row = {**model.ABSENT, **day}
     text = (f"Lowest energy for the day: {name} with {day['motor']} ({design_text(row)}), "
             f"{day['E_elec_weighted_Wh']:.4g} Wh per day; binding condition {day['binding_condition']}.")
     if best.extra_J_per_day is not None:
@@ -454,7 +452,6 @@ def refine_set(ds, gait_set: GaitSet, *, top: int = 4, bounds=None, options=None
     (default ``refinement.Bounds()``) over the topology's free parameters; every result is
     rechecked with ``gaitset.evaluate_set`` in every condition.
     """
-    from ankle_jax.physics import model
     from ankle_jax.engine import refinement
     from ankle_jax.physics.gaitset import evaluate_set
 

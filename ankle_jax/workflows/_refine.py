@@ -112,6 +112,15 @@ def bounds_of(c: cube.Cube, override: str | rf.Bounds | None) -> tuple[rf.Bounds
 
 
 @in_float64
+def check_storable(path) -> None:
+    """Before the work: the file (any kind) can take a 'refined' group now (writable, no sweep's lock)."""
+    try:
+        cube.check_writable(path)
+    except InputError as e:
+        raise InputError("cube", f"{e.message}: the refined designs could not be stored "
+                                 f"(refine with store=False to only compute them)") from None
+
+
 def refine_cube(path, *, top: int = 8, objective=None, nearly_feasible: bool = False, slack: float = 0.05,
                 integer_n: bool = False, gear_ratios=None, bounds: str | rf.Bounds | None = None,
                 options: rf.RefineOptions = rf.RefineOptions(), store: bool = True) -> RefinedCube:
@@ -133,11 +142,7 @@ def refine_cube(path, *, top: int = 8, objective=None, nearly_feasible: bool = F
     with cube.open(path):
         pass
     if store:
-        try:
-            cube.check_writable(path)
-        except InputError as e:
-            raise InputError("cube", f"{e.message}: the refined designs could not be stored "
-                                     f"(refine with store=False to only compute them)") from None
+        check_storable(path)
     with cube.open(path) as c:
         obj = rf.Objective.of(objective if objective is not None else ("E_elec_J" if c.regen else "E_elec_noregen_J"))
         starts_by_motor = starting_cells(c, obj, top, nearly_feasible=nearly_feasible, slack=slack)
