@@ -19,6 +19,7 @@ import json
 import os
 import platform
 import resource
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -63,6 +64,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--name", default="drives_day")
     ap.add_argument("--stride", type=int, default=1, help="every k-th pair (quick checks)")
+    ap.add_argument("--keep", type=Path, help="move the day's drive file here afterwards")
     ap.add_argument("--budget-wh", type=float, default=30.0, help="the day's energy budget for 'lightest under'")
     a = ap.parse_args()
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -119,7 +121,9 @@ def main():
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
         "load_average_before": os.getloadavg(),
         "drives": D, "stage_ratios": S, "spring_configurations": C, "conditions": K, "designs": designs,
-        "front_points_stored": points, "steps_s": steps, "end_to_end_s": total, "peak_rss_GB": peak_gb,
+        "front_points_stored": points, "file_MB": {"day": day.stat().st_size / 1e6,
+                                                   "natural only": nat.stat().st_size / 1e6},
+        "steps_s": steps, "end_to_end_s": total, "peak_rss_GB": peak_gb,
         "design_conditions_per_s": designs * K / sweep_s, "numpy_design_conditions_per_s": base,
         "ratio_to_numpy": designs * K / sweep_s / base,
         "answers": {k: brief(v) for k, v in answers.items()},
@@ -130,9 +134,11 @@ def main():
     out = HERE / "results" / f"{a.name}.json"
     out.write_text(json.dumps(result, indent=2, default=float) + "\n")
     print(json.dumps({k: result[k] for k in ("designs", "end_to_end_s", "peak_rss_GB", "design_conditions_per_s",
-                                             "ratio_to_numpy", "front_points_stored", "day_front_points")},
+                                             "ratio_to_numpy", "front_points_stored", "day_front_points", "file_MB")},
                      indent=1, default=float))
     print(f"-> {out}")
+    if a.keep:
+        shutil.move(day, a.keep)
 
 
 if __name__ == "__main__":

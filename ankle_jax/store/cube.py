@@ -529,6 +529,8 @@ class CubeWriter:
                 if int(cid) in self.damaged and ds.chunks:
                     self._overwrite(ds, sl, np.asarray(v, dtype=ds.dtype))
                     continue
+                if self._unstored_fill(ds, sl, v):
+                    continue  # HDF5 reads an unwritten chunk as the fill value: nothing to store
                 how = self._how(name, ds, sl)
                 if how == "raw" and self._write_raw(name, ds, sl, v):
                     continue  # written to the file by HDF5 at once (no chunk cache); indexed at the file's flush
@@ -588,6 +590,25 @@ class CubeWriter:
             self._f.flush()
             self.damaged.update(bad)
         return bad
+
+    @staticmethod
+    def _unstored_fill(ds: h5py.Dataset, sl, v) -> bool:
+        """Whether the slab ``sl`` holds only the fill value and none of its stored chunks exists yet.
+
+        Such a slab is not written: HDF5 (and every reader on it) reads an unwritten chunk as the
+        fill value, so a front file whose drives mostly keep no design stores only the ones that
+        do. A chunk written before (a rewrite after an interruption) is written again as usual.
+        """
+        if not ds.chunks or ds.is_virtual or ds.fillvalue is None:
+            return False
+        v, fill = np.asarray(v), ds.fillvalue
+        is_fill = np.isnan if np.asarray(fill).dtype.kind == "f" and np.isnan(fill) else (lambda x: x == fill)
+        if v.size == 0 or not (is_fill(v.flat[0]) and is_fill(v).all()):  # the first cell settles most slabs
+            return False
+        for origin in itertools.product(*(range(s.start - s.start % c, s.stop, c) for s, c in zip(sl, ds.chunks))):
+            if ds.id.get_chunk_info_by_coord(origin).byte_offset is not None:
+                return False
+        return True
 
     # -- raw chunks: the bytes HDF5 would store with every filter but the checksum skipped
     def _mask(self, name: str, ds: h5py.Dataset) -> int | None:
@@ -677,10 +698,13 @@ class CubeWriter:
     @staticmethod
     def _checksums_match(ds: h5py.Dataset, sl) -> bool:
         """Whether the stored chunks under ``sl`` match their Fletcher-32 (read as stored: neither
-        decompressed nor copied to an array). False also where a chunk is missing or its checksum
-        is not the form this HDF5 writes (the caller then lets HDF5 decode and judge)."""
+        decompressed nor copied to an array). False also where a chunk cannot be read as stored or
+        its checksum is not the form this HDF5 writes (the caller then lets HDF5 decode and judge).
+        A chunk never stored (``_unstored_fill``) has nothing to check."""
         for origin in itertools.product(*(range(s.start - s.start % c, s.stop, c) for s, c in zip(sl, ds.chunks))):
             try:
+                if ds.id.get_chunk_info_by_coord(origin).byte_offset is None:
+                    continue  # not stored: read as the fill value, nothing to check
                 mask, data = ds.id.read_direct_chunk(origin)
             except (OSError, ValueError, KeyError):
                 return False

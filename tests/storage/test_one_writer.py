@@ -636,3 +636,29 @@ def test_large_coordinates_are_deflated_and_read_back_exactly(tmp_path):
     ds = xr.open_dataset(tmp_path / "c.h5", engine="h5netcdf")
     assert list(ds["drive"].values) == list(names)
     ds.close()
+
+
+def test_chunks_holding_only_the_fill_value_are_not_stored(tmp_path):
+    """A chunk of nothing but the fill value (a front file's drives that keep no design) takes no room:
+    HDF5, xarray and a resume read it as the fill value; a chunk with one value is stored whole."""
+    coords = {"drive": (("drive",), np.asarray([f"d{i}" for i in range(256)]), {"units": "", "comment": "drive"})}
+    variables = {"x": (("drive",), np.float64, np.nan, {"units": "1", "comment": "a value"}),
+                 "k": (("drive",), np.int64, -1, {"units": "1", "comment": "an index"})}
+    w = cube.CubeWriter.create_dataset(tmp_path / "c.h5", kind="drive", coords=coords, variables=variables,
+                                       chunking={"blocks": {"dim": "drive", "size": 64}}, meta={}, identity={})
+    x, k = np.full(256, np.nan), np.full(256, -1)
+    x[70], k[70] = 1.5, 3  # chunk 1 holds a value
+    for cid in range(4):
+        w.write_chunk(cid, {"x": x[cid * 64:(cid + 1) * 64], "k": k[cid * 64:(cid + 1) * 64]})
+    w.close()
+    with h5py.File(tmp_path / "c.h5") as f:
+        assert f["x"].id.get_num_chunks() == 1 and f["k"].id.get_num_chunks() == 1
+        assert f["done"][...].all()
+        np.testing.assert_array_equal(f["x"][...], x)
+        np.testing.assert_array_equal(f["k"][...], k)
+    ds = xr.open_dataset(tmp_path / "c.h5", engine="h5netcdf")
+    np.testing.assert_array_equal(ds["x"].values, x)
+    ds.close()
+    w = cube.CubeWriter.resume(tmp_path / "c.h5")
+    assert w.verify() == []  # the chunks never stored are not damaged ones
+    w.close()
