@@ -618,44 +618,12 @@ def _drive_labels(ds, dd, rows: dict, paper: bool) -> dict:
             "drive_family": fam[dd]}
 
 
-def _drive_recommendation(path, v: dict, names, stage, many: bool) -> tuple[int, str]:
-    """(flat cell, text) of ``drive_best``'s answers, from the cells already read (``v``: ``cell_view``) and the
-    file's float64 values there: the lowest energy (per stride, or for the day) is the recommendation; the
-    lightest (and over a set the least system mass: actuator + the day's battery) are named beside it."""
-    from ankle_jax.store import dataset as store
-    from ankle_jax.workflows._drives import answer_cells, drive_text
+def _drive_recommendation(path, v: dict) -> tuple[int, str]:
+    """(flat cell, text): the cell of ``best``'s lowest-energy answer (``v``: the file's ``cell_view``) and
+    ``best``'s recommendation, word for word."""
+    from ankle_jax.workflows._drives import answer_cells, drive_best
 
-    cells = answer_cells(v)
-    flat = np.asarray(list(cells.values()), np.int64)
-    got = store.read_cells(path, ["n", "k_s", "k_p", "theta_eq_deg",
-                                  *(("binding_condition",) if many else ())], flat)
-    conditions = None
-    if many:
-        conditions = store.open_dataset(path, variables=[])["condition"].values.astype(str)
-    rows = {}
-    for j, (key, cell) in enumerate(cells.items()):
-        d, s = np.unravel_index(cell, v["shape"])[:2]
-        rows[key] = {"drive": str(names[d]), "stage_ratio": float(stage[s]), "cell": int(cell),
-                     "E": float(v["energy"][cell]), "kg": float(v["actuator_mass_kg"][cell]),
-                     **{a: float(got[a][j]) for a in ("n", "k_s", "k_p", "theta_eq_deg")},
-                     **({"system": float(v["system_mass_kg"][cell]),
-                         "binding": str(conditions[max(int(got["binding_condition"][j]), 0)])} if many else {})}
-    low = rows["lowest_energy"]
-
-    if not many:
-        r = rows["lightest"]
-        return low["cell"], (f"Lowest-energy drive: {low['drive']} at stage ratio {low['stage_ratio']:.4g}, "
-                             f"{low['E']:.4g} J per stride, {low['kg']:.3g} kg. Lightest: {r['drive']} at stage "
-                             f"ratio {r['stage_ratio']:.4g}, {r['kg']:.3g} kg, {r['E']:.4g} J per stride.")
-    text = (f"Lowest energy for the day: {drive_text(low)}, {low['E'] / 3600:.4g} Wh per day, actuator {low['kg']:.3g} kg; "
-            f"binding condition {low['binding']}.")
-    for key, name in (("lightest", "Lightest feasible all day"),
-                      ("least_system_mass", "Least system mass (actuator + the day's battery)")):
-        r = rows[key]
-        text += (f" {name}: the same design." if r["cell"] == low["cell"] else
-                 f" {name}: {drive_text(r)}, {r['kg']:.3g} kg actuator, {r['system']:.3g} kg with the battery, "
-                 f"{r['E'] / 3600:.4g} Wh per day.")
-    return low["cell"], text
+    return answer_cells(v)["lowest_energy"], drive_best(path, top=1).recommendation
 
 
 def _drive_grid(ds, pairs, stage, gait, cat, options, eff, include, ratios):
@@ -750,7 +718,7 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
             raise InputError("include", f"design {int(bad[0])} of {path} has no feasible design stored")
         pool = np.flatnonzero(feas)
         f_ids = pool[_nondominated({n: _every_cell(path, n, v)[pool] for n in front}, front)]
-        rec_index, recommendation = _drive_recommendation(path, v, ds["drive"].values.astype(str), stage, many)
+        rec_index, recommendation = _drive_recommendation(path, v)
         kept = np.unique(np.concatenate([f_ids, include, [rec_index]])).astype(np.int64)
         sampler, ids = _sample(pool, kept, max_points, True)
         want = [*per, *(("E_elec_weighted_J", "E_elec_noregen_weighted_J", "actuator_mass_day_kg",

@@ -229,7 +229,9 @@ def test_day_drive_file_table_is_its_float64_cells_and_each_command_re_evaluates
     for (e, m), r in zip(got, sorted(front, key=lambda r: r["E_elec_weighted_J"])):
         assert e == pytest.approx(r["E_elec_weighted_J"] / 3600, rel=1e-14) and m == r["actuator_mass_day_kg"]
     # the recommendation: best's lowest energy for the day
-    low = aj.best(path).answers["lowest_energy"]
+    best = aj.best(path)
+    low = best.answers["lowest_energy"]
+    assert t.recommendation == best.recommendation  # best's paragraph, word for word
     r = t.recommended
     assert (t.columns["drive"][r], t.columns["stage_ratio"][r]) == (low["drive"], low["stage_ratio"])
     assert t.columns["E_elec_weighted_Wh"][r] * 3600 == pytest.approx(low["E_elec_weighted_J"], rel=1e-12)
