@@ -311,9 +311,9 @@ def _check_by(by: str, field: str = "by") -> None:
         raise InputError(field, f"one of {', '.join(DRIVE_BY)}, got {by!r}")
 
 
-#: What best and pareto read of a drive file (not every metric of every condition and front point).
-_READ = ("feasible", "feasible_all", "E_elec_J", "E_elec_weighted_J", "E_elec_noregen_weighted_J", "actuator_mass_kg",
-         "actuator_mass_day_kg", "n", *_SPRINGS)
+#: What best and pareto read whole of a drive file (not every metric of every condition and front point;
+#: the design's n and springs are read at the cells answered, ``store.read_cells``).
+_READ = ("feasible", "feasible_all", "E_elec_J", "E_elec_weighted_J", "actuator_mass_kg", "actuator_mass_day_kg")
 
 
 def stored_cells(path, extra=()):
@@ -350,7 +350,9 @@ def _row(path, ds, meta, at, context) -> dict:
     cat, gait, options = context
     at = tuple(int(i) for i in at)
     d, s = at[0], at[1]
-    springs = {k: float(ds[k].values[at]) for k in ("k_s", "k_p", "theta_eq_deg")}
+    shape = ds["feasible_all" if "condition" in ds.dims else "feasible"].shape
+    got = store.read_cells(path, _SPRINGS, [np.ravel_multi_index(at, shape)])
+    springs = {k: float(got[k][0]) for k in _SPRINGS}
     row = evaluate_row(cat, str(ds.motor.values[d]), str(ds.gearbox.values[d]), float(ds.stage_ratio.values[s]),
                        springs, gait, options, stage_efficiency=meta.get("stage_efficiency", 1.0))
     names = ("E_elec_weighted_J", "actuator_mass_day_kg") if "condition" in ds.dims else ("E_elec_J",
@@ -609,12 +611,13 @@ def drive_pareto(path, objectives: str | None = None, *, duplicates: str = "firs
     idx = np.flatnonzero(feas)
     f = pareto.front(values[idx], senses, index=idx, duplicates=duplicates)
     rows = []
-    for flat in f.index:
+    got = store.read_cells(path, _AXES[1:], f.index)
+    for j, flat in enumerate(f.index):
         at = tuple(int(i) for i in np.unravel_index(int(flat), v["shape"]))
         d, s = at[0], at[1]
         rows.append({"flat_index": int(flat), "drive": str(ds.drive.values[d]), "motor": str(ds.motor.values[d]),
                      "gearbox": str(ds.gearbox.values[d]), "stage_ratio": float(ds.stage_ratio.values[s]),
-                     **{k: float(ds[k].values[at]) for k in _AXES[1:]},
+                     **{k: float(got[k][j]) for k in _AXES[1:]},
                      **{n: float(values[flat, j]) for j, n in enumerate(names)}})
     rows.sort(key=lambda r: (r[names[0]] * (1 if senses[0] == "min" else -1), r["drive"]))
     return {"cube": str(path), "pass_objective": meta["objective"], "objectives": list(names),
