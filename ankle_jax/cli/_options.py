@@ -20,6 +20,7 @@ from ankle_jax.physics import gait as gait_mod
 from ankle_jax.physics import gaitset as gaitset_mod
 from ankle_jax.physics import model
 from ankle_jax.errors import InputError
+from ankle_jax.workflows import drive_flags
 
 #: a number for a command's JSON output (inf and nan as null)
 jsonable = json_number
@@ -383,13 +384,7 @@ def drive_design_text(r) -> str:
 def drive_metrics_text(r) -> str:
     """A drive design's float64 energy, masses and winding temperature (the day's over a gait set), and
     its flags: infeasible, the winding over its limit, at a limit, at an edge of the swept axes."""
-    bad = "" if r["feasible"] == 1.0 else "  INFEASIBLE in float64"
-    if r.get("winding_temperature_ratio", 0.0) > 1.0:  # NaN (no thermal data) compares False
-        bad += "  WINDING OVER ITS LIMIT" + (" (thermal_limit off: not a constraint)" if r["feasible"] == 1.0 else "")
-    if r.get("at_limit"):
-        bad += f"  limit: {', '.join(r['at_limit'])}"
-    if r.get("at_edge"):
-        bad += f"  edge: {', '.join(r['at_edge'])}"
+    bad = "".join(f"  {f}" for f in drive_flags(r))
     if "conditions" in r:  # over a gait set: the day's energy, masses and the binding condition
         return (f"E {r['E_elec_weighted_J'] / 3600:.4g} Wh/day  actuator {r['actuator_mass_kg']:.4g} kg  "
                 f"system {r['system_mass_kg']:.4g} kg  winding {r['winding_temperature_C']:.4g} °C  "

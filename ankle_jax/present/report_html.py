@@ -369,7 +369,7 @@ def _design(r: dict) -> str:
 
 def _row(r: dict, many: bool, **extra) -> dict:
     """A drive_best row for a table: over a set the day's actuator mass and energy in Wh beside it."""
-    out = {**r, **extra, "feasible": bool(r["feasible"])}
+    out = {**r, **extra, "feasible": bool(r["feasible"]), "flags": "; ".join(workflows.drive_flags(r)) or "–"}
     if many:
         out |= {"actuator_mass_day_kg": r["actuator_mass_kg"], "E_day_Wh": r["E_elec_weighted_J"] / gaitset_mod.J_PER_WH,
                 "binding": f"{r['binding_condition']} ({r['binding_constraint']})"}
@@ -379,8 +379,8 @@ def _row(r: dict, many: bool, **extra) -> dict:
 def _metric_cols(many: bool) -> list[str]:
     if many:
         return ["E_elec_weighted_J", "E_day_Wh", "actuator_mass_day_kg", "system_mass_kg", "winding_temperature_C",
-                "binding", "feasible"]
-    return ["E_elec_J", "actuator_mass_kg", "P_elec_peak_W", "winding_temperature_C", "feasible"]
+                "binding", "feasible", "flags"]
+    return ["E_elec_J", "actuator_mass_kg", "P_elec_peak_W", "winding_temperature_C", "feasible", "flags"]
 
 
 def _axis(v: np.ndarray) -> str:

@@ -49,6 +49,7 @@ from ankle_jax.workflows._gaitset import SET_DEFAULT_OBJECTIVES as SET_DEFAULT_O
 from ankle_jax.workflows._drives import DRIVE_BY as DRIVE_BY
 from ankle_jax.workflows._drives import DEFAULT_DRIVE_OBJECTIVES as DEFAULT_DRIVE_OBJECTIVES
 from ankle_jax.workflows._drives import DriveBest as DriveBest
+from ankle_jax.workflows._drives import drive_flags as drive_flags
 from ankle_jax.workflows._drives import drive_best as drive_best
 from ankle_jax.workflows._drives import drive_pareto as drive_pareto
 from ankle_jax.workflows._drives import sweep_drives_to as sweep_drives_to

@@ -298,12 +298,33 @@ def drive_text(r: dict) -> str:
     return f"{r['drive']}{where} ({design_text(r)})"
 
 
+def drive_flags(r: dict) -> list[str]:
+    """What a drive row's numbers do not say at a glance: not feasible in float64, its winding over its
+    temperature limit (flagged also where ``thermal_limit`` is off and the limit is no constraint), a
+    constraint at its limit (``at_limit``), an axis at its edge (``at_edge``). Shared by ``best``'s
+    lines, the report's tables and the recommendation."""
+    out = [] if r["feasible"] == 1.0 else ["INFEASIBLE in float64"]
+    if r.get("winding_temperature_ratio", 0.0) > 1.0:  # NaN (no thermal data) compares False
+        out.append("WINDING OVER ITS LIMIT" + (" (thermal_limit off: not a constraint)" if r["feasible"] == 1.0 else ""))
+    if r.get("at_limit"):
+        out.append(f"limit: {', '.join(r['at_limit'])}")
+    if r.get("at_edge"):
+        out.append(f"edge: {', '.join(r['at_edge'])}")
+    return out
+
+
 def _amounts(r: dict, day: bool) -> str:
-    """A drive row's energy and masses (the day's: Wh per day, the actuator and with the battery)."""
+    """A drive row's energy and masses (the day's: Wh per day, the actuator and with the battery), and a
+    winding over its temperature limit where the thermal limit is off."""
+    hot = ""
+    if r.get("winding_temperature_ratio", 0.0) > 1.0 and r["feasible"] == 1.0:
+        hot = (f"; its winding would reach {r['winding_temperature_C']:.4g} °C, over its limit "
+               "(thermal_limit is off, so not a constraint)")
     if day:
         return (f"{r['E_elec_weighted_J'] / gaitset_mod.J_PER_WH:.4g} Wh per day, actuator {r['actuator_mass_kg']:.3g} "
-                f"kg, system {r['system_mass_kg']:.3g} kg; binding {r['binding_condition']} ({r['binding_constraint']})")
-    return f"{r['E_elec_J']:.4g} J per stride, actuator {r['actuator_mass_kg']:.3g} kg"
+                f"kg, system {r['system_mass_kg']:.3g} kg; binding {r['binding_condition']} ({r['binding_constraint']})"
+                + hot)
+    return f"{r['E_elec_J']:.4g} J per stride, actuator {r['actuator_mass_kg']:.3g} kg" + hot
 
 
 def _check_by(by: str, field: str = "by") -> None:

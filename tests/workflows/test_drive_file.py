@@ -234,3 +234,22 @@ def test_limit_flags_follow_the_limits_that_apply():
     assert "winding_temperature_ratio" not in _drives._flags(ds, hot, off)["at_limit"]  # said apart, not a limit
     day = {**row, "conditions": {"slow": {**ratios, "voltage_ratio": 0.5}, "fast": ratios}}
     assert _drives._flags(ds, day, off)["at_limit"] == ["rms_torque_ratio (slow)", "voltage_ratio (fast)"]
+
+
+def test_a_winding_over_its_limit_is_said_in_the_flags_and_the_recommendation():
+    """With thermal_limit off the winding's temperature is no constraint, but a recommended drive whose
+    winding would pass its limit says so, in best's flags, the report's and the paragraph."""
+    row = {"drive": "M+G", "gearbox": "G", "stage_ratio": 9.75, "n": 243.8, "k_s": 1956.0, "k_p": 300.0,
+           "theta_eq_deg": -3.0, "E_elec_J": 41.0, "actuator_mass_kg": 0.67, "feasible": 1.0,
+           "winding_temperature_C": 175.5, "winding_temperature_ratio": 1.5, "at_limit": [],
+           "at_edge": ["stage_ratio high"]}
+    cool = {**row, "drive": "M2+G", "winding_temperature_C": 60.0, "winding_temperature_ratio": 0.35, "at_edge": []}
+    assert workflows.drive_flags(row) == ["WINDING OVER ITS LIMIT (thermal_limit off: not a constraint)",
+                                          "edge: stage_ratio high"]
+    assert workflows.drive_flags(cool) == []
+    assert workflows.drive_flags({**row, "feasible": 0.0})[:2] == ["INFEASIBLE in float64", "WINDING OVER ITS LIMIT"]
+    best = workflows.DriveBest("f.h5", "E_elec_J", "E_elec_J", None, 2, 1, 2, [row, cool],
+                               {"lowest_energy": row, "lightest": cool})
+    rec = best.recommendation
+    assert "its winding would reach 175.5 °C, over its limit (thermal_limit is off, so not a constraint)" in rec
+    assert rec.count("winding") == 1  # the cool lightest drive: nothing to say
