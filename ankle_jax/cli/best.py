@@ -63,8 +63,8 @@ def _clean(x):
 @click.command("best")
 @click.argument("cubes", nargs=-1, required=True, type=click.Path())
 @click.option("--top", type=int, default=None,
-              help="At most this many distinct designs per motor, or drives of a drive file  [default: 5]; "
-                   "a gait-set cube answers one design for the day and one for a condition.")
+              help="At most this many distinct designs per motor (for the day on a gait-set cube), or drives of a "
+                   "drive file  [default: 5].")
 @click.option("--json", "json_path", type=click.Path(), help="Write the designs as JSON here.")
 @click.option("--condition", default=None,
               help="Gait-set cubes: the condition to compare the day's best with (default the heaviest-weighted). "
@@ -160,6 +160,18 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
                    f"Wh/day, battery {1000 * res.battery_mass_kg(battery_wh_per_kg, regen=a.regen):.4g} g; "
                    f"feasible in every condition: {'yes' if res.feasible else 'NO'} (binding {res.binding_condition})")
         click.echo(res.format_table())
+    top = 5 if given["top"] is None else given["top"]
+    day = "E_elec_weighted_J" if a.regen else "E_elec_noregen_weighted_J"
+    click.echo(f"  the {top} best distinct designs for the day per motor (float64, feasible in every condition):")
+    for motor, rows in a.designs.items():
+        if not rows:
+            click.echo(f"    {motor}: no design feasible in every condition")
+        for i, r in enumerate(rows, 1):
+            marks = ([f"limit: {', '.join(r['at_limit'])}"] if r["at_limit"] else []) + \
+                ([f"edge: {', '.join(r['at_edge'])}"] if r["at_edge"] else [])
+            click.echo(f"    {i:<2d} {set_design_text(r)}  {r[day]:.5g} J/day = {r[day] / gaitset_mod.J_PER_WH:.4g} "
+                       f"Wh/day  binding {r['binding_condition']} ({r['binding_constraint']})"
+                       + ("  " + "; ".join(marks) if marks else ""))
     _echo_refined(a.refined, lambda r: f"{set_design_text(r)}  {r['objective']:.6g} J/day")
     if b.only is not None and out["only"]["feasible"] and b.day is not None:
         d = out["only"]["E_elec_weighted_J"] - out["day"]["E_elec_weighted_J"]

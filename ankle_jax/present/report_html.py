@@ -162,22 +162,22 @@ def report(cube_path: str | Path, outdir: str | Path, *, objectives: str | None 
     sections as the file's kind asks (module docstring).
 
     ``objectives``: the Pareto front's (default "E_elec_J,P_elec_peak_W"; for a drive file
-    ``workflows.default_objectives``); ``top``: the designs listed per motor, the drives listed for a
-    drive file (default 5); ``condition``: a set cube's condition compared with the day (default
+    ``workflows.default_objectives``); ``top``: the designs listed per motor (for the day on a set cube),
+    the drives listed for a drive file (default 5); ``condition``: a set cube's condition compared with the day (default
     ``best_for_set``'s). A flag that does not apply to the file's kind is refused."""
     from ankle_jax.store import dataset as store
 
     out = check_outdir(outdir)
     kind = (store.kind(cube_path) if Path(cube_path).is_file() else None) or "plain"
     given = {"objectives": objectives, "top": top, "condition": condition}
-    allowed = {"set": ("condition",), "drive": ("objectives", "top")}.get(kind.split("-")[0], ("objectives", "top"))
+    allowed = {"set": ("condition", "top"), "drive": ("objectives", "top")}.get(kind.split("-")[0], ("objectives", "top"))
     for name, value in given.items():
         if value is not None and name not in allowed:
-            what = {"set": "a gait-set cube's report (it shows the day's best and the set's front on the day's "
-                           "energy)"}.get(kind.split("-")[0], f"the report of a {kind.split('-')[0]} file")
+            what = {"set": "a gait-set cube's report (its front is on the day's energy and the worst "
+                           "condition's peak power)"}.get(kind.split("-")[0], f"the report of a {kind.split('-')[0]} file")
             raise InputError(name, f"does not apply to {what}")
     if kind in ("set", "set-1"):
-        return _set_report(cube_path, out, condition)
+        return _set_report(cube_path, out, condition, 5 if top is None else top)
     if kind in ("drive", "drive-1"):
         return _drive_report(cube_path, out, objectives=objectives, top=5 if top is None else top)
     return _plain_report(cube_path, out, objectives=objectives, top=5 if top is None else top)
@@ -283,8 +283,8 @@ def _robustness_html(res: gaitset_mod.SetMetrics) -> str:
     return _table_html(res.table(), cols, marked=lambda r: r["condition"] == res.binding_condition)
 
 
-def _set_report(path, out: Path, condition: str | None) -> ReportFiles:
-    a = workflows.set_answers(path, condition)
+def _set_report(path, out: Path, condition: str | None, top: int) -> ReportFiles:
+    a = workflows.set_answers(path, condition, top)
     b, gs, topology = a.best, a.gait_set, a.topology
     out.mkdir(exist_ok=True)  # after the checks: a refused report creates nothing
     saved = _Figures(out)
@@ -318,6 +318,21 @@ def _set_report(path, out: Path, condition: str | None) -> ReportFiles:
                         f"<p>The best design for {html.escape(b.condition)} only is not feasible in every "
                         f"condition (binding {html.escape(only.binding_condition)}), whatever it saves "
                         f"({d:+.4g} J/day).</p>")
+    listed = {m: rows for m, rows in (a.designs or {}).items() if rows}
+    if listed:
+        day = "E_elec_weighted_J" if a.regen else "E_elec_noregen_weighted_J"
+        cols = ["#", *[c for c in model.free_axes(topology) if c in next(iter(listed.values()))[0]], day, "E_day_Wh",
+                "binding", "flags"]
+        tables = "".join(
+            f"<h3>{html.escape(m)}</h3>" + _table_html(
+                [{**r, "#": i, "E_day_Wh": r[day] / gaitset_mod.J_PER_WH,
+                  "binding": f"{r['binding_condition']} ({r['binding_constraint']})",
+                  "flags": "; ".join([*(f"limit: {k}" for k in r["at_limit"]), *(f"edge: {e}" for e in r["at_edge"])])
+                  or "–"} for i, r in enumerate(rows, 1)], cols, "best")
+            for m, rows in listed.items())
+        sections.append("<h2>Best distinct designs for the day, per motor</h2><p>Each feasible in every condition, "
+                        "rechecked in float64 there; a design within one grid step on every axis of a better one is "
+                        "not listed (as <code>ankle-jax best</code>).</p>" + tables)
     ds = a.dataset
     front = workflows.set_pareto_front(ds) if ds["feasible_all"].values.any() else []
     if front:

@@ -34,6 +34,7 @@ from ankle_jax.workflows._sweep import without_directories as without_directorie
 from ankle_jax.workflows._space import sweep as sweep
 from ankle_jax.workflows._gaitset import SetBest as SetBest
 from ankle_jax.workflows._gaitset import best_for_set as best_for_set
+from ankle_jax.workflows._gaitset import set_designs as set_designs
 from ankle_jax.workflows._gaitset import refine_set as refine_set
 from ankle_jax.workflows._gaitset import SetRefined as SetRefined
 from ankle_jax.workflows._gaitset import set_answers as set_answers

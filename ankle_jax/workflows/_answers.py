@@ -65,9 +65,10 @@ def best(path, *, top: int | None = None, condition: str | None = None, by: str 
          max_energy: float | None = None, progress=None):
     """The designs to build from any file, re-evaluated in float64.
 
-    ``top``: distinct designs per motor (plain, default 5) or drives listed (drive files, default
-    5); a set cube answers one design for the day, one for ``condition`` and, where nothing is
-    feasible, the least overloaded one. ``condition``: a set cube's condition to compare the day's
+    ``top``: distinct designs per motor (plain cubes; set cubes: for the day, each rechecked in every
+    condition; default 5) or drives listed (drive files, default 5); a set cube also answers the
+    best design for the day beside the best for ``condition`` and, where nothing is feasible all
+    day, the least overloaded one. ``condition``: a set cube's condition to compare the day's
     best with (default ``level_natural``, else the heaviest-weighted); on a drive file over a day,
     its drives are swept again over that condition alone (``progress(done, total)``). ``by``
     (``DRIVE_BY``, over a day also ``system_mass_kg``) and ``max_energy`` (J per stride, or per
@@ -80,8 +81,7 @@ def best(path, *, top: int | None = None, condition: str | None = None, by: str 
         return dataclasses.replace(res, refined=refined_rows(path)[0])
     _refuse(path, k, f"it holds no drive masses to rank by ({' or '.join(DRIVE_BY)})", by=by, max_energy=max_energy)
     if k == "set":
-        _refuse(path, k, "it answers one design for the day and one for a condition", top=top)
-        return set_answers(path, condition)._replace(refined=refined_rows(path)[0])
+        return set_answers(path, condition, 5 if top is None else top)._replace(refined=refined_rows(path)[0])
     _refuse(path, k, "it was swept over one gait (sweep a gait set to compare conditions)", condition=condition)
     return best_designs(path, 5 if top is None else top)
 

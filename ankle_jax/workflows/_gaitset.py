@@ -222,18 +222,28 @@ def _row(ds, flat: int, condition: str) -> dict:
     return out
 
 
+def energy_names(ds) -> tuple[str, str]:
+    """(the day's, one condition's) energy a set cube ranks by: with regeneration (``E_elec_weighted_J``,
+    ``E_elec_J``) or, where its sweep's objective is the energy without it, ``E_elec_noregen_*``."""
+    noregen = "noregen" in str(ds.attrs.get("objective", ""))
+    return ("E_elec_noregen_weighted_J", "E_elec_noregen_J") if noregen else ("E_elec_weighted_J", "E_elec_J")
+
+
 def best_for_set(ds, condition: str | None = None) -> SetBest:
     """Best for the day (min weighted energy among designs feasible in every condition) next to the
-    best for ``condition`` only (min of its E_elec_J among designs feasible there; default the
-    condition named ``level_natural``, else the heaviest-weighted), from a ``sweep_set`` dataset."""
+    best for ``condition`` only (min of its energy per stride among designs feasible there; default
+    the condition named ``level_natural``, else the heaviest-weighted), from a ``sweep_set``
+    dataset; the energy is the sweep's own objective's, with or without regeneration
+    (``energy_names``)."""
     names = [str(x) for x in ds["condition"].values]
     if condition is None:
         condition = "level_natural" if "level_natural" in names else names[int(np.argmax(ds["weight"].values))]
     if condition not in names:
         raise InputError("condition", f"{condition!r} is not a condition of the set ({', '.join(names)})")
     c = names.index(condition)
-    e_day = np.where(ds["feasible_all"].values, ds["E_elec_weighted_J"].values, np.inf).reshape(-1)
-    e_one = np.where(ds["feasible"].values[c], ds["E_elec_J"].values[c], np.inf).reshape(-1)
+    day_key, one_key = energy_names(ds)
+    e_day = np.where(ds["feasible_all"].values, ds[day_key].values, np.inf).reshape(-1)
+    e_one = np.where(ds["feasible"].values[c], ds[one_key].values[c], np.inf).reshape(-1)
     day = _row(ds, int(np.argmin(e_day)), condition) if np.isfinite(e_day).any() else None
     only = _row(ds, int(np.argmin(e_one)), condition) if np.isfinite(e_one).any() else None
     closest = None
@@ -243,6 +253,87 @@ def best_for_set(ds, condition: str | None = None) -> SetBest:
         if np.isfinite(worst).any():
             closest = _row(ds, int(np.argmin(worst)), condition) | {"worst_ratio": float(np.min(worst))}
     return SetBest(condition, day, only, closest)
+
+
+def _cell_designs(ds, flat: np.ndarray) -> tuple[dict, np.ndarray]:
+    """The design of each flat cell of a set cube's day grid (motor, n, k_s, k_p, theta_eq_deg, the
+    reduced axes' from their argmin) and its index on every axis but the motor (``_best.distinct``)."""
+    dims = list(ds["E_elec_weighted_J"].dims)
+    at = np.unravel_index(np.asarray(flat, np.int64), ds["E_elec_weighted_J"].shape)
+    out, index = {}, []
+    for a, i in zip(dims, at):
+        v = ds[a].values[i]
+        out[a] = v.astype(str) if a == "motor" else np.asarray(v, np.float64)
+        if a != "motor":
+            index.append(i)
+    for a in ds.attrs["reduced_over"]:
+        j = ds[f"argmin_{a}"].values[at].astype(np.int64)
+        out[a] = np.asarray(ds[f"grid_{a}"].values[j], np.float64)
+        index.append(j)
+    return {**{k: np.full(len(flat), v) for k, v in model.ABSENT.items()}, **out}, np.stack(index, axis=1)
+
+
+def set_designs(ds, gait_set: GaitSet, catalog, options, top: int) -> dict[str, list[dict]]:
+    """Each motor's ``top`` best distinct designs for the day, re-evaluated in float64 in every condition.
+
+    As ``best`` on a plain cube: the candidates are the cells feasible in every condition with the
+    least stored (float32) energy for the day (``energy_names``), as many as ``_best.best_designs``
+    examines; each is evaluated in every condition at once (``gaitset.evaluate_stacked``), ranked
+    by its float64 energy for the day among those feasible in every condition, and thinned to
+    distinct designs (none within one grid step on every axis of a better one). A row: the design,
+    its day (``E_elec_weighted_J``, ``E_elec_noregen_weighted_J``, J/day, and in Wh), the binding
+    condition and constraint, ``at_limit`` (constraint ratios ≥ ``LIMIT_RATIO``, with the condition
+    of the largest) and ``at_edge``.
+    """
+    from ankle_jax.workflows._best import LIMIT_RATIO, MAX_CANDIDATES, axis_edges, distinct
+
+    day_key, _ = energy_names(ds)
+    names, w = list(gait_set.names), np.asarray(gait_set.weights, np.float64)
+    stacked = gait_set.stacked()
+    key = np.where(ds["feasible_all"].values, ds[day_key].values.astype(np.float64), np.inf)
+    key = np.where(np.isnan(key), np.inf, key).reshape(len(ds["motor"]), -1)
+    axes = [a for a in ds["E_elec_weighted_J"].dims if a != "motor"]
+    grid_axes = {**{a: ds[a].values for a in axes}, **{a: ds[f"grid_{a}"].values for a in ds.attrs["reduced_over"]}}
+    near = 3 ** sum(1 for v in grid_axes.values() if len(v) > 1)  # a cell and its neighbours
+    want = min(max(4 * top, top + 8) * near, max(MAX_CANDIDATES, 4 * top))
+    per = key.shape[1]
+    out = {}
+    for m, motor in enumerate(ds["motor"].values.astype(str)):
+        ok = np.flatnonzero(np.isfinite(key[m]))
+        cand = ok[np.argsort(key[m, ok], kind="stable")[:want]] + m * per
+        if not cand.size:
+            out[motor] = []
+            continue
+        d, index = _cell_designs(ds, cand)
+        met = gaitset_mod.evaluate_stacked(model.Design.make(d["n"], k_s=d["k_s"], k_p=d["k_p"],
+                                                             theta_eq_deg=d["theta_eq_deg"]),
+                                           catalog[motor], stacked, options)
+        cols = {k: np.asarray(getattr(met, k), np.float64) for k in (*quantities.CONSTRAINTS, "E_elec_J",
+                                                                      "E_elec_noregen_J")}  # (C, B)
+        feas = gaitset_mod.feasible_all(np.asarray(met.feasible))
+        e_day = {"E_elec_weighted_J": gaitset_mod.weighted_sum(cols["E_elec_J"], w),
+                 "E_elec_noregen_weighted_J": gaitset_mod.weighted_sum(cols["E_elec_noregen_J"], w)}
+        ratios = {k: cols[k] for k in quantities.CONSTRAINTS}
+        bind = gaitset_mod.binding_index(ratios)
+        rows = []
+        for j in np.flatnonzero(feas):
+            r = {"flat_index": int(cand[j]), "motor": motor, **{a: float(d[a][j]) for a in grid_axes},
+                 **{k: float(v[j]) for k, v in e_day.items()},
+                 "E_elec_weighted_Wh": float(e_day["E_elec_weighted_J"][j]) / gaitset_mod.J_PER_WH, "feasible_all": True,
+                 "binding_condition": names[int(bind[j])]}
+            worst = {k: v[int(bind[j]), j] for k, v in ratios.items()}
+            r["binding_constraint"] = max(worst, key=lambda k: -np.inf if np.isnan(worst[k]) else worst[k])
+            limits = []
+            for k, v in ratios.items():
+                c = int(np.argmax(np.where(np.isnan(v[:, j]), -np.inf, v[:, j])))
+                if v[c, j] >= LIMIT_RATIO:
+                    limits.append(f"{k} ({names[c]})")
+            rows.append((float(e_day[day_key][j]), r, index[j], limits))
+        rows.sort(key=lambda t: t[0])
+        keep = distinct([t[1] for t in rows], np.asarray([t[2] for t in rows]).reshape(len(rows), -1), top)
+        flags = {id(t[1]): t[3] for t in rows}
+        out[motor] = [{**r, "at_limit": flags[id(r)], "at_edge": axis_edges(grid_axes, r)} for r in keep]
+    return out
 
 
 def set_row_design(row: dict):
@@ -270,6 +361,7 @@ class SetAnswers(NamedTuple):
     regen: bool
     dataset: object
     refined: tuple | list = ()  # the cube's 'refined' group (``refine``), as rows
+    designs: dict | None = None  # motor -> its best distinct designs for the day (``set_designs``)
 
     @property
     def recommendation(self) -> str:
@@ -286,7 +378,9 @@ class SetAnswers(NamedTuple):
             out[key] = None if row is None else {
                 **{k: json_number(v) if isinstance(v, float) else v for k, v in row.items()},
                 **set_json(self.results[key], self.gait_set, regen=self.regen, battery_wh_per_kg=battery_wh_per_kg)}
-        return out | {"refined": list(self.refined), "recommendation": self.recommendation}
+        designs = {m: [{k: json_number(v) if isinstance(v, float) else v for k, v in r.items()} for r in rows]
+                   for m, rows in (self.designs or {}).items()}
+        return out | {"designs": designs, "refined": list(self.refined), "recommendation": self.recommendation}
 
     def rows(self) -> list[tuple[str, dict | None]]:
         """(key, row) in the order they are shown: the day's best, the least overloaded where nothing
@@ -317,14 +411,17 @@ def set_recommendation(best: SetBest, topology: str) -> str:
     return text
 
 
-def set_answers(path, condition: str | None = None) -> SetAnswers:
+def set_answers(path, condition: str | None = None, top: int = 5) -> SetAnswers:
     """Open a set cube and answer ``best_for_set(ds, condition)``, every row rechecked in float64
-    (``gaitset.evaluate_set``) in every condition with the stored options and catalog."""
+    (``gaitset.evaluate_set``) in every condition with the stored options and catalog, and each
+    motor's ``top`` best distinct designs for the day (``set_designs``)."""
     import json
 
+    from ankle_jax.errors import check_count
     from ankle_jax.physics.gaitset import evaluate_set
     from ankle_jax.store import dataset as store
 
+    check_count("top", top)
     ds = store.open_dataset(path)
     gs = store.gait_set(path)
     meta = json.loads(ds.attrs["meta"])
@@ -332,8 +429,9 @@ def set_answers(path, condition: str | None = None) -> SetAnswers:
     cat, options = store.set_catalog(meta), store.options(meta)
     results = {key: evaluate_set(set_row_design(row), cat[row["motor"]], gs, options)
                for key, row in (("day", b.day), ("closest", b.closest), ("only", b.only)) if row is not None}
+    designs = set_designs(ds, gs, cat, options, top)
     return SetAnswers(str(path), ds.attrs["topology"], ds.attrs["objective"], gs, b, results, options, cat,
-                      bool(meta.get("regen", True)), ds)
+                      bool(meta.get("regen", True)), ds, designs=designs)
 
 
 def set_json(result, gait_set: GaitSet, *, regen: bool, battery_wh_per_kg: float) -> dict:

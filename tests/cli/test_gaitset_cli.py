@@ -174,12 +174,13 @@ def test_sweep_and_best_on_a_gait_set(run_cli, tmp_path):
         assert r.one_line_error(flag[0], "does not apply to a gait-set cube"), r.output
     r = run_cli("report", out, "-o", tmp_path / "no" / "such" / "rep")  # only the last folder is created
     assert r.one_line_error("-o", "does not exist") and not (tmp_path / "no").exists(), r.output
-    r = run_cli("report", out, "-o", tmp_path / "rep1", "--top", "3")  # the day's report lists no per-motor best
-    assert r.one_line_error("--top", "does not apply") and not (tmp_path / "rep1").exists(), r.output
+    r = run_cli("report", out, "-o", tmp_path / "rep1", "--objectives", "E_elec_J,P_elec_peak_W")  # the day's front
+    assert r.one_line_error("--objectives", "does not apply") and not (tmp_path / "rep1").exists(), r.output
     r = run_cli("report", out, "-o", tmp_path / "rep")
     assert r.exit_code == 0, r.output
     page = (tmp_path / "rep" / "index.html").read_text()
     assert "Best for the day" in page and "binding.png" in page and (tmp_path / "rep" / "conditions.png").exists()
+    assert "Best distinct designs for the day, per motor" in page or "No stored design is feasible" in page
     # the one-condition design: its cost on the day where it is feasible all day, else that it is not
     assert ("only costs" in page) != ("only is not feasible in every condition (binding" in page)
     # the reports' one page: conditions with body mass, registry headers, figures with their PDF

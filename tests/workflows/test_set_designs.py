@@ -1,0 +1,129 @@
+"""best on a gait-set cube lists each motor's best distinct designs for the day, each rechecked in
+float64 in every condition: checked against every stored cell evaluated condition by condition
+(``gaitset.evaluate_set``, ``model.evaluate`` per condition)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import ankle_jax as aj
+from ankle_jax import workflows
+from ankle_jax.physics import gaitset as gs_mod
+from ankle_jax.physics import model
+from ankle_jax.workflows import set_designs, sweep_set
+from gaitsets import NATURAL, set_toml
+
+AXES = {"n": {"logspace": [60, 600, 7]}, "k_p": {"linspace": [0, 900, 4]}, "theta_eq_deg": [-4.0, 0.0, 4.0]}
+SET = set_toml(NATURAL, ("slow", "bovi2011/level_slow", 300), samples=120)
+
+
+def _spec(**extra):
+    return aj.GridSpec.from_dict({"topology": "pea", "motors": ["RE40", "RE50"], "axes": AXES,
+                                  "gait": {"samples": 120}, **extra})
+
+
+@pytest.fixture(scope="module")
+def day():
+    return gs_mod.from_toml(SET, name="t.toml")
+
+
+class _Day:
+    """One design's day from its conditions' float64 metrics, aggregated here by hand."""
+
+    def __init__(self, per: dict, weights: dict):
+        self.conditions = per
+        self.E_elec_weighted_J = sum(weights[c] * m["E_elec_J"] for c, m in per.items())
+        self.feasible = all(m["feasible"] for m in per.values())
+        worst = {c: max(m[k] for k in aj.quantities.CONSTRAINTS) for c, m in per.items()}
+        self.binding_condition = max(worst, key=worst.get)
+        m = per[self.binding_condition]
+        self.binding_constraint = max(aj.quantities.CONSTRAINTS, key=lambda k: m[k])
+
+
+def _oracle(ds, day, reduced=()):
+    """Every stored cell in float64, each condition on its own (``model.evaluate_many``):
+    {motor: [(E_day, design, day)]}."""
+    cat = aj.load_catalog()
+    dims = list(ds["E_elec_weighted_J"].dims)
+    at = np.unravel_index(np.arange(ds["E_elec_weighted_J"].size), ds["E_elec_weighted_J"].shape)
+    d = {a: ds[a].values[i] for a, i in zip(dims, at)}
+    for a in reduced:
+        d[a] = ds[f"grid_{a}"].values[ds[f"argmin_{a}"].values[at].astype(int)]
+    weights = dict(zip(day.names, day.weights))
+    out = {}
+    for m in np.unique(d["motor"]):
+        sel = np.flatnonzero(d["motor"] == m)
+        design = model.Design.make(d["n"][sel], k_p=d["k_p"][sel], theta_eq_deg=d["theta_eq_deg"][sel])
+        per = {c.name: model.evaluate_many(design, cat[str(m)], c.gait, model.ModelOptions()) for c in day.conditions}
+        out[str(m)] = [(r.E_elec_weighted_J, {a: float(d[a][i]) for a in ("n", "k_p", "theta_eq_deg")}, r)
+                       for j, i in enumerate(sel)
+                       for r in [_Day({c: {k: float(np.asarray(v)[j]) for k, v in met._asdict().items()}
+                                       for c, met in per.items()}, weights)]]
+    return out
+
+
+@pytest.mark.parametrize("reduce", [[], ["theta_eq_deg"]])
+def test_each_motors_best_designs_for_the_day_are_the_float64_oracles(day, reduce):
+    ds = sweep_set(_spec(reduce=reduce), day)
+    got = set_designs(ds, day, aj.load_catalog(), model.ModelOptions(), 4)
+    oracle = _oracle(ds, day, reduce)
+    assert set(got) == {"RE40", "RE50"}
+    def index(a, v):  # the value's position on its grid axis (a reduced one: its grid_ coordinate)
+        return int(np.flatnonzero(np.asarray(ds[a].values if a in ds.dims else ds[f"grid_{a}"].values) == v)[0])
+
+    for motor, rows in got.items():
+        feasible = sorted((e, d, r) for e, d, r in oracle[motor] if r.feasible)
+        assert feasible, motor  # the space is chosen so that each motor has designs feasible all day
+        assert 1 <= len(rows) <= 4
+        assert rows[0]["E_elec_weighted_J"] == pytest.approx(feasible[0][0], rel=1e-12)  # the motor's best
+        assert {k: rows[0][k] for k in ("n", "k_p", "theta_eq_deg")} == feasible[0][1]
+        energies = [r["E_elec_weighted_J"] for r in rows]
+        assert energies == sorted(energies)
+        by_design = {tuple(d.values()): res for e, d, res in oracle[motor]}
+        for i, r in enumerate(rows):
+            res = by_design[(r["n"], r["k_p"], r["theta_eq_deg"])]
+            assert res.feasible and r["feasible_all"]
+            assert r["E_elec_weighted_J"] == pytest.approx(res.E_elec_weighted_J, rel=1e-12)
+            assert r["binding_condition"] == res.binding_condition
+            assert r["binding_constraint"] == res.binding_constraint
+            want = [f"{k} ({c})" for k in aj.quantities.CONSTRAINTS
+                    for c in [max(res.conditions, key=lambda c: res.conditions[c][k])]
+                    if res.conditions[c][k] >= workflows.LIMIT_RATIO]  # the condition of the largest
+            assert r["at_limit"] == want
+            for earlier in rows[:i]:  # distinct: not within one grid step on every axis of a better one
+                assert not all(abs(index(k, r[k]) - index(k, earlier[k])) <= 1 for k in ("n", "k_p", "theta_eq_deg"))
+
+
+def test_best_on_a_set_cube_lists_them_and_json_is_the_answer(tmp_path, run_cli):
+    grid = tmp_path / "g.toml"
+    grid.write_text('topology = "pea"\nmotors = ["RE40", "RE50"]\n[axes]\nn = {logspace = [60, 600, 7]}\n'
+                    'k_p = {linspace = [0, 900, 4]}\ntheta_eq_deg = [-4, 0, 4]\n')
+    (tmp_path / "s.toml").write_text(SET)
+    cube = tmp_path / "s.h5"
+    assert run_cli("sweep", grid, "--gait-set", tmp_path / "s.toml", "-o", cube, "--quiet").exit_code == 0
+    out = tmp_path / "b.json"
+    r = run_cli("best", cube, "--top", "2", "--json", out)
+    assert r.exit_code == 0, r.output
+    assert "the 2 best distinct designs for the day per motor" in r.output
+    doc = json.loads(out.read_text())["set_cubes"][0]
+    assert set(doc["designs"]) == {"RE40", "RE50"} and all(1 <= len(v) <= 2 for v in doc["designs"].values())
+    a = aj.best(cube, top=2)
+    assert json.loads(json.dumps(a.as_dict(), default=float)) == doc
+    best_day = min((v[0] for v in doc["designs"].values()), key=lambda r: r["E_elec_weighted_J"])
+    assert best_day["E_elec_weighted_J"] == pytest.approx(doc["day"]["E_elec_weighted_J"], rel=1e-12)
+    assert run_cli("best", cube, "--top", "0").one_line_error("top")
+
+
+def test_a_set_swept_without_regeneration_ranks_by_that_energy(day):
+    ds = sweep_set(_spec(regen=False), day)
+    assert "noregen" in ds.attrs["objective"]
+    b = workflows.best_for_set(ds, "nat")
+    e = np.where(ds["feasible_all"].values, ds["E_elec_noregen_weighted_J"].values, np.inf)
+    assert b.day["E_elec_weighted_J"] == float(ds["E_elec_weighted_J"].values.reshape(-1)[np.argmin(e)])
+    rows = set_designs(ds, day, aj.load_catalog(), model.ModelOptions(), 3)
+    for v in rows.values():
+        energies = [r["E_elec_noregen_weighted_J"] for r in v]
+        assert energies == sorted(energies)
