@@ -89,12 +89,16 @@ def feasibility_cmd(cube_path, x, y, objective, fix, output):
 @flags(CUBE_FLAGS)
 def pareto_plot_cmd(cube_path, objectives, output):
     """Pareto front (2-D) or its pairwise projections (3-4 objectives), of any file's feasible designs
-    (a set cube's: feasible in every condition; a drive file's: of its stored optima)."""
+    (a set cube's: feasible in every condition; a drive file's: of its stored optima, or of every spring
+    design where it kept each (drive, stage ratio)'s energy–mass front)."""
     stem = figure_stem(output)
     names, senses, values = workflows.front_values(cube_path, objectives)
     kind = file_kind(cube_path)
     if kind == "drive":
-        title = "Pareto front of the stored drive optima"
+        from ankle_jax.store import dataset as store
+
+        front = store.meta(cube_path).get("keep") == "front"  # every spring design, or one per (drive, ratio)
+        title = f"Pareto front of {'every drive and spring design' if front else 'the stored drive optima'}"
     elif kind == "set":  # the coordinates only
         from ankle_jax.store import dataset as store
 
