@@ -283,10 +283,28 @@ class DriveBest:
                                                        ("drive", "stage_ratio", "k_s", "k_p", "theta_eq_deg"))), None)
             text += f" {name}: the {same}." if same else f" {name}: {drive_text(r)}, {_amounts(r, day)}."
             said.append((f"{name[0].lower()}{name[1:].split(' (')[0]}", r))
-        return text
+        return text + _kg_price(low, self.answers.get("lightest"), day)
 
     def as_dict(self) -> dict:
         return {**dataclasses.asdict(self), "recommendation": self.recommendation}
+
+
+def _kg_price(low: dict, light: dict | None, day: bool) -> str:
+    """What the mass between the lightest and the lowest-energy design buys in energy: the sentence
+    (empty where they are one design or the lighter one also spends less)."""
+    if light is None:
+        return ""
+    e = "E_elec_weighted_J" if day else "E_elec_J"
+    kg = low["actuator_mass_kg"] - light["actuator_mass_kg"]
+    saved = light[e] - low[e]
+    if not (kg > 0 and saved > 0):
+        return ""
+    if day:
+        wh = saved / gaitset_mod.J_PER_WH
+        return (f" The {kg:.3g} kg the lowest-energy drive adds to the lightest save {wh:.3g} Wh per day "
+                f"({wh / kg:.3g} Wh per day per kg).")
+    return f" The {kg:.3g} kg the lowest-energy drive adds to the lightest save {saved:.3g} J per stride " \
+           f"({saved / kg:.3g} J per stride per kg)."
 
 
 def drive_text(r: dict) -> str:

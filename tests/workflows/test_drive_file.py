@@ -253,3 +253,24 @@ def test_a_winding_over_its_limit_is_said_in_the_flags_and_the_recommendation():
     rec = best.recommendation
     assert "its winding would reach 175.5 °C, over its limit (thermal_limit is off, so not a constraint)" in rec
     assert rec.count("winding") == 1  # the cool lightest drive: nothing to say
+
+
+def test_the_recommendation_prices_the_mass_between_the_lightest_and_the_lowest_energy_drive():
+    """What each kg buys: the lowest-energy drive's extra mass over the lightest, and the energy it saves."""
+    base = {"gearbox": "G", "stage_ratio": 9.75, "n": 243.8, "k_s": 1956.0, "k_p": 300.0, "theta_eq_deg": -3.0,
+            "feasible": 1.0, "winding_temperature_ratio": 0.5, "binding_condition": "fast",
+            "binding_constraint": "voltage_ratio", "system_mass_kg": 1.0}
+    low = {**base, "drive": "A+G", "E_elec_weighted_J": 21.41 * 3600, "actuator_mass_kg": 0.674}
+    light = {**base, "drive": "B+G", "E_elec_weighted_J": 25.25 * 3600, "actuator_mass_kg": 0.398}
+    rec = workflows.DriveBest("f.h5", "E_elec_J", "E_elec_J", None, 2, 1, 2, [low, light],
+                              {"lowest_energy": low, "lightest": light}).recommendation
+    assert rec.endswith("The 0.276 kg the lowest-energy drive adds to the lightest save 3.84 Wh per day "
+                        "(13.9 Wh per day per kg).")
+    same = workflows.DriveBest("f.h5", "E_elec_J", "E_elec_J", None, 1, 1, 1, [low],
+                               {"lowest_energy": low, "lightest": low}).recommendation
+    assert "per kg" not in same
+    one = {k: v for k, v in low.items() if k != "E_elec_weighted_J"} | {"E_elec_J": 30.0}
+    lone = {k: v for k, v in light.items() if k != "E_elec_weighted_J"} | {"E_elec_J": 36.0}
+    rec = workflows.DriveBest("f.h5", "E_elec_J", "E_elec_J", None, 2, 1, 2, [one, lone],
+                              {"lowest_energy": one, "lightest": lone}).recommendation
+    assert "save 6 J per stride (21.7 J per stride per kg)" in rec
