@@ -305,12 +305,13 @@ def set_designs(ds, gait_set: GaitSet, catalog, options, top: int) -> dict[str, 
             out[motor] = []
             continue
         d, index = _cell_designs(ds, cand)
-        met = gaitset_mod.evaluate_stacked(model.Design.make(d["n"], k_s=d["k_s"], k_p=d["k_p"],
-                                                             theta_eq_deg=d["theta_eq_deg"]),
+        pad = np.minimum(np.arange(1 << int(np.ceil(np.log2(len(cand))))), len(cand) - 1)  # one compile per 2^k
+        met = gaitset_mod.evaluate_stacked(model.Design.make(d["n"][pad], k_s=d["k_s"][pad], k_p=d["k_p"][pad],
+                                                             theta_eq_deg=d["theta_eq_deg"][pad]),
                                            catalog[motor], stacked, options)
-        cols = {k: np.asarray(getattr(met, k), np.float64) for k in (*quantities.CONSTRAINTS, "E_elec_J",
-                                                                      "E_elec_noregen_J")}  # (C, B)
-        feas = gaitset_mod.feasible_all(np.asarray(met.feasible))
+        cols = {k: np.asarray(getattr(met, k), np.float64)[:, :len(cand)]
+                for k in (*quantities.CONSTRAINTS, "E_elec_J", "E_elec_noregen_J")}  # (C, B)
+        feas = gaitset_mod.feasible_all(np.asarray(met.feasible)[:, :len(cand)])
         e_day = {"E_elec_weighted_J": gaitset_mod.weighted_sum(cols["E_elec_J"], w),
                  "E_elec_noregen_weighted_J": gaitset_mod.weighted_sum(cols["E_elec_noregen_J"], w)}
         ratios = {k: cols[k] for k in quantities.CONSTRAINTS}
