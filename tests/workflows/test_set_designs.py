@@ -65,8 +65,10 @@ def _oracle(ds, day, reduced=()):
     return out
 
 
-@pytest.mark.parametrize("reduce", [[], ["theta_eq_deg"]])
-def test_each_motors_best_designs_for_the_day_are_the_float64_oracles(day, reduce):
+def test_each_motors_best_designs_for_the_day_are_the_float64_oracles(day):
+    """Over a sweep reduced over θ_eq: each stored cell's θ_eq is its argmin's, and an axis reduced
+    counts for distinctness as a kept one (the CLI test below lists a full grid's)."""
+    reduce = ["theta_eq_deg"]
     ds = sweep_set(_spec(reduce=reduce), day)
     got = set_designs(ds, day, aj.load_catalog(), model.ModelOptions(), 4)
     oracle = _oracle(ds, day, reduce)
