@@ -36,8 +36,7 @@ def _fmt_row(r, objective):
     for name, w, f in _cols(objective):
         v = r[name]
         cells.append(f"{'rigid' if name == 'k_s' and math.isinf(v) else format(v, f):>{w}s}")
-    flags = [f"limit: {', '.join(r['at_limit'])}"] if r.get("at_limit") else []
-    flags += [f"edge: {', '.join(r['at_edge'])}"] if r.get("at_edge") else []
+    flags = workflows.limit_edge_words(r)
     return " ".join(cells) + ("  " + "; ".join(flags) if flags else "")
 
 
@@ -167,8 +166,7 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
         if not rows:
             click.echo(f"    {motor}: no design feasible in every condition")
         for i, r in enumerate(rows, 1):
-            marks = ([f"limit: {', '.join(r['at_limit'])}"] if r["at_limit"] else []) + \
-                ([f"edge: {', '.join(r['at_edge'])}"] if r["at_edge"] else [])
+            marks = workflows.limit_edge_words(r)
             click.echo(f"    {i:<2d} {set_design_text(r)}  {r[day]:.5g} J/day = {r[day] / gaitset_mod.J_PER_WH:.4g} "
                        f"Wh/day  binding {r['binding_condition']} ({r['binding_constraint']})"
                        + ("  " + "; ".join(marks) if marks else ""))

@@ -327,8 +327,7 @@ def _set_report(path, out: Path, condition: str | None, top: int) -> ReportFiles
             f"<h3>{html.escape(m)}</h3>" + _table_html(
                 [{**r, "#": i, "E_day_Wh": r[day] / gaitset_mod.J_PER_WH,
                   "binding": f"{r['binding_condition']} ({r['binding_constraint']})",
-                  "flags": "; ".join([*(f"limit: {k}" for k in r["at_limit"]), *(f"edge: {e}" for e in r["at_edge"])])
-                  or "–"} for i, r in enumerate(rows, 1)], cols, "best")
+                  "flags": "; ".join(workflows.limit_edge_words(r)) or "–"} for i, r in enumerate(rows, 1)], cols, "best")
             for m, rows in listed.items())
         sections.append("<h2>Best distinct designs for the day, per motor</h2><p>Each feasible in every condition, "
                         "rechecked in float64 there; a design within one grid step on every axis of a better one is "

@@ -10,6 +10,7 @@ from ankle_jax.workflows._answers import pareto as pareto
 from ankle_jax.workflows._answers import refine as refine
 from ankle_jax.workflows._best import BestDesigns as BestDesigns
 from ankle_jax.workflows._best import LIMIT_RATIO as LIMIT_RATIO
+from ankle_jax.workflows._best import limit_edge_words as limit_edge_words
 from ankle_jax.workflows._best import best_designs as best_designs
 from ankle_jax.workflows._best import design_text as design_text
 from ankle_jax.workflows._best import flag_text as flag_text

@@ -202,6 +202,13 @@ def design_text(row: dict) -> str:
     return ", ".join(parts)
 
 
+def limit_edge_words(row: dict) -> list[str]:
+    """'limit: a, b' and 'edge: c low' of a row's ``at_limit`` and ``at_edge`` (what it has of them): the
+    flags of ``best``'s lines and tables on every kind."""
+    return ([f"limit: {', '.join(row['at_limit'])}"] if row.get("at_limit") else []) + \
+        ([f"edge: {', '.join(row['at_edge'])}"] if row.get("at_edge") else [])
+
+
 def flag_text(row: dict) -> str:
     """'at the RMS (continuous) torque limit (0.998); at the grid's high end of k_s', or ''."""
     out = []

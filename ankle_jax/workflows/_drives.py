@@ -321,14 +321,12 @@ def drive_flags(r: dict) -> list[str]:
     temperature limit (flagged also where ``thermal_limit`` is off and the limit is no constraint), a
     constraint at its limit (``at_limit``), an axis at its edge (``at_edge``). Shared by ``best``'s
     lines, the report's tables and the recommendation."""
+    from ankle_jax.workflows._best import limit_edge_words
+
     out = [] if r["feasible"] == 1.0 else ["INFEASIBLE in float64"]
     if r.get("winding_temperature_ratio", 0.0) > 1.0:  # NaN (no thermal data) compares False
         out.append("WINDING OVER ITS LIMIT" + (" (thermal_limit off: not a constraint)" if r["feasible"] == 1.0 else ""))
-    if r.get("at_limit"):
-        out.append(f"limit: {', '.join(r['at_limit'])}")
-    if r.get("at_edge"):
-        out.append(f"edge: {', '.join(r['at_edge'])}")
-    return out
+    return out + limit_edge_words(r)
 
 
 def _amounts(r: dict, day: bool) -> str:
