@@ -618,13 +618,6 @@ def _drive_labels(ds, dd, rows: dict, paper: bool) -> dict:
             "drive_family": fam[dd]}
 
 
-def _drive_recommendation(path, v: dict) -> tuple[int, str]:
-    """(flat cell, text): the cell of ``best``'s lowest-energy answer (``v``: the file's ``cell_view``) and
-    ``best``'s recommendation, word for word."""
-    from ankle_jax.workflows._drives import answer_cells, drive_best
-
-    return answer_cells(v)["lowest_energy"], drive_best(path, top=1).recommendation
-
 
 def _drive_grid(ds, pairs, stage, gait, cat, options, eff, include, ratios):
     """Nothing feasible stored: a drive file keeps only feasible designs, so its swept grid (every drive ×
@@ -685,7 +678,7 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
     energy in Wh and the actuator's mass for the day, each condition's metrics at their worst
     condition, the binding condition, stride curves per condition)."""
     from ankle_jax.store import dataset as store
-    from ankle_jax.workflows._drives import DEFAULT_DRIVE_OBJECTIVES, cell_view
+    from ankle_jax.workflows._drives import DEFAULT_DRIVE_OBJECTIVES, answer_cells, cell_view, drive_best
 
     meta = store.meta(path)
     many, fronts = "weights" in meta, meta.get("keep") == "front"
@@ -694,6 +687,10 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
                 and n != "feasible")
     metrics = (*_DAY_METRICS, *(f"{n}_worst" for n in per if n not in _NOT_WORST)) if many else per
     front = _check_front(objectives or (_DAY_FRONT if many else ",".join(DEFAULT_DRIVE_OBJECTIVES)), metrics, path)
+    # best's recommendation, word for word, asked before the cells are read here: the peak memory is then
+    # the larger of the two reads, not their sum (2.3 GB against 1.6 GB on the catalog × day file)
+    ok_name = "feasible_all" if many else "feasible"
+    best = drive_best(path, top=1) if store.open_dataset(path, variables=[ok_name])[ok_name].values.any() else None
     # every cell's energy, mass and feasibility (the day's over a set); the rest only at the cells drawn
     ds = store.open_dataset(path, variables=["feasible_all", "E_elec_weighted_J", "actuator_mass_day_kg"] if many
                             else ["feasible", "E_elec_J", "actuator_mass_kg"])
@@ -718,7 +715,7 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
             raise InputError("include", f"design {int(bad[0])} of {path} has no feasible design stored")
         pool = np.flatnonzero(feas)
         f_ids = pool[_nondominated({n: _every_cell(path, n, v)[pool] for n in front}, front)]
-        rec_index, recommendation = _drive_recommendation(path, v)
+        rec_index, recommendation = answer_cells(v)["lowest_energy"], best.recommendation
         kept = np.unique(np.concatenate([f_ids, include, [rec_index]])).astype(np.int64)
         sampler, ids = _sample(pool, kept, max_points, True)
         want = [*per, *(("E_elec_weighted_J", "E_elec_noregen_weighted_J", "actuator_mass_day_kg",
