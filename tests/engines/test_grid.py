@@ -73,9 +73,8 @@ def _every_cells_peaks(monkeypatch):
 REDUCE = {"rigid": ["n"], "sea": ["k_s"], "pea": ["k_p", "theta_eq_deg"], "sea_ups": ["k_p", "theta_eq_deg"]}
 
 
-@pytest.mark.parametrize("topology,options,seed", [
-    ("sea_ups", model.ModelOptions(), 17), ("sea_ups", OTHER, 18), ("sea", OTHER, 19), ("pea", model.ModelOptions(), 20),
-    ("rigid", model.ModelOptions(), 21),
+@pytest.mark.parametrize("topology,options,seed", [  # the other options where a parallel spring can be bidirectional
+    ("sea_ups", model.ModelOptions(), 17), ("sea", OTHER, 19), ("pea", OTHER, 20), ("rigid", model.ModelOptions(), 21),
 ])
 def test_reduced_sweep_with_envelope_equals_reference(monkeypatch, g400, catalog, topology, options, seed):
     """Reduced sweeps: the cube equals the reference kernel's in float64 (1e-6); and with every
