@@ -618,7 +618,6 @@ def _drive_labels(ds, dd, rows: dict, paper: bool) -> dict:
             "drive_family": fam[dd]}
 
 
-
 def _drive_grid(ds, pairs, stage, gait, cat, options, eff, include, ratios):
     """Nothing feasible stored: a drive file keeps only feasible designs, so its swept grid (every drive ×
     stage ratio × spring configuration, one in every k in storage order above ``GRID_EVAL``; the
