@@ -111,16 +111,16 @@ def bounds_of(c: cube.Cube, override: str | rf.Bounds | None) -> tuple[rf.Bounds
     return b, movable
 
 
-@in_float64
 def check_storable(path) -> None:
     """Before the work: the file (any kind) can take a 'refined' group now (writable, no sweep's lock)."""
     try:
         cube.check_writable(path)
     except InputError as e:
         raise InputError("cube", f"{e.message}: the refined designs could not be stored "
-                                 f"(refine with store=False to only compute them)") from None
+                                 "(refine with store=False to only compute them)") from None
 
 
+@in_float64
 def refine_cube(path, *, top: int = 8, objective=None, nearly_feasible: bool = False, slack: float = 0.05,
                 integer_n: bool = False, gear_ratios=None, bounds: str | rf.Bounds | None = None,
                 options: rf.RefineOptions = rf.RefineOptions(), store: bool = True) -> RefinedCube:
