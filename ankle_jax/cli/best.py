@@ -160,7 +160,7 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
                    f"feasible in every condition: {'yes' if res.feasible else 'NO'} (binding {res.binding_condition})")
         click.echo(res.format_table())
     top = 5 if given["top"] is None else given["top"]
-    day = "E_elec_weighted_J" if a.regen else "E_elec_noregen_weighted_J"
+    day = a.day_energy
     click.echo(f"  the {top} best distinct designs for the day per motor (float64, feasible in every condition):")
     for motor, rows in a.designs.items():
         if not rows:

@@ -94,14 +94,12 @@ def pareto_plot_cmd(cube_path, objectives, output):
     stem = figure_stem(output)
     names, senses, values = workflows.front_values(cube_path, objectives)
     kind = file_kind(cube_path)
-    if kind == "drive":
-        from ankle_jax.store import dataset as store
+    from ankle_jax.store import dataset as store
 
+    if kind == "drive":
         front = store.meta(cube_path).get("keep") == "front"  # every spring design, or one per (drive, ratio)
         title = f"Pareto front of {'every drive and spring design' if front else 'the stored drive optima'}"
     elif kind == "set":  # the coordinates only
-        from ankle_jax.store import dataset as store
-
         topology = store.open_dataset(cube_path, variables=[]).attrs["topology"]
         title = f"{topology.upper().replace('_', '+')} Pareto front (every condition)"
     else:

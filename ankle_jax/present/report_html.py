@@ -320,7 +320,7 @@ def _set_report(path, out: Path, condition: str | None, top: int) -> ReportFiles
                         f"({d:+.4g} J/day).</p>")
     listed = {m: rows for m, rows in (a.designs or {}).items() if rows}
     if listed:
-        day = "E_elec_weighted_J" if a.regen else "E_elec_noregen_weighted_J"
+        day = a.day_energy
         cols = ["#", *[c for c in model.free_axes(topology) if c in next(iter(listed.values()))[0]], day, "E_day_Wh",
                 "binding", "flags"]
         tables = "".join(

@@ -316,6 +316,11 @@ def drive_text(r: dict) -> str:
     return f"{r['drive']}{where} ({design_text(r)})"
 
 
+def _winding_over(r: dict) -> bool:
+    """Whether a drive row's steady winding temperature passes its limit (NaN, no thermal data: no)."""
+    return r.get("winding_temperature_ratio", 0.0) > 1.0
+
+
 def drive_flags(r: dict) -> list[str]:
     """What a drive row's numbers do not say at a glance: not feasible in float64, its winding over its
     temperature limit (flagged also where ``thermal_limit`` is off and the limit is no constraint), a
@@ -324,7 +329,7 @@ def drive_flags(r: dict) -> list[str]:
     from ankle_jax.workflows._best import limit_edge_words
 
     out = [] if r["feasible"] == 1.0 else ["INFEASIBLE in float64"]
-    if r.get("winding_temperature_ratio", 0.0) > 1.0:  # NaN (no thermal data) compares False
+    if _winding_over(r):
         out.append("WINDING OVER ITS LIMIT" + (" (thermal_limit off: not a constraint)" if r["feasible"] == 1.0 else ""))
     return out + limit_edge_words(r)
 
@@ -333,7 +338,7 @@ def _amounts(r: dict, day: bool) -> str:
     """A drive row's energy and masses (the day's: Wh per day, the actuator and with the battery), and a
     winding over its temperature limit where the thermal limit is off."""
     hot = ""
-    if r.get("winding_temperature_ratio", 0.0) > 1.0 and r["feasible"] == 1.0:
+    if _winding_over(r) and r["feasible"] == 1.0:
         hot = (f"; its winding would reach {r['winding_temperature_C']:.4g} °C, over its limit "
                "(thermal_limit is off, so not a constraint)")
     if day:

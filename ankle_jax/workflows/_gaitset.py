@@ -365,6 +365,11 @@ class SetAnswers(NamedTuple):
     designs: dict | None = None  # motor -> its best distinct designs for the day (``set_designs``)
 
     @property
+    def day_energy(self) -> str:
+        """The day's energy the cube ranks by (``energy_names``): ``designs`` are ordered by it."""
+        return energy_names(self.dataset)[0]
+
+    @property
     def recommendation(self) -> str:
         """One paragraph: ``set_recommendation`` of the answer."""
         return set_recommendation(self.best, self.topology)
