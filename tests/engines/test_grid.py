@@ -62,6 +62,32 @@ def test_fast_path_equals_reference_float64(g400, catalog, topology, options, se
                 np.testing.assert_allclose(a[k], b[k], rtol=1e-6, atol=1e-12, err_msg=f"{topology} {k}")
 
 
+@pytest.mark.parametrize("reduce", [[], ["theta_eq_deg"]])
+def test_fast_path_config_blocks(monkeypatch, g400, catalog, reduce):
+    """The fast path's configurations taken in blocks (``_kernels.CONFIG_BLOCK``; here 7, so the
+    last block is padded) give every metric of one block, in float64 to the rounding of the sums
+    (XLA may order a stride integral's terms otherwise), the flags and argmins exactly: all
+    metrics, and a reduced sweep that keeps each cell's rows for its argmin."""
+    from ankle_jax.engine.grid import _kernels
+
+    spec = random_spec(np.random.default_rng(5), "sea_ups", model.ModelOptions())
+    spec = space.GridSpec.from_dict({**spec.source, "reduce": reduce, "run": {"chunk_cells": 2000}})
+
+    def chunks(block):
+        monkeypatch.setattr(_kernels, "CONFIG_BLOCK", block)
+        plan = grid.make_plan(spec, g400, catalog, dtype=jnp.float64)
+        assert int(np.prod(plan.tile)) > 7  # several blocks of 7, one of 10,000
+        return [grid.compute_chunk(plan, cid) for cid in range(plan.n_chunks)]
+
+    for a, b in zip(chunks(7), chunks(10_000)):
+        assert a.keys() == b.keys()
+        for k in a:
+            if k.startswith("argmin_") or k == "feasible":
+                np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+            else:
+                np.testing.assert_allclose(a[k], b[k], rtol=1e-13, atol=0, err_msg=k)
+
+
 def _every_cells_peaks(monkeypatch):
     """Reduced E_elec sweeps without ``grid._argmin``'s bounds and candidate levels: every cell's
     exact peaks and the plain argmin (the full computation)."""
@@ -193,10 +219,13 @@ def test_default_grids_are_large_and_valid():
         space.GridSpec.default("rigid")
 
 
-def _reduced_chunks(monkeypatch, spec, g400, catalog, dtype, *, probes=None, levels=None, full=False):
-    from ankle_jax.engine.grid import _argmin, _plan
+def _reduced_chunks(monkeypatch, spec, g400, catalog, dtype, *, probes=None, levels=None, full=False, blocks=None):
+    from ankle_jax.engine.grid import _argmin, _kernels, _plan
 
     monkeypatch.setattr(_plan, "PRUNE_MIN_CELLS", 1)  # the bounds' path whatever the group size
+    if blocks is not None:  # (configurations, active rows) per block: padded last blocks, partial row loops
+        monkeypatch.setattr(_kernels, "CONFIG_BLOCK", blocks[0])
+        monkeypatch.setattr(_argmin, "ROW_BLOCK", blocks[1])
     if probes is not None:
         monkeypatch.setattr(_argmin, "PROBES", probes)
     if levels is not None:
@@ -214,7 +243,7 @@ PRUNED_GRID = {"topology": "sea_ups", "reduce": ["k_p", "theta_eq_deg"], "gait":
                         "k_p": {"linspace": [0, 1500, 30]}, "theta_eq_deg": {"linspace": [-10, 10, 9]}}}
 
 
-@pytest.mark.parametrize("case", ["default", "levels_1_2", "ties", "reduce_n_ks", "random"])
+@pytest.mark.parametrize("case", ["default", "levels_1_2", "ties", "reduce_n_ks", "random", "small_blocks"])
 def test_reduced_pruning_equals_every_cells_peaks(monkeypatch, g400, catalog, case):
     """The reduced E_elec sweep's argmin from peak bounds and candidate checks (``grid._argmin``)
     equals the plain argmin over every cell's exact peaks, whatever the bounds settle: same
@@ -231,6 +260,8 @@ def test_reduced_pruning_equals_every_cells_peaks(monkeypatch, g400, catalog, ca
         doc["model"] = {"u_max": 30.0}
     elif case == "random":
         doc = random_spec(np.random.default_rng(41), "pea", OTHER).source | {"reduce": ["k_p", "theta_eq_deg"]}
+    elif case == "small_blocks":  # 1,080 configurations in blocks of 7, active rows in blocks of 5
+        kw = {"blocks": (7, 5)}
     spec = space.GridSpec.from_dict(doc)
     pruned = _reduced_chunks(monkeypatch, spec, g400, catalog, jnp.float32, **kw)
     full = _reduced_chunks(monkeypatch, spec, g400, catalog, jnp.float32, full=True)

@@ -70,6 +70,23 @@ def _sort_order(n):
     return None if np.all(np.diff(x * x) >= 0) else np.argsort(x * x, kind="stable")
 
 
+def _probes(n, probes: int):
+    """The sort order of n², the sorted x = n², the probe indices into it and the probes z (K,)."""
+    order = _sort_order(n)
+    xs = n * n if order is None else (n * n)[order]
+    pidx = _probe_index(n.shape[0], max(2, probes))  # the first and the last query at least
+    return order, xs, pidx, xs[pidx]
+
+
+def probe_values(a, b, z):
+    """What ``chord_bounds`` needs of rows a, b (B, N): max_t |a·z_k + b| at the probes z (K,) (the
+    scan's expression), max|a|, max|b| (B, 1) each, and whether every input is finite (B, 1)."""
+    v = jnp.stack([jnp.max(jnp.abs(a * z[k] + b), axis=1) for k in range(z.shape[0])], axis=1)  # (B, K)
+    amax, bmax = jnp.max(jnp.abs(a), axis=1, keepdims=True), jnp.max(jnp.abs(b), axis=1, keepdims=True)
+    finite = jnp.isfinite(jnp.sum(a, axis=1, keepdims=True) + jnp.sum(b, axis=1, keepdims=True))  # sums carry NaN
+    return v, amax, bmax, finite
+
+
 def peak_bounds(a, b, n, *, probes: int = PROBES):
     """Lower and upper bounds (B, G) on the scan's max_t |a[:, t]·n² + b[:, t]| at every n (G,).
 
@@ -81,16 +98,16 @@ def peak_bounds(a, b, n, *, probes: int = PROBES):
     x·max|a| + max|b| of the exact envelope, and that grows with x; extrapolation scales it by the
     distance ratio).
     """
-    B, N = a.shape
-    G = n.shape[0]
-    order = _sort_order(n)
-    xs = n * n if order is None else (n * n)[order]
-    pidx = _probe_index(G, max(2, probes))  # the first and the last query at least
-    K = len(pidx)
-    z = xs[pidx]  # (K,) the first and last query among them
-    v = jnp.stack([jnp.max(jnp.abs(a * z[k] + b), axis=1) for k in range(K)], axis=1)  # (B, K), the scan's expression
-    eps = jnp.finfo(a.dtype).eps
-    amax, bmax = jnp.max(jnp.abs(a), axis=1, keepdims=True), jnp.max(jnp.abs(b), axis=1, keepdims=True)
+    at = _probes(n, probes)
+    return chord_bounds(*probe_values(a, b, at[3]), at)
+
+
+def chord_bounds(v, amax, bmax, finite, at):
+    """``peak_bounds`` from the rows' ``probe_values`` and the probes ``at`` (``_probes``)."""
+    order, xs, pidx, z = at
+    B, K = v.shape
+    G = xs.shape[0]
+    eps = jnp.finfo(v.dtype).eps
     slack = lambda k: 8.0 * eps * (z[k] * amax + bmax)  # noqa: E731  (B, 1): ≥ the rounding up to z_k
     if K == 1:  # one gear ratio: the probe is the query
         lo, hi = jnp.broadcast_to(v[:, :1] - slack(0), (B, G)), jnp.broadcast_to(v[:, :1] + slack(0), (B, G))
@@ -117,7 +134,7 @@ def peak_bounds(a, b, n, *, probes: int = PROBES):
             lo = jnp.where(q == z1, jnp.maximum(lo, col(k + 1) - slack(k + 1)), lo)
             los.append(lo)
         lo, hi = jnp.concatenate(los, axis=1), jnp.concatenate(his, axis=1)
-    ok = jnp.isfinite(jnp.sum(a, axis=1, keepdims=True) + jnp.sum(b, axis=1, keepdims=True)) & jnp.isfinite(amax * z[-1])  # sums carry NaN
+    ok = finite & jnp.isfinite(amax * z[-1])
     lo, hi = jnp.where(ok, jnp.maximum(lo, 0.0), 0.0), jnp.where(ok, hi, jnp.inf)  # no bound where an input is not finite
     if order is None:
         return lo, hi
@@ -150,19 +167,20 @@ def reduce_exact(met, rows_of, tile, reduce_dims, arr, options, objective: str):
     """Per group of the kept dims, the index (flat over ``reduce_dims``) of the argmin of ``objective``
     among feasible cells and whether any is feasible — ``argmin_feasible`` of the full computation.
 
-    ``met``: the fast path's metrics (M, G, C) whose peak ratios and ``feasible`` are not used;
-    ``rows_of(idx)``: its signal rows a, b, p, q (K, N) for flat row indices idx (K,) = motor·C +
-    configuration (``_kernels.signal_rows``: rows are computed only where needed). Returns
-    (index, feasible), each of the kept shape.
+    ``met``: the fast path's metrics in the rows' layout (M, C, G) (``_fast_parts(native=True)``),
+    whose peak ratios and ``feasible`` are not used; ``rows_of(idx)``: its signal rows a, b, p, q
+    (K, N) for flat row indices idx (K,) = motor·C + configuration (``_kernels.signal_rows``: rows
+    are computed only where needed). Returns (index, feasible), each of the kept shape (in the
+    order motor, n, k_s, k_p, θ_eq).
     """
-    M, G, C = met.E_elec_J.shape
+    M, C, G = met.E_elec_J.shape
     B = M * C
-    cheap_mgc = met.valid & (met.speed_ratio <= 1.0) & (met.rms_torque_ratio <= 1.0)  # the closed-form limits
+    cheap = met.valid & (met.speed_ratio <= 1.0) & (met.rms_torque_ratio <= 1.0)  # the closed-form limits (M, C, G)
     if not PRUNE:
-        return every_cell(met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, objective)
-    active = jnp.any(cheap_mgc, axis=1).reshape(-1)  # rows with a cell that can be feasible
-    cap = max(1, int(B * ACTIVE_SHARE))
-    solve = lambda idx: _solve(idx, met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, objective)  # noqa: E731
+        return every_cell(met, cheap, rows_of, tile, reduce_dims, arr, options, objective)
+    active = jnp.any(cheap, axis=2).reshape(-1)  # rows with a cell that can be feasible
+    cap = min(B, -(-max(1, int(B * ACTIVE_SHARE)) // ROW_BLOCK) * ROW_BLOCK)  # whole blocks of rows
+    solve = lambda idx: _solve(idx, met, cheap, rows_of, tile, reduce_dims, arr, options, objective)  # noqa: E731
     if cap >= B:
         return solve(jnp.arange(B, dtype=jnp.int32))
     return jax.lax.cond(jnp.sum(active) <= cap,
@@ -177,9 +195,12 @@ def _first_min(x, pos):
     return m, jnp.min(jnp.where(x == m[..., None], pos, x.shape[-1]), axis=-1).astype(jnp.int32)
 
 
-def every_cell(met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, objective):
-    """The full computation: every cell's exact peaks (``_kernels._peaks_blocked``), the plain argmin."""
-    M, G, C = met.E_elec_J.shape
+def every_cell(met, cheap, rows_of, tile, reduce_dims, arr, options, objective):
+    """The full computation: every cell's exact peaks (``_kernels._peaks_blocked``), the plain argmin
+    (``met`` and ``cheap`` in the rows' layout (M, C, G), as ``reduce_exact`` takes them)."""
+    M, C, G = met.E_elec_J.shape
+    met = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 1, 2), met)
+    cheap_mgc = jnp.swapaxes(cheap, 1, 2)
     mot = jax.tree_util.tree_map(lambda v: jnp.repeat(v, C)[:, None], arr.motor)
     i_pk, u_pk, _, _ = _peaks_blocked(rows_of(jnp.arange(M * C, dtype=jnp.int32)), arr.n, arr.dt, False)
     ri, ru = peak_ratios(i_pk, u_pk, mot, options)
@@ -195,43 +216,88 @@ def _to_tile(x, M, G, C, tile):
     return x.reshape((M, G) + tuple(tile))
 
 
-def _solve(idx, met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, objective):
+ROW_BLOCK = 512  # active rows per block of ``_rows_and_probes``: computed and probed while in cache
+
+
+def _rows_and_probes(rows_of, idx, z, count):
+    """The signal rows a, b, p, q (S, N) of flat row indices idx (S,) and the ``probe_values`` of
+    (a, b) and (p, q) at z, block by block while in cache, for the first ``count`` slots only (a
+    loop of as many blocks as they need: a chunk with few active rows does little work; the other
+    slots are zeros, which nothing reads)."""
+    def one(i):
+        rows = rows_of(i)
+        return rows, (probe_values(rows[0], rows[1], z), probe_values(rows[2], rows[3], z))
+
+    S = idx.shape[0]
+    if S <= ROW_BLOCK:
+        return one(idx)
+    nb = -(-S // ROW_BLOCK)
+    idx = jnp.pad(idx, (0, nb * ROW_BLOCK - S), mode="edge")
+    zeros = lambda sd: jnp.zeros((nb * ROW_BLOCK,) + sd.shape[1:], sd.dtype)  # noqa: E731
+    init = jax.tree_util.tree_map(zeros, jax.eval_shape(one, idx[:ROW_BLOCK]))
+
+    def block(k, acc):
+        out = one(jax.lax.dynamic_slice_in_dim(idx, k * ROW_BLOCK, ROW_BLOCK))
+        return jax.tree_util.tree_map(lambda a, o: jax.lax.dynamic_update_slice_in_dim(a, o, k * ROW_BLOCK, 0), acc, out)
+
+    out = jax.lax.fori_loop(0, (jnp.minimum(count, S) + ROW_BLOCK - 1) // ROW_BLOCK, block, init)
+    return out if nb * ROW_BLOCK == S else jax.tree_util.tree_map(lambda x: x[:S], out)
+
+
+NATIVE = (0, 4, 1, 2, 3)
+"""The axis of each tile dim (motor, n, k_s, k_p, θ_eq) in the rows' own layout (M, ts, tp, tq, G),
+a free reshape of (M·C, G): ``_solve`` works there, so no array of the chunk is transposed."""
+
+
+def _solve(idx, met, cheap, rows_of, tile, reduce_dims, arr, options, objective):
     """``reduce_exact`` with the rows idx (S,) (every active row; B marks an empty slot) computed once
-    and kept: the bounds and the exact checks read them."""
-    M, G, C = met.E_elec_J.shape
-    shape = (M, G) + tuple(tile)
+    and kept: the bounds and the exact checks read them. Every array of the chunk stays in the
+    rows' layout (``NATIVE``); the groups are reductions over the reduced axes there, and the tie
+    rule (the first index over ``reduce_dims``, in their order) is ``argmin_feasible``'s."""
+    M, C, G = met.E_elec_J.shape
     B = M * C
     S = idx.shape[0]
-    store = rows_of(jnp.minimum(idx, B - 1))
-    slot = jnp.zeros((B,), jnp.int32).at[idx].set(jnp.arange(S, dtype=jnp.int32), mode="drop")
-    stored = lambda r: tuple(x[slot[r]] for x in store)  # noqa: E731  rows of active rows
+    ns = (M, *tile, G)
+    red = tuple(NATIVE[d] for d in reduce_dims)
+    sizes = [ns[a] for a in red]
+    R = int(np.prod(sizes))
+    at = _probes(arr.n, PROBES)
+    store, probed = _rows_and_probes(rows_of, jnp.minimum(idx, B - 1), at[3], jnp.sum(idx < B, dtype=jnp.int32))
+    slot = jnp.full((B,), S, jnp.int32).at[idx].set(jnp.arange(S, dtype=jnp.int32), mode="drop")  # S: inactive
+    at_slot = jnp.minimum(slot, S - 1)
+    stored = lambda r: tuple(x[at_slot[r]] for x in store)  # noqa: E731  rows of active rows
 
     mot = jax.tree_util.tree_map(lambda v: jnp.repeat(v, C)[:, None], arr.motor)  # per row (M*C, 1)
     ninv = (1.0 / arr.n)[None, :]
-    part = (*peak_bounds(store[0], store[1], arr.n), *peak_bounds(store[2], store[3], arr.n))  # (S, G) each
-    base = (jnp.zeros((B, G), part[0].dtype), jnp.full((B, G), jnp.inf, part[0].dtype)) * 2
-    lo_i, hi_i, lo_u, hi_u = (f.at[idx].set(v, mode="drop") for f, v in zip(base, part))  # inactive rows: (0, inf)
+    part = (*chord_bounds(*probed[0], at), *chord_bounds(*probed[1], at))  # (S, G) each
+    active = (slot < S)[:, None]
+    lo_i, hi_i, lo_u, hi_u = (jnp.where(active, v[at_slot], f) for v, f in zip(part, (0.0, jnp.inf) * 2))  # inactive: (0, inf)
     lo_ri, lo_ru = peak_ratios(lo_i * ninv, lo_u * ninv, mot, options)
     hi_ri, hi_ru = peak_ratios(hi_i * ninv, hi_u * ninv, mot, options)
-    fl = lambda x: flatten(_to_tile(x, M, G, C, tile), reduce_dims)  # noqa: E731
-    cheap = fl(cheap_mgc)
-    sure = cheap & fl((hi_ri <= 1.0 - MARGIN) & (hi_ru <= 1.0 - MARGIN))
-    unknown = cheap & ~sure & fl((lo_ri <= 1.0 + MARGIN) & (lo_ru <= 1.0 + MARGIN))
-    obj = fl(getattr(met, objective))
+    nat = lambda x: x.reshape(ns)  # noqa: E731
+    cheap_n = nat(cheap)
+    sure = cheap_n & nat((hi_ri <= 1.0 - MARGIN) & (hi_ru <= 1.0 - MARGIN))
+    unknown = cheap_n & ~sure & nat((lo_ri <= 1.0 + MARGIN) & (lo_ru <= 1.0 + MARGIN))
+    obj = nat(getattr(met, objective))
     key = jnp.where(jnp.isnan(obj), jnp.inf, obj)
-    ids = [fl(jax.lax.broadcasted_iota(jnp.int32, shape, d)) for d in range(5)]
-    row_of = ids[0] * C + (ids[2] * tile[1] + ids[3]) * tile[2] + ids[4]  # signal row of each cell
-    g_of, m_of = ids[1], ids[0]
-    pos = jax.lax.broadcasted_iota(jnp.int32, obj.shape, obj.ndim - 1)
+    strides = [int(np.prod(sizes[i + 1:])) for i in range(len(sizes))]
+    pos = sum(jax.lax.broadcasted_iota(jnp.int32, ns, a) * st for a, st in zip(red, strides))  # flat over reduce_dims
+    gmin = lambda x: jnp.min(x, axis=red, keepdims=True)  # noqa: E731  per group
+    gany = lambda x: jnp.any(x, axis=red, keepdims=True)  # noqa: E731
+
+    def first_min(x):
+        """The least x per group and the first position reaching it (NaN-free x)."""
+        m = gmin(x)
+        return m, gmin(jnp.where(x == m, pos, R))
 
     def settle(checked, ok):
         """(settled, answer, found) per group, and the unchecked cells that could still come first."""
         known = sure | ok
-        found = jnp.any(known, axis=-1)
-        fe, fi = _first_min(jnp.where(known, key, jnp.inf), pos)
+        found = gany(known)
+        fe, fi = first_min(jnp.where(known, key, jnp.inf))
         pend = unknown & ~checked
-        before = pend & ((key < fe[..., None]) | ((key == fe[..., None]) & (pos < fi[..., None])) | ~found[..., None])
-        settled = jnp.where(found, jnp.isfinite(fe), True) & ~jnp.any(before, axis=-1)
+        before = pend & ((key < fe) | ((key == fe) & (pos < fi)) | ~found)
+        settled = jnp.where(found, jnp.isfinite(fe), True) & ~gany(before)
         return settled, jnp.where(found, fi, least), found, before
 
     def check(k, checked, ok, before):
@@ -242,17 +308,25 @@ def _solve(idx, met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, object
         real = slots <= cum[-1]  # slots beyond the count repeat the last cell: not counted
         flat_at = jnp.minimum(jnp.searchsorted(cum, slots, side="left"), before.size - 1).astype(jnp.int32)
         pick = lambda x: x.reshape(-1)[flat_at]  # noqa: E731
-        ri, ru = _cell_ratios(stored, pick(row_of), pick(g_of), arr.n, pick(m_of), arr.motor, options)
+        row, g = flat_at // G, flat_at % G  # the layout is (M·C, G)
+        ri, ru = _cell_ratios(stored, row, g, arr.n, row // C, arr.motor, options)
         good = real & (ri <= 1.0) & (ru <= 1.0)
         checked = checked.reshape(-1).at[flat_at].set(pick(checked) | real).reshape(checked.shape)
         ok = ok.reshape(-1).at[flat_at].set(pick(ok) | good).reshape(ok.shape)
         return checked, ok
 
     def full(_):
-        return every_cell(met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, objective)
+        return every_cell(met, cheap, rows_of, tile, reduce_dims, arr, options, objective)
 
-    least = _first_min(key, pos)[1]  # the answer where nothing is feasible
-    state = (jnp.zeros_like(cheap), jnp.zeros_like(cheap))
+    kept = [a for a in range(5) if a not in red]  # native axes of the kept dims, in native order
+    order = [kept.index(NATIVE[d]) for d in range(5) if d not in reduce_dims]
+
+    def out(best, found):
+        """Group results in the kept shape, in the tile's order of dims."""
+        return tuple(jnp.transpose(jnp.squeeze(x, red), order) for x in (best.astype(jnp.int32), found))
+
+    least = first_min(key)[1]  # the answer where nothing is feasible
+    state = (jnp.zeros_like(cheap_n), jnp.zeros_like(cheap_n))
     done, best, found, before = settle(*state)
     for k in LEVELS:
         def deeper(op, k=k):
@@ -261,4 +335,4 @@ def _solve(idx, met, cheap_mgc, rows_of, tile, reduce_dims, arr, options, object
 
         state, (done, best, found, before) = jax.lax.cond(
             jnp.all(done), lambda op: (op[:2], (done, best, found, before)), deeper, (*state, before))
-    return jax.lax.cond(jnp.all(done), lambda _: (best, found), full, None)
+    return jax.lax.cond(jnp.all(done), lambda _: out(best, found), full, None)

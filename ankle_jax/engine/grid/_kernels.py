@@ -234,23 +234,62 @@ def fast_tile(origin, tile, arr: Arrays, options) -> model.Metrics:
     return _fast_parts(origin, tile, arr, options, True)[0]
 
 
-def _fast_parts(origin, tile, arr: Arrays, options, full: bool):
-    """Fast path metrics (M, G, C) and the rows a, b, p, q (M*C, N) they came from.
+CONFIG_BLOCK = 256
+"""Spring configurations per block of the fast path: their signals (all motors × N samples) stay in
+cache through the stride integrals and the peaks instead of going through memory as (M·C, N)
+arrays (the closed forms 3x faster on a 2-core CPU). The values are those of one block up to the
+order XLA sums a stride integral's terms in (``tests/engines/test_grid.py``)."""
 
-    ``full=False`` leaves P_elec_peak_W and E_elec_noregen_J as NaN (not needed to choose
-    the argmin of E_elec among feasible designs; computed afterwards for the argmin only).
-    """
-    compliance, k_p, theta = _decode(origin, tile, arr)
+
+def _config_block(compliance, k_p, theta, arr: Arrays, options, peaks: str | None, rows: bool):
+    """Signals, stride integrals and (``peaks``: "all", "constraints" or None) the peaks of a block
+    of configurations (Cb,): (sums {k: (M, Cb)}, peaks ((M, Cb, G) each), rows ((M, Cb, N) each or ()))."""
     load, kin = jax.vmap(_spring_signals, in_axes=(0, 0, 0, None, None))(compliance, k_p, theta, arr, options)
     per_config = jax.vmap(_motor_signals, in_axes=(0, 0, None, None, None))
     sig, s = jax.vmap(per_config, in_axes=(None, None, 0, None, None))(load, kin, arr.motor, arr.dt, options)
+    M, Cb = s["A"].shape
+    pk = ()
+    if peaks is not None:
+        flat = [x.reshape(M * Cb, -1) for x in sig]
+        out = _peaks(*flat, arr.n, arr.dt, True) if peaks == "all" else _constraint_peaks(*flat, arr.n, arr.dt)
+        pk = tuple(x.reshape(M, Cb, -1) for x in out if x is not None)
+    return s, pk, (tuple(sig) if rows else ())
+
+
+def _config_blocks(compliance, k_p, theta, arr: Arrays, options, peaks: str | None, rows: bool):
+    """``_config_block`` over blocks of CONFIG_BLOCK configurations (lax.map; the last block padded
+    with the last configuration), its outputs put back together along the configurations (M, C, …)."""
+    C = compliance.shape[0]
+    if C <= CONFIG_BLOCK:
+        return _config_block(compliance, k_p, theta, arr, options, peaks, rows)
+    nb = -(-C // CONFIG_BLOCK)
+    at = jnp.minimum(jnp.arange(nb * CONFIG_BLOCK), C - 1).reshape(nb, CONFIG_BLOCK)
+    out = jax.lax.map(lambda i: _config_block(compliance[i], k_p[i], theta[i], arr, options, peaks, rows), at)
+    join = lambda x: jnp.moveaxis(x, 0, 1).reshape((x.shape[1], nb * CONFIG_BLOCK) + x.shape[3:])[:, :C]  # noqa: E731
+    return jax.tree_util.tree_map(join, out)
+
+
+def _fast_parts(origin, tile, arr: Arrays, options, full: bool, rows: bool = True, native: bool = False):
+    """Fast path metrics (M, G, C) and the rows a, b, p, q (M*C, N) they came from.
+
+    ``full=False`` leaves P_elec_peak_W and E_elec_noregen_J as NaN (not needed to choose
+    the argmin of E_elec among feasible designs; computed afterwards for the argmin only);
+    ``rows=False`` (with ``full=False``) computes no peaks and keeps no rows: the closed forms only,
+    the peak ratios NaN and nothing feasible (the bounded argmin computes what it needs);
+    ``native=True`` gives the metrics in the rows' own layout (M, C, G), without the transpose.
+    """
+    compliance, k_p, theta = _decode(origin, tile, arr)
+    closed_only = not full and not rows
+    s, pk, sig = _config_blocks(compliance, k_p, theta, arr, options,
+                                None if closed_only else "all" if full else "constraints", rows and not full)
     M, C = s["A"].shape
     G = arr.n.shape[0]
-    flat = [x.reshape(M * C, -1) for x in sig]
-    i_pk, u_pk, p_pk, e_pos = (None if x is None else x.reshape(M, C, G)
-                               for x in _peaks_blocked(flat, arr.n, arr.dt, full))
-    if not full:
-        p_pk = e_pos = jnp.full((M, C, G), jnp.nan, i_pk.dtype)
+    flat = [x.reshape(M * C, -1) for x in sig] or None
+    if closed_only:
+        i_pk = u_pk = jnp.full((M, C, G), jnp.nan, s["A"].dtype)
+    else:
+        i_pk, u_pk = pk[:2]
+    p_pk, e_pos = pk[2:] if full else (jnp.full((M, C, G), jnp.nan, i_pk.dtype),) * 2
     mot = jax.tree_util.tree_map(lambda x: x[:, None, None], arr.motor)  # (M, 1, 1)
     s = {k: v[:, :, None] for k, v in s.items()}  # (M, C, 1)
     n = arr.n[None, None, :]
@@ -279,7 +318,7 @@ def _fast_parts(origin, tile, arr: Arrays, options, full: bool):
         mean_motor_efficiency=(n2 * s["rot2"] + s["rot0"]) / e_elec,
         valid=valid,
     )
-    return jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 1, 2), m), flat
+    return (m if native else jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 1, 2), m)), flat
 
 
 def reference_tile(origin, tile, arr: Arrays, options) -> model.Metrics:

@@ -114,16 +114,14 @@ def tile_metrics(origin, tile, arr: Arrays, options, kernel: str, lazy: bool):
     return {k: v.reshape(v.shape[:2] + tile) for k, v in m.items()}, rows
 
 
-def with_cell_indices(m: dict, shape) -> dict:
-    """``m`` plus each cell's five tile indices, carried through the argmin by ``_reduce``."""
-    return {**m, **{f"_i{d}": jax.lax.broadcasted_iota(jnp.int32, shape, d) for d in range(5)}}
-
-
-def kept_rows(m: dict, tile) -> tuple[jax.Array, jax.Array, tuple]:
-    """Pop the carried indices of the kept designs: (signal row of each, its n index, kept shape)."""
-    im, ig, i_s, ip, iq = (m.pop(f"_i{d}") for d in range(5))
-    row = (im * int(np.prod(tile)) + (i_s * tile[1] + ip) * tile[2] + iq).reshape(-1)
-    return row, ig.reshape(-1), im.shape
+def kept_cells(idx: dict, kept_shape, reduce_dims, tile) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Signal row, n index and motor index (K,) each of the kept designs, from the argmin's index
+    along each reduced dim (``idx``, each of ``kept_shape``) and the kept dims' own positions."""
+    keep = [d for d in range(5) if d not in reduce_dims]
+    at = {d: jax.lax.broadcasted_iota(jnp.int32, kept_shape, i) for i, d in enumerate(keep)}
+    at.update({d: idx[d].astype(jnp.int32) for d in reduce_dims})
+    row = at[0] * int(np.prod(tile)) + (at[2] * tile[1] + at[3]) * tile[2] + at[4]
+    return row.reshape(-1), at[1].reshape(-1), at[0].reshape(-1)
 
 
 #: Cells per reduced group from which a reduced E_elec sweep takes the argmin by ``_argmin``
@@ -143,19 +141,18 @@ def uses_bounds(spec: GridSpec, kernel: str) -> bool:
 def _lazy_reduced(origin, tile, arr: Arrays, options, reduce, reduce_dims, objective):
     """A reduced E_elec tile by the fast path: the argmin from the closed forms, the peak bounds and
     the candidates checked exactly (``_argmin.reduce_exact``), then every peak of the kept designs."""
-    met, _ = _fast_parts(origin, tile, arr, options, False)  # the closed forms; its rows are not kept
+    met, _ = _fast_parts(origin, tile, arr, options, False, rows=False, native=True)  # the closed forms (M, C, G)
     spring = _decode(origin, tile, arr)
     rows_of = lambda idx: signal_rows(idx, *spring, arr, options)  # noqa: E731  the rows asked for, only
     best, _ = reduce_exact(met, rows_of, tile, reduce_dims, arr, options, objective)
+    M, C, G = met.E_elec_J.shape
+    idx = _unravel(best, (M, G) + tuple(tile), reduce_dims)
+    shape = best.shape
+    row, ig, mi = kept_cells(idx, shape, reduce_dims, tile)
     later = ("peak_current_ratio", "voltage_ratio", "feasible", "P_elec_peak_W", "E_elec_noregen_J")  # kept cells only
-    m = {k: v.reshape(v.shape[:2] + tile) for k, v in met._asdict().items() if k not in later}
-    shape = m["valid"].shape
-    idx = _unravel(best, shape, reduce_dims)
-    m = _take(with_cell_indices(m, shape), best, reduce_dims)
+    m = {k: v.reshape(M * C, G)[row, ig].reshape(shape) for k, v in met._asdict().items() if k not in later}
     kept_valid = m.pop("valid")
-    mi = m["_i0"].reshape(-1)
-    row, ig, shape = kept_rows(m, tile)
-    kept = rows_of(row.astype(jnp.int32))
+    kept = rows_of(row)
     mot = jax.tree_util.tree_map(lambda v: v[mi], arr.motor)
     ri, ru = peak_ratios(*cell_constraint_peaks(*kept, arr.n[ig]), mot, options)
     m["peak_current_ratio"], m["voltage_ratio"] = ri.reshape(shape), ru.reshape(shape)
@@ -197,11 +194,10 @@ def make_plan(spec: GridSpec, gait: Gait | GaitSet, catalog: Catalog, *, kernel:
             return _lazy_reduced(origin, tile, arr, options, spec.reduce, reduce_dims, objective)
         m, rows = tile_metrics(origin, tile, arr, options, kernel, lazy)
         if reduce_dims:
-            if lazy:
-                m = with_cell_indices(m, m[objective].shape)
             m, idx = _reduce(m, reduce_dims, objective)
             if lazy:
-                row, ig, shape = kept_rows(m, tile)
+                shape = m[objective].shape
+                row, ig, _ = kept_cells(idx, shape, reduce_dims, tile)
                 pk, ep = electrical_peaks(*(r[row] for r in rows), arr.n[ig], arr.dt)
                 m["P_elec_peak_W"], m["E_elec_noregen_J"] = pk.reshape(shape), ep.reshape(shape)
             m.update({f"argmin_{a}": idx[d].astype(jnp.int32) for a, d in zip(spec.reduce, reduce_dims)})
@@ -244,13 +240,12 @@ def _set_plan(spec: GridSpec, gait_set: GaitSet, catalog: Catalog, kernel: str, 
         objective = "E_elec_weighted_J" if spec.objective == "E_elec_J" else "E_elec_noregen_weighted_J"
         m = {**agg, "feasible": agg["feasible_all"]}
         m.update({f"{k}@{c}": per[k][c] for k in per for c in range(C)})
-        if lazy:
-            m = with_cell_indices(m, agg[objective].shape)
         m, idx = _reduce(m, reduce_dims, objective)
         m.pop("feasible")
         per_out = {k: jnp.stack([m.pop(f"{k}@{c}") for c in range(C)]) for k in per}
         if lazy:
-            row, ig, shape = kept_rows(m, tile)
+            shape = m[objective].shape
+            row, ig, _ = kept_cells(idx, shape, reduce_dims, tile)
             n_kept = arr0.n[ig]
 
             def peaks(r, dt):
