@@ -244,6 +244,18 @@ def _rows_and_probes(rows_of, idx, z, count):
     return out if nb * ROW_BLOCK == S else jax.tree_util.tree_map(lambda x: x[:S], out)
 
 
+def _least(key, red, pos, first_min):
+    """The first position of the least key per group (keepdims): one argmin over the merged reduced
+    axes where they are adjacent and in the order of ``pos`` (its flat index is then ``pos``'s),
+    else ``first_min``'s two passes."""
+    if list(red) != list(range(red[0], red[0] + len(red))):
+        return first_min(key)[1]
+    lead, tail = key.shape[:red[0]], key.shape[red[-1] + 1:]
+    merged = key.reshape(lead + (-1,) + tail)
+    i = jnp.argmin(merged, axis=len(lead)).astype(jnp.int32)
+    return i.reshape(lead + (1,) * len(red) + tail)
+
+
 NATIVE = (0, 4, 1, 2, 3)
 """The axis of each tile dim (motor, n, k_s, k_p, θ_eq) in the rows' own layout (M, ts, tp, tq, G),
 a free reshape of (M·C, G): ``_solve`` works there, so no array of the chunk is transposed."""
@@ -325,7 +337,7 @@ def _solve(idx, met, cheap, rows_of, tile, reduce_dims, arr, options, objective)
         """Group results in the kept shape, in the tile's order of dims."""
         return tuple(jnp.transpose(jnp.squeeze(x, red), order) for x in (best.astype(jnp.int32), found))
 
-    least = first_min(key)[1]  # the answer where nothing is feasible
+    least = _least(key, red, pos, first_min)  # the answer where nothing is feasible
     state = (jnp.zeros_like(cheap_n), jnp.zeros_like(cheap_n))
     done, best, found, before = settle(*state)
     for k in LEVELS:
