@@ -161,14 +161,19 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
         click.echo(res.format_table())
     top = 5 if given["top"] is None else given["top"]
     day = a.day_energy
-    click.echo(f"  the {top} best distinct designs for the day per motor (float64, feasible in every condition):")
+    if b.day is None:
+        click.echo(f"  the {top} least overloaded distinct designs per motor (float64; none is feasible in every "
+                   "condition):")
+    else:
+        click.echo(f"  the {top} best distinct designs for the day per motor (float64, feasible in every condition):")
     for motor, rows in a.designs.items():
         if not rows:
             click.echo(f"    {motor}: no design feasible in every condition")
         for i, r in enumerate(rows, 1):
             marks = workflows.limit_edge_words(r)
+            over = f"  largest ratio {r['worst_ratio']:.3g}x" if "worst_ratio" in r else ""
             click.echo(f"    {i:<2d} {set_design_text(r)}  {r[day]:.5g} J/day = {r[day] / gaitset_mod.J_PER_WH:.4g} "
-                       f"Wh/day  binding {r['binding_condition']} ({r['binding_constraint']})"
+                       f"Wh/day{over}  binding {r['binding_condition']} ({r['binding_constraint']})"
                        + ("  " + "; ".join(marks) if marks else ""))
     _echo_refined(a.refined, lambda r: f"{set_design_text(r)}  {r['objective']:.6g} J/day")
     if b.only is not None and out["only"]["feasible"] and b.day is not None:

@@ -321,17 +321,21 @@ def _set_report(path, out: Path, condition: str | None, top: int) -> ReportFiles
     listed = {m: rows for m, rows in (a.designs or {}).items() if rows}
     if listed:
         day = a.day_energy
+        over = b.day is None  # nothing feasible all day: the least overloaded designs
         cols = ["#", *[c for c in model.free_axes(topology) if c in next(iter(listed.values()))[0]], day, "E_day_Wh",
-                "binding", "flags"]
+                *(["worst_ratio"] if over else []), "binding", "flags"]
         tables = "".join(
             f"<h3>{html.escape(m)}</h3>" + _table_html(
                 [{**r, "#": i, "E_day_Wh": r[day] / gaitset_mod.J_PER_WH,
                   "binding": f"{r['binding_condition']} ({r['binding_constraint']})",
                   "flags": "; ".join(workflows.limit_edge_words(r)) or "–"} for i, r in enumerate(rows, 1)], cols, "best")
             for m, rows in listed.items())
-        sections.append("<h2>Best distinct designs for the day, per motor</h2><p>Each feasible in every condition, "
-                        "rechecked in float64 there; a design within one grid step on every axis of a better one is "
-                        "not listed (as <code>ankle-jax best</code>).</p>" + tables)
+        sections.append(("<h2>Least overloaded distinct designs, per motor</h2><p>No design is feasible in every "
+                         "condition: these have the smallest largest constraint ratio over every condition"
+                         if over else
+                         "<h2>Best distinct designs for the day, per motor</h2><p>Each feasible in every condition")
+                        + ", rechecked in float64 there; a design within one grid step on every axis of a better one "
+                        "is not listed (as <code>ankle-jax best</code>).</p>" + tables)
     ds = a.dataset
     front = workflows.set_pareto_front(ds) if ds["feasible_all"].values.any() else []
     if front:

@@ -274,24 +274,32 @@ def _cell_designs(ds, flat: np.ndarray) -> tuple[dict, np.ndarray]:
 
 
 def set_designs(ds, gait_set: GaitSet, catalog, options, top: int) -> dict[str, list[dict]]:
-    """Each motor's ``top`` best distinct designs for the day, re-evaluated in float64 in every condition.
+    """Each motor's ``top`` best distinct designs for the day, re-evaluated in float64 in every condition;
+    where no design of the cube is feasible in every condition, each motor's ``top`` least overloaded.
 
     As ``best`` on a plain cube: the candidates are the cells feasible in every condition with the
     least stored (float32) energy for the day (``energy_names``), as many as ``_best.best_designs``
     examines; each is evaluated in every condition at once (``gaitset.evaluate_stacked``), ranked
     by its float64 energy for the day among those feasible in every condition, and thinned to
-    distinct designs (none within one grid step on every axis of a better one). A row: the design,
-    its day (``E_elec_weighted_J``, ``E_elec_noregen_weighted_J``, J/day, and in Wh), the binding
-    condition and constraint, ``at_limit`` (constraint ratios ≥ ``LIMIT_RATIO``, with the condition
-    of the largest) and ``at_edge``.
+    distinct designs (none within one grid step on every axis of a better one). Where nothing is
+    feasible all day the candidates are the cells of least stored largest constraint ratio (over
+    every constraint and condition), ranked by their float64 one (``worst_ratio``). A row: the
+    design, its day (``E_elec_weighted_J``, ``E_elec_noregen_weighted_J``, J/day, and in Wh),
+    ``feasible_all``, the binding condition and constraint, ``at_limit`` (constraint ratios ≥
+    ``LIMIT_RATIO``, with the condition of the largest) and ``at_edge``.
     """
     from ankle_jax.workflows._best import LIMIT_RATIO, MAX_CANDIDATES, axis_edges, distinct
 
     day_key, _ = energy_names(ds)
     names, w = list(gait_set.names), np.asarray(gait_set.weights, np.float64)
     stacked = gait_set.stacked()
+    M = len(ds["motor"])
     key = np.where(ds["feasible_all"].values, ds[day_key].values.astype(np.float64), np.inf)
-    key = np.where(np.isnan(key), np.inf, key).reshape(len(ds["motor"]), -1)
+    key = np.where(np.isnan(key), np.inf, key).reshape(M, -1)
+    overloaded = not np.isfinite(key).any()
+    if overloaded:  # nothing feasible all day: rank by the largest stored constraint ratio instead
+        worst = np.max(np.stack([ds[k].values for k in quantities.CONSTRAINTS]), axis=(0, 1)).astype(np.float64)
+        key = np.where(np.isnan(worst), np.inf, worst).reshape(M, -1)
     axes = [a for a in ds["E_elec_weighted_J"].dims if a != "motor"]
     grid_axes = {**{a: ds[a].values for a in axes}, **{a: ds[f"grid_{a}"].values for a in ds.attrs["reduced_over"]}}
     near = 3 ** sum(1 for v in grid_axes.values() if len(v) > 1)  # a cell and its neighbours
@@ -315,22 +323,28 @@ def set_designs(ds, gait_set: GaitSet, catalog, options, top: int) -> dict[str, 
         e_day = {"E_elec_weighted_J": gaitset_mod.weighted_sum(cols["E_elec_J"], w),
                  "E_elec_noregen_weighted_J": gaitset_mod.weighted_sum(cols["E_elec_noregen_J"], w)}
         ratios = {k: cols[k] for k in quantities.CONSTRAINTS}
+        largest = np.max(np.stack([np.where(np.isnan(v), np.inf, v) for v in ratios.values()]), axis=(0, 1))  # (B,)
         bind = gaitset_mod.binding_index(ratios)
         rows = []
-        for j in np.flatnonzero(feas):
+        for j in (np.flatnonzero(np.isfinite(largest)) if overloaded else np.flatnonzero(feas)):
             r = {"flat_index": int(cand[j]), "motor": motor, **{a: float(d[a][j]) for a in grid_axes},
                  **{k: float(v[j]) for k, v in e_day.items()},
-                 "E_elec_weighted_Wh": float(e_day["E_elec_weighted_J"][j]) / gaitset_mod.J_PER_WH, "feasible_all": True,
-                 "binding_condition": names[int(bind[j])]}
+                 "E_elec_weighted_Wh": float(e_day["E_elec_weighted_J"][j]) / gaitset_mod.J_PER_WH,
+                 "feasible_all": bool(feas[j]), "binding_condition": names[int(bind[j])]}
             worst = {k: v[int(bind[j]), j] for k, v in ratios.items()}
             r["binding_constraint"] = max(worst, key=lambda k: -np.inf if np.isnan(worst[k]) else worst[k])
+            if overloaded:
+                r["worst_ratio"] = float(largest[j])
             limits = []
             for k, v in ratios.items():
                 c = int(np.argmax(np.where(np.isnan(v[:, j]), -np.inf, v[:, j])))
                 if v[c, j] >= LIMIT_RATIO:
                     limits.append(f"{k} ({names[c]})")
-            rows.append((float(e_day[day_key][j]), r, index[j], limits))
+            rows.append((float(largest[j] if overloaded else e_day[day_key][j]), r, index[j], limits))
         rows.sort(key=lambda t: t[0])
+        if not rows:  # every candidate fails in float64 (or none has a finite ratio)
+            out[motor] = []
+            continue
         keep = distinct([t[1] for t in rows], np.asarray([t[2] for t in rows]).reshape(len(rows), -1), top)
         flags = {id(t[1]): t[3] for t in rows}
         out[motor] = [{**r, "at_limit": flags[id(r)], "at_edge": axis_edges(grid_axes, r)} for r in keep]

@@ -43,7 +43,7 @@ class _Day:
         self.binding_constraint = max(aj.quantities.CONSTRAINTS, key=lambda k: m[k])
 
 
-def _oracle(ds, day, reduced=()):
+def _oracle(ds, day, reduced=(), options=model.ModelOptions()):
     """Every stored cell in float64, each condition on its own (``model.evaluate_many``):
     {motor: [(E_day, design, day)]}."""
     cat = aj.load_catalog()
@@ -57,7 +57,7 @@ def _oracle(ds, day, reduced=()):
     for m in np.unique(d["motor"]):
         sel = np.flatnonzero(d["motor"] == m)
         design = model.Design.make(d["n"][sel], k_p=d["k_p"][sel], theta_eq_deg=d["theta_eq_deg"][sel])
-        per = {c.name: model.evaluate_many(design, cat[str(m)], c.gait, model.ModelOptions()) for c in day.conditions}
+        per = {c.name: model.evaluate_many(design, cat[str(m)], c.gait, options) for c in day.conditions}
         out[str(m)] = [(r.E_elec_weighted_J, {a: float(d[a][i]) for a in ("n", "k_p", "theta_eq_deg")}, r)
                        for j, i in enumerate(sel)
                        for r in [_Day({c: {k: float(np.asarray(v)[j]) for k, v in met._asdict().items()}
@@ -129,3 +129,41 @@ def test_a_set_swept_without_regeneration_ranks_by_that_energy(day):
     for v in rows.values():
         energies = [r["E_elec_noregen_weighted_J"] for r in v]
         assert energies == sorted(energies)
+
+
+def test_where_nothing_is_feasible_all_day_each_motors_least_overloaded_designs(day, tmp_path, run_cli):
+    """A 2 V supply: no design is feasible. Each motor's rows are its least overloaded distinct
+    designs, ranked by the float64 largest constraint ratio over every condition, the first the
+    oracle's least; ``best`` and the report say so."""
+    options = model.ModelOptions(u_max=2.0)
+    ds = sweep_set(_spec(model={"u_max": 2.0}), day)
+    assert not ds["feasible_all"].values.any()
+    got = set_designs(ds, day, aj.load_catalog(), options, 3)
+    oracle = _oracle(ds, day, options=options)
+
+    def largest(res):
+        return max(m[k] for m in res.conditions.values() for k in aj.quantities.CONSTRAINTS)
+
+    for motor, rows in got.items():
+        assert 1 <= len(rows) <= 3
+        ratios = [r["worst_ratio"] for r in rows]
+        assert ratios == sorted(ratios) and ratios[0] > 1.0
+        assert ratios[0] == pytest.approx(min(largest(res) for _, _, res in oracle[motor]), rel=1e-12)
+        by_design = {tuple(d.values()): res for _, d, res in oracle[motor]}
+        for r in rows:
+            res = by_design[(r["n"], r["k_p"], r["theta_eq_deg"])]
+            assert not r["feasible_all"] and r["worst_ratio"] == pytest.approx(largest(res), rel=1e-12)
+            assert r["binding_condition"] == res.binding_condition
+            assert r["E_elec_weighted_J"] == pytest.approx(res.E_elec_weighted_J, rel=1e-12)
+    grid = tmp_path / "g.toml"
+    grid.write_text('topology = "pea"\nmotors = ["RE40", "RE50"]\n[model]\nu_max = 2.0\n[axes]\n'
+                    'n = {logspace = [60, 600, 7]}\nk_p = {linspace = [0, 900, 4]}\ntheta_eq_deg = [-4, 0, 4]\n')
+    (tmp_path / "s.toml").write_text(SET)
+    cube = tmp_path / "s.h5"
+    assert run_cli("sweep", grid, "--gait-set", tmp_path / "s.toml", "-o", cube, "--quiet").exit_code == 0
+    r = run_cli("best", cube, "--top", "3")
+    assert r.exit_code == 0, r.output
+    assert "the 3 least overloaded distinct designs per motor" in r.output and "largest ratio" in r.output
+    assert run_cli("report", cube, "-o", tmp_path / "rep", "--top", "3").exit_code == 0
+    page = (tmp_path / "rep" / "index.html").read_text()
+    assert "Least overloaded distinct designs, per motor" in page and "largest limit ratio" in page
