@@ -33,12 +33,14 @@ BYTES_PER_SIGNAL = 64
 #: The process itself (JAX, XLA, NumPy, h5py), bytes.
 BASE_MEMORY = 500e6
 #: Seconds per cell and sample (the peak search over the gear ratios), and per motor, spring
-#: configuration and sample (the spring and motor signals), on 2 CPU cores.
-SECONDS_PER_CELL_SAMPLE = 2.0e-9
-SECONDS_PER_SIGNAL = 5.5e-8
+#: configuration and sample (the spring and motor signals), on 2 CPU cores, the cube written
+#: (``benchmarks/sweep_bench.py --e2e 1e8``: 28.4 s).
+SECONDS_PER_CELL_SAMPLE = 5.5e-10
+SECONDS_PER_SIGNAL = 1.6e-8
 #: A reduced E_elec sweep (``_argmin``: no peak search over every cell) costs per motor, spring
-#: configuration and sample about this, all included, on 2 CPU cores.
-SECONDS_PER_SIGNAL_REDUCED = 2.5e-8
+#: configuration and sample about this, all included, on 2 CPU cores (``--e2e 2e8r`` and ``1e9r``:
+#: 12.9 s and 68.6 s computing).
+SECONDS_PER_SIGNAL_REDUCED = 1.7e-8
 
 
 @dataclasses.dataclass(frozen=True)
