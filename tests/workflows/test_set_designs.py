@@ -99,13 +99,19 @@ def test_each_motors_best_designs_for_the_day_are_the_float64_oracles(day):
                 assert not all(abs(index(k, r[k]) - index(k, earlier[k])) <= 1 for k in ("n", "k_p", "theta_eq_deg"))
 
 
-def test_best_on_a_set_cube_lists_them_and_json_is_the_answer(tmp_path, run_cli):
+def _swept(tmp_path, run_cli, model_table: str = "") -> object:
+    """The test grid swept over SET on the command line: the cube's path."""
     grid = tmp_path / "g.toml"
-    grid.write_text('topology = "pea"\nmotors = ["RE40", "RE50"]\n[axes]\nn = {logspace = [60, 600, 7]}\n'
-                    'k_p = {linspace = [0, 900, 4]}\ntheta_eq_deg = [-4, 0, 4]\n')
+    grid.write_text('topology = "pea"\nmotors = ["RE40", "RE50"]\n' + model_table + '[axes]\n'
+                    'n = {logspace = [60, 600, 7]}\nk_p = {linspace = [0, 900, 4]}\ntheta_eq_deg = [-4, 0, 4]\n')
     (tmp_path / "s.toml").write_text(SET)
     cube = tmp_path / "s.h5"
     assert run_cli("sweep", grid, "--gait-set", tmp_path / "s.toml", "-o", cube, "--quiet").exit_code == 0
+    return cube
+
+
+def test_best_on_a_set_cube_lists_them_and_json_is_the_answer(tmp_path, run_cli):
+    cube = _swept(tmp_path, run_cli)
     out = tmp_path / "b.json"
     r = run_cli("best", cube, "--top", "2", "--json", out)
     assert r.exit_code == 0, r.output
@@ -155,12 +161,7 @@ def test_where_nothing_is_feasible_all_day_each_motors_least_overloaded_designs(
             assert not r["feasible_all"] and r["worst_ratio"] == pytest.approx(largest(res), rel=1e-12)
             assert r["binding_condition"] == res.binding_condition
             assert r["E_elec_weighted_J"] == pytest.approx(res.E_elec_weighted_J, rel=1e-12)
-    grid = tmp_path / "g.toml"
-    grid.write_text('topology = "pea"\nmotors = ["RE40", "RE50"]\n[model]\nu_max = 2.0\n[axes]\n'
-                    'n = {logspace = [60, 600, 7]}\nk_p = {linspace = [0, 900, 4]}\ntheta_eq_deg = [-4, 0, 4]\n')
-    (tmp_path / "s.toml").write_text(SET)
-    cube = tmp_path / "s.h5"
-    assert run_cli("sweep", grid, "--gait-set", tmp_path / "s.toml", "-o", cube, "--quiet").exit_code == 0
+    cube = _swept(tmp_path, run_cli, "[model]\nu_max = 2.0\n")
     r = run_cli("best", cube, "--top", "3")
     assert r.exit_code == 0, r.output
     assert "the 3 least overloaded distinct designs per motor" in r.output and "largest ratio" in r.output
