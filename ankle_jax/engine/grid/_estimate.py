@@ -73,7 +73,7 @@ def _duration(s: float) -> str:
     for unit, f in (("days", 86400.0), ("h", 3600.0), ("min", 60.0)):
         if s >= f:
             return f"{s / f:.3g} {unit}"
-    return f"{s:.2g} s"
+    return f"{s:.2g} s" if s >= 0.01 else "0.01 s"  # no exponents for what takes no time
 
 
 def estimate(spec: GridSpec) -> Estimate:
