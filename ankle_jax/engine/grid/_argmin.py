@@ -188,13 +188,6 @@ def reduce_exact(met, rows_of, tile, reduce_dims, arr, options, objective: str):
                         lambda _: solve(jnp.arange(B, dtype=jnp.int32)), None)
 
 
-def _first_min(x, pos):
-    """The minimum along the last axis and the first index reaching it (jnp.argmin's tie rule, for
-    NaN-free x; two plain reductions, cheaper than XLA's argmin on a CPU)."""
-    m = jnp.min(x, axis=-1)
-    return m, jnp.min(jnp.where(x == m[..., None], pos, x.shape[-1]), axis=-1).astype(jnp.int32)
-
-
 def every_cell(met, cheap, rows_of, tile, reduce_dims, arr, options, objective):
     """The full computation: every cell's exact peaks (``_kernels._peaks_blocked``), the plain argmin
     (``met`` and ``cheap`` in the rows' layout (M, C, G), as ``reduce_exact`` takes them)."""
