@@ -527,7 +527,7 @@ def binding_map(ds, x: str = "n", y: str | None = None, *, fix: dict | None = No
         raise InputError("y", f"the two axes must differ (both {x})")
     feas = ds["feasible_all"].values
     e = ds["E_elec_weighted_J"].values
-    worst = np.max(np.stack([ds[k].values for k in quantities.CONSTRAINTS]), axis=(0, 1))
+    worst = workflows.stored_worst(ds)
     score = np.where(feas, e, np.inf) if feas.any() else np.nan_to_num(worst, nan=np.inf)
     best = np.unravel_index(int(np.argmin(score)), score.shape)
     sel = {d: int(i) for d, i in zip(dims, best)}

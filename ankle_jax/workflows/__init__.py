@@ -36,6 +36,7 @@ from ankle_jax.workflows._space import sweep as sweep
 from ankle_jax.workflows._gaitset import SetBest as SetBest
 from ankle_jax.workflows._gaitset import best_for_set as best_for_set
 from ankle_jax.workflows._gaitset import set_designs as set_designs
+from ankle_jax.workflows._gaitset import stored_worst as stored_worst
 from ankle_jax.workflows._gaitset import refine_set as refine_set
 from ankle_jax.workflows._gaitset import SetRefined as SetRefined
 from ankle_jax.workflows._gaitset import set_answers as set_answers

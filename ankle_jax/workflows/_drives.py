@@ -654,12 +654,12 @@ def drive_pareto(path, objectives: str | None = None, *, duplicates: str = "firs
     f = pareto.front(values[idx], senses, index=idx, duplicates=duplicates)
     rows = []
     got = store.read_cells(path, _AXES[1:], f.index)
-    for j, flat in enumerate(f.index):
+    for p, flat in enumerate(f.index):
         at = tuple(int(i) for i in np.unravel_index(int(flat), v["shape"]))
         d, s = at[0], at[1]
         rows.append({"flat_index": int(flat), "drive": str(ds.drive.values[d]), "motor": str(ds.motor.values[d]),
                      "gearbox": str(ds.gearbox.values[d]), "stage_ratio": float(ds.stage_ratio.values[s]),
-                     **{k: float(got[k][j]) for k in _AXES[1:]},
+                     **{k: float(got[k][p]) for k in _AXES[1:]},
                      **{n: float(values[flat, j]) for j, n in enumerate(names)}})
     rows.sort(key=lambda r: (r[names[0]] * (1 if senses[0] == "min" else -1), r["drive"]))
     return {"cube": str(path), "pass_objective": meta["objective"], "objectives": list(names),

@@ -455,7 +455,8 @@ def _motor_flags(meta) -> list[str]:
 def _set(path, objectives, include, max_points) -> ExplorationTable:
     """A gait-set cube: per-condition metrics and the day's aggregates."""
     from ankle_jax.store import dataset as store
-    from ankle_jax.workflows._gaitset import SET_DEFAULT_OBJECTIVES, best_for_set, set_objective, set_recommendation
+    from ankle_jax.workflows._gaitset import (SET_DEFAULT_OBJECTIVES, best_for_set, set_objective, set_recommendation,
+                                              stored_worst)
 
     ds = store.open_dataset(path)
     metrics = ("E_elec_weighted_J", "E_elec_noregen_weighted_J",
@@ -470,7 +471,7 @@ def _set(path, objectives, include, max_points) -> ExplorationTable:
     feas = ds["feasible_all"].values.reshape(-1).astype(bool)
     conditions = tuple(str(x) for x in ds["condition"].values)
     binding = np.asarray(conditions)[np.clip(ds["binding_condition"].values.reshape(-1), 0, None)]
-    worst = np.max(np.stack([ds[k].values for k in quantities.CONSTRAINTS]), axis=(0, 1)).reshape(-1)
+    worst = stored_worst(ds).reshape(-1)
     feasible = bool(feas.any())
     best = best_for_set(ds)
     if feasible:
@@ -689,10 +690,11 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
     # best's recommendation, word for word, asked before the cells are read here: the peak memory is then
     # the larger of the two reads, not their sum (2.3 GB against 1.6 GB on the catalog × day file)
     ok_name = "feasible_all" if many else "feasible"
-    best = drive_best(path, top=1) if store.open_dataset(path, variables=[ok_name])[ok_name].values.any() else None
+    ok = store.open_dataset(path, variables=[ok_name])[ok_name]
+    best = drive_best(path, top=1) if ok.values.any() else None
     # every cell's energy, mass and feasibility (the day's over a set); the rest only at the cells drawn
-    ds = store.open_dataset(path, variables=["feasible_all", "E_elec_weighted_J", "actuator_mass_day_kg"] if many
-                            else ["feasible", "E_elec_J", "actuator_mass_kg"])
+    ds = store.open_dataset(path, variables=["E_elec_weighted_J", "actuator_mass_day_kg"] if many
+                            else ["E_elec_J", "actuator_mass_kg"]).assign({ok_name: ok})
     v = cell_view(ds)
     feas = v["feasible"]
     cat, gait, options = store.drive_catalog(path), store.gait(path), store.options(meta)

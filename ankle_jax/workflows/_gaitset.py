@@ -229,6 +229,12 @@ def energy_names(ds) -> tuple[str, str]:
     return ("E_elec_noregen_weighted_J", "E_elec_noregen_J") if noregen else ("E_elec_weighted_J", "E_elec_J")
 
 
+def stored_worst(ds) -> np.ndarray:
+    """Each cell's largest stored constraint ratio over every constraint and condition, on a set cube's
+    day grid (motor, <axes>): how far a design is from feasible all day (NaN where a ratio is NaN)."""
+    return np.max(np.stack([ds[k].values for k in quantities.CONSTRAINTS]), axis=(0, 1))
+
+
 def best_for_set(ds, condition: str | None = None) -> SetBest:
     """Best for the day (min weighted energy among designs feasible in every condition) next to the
     best for ``condition`` only (min of its energy per stride among designs feasible there; default
@@ -248,7 +254,7 @@ def best_for_set(ds, condition: str | None = None) -> SetBest:
     only = _row(ds, int(np.argmin(e_one)), condition) if np.isfinite(e_one).any() else None
     closest = None
     if day is None:
-        worst = np.max(np.stack([ds[k].values for k in quantities.CONSTRAINTS]), axis=(0, 1)).reshape(-1)
+        worst = stored_worst(ds).reshape(-1)
         worst = np.where(np.isnan(worst), np.inf, worst)
         if np.isfinite(worst).any():
             closest = _row(ds, int(np.argmin(worst)), condition) | {"worst_ratio": float(np.min(worst))}
@@ -298,7 +304,7 @@ def set_designs(ds, gait_set: GaitSet, catalog, options, top: int) -> dict[str, 
     key = np.where(np.isnan(key), np.inf, key).reshape(M, -1)
     overloaded = not np.isfinite(key).any()
     if overloaded:  # nothing feasible all day: rank by the largest stored constraint ratio instead
-        worst = np.max(np.stack([ds[k].values for k in quantities.CONSTRAINTS]), axis=(0, 1)).astype(np.float64)
+        worst = stored_worst(ds).astype(np.float64)
         key = np.where(np.isnan(worst), np.inf, worst).reshape(M, -1)
     axes = [a for a in ds["E_elec_weighted_J"].dims if a != "motor"]
     grid_axes = {**{a: ds[a].values for a in axes}, **{a: ds[f"grid_{a}"].values for a in ds.attrs["reduced_over"]}}
