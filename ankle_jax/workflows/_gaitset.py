@@ -231,8 +231,8 @@ def energy_names(ds) -> tuple[str, str]:
 
 def stored_worst(ds) -> np.ndarray:
     """Each cell's largest stored constraint ratio over every constraint and condition, on a set cube's
-    day grid (motor, <axes>): how far a design is from feasible all day (NaN where a ratio is NaN)."""
-    return np.max(np.stack([ds[k].values for k in quantities.CONSTRAINTS]), axis=(0, 1))
+    day grid (motor, <axes>): how far a design is from feasible all day (float64; NaN where a ratio is NaN)."""
+    return np.max(gaitset_mod.worst_ratio({k: ds[k].values for k in quantities.CONSTRAINTS}), axis=0)
 
 
 def best_for_set(ds, condition: str | None = None) -> SetBest:
@@ -304,7 +304,7 @@ def set_designs(ds, gait_set: GaitSet, catalog, options, top: int) -> dict[str, 
     key = np.where(np.isnan(key), np.inf, key).reshape(M, -1)
     overloaded = not np.isfinite(key).any()
     if overloaded:  # nothing feasible all day: rank by the largest stored constraint ratio instead
-        worst = stored_worst(ds).astype(np.float64)
+        worst = stored_worst(ds)
         key = np.where(np.isnan(worst), np.inf, worst).reshape(M, -1)
     axes = [a for a in ds["E_elec_weighted_J"].dims if a != "motor"]
     grid_axes = {**{a: ds[a].values for a in axes}, **{a: ds[f"grid_{a}"].values for a in ds.attrs["reduced_over"]}}
@@ -329,7 +329,8 @@ def set_designs(ds, gait_set: GaitSet, catalog, options, top: int) -> dict[str, 
         e_day = {"E_elec_weighted_J": gaitset_mod.weighted_sum(cols["E_elec_J"], w),
                  "E_elec_noregen_weighted_J": gaitset_mod.weighted_sum(cols["E_elec_noregen_J"], w)}
         ratios = {k: cols[k] for k in quantities.CONSTRAINTS}
-        largest = np.max(np.stack([np.where(np.isnan(v), np.inf, v) for v in ratios.values()]), axis=(0, 1))  # (B,)
+        per_condition = gaitset_mod.worst_ratio(ratios)  # (C, B)
+        largest = np.max(np.where(np.isnan(per_condition), np.inf, per_condition), axis=0)  # (B,)
         bind = gaitset_mod.binding_index(ratios)
         rows = []
         for j in (np.flatnonzero(np.isfinite(largest)) if overloaded else np.flatnonzero(feas)):
