@@ -88,7 +88,7 @@ def drives_cmd(spec_path, top, objective, max_energy, json_path, quiet, out_path
         import sys
 
         from ankle_jax.workflows import Interrupted
-        from ankle_jax.workflows._drives import sweep_drives_to
+        from ankle_jax.workflows._sweep import sweep_drives_to
 
         sources = [c.gait.source for c in gait.conditions] if many else [g["source"]]
         set_file = [whole.conditions.gait_set or whole.conditions.strides] if many else []

@@ -35,8 +35,12 @@ from ankle_jax.physics import model
 from ankle_jax.store import cube as cube_mod
 from ankle_jax.store import dataset
 from ankle_jax.workflows._best import best_designs, refined_rows
-from ankle_jax.workflows._drives import DRIVE_BY, drive_best, drive_pareto, refine_drives
-from ankle_jax.workflows._gaitset import SET_DEFAULT_OBJECTIVES, refine_set, set_answers, set_objective, set_pareto_front
+from ankle_jax.workflows._best import DRIVE_BY, drive_best
+from ankle_jax.workflows._pareto import drive_pareto
+from ankle_jax.workflows._refine import refine_drives
+from ankle_jax.workflows._pareto import SET_DEFAULT_OBJECTIVES, set_objective, set_pareto_front
+from ankle_jax.workflows._refine import refine_set
+from ankle_jax.workflows._best import set_answers
 from ankle_jax.workflows._pareto import DEFAULT_OBJECTIVES, ParetoFront, pareto_front, stored_front
 from ankle_jax.workflows._refine import NotStoredError, check_storable, refine_cube
 

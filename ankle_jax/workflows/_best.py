@@ -1,13 +1,20 @@
-"""Which design to build: the best feasible designs of a cube per motor, re-scored in float64.
+"""Which design to build, from a file of every kind: its best designs re-evaluated in float64.
 
-The designs listed are *distinct*: ranked by the exact (float64) objective, a candidate is
-dropped when it lies within one grid step, on every grid axis, of a better feasible candidate of
-the same motor (kept or not). So each listed design is a local optimum of the grid: better than
-every feasible neighbour, and the next row is another optimum, not the same design one step of
-resolution away (or a slope leading to it).
-Each row carries flags: ``at_limit`` (the constraint ratios ≥ ``LIMIT_RATIO``: the design sits
-on that motor limit) and ``at_edge`` (the grid axes on which it is the first or last value: the
-optimum may lie beyond the grid). ``recommend`` turns one or more results into one paragraph.
+Plain cubes (``best_designs``): each motor's best *distinct* designs. Ranked by the exact
+(float64) objective, a candidate is dropped when it lies within one grid step, on every grid
+axis, of a better feasible candidate of the same motor (kept or not). So each listed design is
+a local optimum of the grid: better than every feasible neighbour, and the next row is another
+optimum, not the same design one step of resolution away (or a slope leading to it).
+Gait-set cubes (``set_answers``): the best design for the day beside the best for one condition
+and what it costs on the day, and each motor's best distinct designs for the day
+(``set_designs``), each rechecked in every condition. Drive files (``drive_best``): each drive's
+best stored cell, and the answers a designer asks (lowest energy, lightest, lightest under a
+cap, over a day the least system mass, the best for one condition alone).
+Every kind's rows carry the same flags: ``at_limit`` (the constraint ratios ≥ ``LIMIT_RATIO``:
+the design sits on that limit) and ``at_edge`` (the axes on which it is the first or last
+value: the optimum may lie beyond them); where nothing is feasible, every kind answers the
+least overloaded designs. ``recommend``, ``set_recommendation`` and ``DriveBest.recommendation``
+turn each kind's answer into one paragraph.
 """
 
 from __future__ import annotations
@@ -22,6 +29,18 @@ from ankle_jax.physics import model
 from ankle_jax import quantities
 from ankle_jax._precision import in_float64
 from ankle_jax.errors import check_count
+import math
+from typing import NamedTuple
+
+
+from ankle_jax.physics import gait as gait_mod
+from ankle_jax.physics import gaitset as gaitset_mod
+from ankle_jax.physics.gaitset import GaitSet
+from ankle_jax.space import SPRING_AXES
+from ankle_jax.store import dataset as store
+from ankle_jax.engine import drive_sweep
+from ankle_jax.engine.drive_sweep import evaluate_row
+from ankle_jax.errors import InputError
 
 #: A constraint ratio at least this is flagged as "at the limit" (within 0.5 % of it).
 LIMIT_RATIO = 0.995
@@ -353,3 +372,698 @@ def best_designs(path: str | os.PathLike, top: int = 5) -> BestDesigns:
                           progress="" if c.complete else c.progress, motor_power_W=power, examined=examined,
                           closest=closest)
         return dataclasses.replace(res, recommendation=recommend([res]))
+
+
+@dataclasses.dataclass(frozen=True)
+class SetBest:
+    """The best design of a set sweep for the day, and for one condition only.
+
+    Each of ``day`` and ``only`` is a dict: the design axes (motor, n, k_s, k_p, theta_eq_deg),
+    ``E_elec_weighted_J`` and ``E_elec_weighted_Wh`` (its day), ``feasible_all``,
+    ``binding_condition``, and the chosen condition's ``E_elec_J`` and ``feasible``; None where no
+    design qualifies (``day``: feasible in every condition; ``only``: feasible in that condition).
+    ``closest``: where no design is feasible all day, the least overloaded one (the least largest
+    constraint ratio over every condition), so the answer says how far the swept designs fall short.
+    """
+
+    condition: str
+    day: dict | None
+    only: dict | None
+    closest: dict | None = None
+
+    @property
+    def extra_J_per_day(self) -> float | None:
+        """What designing for ``condition`` only costs on the day (J/day), where both are feasible."""
+        if self.day is None or self.only is None or not self.only["feasible_all"]:
+            return None
+        return self.only["E_elec_weighted_J"] - self.day["E_elec_weighted_J"]
+
+
+def set_row(ds, flat: int, condition: str) -> dict:
+    axes = [d for d in ds["E_elec_weighted_J"].dims]
+    idx = np.unravel_index(flat, ds["E_elec_weighted_J"].shape)
+    out = {}
+    for a, i in zip(axes, idx):
+        v = ds[a].values[i]
+        out[a] = str(v) if a == "motor" else float(v)
+    for a in ds.attrs["reduced_over"]:
+        out[a] = float(ds[f"grid_{a}"].values[int(ds[f"argmin_{a}"].values[idx])])
+    sel = dict(zip(axes, idx))
+    e = float(ds["E_elec_weighted_J"].values[idx])
+    names = list(ds["condition"].values)
+    c = names.index(condition)
+    out.update(E_elec_weighted_J=e, E_elec_weighted_Wh=e / 3600.0, feasible_all=bool(ds["feasible_all"].values[idx]),
+               binding_condition=names[int(ds["binding_condition"].values[idx])],
+               E_elec_J=float(ds["E_elec_J"].values[(c,) + tuple(sel.values())]),
+               feasible=bool(ds["feasible"].values[(c,) + tuple(sel.values())]))
+    return out
+
+
+def energy_names(ds) -> tuple[str, str]:
+    """(the day's, one condition's) energy a set cube ranks by: with regeneration (``E_elec_weighted_J``,
+    ``E_elec_J``) or, where its sweep's objective is the energy without it, ``E_elec_noregen_*``."""
+    noregen = "noregen" in str(ds.attrs.get("objective", ""))
+    return ("E_elec_noregen_weighted_J", "E_elec_noregen_J") if noregen else ("E_elec_weighted_J", "E_elec_J")
+
+
+def stored_worst(ds) -> np.ndarray:
+    """Each cell's largest stored constraint ratio over every constraint and condition, on a set cube's
+    day grid (motor, <axes>): how far a design is from feasible all day (float64; NaN where a ratio is NaN)."""
+    return np.max(gaitset_mod.worst_ratio({k: ds[k].values for k in quantities.CONSTRAINTS}), axis=0)
+
+
+def best_for_set(ds, condition: str | None = None) -> SetBest:
+    """Best for the day (min weighted energy among designs feasible in every condition) next to the
+    best for ``condition`` only (min of its energy per stride among designs feasible there; default
+    the condition named ``level_natural``, else the heaviest-weighted), from a ``sweep_set``
+    dataset; the energy is the sweep's own objective's, with or without regeneration
+    (``energy_names``)."""
+    names = [str(x) for x in ds["condition"].values]
+    if condition is None:
+        condition = "level_natural" if "level_natural" in names else names[int(np.argmax(ds["weight"].values))]
+    if condition not in names:
+        raise InputError("condition", f"{condition!r} is not a condition of the set ({', '.join(names)})")
+    c = names.index(condition)
+    day_key, one_key = energy_names(ds)
+    e_day = np.where(ds["feasible_all"].values, ds[day_key].values, np.inf).reshape(-1)
+    e_one = np.where(ds["feasible"].values[c], ds[one_key].values[c], np.inf).reshape(-1)
+    day = set_row(ds, int(np.argmin(e_day)), condition) if np.isfinite(e_day).any() else None
+    only = set_row(ds, int(np.argmin(e_one)), condition) if np.isfinite(e_one).any() else None
+    closest = None
+    if day is None:
+        worst = stored_worst(ds).reshape(-1)
+        worst = np.where(np.isnan(worst), np.inf, worst)
+        if np.isfinite(worst).any():
+            closest = set_row(ds, int(np.argmin(worst)), condition) | {"worst_ratio": float(np.min(worst))}
+    return SetBest(condition, day, only, closest)
+
+
+def _cell_designs(ds, flat: np.ndarray) -> tuple[dict, np.ndarray]:
+    """The design of each flat cell of a set cube's day grid (motor, n, k_s, k_p, theta_eq_deg, the
+    reduced axes' from their argmin) and its index on every axis but the motor (``_best.distinct``)."""
+    dims = list(ds["E_elec_weighted_J"].dims)
+    at = np.unravel_index(np.asarray(flat, np.int64), ds["E_elec_weighted_J"].shape)
+    out, index = {}, []
+    for a, i in zip(dims, at):
+        v = ds[a].values[i]
+        out[a] = v.astype(str) if a == "motor" else np.asarray(v, np.float64)
+        if a != "motor":
+            index.append(i)
+    for a in ds.attrs["reduced_over"]:
+        j = ds[f"argmin_{a}"].values[at].astype(np.int64)
+        out[a] = np.asarray(ds[f"grid_{a}"].values[j], np.float64)
+        index.append(j)
+    return {**{k: np.full(len(flat), v) for k, v in model.ABSENT.items()}, **out}, np.stack(index, axis=1)
+
+
+def set_designs(ds, gait_set: GaitSet, catalog, options, top: int) -> dict[str, list[dict]]:
+    """Each motor's ``top`` best distinct designs for the day, re-evaluated in float64 in every condition;
+    where no design of the cube is feasible in every condition, each motor's ``top`` least overloaded.
+
+    As ``best`` on a plain cube: the candidates are the cells feasible in every condition with the
+    least stored (float32) energy for the day (``energy_names``), as many as ``_best.best_designs``
+    examines; each is evaluated in every condition at once (``gaitset.evaluate_stacked``), ranked
+    by its float64 energy for the day among those feasible in every condition, and thinned to
+    distinct designs (none within one grid step on every axis of a better one). Where nothing is
+    feasible all day the candidates are the cells of least stored largest constraint ratio (over
+    every constraint and condition), ranked by their float64 one (``worst_ratio``). A row: the
+    design, its day (``E_elec_weighted_J``, ``E_elec_noregen_weighted_J``, J/day, and in Wh),
+    ``feasible_all``, the binding condition and constraint, ``at_limit`` (constraint ratios ≥
+    ``LIMIT_RATIO``, with the condition of the largest) and ``at_edge``.
+    """
+
+    day_key, _ = energy_names(ds)
+    names, w = list(gait_set.names), np.asarray(gait_set.weights, np.float64)
+    stacked = gait_set.stacked()
+    M = len(ds["motor"])
+    key = np.where(ds["feasible_all"].values, ds[day_key].values.astype(np.float64), np.inf)
+    key = np.where(np.isnan(key), np.inf, key).reshape(M, -1)
+    overloaded = not np.isfinite(key).any()
+    if overloaded:  # nothing feasible all day: rank by the largest stored constraint ratio instead
+        worst = stored_worst(ds)
+        key = np.where(np.isnan(worst), np.inf, worst).reshape(M, -1)
+    axes = [a for a in ds["E_elec_weighted_J"].dims if a != "motor"]
+    grid_axes = {**{a: ds[a].values for a in axes}, **{a: ds[f"grid_{a}"].values for a in ds.attrs["reduced_over"]}}
+    near = 3 ** sum(1 for v in grid_axes.values() if len(v) > 1)  # a cell and its neighbours
+    want = min(max(4 * top, top + 8) * near, max(MAX_CANDIDATES, 4 * top))
+    per = key.shape[1]
+    out = {}
+    for m, motor in enumerate(ds["motor"].values.astype(str)):
+        ok = np.flatnonzero(np.isfinite(key[m]))
+        cand = ok[np.argsort(key[m, ok], kind="stable")[:want]] + m * per
+        if not cand.size:
+            out[motor] = []
+            continue
+        d, index = _cell_designs(ds, cand)
+        pad = np.minimum(np.arange(1 << int(np.ceil(np.log2(len(cand))))), len(cand) - 1)  # one compile per 2^k
+        met = gaitset_mod.evaluate_stacked(model.Design.make(d["n"][pad], k_s=d["k_s"][pad], k_p=d["k_p"][pad],
+                                                             theta_eq_deg=d["theta_eq_deg"][pad]),
+                                           catalog[motor], stacked, options)
+        cols = {k: np.asarray(getattr(met, k), np.float64)[:, :len(cand)]
+                for k in (*quantities.CONSTRAINTS, "E_elec_J", "E_elec_noregen_J")}  # (C, B)
+        feas = gaitset_mod.feasible_all(np.asarray(met.feasible)[:, :len(cand)])
+        e_day = {"E_elec_weighted_J": gaitset_mod.weighted_sum(cols["E_elec_J"], w),
+                 "E_elec_noregen_weighted_J": gaitset_mod.weighted_sum(cols["E_elec_noregen_J"], w)}
+        ratios = {k: cols[k] for k in quantities.CONSTRAINTS}
+        per_condition = gaitset_mod.worst_ratio(ratios)  # (C, B)
+        largest = np.max(np.where(np.isnan(per_condition), np.inf, per_condition), axis=0)  # (B,)
+        bind = gaitset_mod.binding_index(ratios)
+        rows = []
+        for j in (np.flatnonzero(np.isfinite(largest)) if overloaded else np.flatnonzero(feas)):
+            r = {"flat_index": int(cand[j]), "motor": motor, **{a: float(d[a][j]) for a in grid_axes},
+                 **{k: float(v[j]) for k, v in e_day.items()},
+                 "E_elec_weighted_Wh": float(e_day["E_elec_weighted_J"][j]) / gaitset_mod.J_PER_WH,
+                 "feasible_all": bool(feas[j]), "binding_condition": names[int(bind[j])]}
+            worst = {k: v[int(bind[j]), j] for k, v in ratios.items()}
+            r["binding_constraint"] = max(worst, key=lambda k: -np.inf if np.isnan(worst[k]) else worst[k])
+            if overloaded:
+                r["worst_ratio"] = float(largest[j])
+            limits = []
+            for k, v in ratios.items():
+                c = int(np.argmax(np.where(np.isnan(v[:, j]), -np.inf, v[:, j])))
+                if v[c, j] >= LIMIT_RATIO:
+                    limits.append(f"{k} ({names[c]})")
+            rows.append((float(largest[j] if overloaded else e_day[day_key][j]), r, index[j], limits))
+        rows.sort(key=lambda t: t[0])
+        if not rows:  # every candidate fails in float64 (or none has a finite ratio)
+            out[motor] = []
+            continue
+        keep = distinct([t[1] for t in rows], np.asarray([t[2] for t in rows]).reshape(len(rows), -1), top)
+        flags = {id(t[1]): t[3] for t in rows}
+        out[motor] = [{**r, "at_limit": flags[id(r)], "at_edge": axis_edges(grid_axes, r)} for r in keep]
+    return out
+
+
+def set_row_design(row: dict):
+    """The ``model.Design`` of a set cube's row (``best_for_set``'s, a front's): the axes the topology
+    lacks take their neutral values (rigid series spring, no parallel spring)."""
+    return model.Design.make(row["n"], k_s=row.get("k_s", np.inf), k_p=row.get("k_p", 0.0),
+                             theta_eq_deg=row.get("theta_eq_deg", 0.0))
+
+
+class SetAnswers(NamedTuple):
+    """``best`` of a set cube: ``best_for_set``'s rows, each rechecked in float64 in every condition.
+
+    ``results``: "day", "closest", "only" -> ``gaitset.SetMetrics`` of that row (absent where
+    ``best`` has no such row); ``options`` and ``catalog`` as stored; ``regen`` whether the sweep
+    counted regeneration; ``dataset`` the cube as ``store.open_dataset`` reads it."""
+
+    path: str
+    topology: str
+    objective: str
+    gait_set: GaitSet
+    best: SetBest
+    results: dict
+    options: object
+    catalog: object
+    regen: bool
+    dataset: object
+    refined: tuple | list = ()  # the cube's 'refined' group (``refine``), as rows
+    designs: dict | None = None  # motor -> its best distinct designs for the day (``set_designs``)
+
+    @property
+    def day_energy(self) -> str:
+        """The day's energy the cube ranks by (``energy_names``): ``designs`` are ordered by it."""
+        return energy_names(self.dataset)[0]
+
+    @property
+    def recommendation(self) -> str:
+        """One paragraph: ``set_recommendation`` of the answer."""
+        return set_recommendation(self.best, self.topology)
+
+    def as_dict(self, battery_wh_per_kg: float = gaitset_mod.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG) -> dict:
+        """The answer as ``best --json`` writes it: each row (None where none qualifies) with its float64
+        recheck in every condition (``set_json``), the refined designs and the recommendation."""
+        from ankle_jax._json import json_number
+
+        out = {"path": self.path, "topology": self.topology, "condition": self.best.condition}
+        for key, row in self.rows():
+            out[key] = None if row is None else {
+                **{k: json_number(v) if isinstance(v, float) else v for k, v in row.items()},
+                **set_json(self.results[key], self.gait_set, regen=self.regen, battery_wh_per_kg=battery_wh_per_kg)}
+        designs = {m: [{k: json_number(v) if isinstance(v, float) else v for k, v in r.items()} for r in rows]
+                   for m, rows in (self.designs or {}).items()}
+        return out | {"designs": designs, "refined": list(self.refined), "recommendation": self.recommendation}
+
+    def rows(self) -> list[tuple[str, dict | None]]:
+        """(key, row) in the order they are shown: the day's best, the least overloaded where nothing
+        is feasible all day, the best for one condition only."""
+        b = self.best
+        return [("day", b.day), *([("closest", b.closest)] if b.closest is not None else []), ("only", b.only)]
+
+
+def set_recommendation(best: SetBest, topology: str) -> str:
+    """One paragraph from a set cube's best rows: the lowest energy for the day (Wh per day, binding condition)
+    and what designing for ``best.condition`` only costs on the day, or the least overloaded design."""
+
+    day, only, name = best.day, best.only, TOPOLOGY_NAMES.get(topology, topology)
+    if day is None:
+        c = best.closest
+        return ("No design is feasible in every condition." if c is None else
+                f"No design is feasible in every condition: the least overloaded is {name} with {c['motor']} "
+                f"({design_text({**model.ABSENT, **c})}), its largest constraint "
+                f"ratio {c['worst_ratio']:.3g}x its limit.")
+    row = {**model.ABSENT, **day}
+    text = (f"Lowest energy for the day: {name} with {day['motor']} ({design_text(row)}), "
+            f"{day['E_elec_weighted_Wh']:.4g} Wh per day; binding condition {day['binding_condition']}.")
+    if best.extra_J_per_day is not None:
+        text += f" The best design for {best.condition} only costs {best.extra_J_per_day / 3600:+.3g} Wh per day more."
+    elif only is not None:
+        text += f" The best design for {best.condition} only is not feasible all day."
+    return text
+
+
+def set_answers(path, condition: str | None = None, top: int = 5) -> SetAnswers:
+    """Open a set cube and answer ``best_for_set(ds, condition)``, every row rechecked in float64
+    (``gaitset.evaluate_set``) in every condition with the stored options and catalog, and each
+    motor's ``top`` best distinct designs for the day (``set_designs``)."""
+    import json
+
+    from ankle_jax.errors import check_count
+    from ankle_jax.physics.gaitset import evaluate_set
+    from ankle_jax.store import dataset as store
+
+    check_count("top", top)
+    ds = store.open_dataset(path)
+    gs = store.gait_set(path)
+    meta = json.loads(ds.attrs["meta"])
+    b = best_for_set(ds, condition)
+    cat, options = store.set_catalog(meta), store.options(meta)
+    results = {key: evaluate_set(set_row_design(row), cat[row["motor"]], gs, options)
+               for key, row in (("day", b.day), ("closest", b.closest), ("only", b.only)) if row is not None}
+    designs = set_designs(ds, gs, cat, options, top)
+    return SetAnswers(str(path), ds.attrs["topology"], ds.attrs["objective"], gs, b, results, options, cat,
+                      bool(meta.get("regen", True)), ds, designs=designs)
+
+
+def set_json(result, gait_set: GaitSet, *, regen: bool, battery_wh_per_kg: float) -> dict:
+    """A ``gaitset.SetMetrics`` as JSON (the aggregates, each condition's metrics, the battery and the set's
+    inputs), as ``evaluate --json``, ``best --json`` and ``refine --json`` write it."""
+    from ankle_jax._json import json_number as jsonable
+
+    battery = result.battery_mass_kg(battery_wh_per_kg, regen=regen)
+    return {
+        "conditions": {n: {k: jsonable(v) for k, v in m.items()} for n, m in result.conditions.items()},
+        "weights": dict(zip(result.names, result.weights)),
+        "E_elec_weighted_J": jsonable(result.E_elec_weighted_J),
+        "E_elec_weighted_Wh": jsonable(result.E_elec_weighted_Wh),
+        "E_elec_noregen_weighted_J": jsonable(result.E_elec_noregen_weighted_J),
+        "feasible": result.feasible,
+        "binding_condition": result.binding_condition,
+        "binding_constraint": result.binding_constraint,
+        "battery": {"specific_energy_Wh_per_kg": battery_wh_per_kg, "mass_kg": jsonable(battery),
+                    "energy": "E_elec_weighted_J" if regen else "E_elec_noregen_weighted_J"},
+        "gait_set": {"source": gait_set.source, "sha256": gait_set.sha256, "conditions": {
+            c.name: {"gait": c.gait.source if c.gait.source in gait_mod.BUILTIN else c.gait.source.rsplit("/", 1)[-1],
+                     "sha256": c.gait.sha256, "weight": c.weight, "mass_kg": c.gait.mass,
+                     "harmonics": c.gait.harmonics, "samples": c.gait.samples, "stride_time_s": c.gait.stride_time,
+                     "angle_offset_deg": c.gait.angle_offset_deg, "periodic": c.gait.periodic}
+            for c in gait_set.conditions}},
+    }
+
+
+#: at most this many designs evaluated for the least overloaded where no feasible design is stored
+OVERLOADED_BUDGET = 4096
+
+
+#: least overloaded designs listed
+CLOSEST_ROWS = 5
+
+
+#: the ratios of a catalog drive's limits (``model.drive_feasible``)
+_LIMITS = (*quantities.CONSTRAINTS, "gearbox_torque_ratio", "gearbox_peak_torque_ratio")
+
+
+#: What ``best --by`` and ``refine --objective`` rank drives by.
+DRIVE_BY = ("E_elec_J", "actuator_mass_kg")
+
+
+
+
+@dataclasses.dataclass(frozen=True)
+class DriveBest:
+    """The best drives of a drive file: ``rows`` (each drive's best stored cell by ``by``, re-evaluated
+    in float64, best first) and ``answers`` (lowest_energy, lightest, and lightest_under with a cap)."""
+
+    path: str
+    objective: str  # the sweep pass's own objective
+    by: str
+    max_energy_J: float | None
+    drives: int
+    stage_ratios: int
+    feasible_cells: int
+    rows: list
+    answers: dict
+    condition: dict | None = None  # over a set, with ``condition``: ``best_for_condition``'s answer
+    closest: list = dataclasses.field(default_factory=list)  # nothing feasible: the least overloaded designs
+    closest_note: str = ""  # which designs ``closest`` was chosen from
+    refined: list = dataclasses.field(default_factory=list)  # the file's 'refined' group (``refine``), as rows
+
+    @property
+    def recommendation(self) -> str:
+        """One paragraph from the float64 answers: the lowest-energy drive, the lightest feasible one (and
+        over a day the least system mass), or where nothing is feasible the least overloaded design."""
+        rows = [*self.rows, *self.closest]
+        day = bool(rows) and "E_elec_weighted_J" in rows[0]  # a file over a gait set
+        if not self.answers or self.answers.get("lowest_energy") is None:
+            if not self.closest:
+                return "No feasible design stored."
+            r = self.closest[0]
+            where = f" in {r['binding_condition']}" if day else ""
+            return (f"No feasible design{' in every condition' if day else ''}: the least overloaded is "
+                    f"{drive_text(r)}, its {r['binding_constraint']} {r['worst_ratio']:.3g}x its limit{where}.")
+        low = self.answers["lowest_energy"]
+        text = f"Lowest energy{' for the day' if day else ''}: {drive_text(low)}, {_amounts(low, day)}."
+        names = [("lightest", f"Lightest feasible{' all day' if day else ''}"),
+                 ("least_system_mass", "Least system mass (actuator + the day's battery)")]
+        if self.max_energy_J is not None:
+            names.insert(1, ("lightest_under", f"Lightest under {self.max_energy_J:g} J per {'day' if day else 'stride'}"))
+        said = [("lowest-energy design", low)]
+        for key, name in names:
+            r = self.answers.get(key)
+            if r is None:
+                continue
+            same = next((who for who, x in said if all(r[k] == x[k] for k in
+                                                       ("drive", "stage_ratio", "k_s", "k_p", "theta_eq_deg"))), None)
+            text += f" {name}: the {same}." if same else f" {name}: {drive_text(r)}, {_amounts(r, day)}."
+            said.append((f"{name[0].lower()}{name[1:].split(' (')[0]}", r))
+        return text + _kg_price(low, self.answers.get("lightest"), day)
+
+    def as_dict(self) -> dict:
+        return {**dataclasses.asdict(self), "recommendation": self.recommendation}
+
+
+def _kg_price(low: dict, light: dict | None, day: bool) -> str:
+    """What the mass between the lightest and the lowest-energy design buys in energy: the sentence
+    (empty where they are one design or the lighter one also spends less)."""
+    if light is None:
+        return ""
+    e = "E_elec_weighted_J" if day else "E_elec_J"
+    kg = low["actuator_mass_kg"] - light["actuator_mass_kg"]
+    saved = light[e] - low[e]
+    if not (kg > 0 and saved > 0):
+        return ""
+    if day:
+        wh = saved / gaitset_mod.J_PER_WH
+        return (f" The {kg:.3g} kg the lowest-energy drive adds to the lightest save {wh:.3g} Wh per day "
+                f"({wh / kg:.3g} Wh per day per kg).")
+    return f" The {kg:.3g} kg the lowest-energy drive adds to the lightest save {saved:.3g} J per stride " \
+           f"({saved / kg:.3g} J per stride per kg)."
+
+
+def drive_text(r: dict) -> str:
+    """'DRIVE at stage ratio 9.75 (n=..., k_s=..., ...)' of a drive row, for the answers' text (a paper
+    motor, gearbox "": n alone)."""
+
+    where = "" if r.get("gearbox") == "" else f" at stage ratio {r['stage_ratio']:.4g}"
+    return f"{r['drive']}{where} ({design_text(r)})"
+
+
+def _winding_over(r: dict) -> bool:
+    """Whether a drive row's steady winding temperature passes its limit (NaN, no thermal data: no)."""
+    return r.get("winding_temperature_ratio", 0.0) > 1.0
+
+
+def drive_flags(r: dict) -> list[str]:
+    """What a drive row's numbers do not say at a glance: not feasible in float64, its winding over its
+    temperature limit (flagged also where ``thermal_limit`` is off and the limit is no constraint), a
+    constraint at its limit (``at_limit``), an axis at its edge (``at_edge``). Shared by ``best``'s
+    lines, the report's tables and the recommendation."""
+
+    out = [] if r["feasible"] == 1.0 else ["INFEASIBLE in float64"]
+    if _winding_over(r):
+        out.append("WINDING OVER ITS LIMIT" + (" (thermal_limit off: not a constraint)" if r["feasible"] == 1.0 else ""))
+    return out + limit_edge_words(r)
+
+
+def _amounts(r: dict, day: bool) -> str:
+    """A drive row's energy and masses (the day's: Wh per day, the actuator and with the battery), and a
+    winding over its temperature limit where the thermal limit is off."""
+    hot = ""
+    if _winding_over(r) and r["feasible"] == 1.0:
+        hot = (f"; its winding would reach {r['winding_temperature_C']:.4g} °C, over its limit "
+               "(thermal_limit is off, so not a constraint)")
+    if day:
+        return (f"{r['E_elec_weighted_J'] / gaitset_mod.J_PER_WH:.4g} Wh per day, actuator {r['actuator_mass_kg']:.3g} "
+                f"kg, system {r['system_mass_kg']:.3g} kg; binding {r['binding_condition']} ({r['binding_constraint']})"
+                + hot)
+    return f"{r['E_elec_J']:.4g} J per stride, actuator {r['actuator_mass_kg']:.3g} kg" + hot
+
+
+def check_by(by: str, field: str = "by") -> None:
+    if by not in DRIVE_BY:
+        raise InputError(field, f"one of {', '.join(DRIVE_BY)}, got {by!r}")
+
+
+#: What best and pareto read whole of a drive file (not every metric of every condition and front point;
+#: the design's n and springs are read at the cells answered, ``store.read_cells``).
+_READ = ("feasible", "feasible_all", "E_elec_J", "E_elec_weighted_J", "actuator_mass_kg", "actuator_mass_day_kg")
+
+
+def stored_cells(path, extra=()):
+    if store.kind(path) not in ("drive", "drive-1"):
+        raise InputError("cube", f"{path} is not a drive file (ankle-jax drives SPEC -o FILE.h5 writes one)")
+    meta = store.meta(path)
+    names = [*_READ, *extra]
+    if "weights" in meta:  # over a set: the day's aggregates, not each condition's metrics
+        names = [n for n in names if n not in ("feasible", "E_elec_J", "actuator_mass_kg")]
+    ds = store.open_dataset(path, variables=names)
+    return ds, meta
+
+
+def cell_view(ds) -> dict:
+    """A drive file's stored cells, flat (drive slowest, then stage ratio, then front point): the
+    energy (J per stride; over a gait set J per day), the actuator mass (over a set, the day's),
+    feasibility (over a set, in every condition), the system mass (actuator + the day's battery,
+    over a set) and the cells' shape (a flat index's (drive, stage, front point): ``np.unravel_index``)."""
+    many = "condition" in ds.dims
+    e = ds["E_elec_weighted_J" if many else "E_elec_J"].values
+    m = ds["actuator_mass_day_kg" if many else "actuator_mass_kg"].values
+    ok = ds["feasible_all" if many else "feasible"].values.astype(bool)
+    out = {"many": many, "energy": e.ravel(), "actuator_mass_kg": m.ravel(), "feasible": ok.ravel(),
+           "shape": e.shape, "per_drive": int(np.prod(e.shape[1:]))}
+    if many:
+        with np.errstate(invalid="ignore"):
+            out["system_mass_kg"] = out["actuator_mass_kg"] + gaitset_mod.battery_mass_kg(np.nan_to_num(out["energy"]))
+    return out
+
+
+def _drive_row(path, ds, meta, at, context) -> dict:
+    """One stored cell re-evaluated in float64 (over every condition of a set), with what was stored
+    and its limit and edge flags (``_drive_limits_edges``)."""
+    cat, gait, options = context
+    at = tuple(int(i) for i in at)
+    d, s = at[0], at[1]
+    shape = ds["feasible_all" if "condition" in ds.dims else "feasible"].shape
+    got = store.read_cells(path, SPRING_AXES, [np.ravel_multi_index(at, shape)])
+    springs = {k: float(got[k][0]) for k in SPRING_AXES}
+    row = evaluate_row(cat, str(ds.motor.values[d]), str(ds.gearbox.values[d]), float(ds.stage_ratio.values[s]),
+                       springs, gait, options, stage_efficiency=meta.get("stage_efficiency", 1.0))
+    names = ("E_elec_weighted_J", "actuator_mass_day_kg") if "condition" in ds.dims else ("E_elec_J",
+                                                                                           "actuator_mass_kg")
+    return {"drive": str(ds.drive.values[d]), **({"front_point": at[2]} if len(at) > 2 else {}), **row,
+            "stored": {k: float(ds[k].values[at]) for k in names}, **_drive_limits_edges(ds, row, options)}
+
+
+def _drive_limits_edges(ds, row: dict, options: model.ModelOptions) -> dict:
+    """A drive row's flags, as ``best``'s on a grid: ``at_limit`` (the constraint ratios ≥
+    ``LIMIT_RATIO``, over a set with the condition where the largest is, the gearbox's and, with
+    ``thermal_limit``, the winding's included) and ``at_edge`` ('axis low|high' on the first or last
+    value of the stage ratio or a spring axis swept with more than one value)."""
+
+    names = [*quantities.CONSTRAINTS, *quantities.DRIVE_CONSTRAINTS]
+    if not options.thermal_limit:
+        names.remove("winding_temperature_ratio")  # no constraint then; metrics_text flags it apart
+    per = row.get("conditions") or {"": row}
+    limits = []
+    for k in names:
+        vals = {c: m.get(k, math.nan) for c, m in per.items()}
+        if k == "rms_torque_ratio" and options.thermal_limit:  # the winding's limit replaces it where known
+            vals = {c: v if math.isnan(per[c].get("winding_temperature_ratio", math.nan)) else math.nan
+                    for c, v in vals.items()}
+        c = max(vals, key=lambda c: -math.inf if math.isnan(vals[c]) else vals[c])
+        if vals[c] >= LIMIT_RATIO:
+            limits.append(f"{k} ({c})" if c else k)
+    axes = {"stage_ratio": ds.stage_ratio.values, **{k: ds[f"spring_{k}"].values for k in SPRING_AXES}}
+    edges = axis_edges(axes, row)
+    return {"at_limit": limits, "at_edge": edges}
+
+
+def drive_context(path):
+    return store.drive_catalog(path), store.gait(path), store.options(store.meta(path))
+
+
+def _best_cell(value, ok, tie) -> int | None:
+    """The flat cell of the least ``value`` where ``ok``; among equal values the least ``tie`` (the
+    lightest of several equal-mass designs is the one of lowest energy, not the first stored)."""
+    v = np.where(ok, value, np.inf)
+    if not np.isfinite(v).any():
+        return None
+    at = np.flatnonzero(v == v.min())
+    return int(at[np.argmin(np.asarray(tie).reshape(-1)[at])])
+
+
+def answer_cells(view: dict, ok=None) -> dict:
+    """The flat cells of the answers a designer asks of a drive file (``view``: its ``cell_view``): the
+    lowest energy, the lightest, with ``ok`` (the feasible cells under a cap) the lightest under it,
+    and over a set the least system mass (actuator + the day's battery); None where nothing is feasible."""
+    feas, energy, mass = view["feasible"], view["energy"], view["actuator_mass_kg"]
+    cells = {"lowest_energy": _best_cell(energy, feas, mass), "lightest": _best_cell(mass, feas, energy)}
+    if ok is not None:
+        cells["lightest_under"] = _best_cell(mass, ok, energy)
+    if view["many"]:
+        cells["least_system_mass"] = _best_cell(view["system_mass_kg"], feas, energy)
+    return cells
+
+
+def _drive_least_overloaded(ds, meta, cat, gait, options) -> tuple[list, str]:
+    """The CLOSEST_ROWS designs with the smallest largest limit ratio (over the conditions of a set)
+    among every swept design, or an even sample of OVERLOADED_BUDGET of them, float64."""
+    D, S, C = ds.sizes["drive"], ds.sizes["stage_ratio"], ds.sizes["config"]
+    total = D * S * C
+    step = max(1, math.ceil(total / OVERLOADED_BUDGET))
+    flat = np.arange(0, total, step)
+    d, s, c = np.unravel_index(flat, (D, S, C))
+    group = d * S + s
+    first = np.searchsorted(group, group)  # flat is sorted: each (drive, stage) group is contiguous
+    j = np.arange(len(flat)) - first
+    which = np.full((D, S, int(j.max()) + 1), -1, np.int64)
+    which[d, s, j] = c
+    pairs = [(str(m), gearbox_key(str(g))) for m, g in zip(ds.motor.values, ds.gearbox.values)]
+    configs = {k: np.asarray(ds[f"spring_{k}"].values, np.float64) for k in ("k_s", "k_p", "theta_eq_deg")}
+    stage = np.asarray(ds.stage_ratio.values, np.float64)
+    eff = float(meta.get("stage_efficiency", 1.0))
+    cells = drive_sweep.block_cells(cat, pairs, stage, configs, which, gait, options, stage_efficiency=eff)
+    ratios = {k: np.asarray(cells[k], np.float64) for k in _LIMITS}
+    if options.thermal_limit:  # as drive_feasible: the winding temperature in place of the RMS limit where known
+        heat = np.asarray(cells["winding_temperature_ratio"], np.float64)
+        ratios["rms_torque_ratio"] = np.where(np.isnan(heat), ratios["rms_torque_ratio"], heat)
+    stack = np.stack(list(ratios.values()))  # (limit, [condition,] D, S, F)
+    stack = np.where(np.isnan(stack), np.inf, stack)
+    worst = stack.max(axis=0)
+    if "condition" in ds.dims:
+        worst = worst.max(axis=0)
+    worst = np.where(which >= 0, worst, np.inf)
+    order = np.argsort(worst, axis=None, kind="stable")[:CLOSEST_ROWS]
+    names = list(ratios)
+    rows = []
+    for flat_at in order:
+        at = np.unravel_index(int(flat_at), worst.shape)
+        if not np.isfinite(worst[at]):
+            break
+        cfg = int(which[at])
+        springs = {k: float(v[cfg]) for k, v in configs.items()}
+        dd = int(at[0])
+        row = drive_sweep.evaluate_row(cat, pairs[dd][0], pairs[dd][1], float(stage[at[1]]), springs, gait, options,
+                                       stage_efficiency=eff)
+        per = stack[(slice(None), slice(None), *at)] if "condition" in ds.dims else stack[(slice(None), *at)]
+        if "condition" in ds.dims:
+            cond = int(np.argmax(per.max(axis=0)))
+            row["binding_condition"] = str(ds.condition.values[cond])
+            per = per[:, cond]
+        row["binding_constraint"] = names[int(np.argmax(per))]
+        row["worst_ratio"] = float(worst[at])
+        rows.append({"drive": str(ds.drive.values[dd]), **row})
+    what = (f"every one of the {total:,} designs swept" if step == 1 else
+            f"an even sample of {len(flat):,} of the {total:,} designs swept (one in {step})")
+    return rows, what
+
+
+def drive_best(path, *, by: str = "E_elec_J", max_energy: float | None = None, top: int = 10,
+               condition: str | None = None, progress=None) -> DriveBest:
+    """Each drive's best stored cell by ``by`` (feasible, its energy ≤ ``max_energy`` when given: J
+    per stride, or J per day for a file over a gait set), the ``top`` best drives re-evaluated in
+    float64, and the answers a designer asks: the lowest-energy drive, the lightest, the lightest
+    under ``max_energy``, and over a set the least system mass (actuator + the day's battery).
+
+    ``condition`` (a file over a set only): also the drive best for that condition alone and what
+    it costs on the day (``best_for_condition``; ``progress`` as ``drive_sweep.sweep_drives``'s)."""
+    ds, meta = stored_cells(path)
+    v = cell_view(ds)
+    unit = "J per day" if v["many"] else "J per stride"
+    if condition is not None and not v["many"]:
+        raise InputError("condition", f"{path} was swept over one gait, not a gait set: there is no condition to "
+                                      "compare the day's best with")
+    if condition is not None and condition not in meta["weights"]:
+        raise InputError("condition", f"{condition!r} is not a condition of {path} ({', '.join(meta['weights'])})")
+    if by not in DRIVE_BY and not (v["many"] and by == "system_mass_kg"):
+        raise InputError("by", f"one of {', '.join(DRIVE_BY + (('system_mass_kg',) if v['many'] else ()))}, "
+                               f"got {by!r}")
+    if top < 1:
+        raise InputError("top", f"must be >= 1, got {top}")
+    if max_energy is not None and not max_energy > 0:
+        raise InputError("max_energy", f"must be > 0 {unit}, got {max_energy}")
+    feas, energy = v["feasible"], v["energy"]
+    if not feas.any():  # the least overloaded of the swept designs instead, as on every kind of cube
+        if condition is not None or max_energy is not None:
+            raise InputError("condition" if condition is not None else "max_energy",
+                             f"{path}: no feasible design stored ({ds.sizes['drive']} drives) to compare with")
+        ds = ds.drop_vars(list(ds.data_vars))
+        cat, gait, options = drive_context(path)
+        closest, note = _drive_least_overloaded(ds, meta, cat, gait, options)
+        return DriveBest(str(path), meta["objective"], by, max_energy, ds.sizes["drive"], ds.sizes["stage_ratio"], 0,
+                         [], {}, None, closest, note)
+    ok = feas & (energy <= max_energy) if max_energy is not None else feas
+    if not ok.any():
+        raise InputError("max_energy", f"no feasible stored design under {max_energy:g} {unit} in {path} "
+                                       f"(lowest {np.nanmin(np.where(feas, energy, np.nan)):.4g})")
+    K = v["per_drive"]
+    vals = np.where(ok, v["energy" if by == "E_elec_J" else by], np.inf).reshape(-1, K)
+    arg = np.argmin(vals, axis=1)
+    per = vals[np.arange(len(vals)), arg]
+    order = np.argsort(per, kind="stable")
+    order = order[np.isfinite(per[order])][:top]
+    ctx = drive_context(path)
+    rows = [_drive_row(path, ds, meta, np.unravel_index(d * K + arg[d], v["shape"]), ctx) for d in order]
+    answers = {name: _drive_row(path, ds, meta, np.unravel_index(cell, v["shape"]), ctx) if cell is not None else None
+               for name, cell in answer_cells(v, ok if max_energy is not None else None).items()}
+    alone = None
+    if condition is not None:
+        alone = best_for_condition(path, condition, ctx, progress=progress)
+        day = answers["lowest_energy"]
+        if alone["best"] is not None and alone["best"]["feasible"] == 1.0:
+            alone["costs_on_day_J"] = alone["best"]["E_elec_weighted_J"] - day["E_elec_weighted_J"]
+    return DriveBest(str(path), meta["objective"], by, max_energy, ds.sizes["drive"], ds.sizes["stage_ratio"],
+                     int(feas.sum()), rows, answers, alone)
+
+
+def best_for_condition(path, condition: str, context=None, *, progress=None) -> dict:
+    """The drive best for one condition of a day's drive file alone, and what it costs on the day.
+
+    The day's file keeps each (drive, stage ratio)'s designs for the day, not for one condition;
+    so the file's drives, stage ratios, springs, model and stage efficiency are swept again over
+    that condition's stride alone (``drive_sweep.sweep_drives``, the argmin of its E_elec per
+    stride, no cap: the file's cap is per day). The winner is re-evaluated in float64 over the
+    day (``evaluate_row`` over the set: feasible all day or not, the binding condition, Wh/day).
+    Returns ``condition``, ``drives`` swept, ``seconds``, ``best`` (that row, with ``E_elec_J``
+    and ``feasible`` in the condition alone under ``alone``; None where no drive is feasible in it);
+    ``drive_best`` adds ``costs_on_day_J`` where that design is feasible all day: its J/day beyond
+    the day's lowest-energy design.
+    """
+    cat, gait_set, options = context or drive_context(path)
+    meta = store.meta(path)
+    ds = store.open_dataset(path, variables=["best_config"])
+    configs = {k: ds[f"spring_{k}"].values for k in SPRING_AXES}
+    pairs = tuple((str(m), gearbox_key(str(g))) for m, g in zip(ds.motor.values, ds.gearbox.values))
+    stage, eff = ds.stage_ratio.values, meta.get("stage_efficiency", 1.0)
+    one = gait_set.conditions[list(gait_set.names).index(condition)].gait
+    res = drive_sweep.sweep_drives(cat, pairs, stage, configs, one, options, objective="E_elec_J",
+                                   stage_efficiency=eff, progress=progress)
+    s_best, c_best, v_best = res.per_drive()
+    out = {"condition": condition, "drives": len(pairs), "seconds": res.seconds, "best": None}
+    if not np.isfinite(v_best).any():
+        return out
+    d = int(np.argmin(v_best))
+    (mk, gk), r_s = pairs[d], float(stage[s_best[d]])
+    springs = {k: float(configs[k][c_best[d]]) for k in SPRING_AXES}
+    row = evaluate_row(cat, mk, gk, r_s, springs, gait_set, options, stage_efficiency=eff)
+    alone = evaluate_row(cat, mk, gk, r_s, springs, one, options, stage_efficiency=eff)
+    out["best"] = {"drive": f"{mk}+{gk}", **row, "alone": {"E_elec_J": alone["E_elec_J"],
+                                                           "feasible": alone["feasible"]}}
+    return out
+
+
+def gearbox_key(key: str):
+    """A stored gearbox key as the catalog's: a catalog drive without a gearbox is stored as "None",
+    a paper motor's ideal gearbox as ""."""
+    return None if key in ("", "None") else key

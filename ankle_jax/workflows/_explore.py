@@ -455,8 +455,8 @@ def _motor_flags(meta) -> list[str]:
 def _set(path, objectives, include, max_points) -> ExplorationTable:
     """A gait-set cube: per-condition metrics and the day's aggregates."""
     from ankle_jax.store import dataset as store
-    from ankle_jax.workflows._gaitset import (SET_DEFAULT_OBJECTIVES, best_for_set, set_objective, set_recommendation,
-                                              stored_worst)
+    from ankle_jax.workflows._pareto import SET_DEFAULT_OBJECTIVES, set_objective
+    from ankle_jax.workflows._best import best_for_set, set_recommendation, stored_worst
 
     ds = store.open_dataset(path)
     metrics = ("E_elec_weighted_J", "E_elec_noregen_weighted_J",
@@ -678,7 +678,8 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
     energy in Wh and the actuator's mass for the day, each condition's metrics at their worst
     condition, the binding condition, stride curves per condition)."""
     from ankle_jax.store import dataset as store
-    from ankle_jax.workflows._drives import DEFAULT_DRIVE_OBJECTIVES, answer_cells, cell_view, drive_best
+    from ankle_jax.workflows._pareto import DEFAULT_DRIVE_OBJECTIVES
+    from ankle_jax.workflows._best import answer_cells, cell_view, drive_best
 
     meta = store.meta(path)
     many, fronts = "weights" in meta, meta.get("keep") == "front"

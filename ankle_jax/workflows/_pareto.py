@@ -1,7 +1,12 @@
-"""Pareto fronts of cubes: objective columns from stored metrics, axes and derived quantities.
+"""Exact Pareto fronts of files of every kind: objective columns from stored metrics, axes and
+derived quantities.
 
-``pareto_front(path, objectives)`` streams a cube's feasible cells into ``pareto.front_of_blocks``
-(exact, bounded memory) and stores the front as the cube's ``pareto`` group.
+Plain cubes: ``pareto_front(path, objectives)`` streams the feasible cells into
+``pareto.front_of_blocks`` (exact, bounded memory). Gait-set cubes: ``set_pareto_front`` over
+the designs feasible in every condition, on the day's aggregates or a metric's worst condition
+(``set_objective``). Drive files: ``drive_pareto`` over the stored (drive, stage ratio) optima or
+every point of their fronts. ``workflows.pareto`` chooses among them and stores the front as the
+file's ``pareto`` group.
 """
 
 from __future__ import annotations
@@ -14,6 +19,8 @@ from ankle_jax.store import cube as cube_mod
 from ankle_jax.engine import pareto
 from ankle_jax import quantities
 from ankle_jax.errors import InputError
+from ankle_jax.store import dataset
+from ankle_jax.workflows._best import cell_view, set_row, stored_cells
 
 AXES = tuple(q.name for q in quantities.AXES)
 DEFAULT_OBJECTIVES = ("E_elec_J", "P_elec_peak_W")
@@ -130,3 +137,118 @@ def stored_front(path, names, senses) -> dict | None:
     if list(attrs.get("objectives", [])) != list(names) or list(attrs.get("senses", [])) != list(senses):
         return None
     return arrays
+
+
+#: Objectives of a set front: the day's aggregates, or ``<metric>_worst`` (the worst condition's value).
+SET_DEFAULT_OBJECTIVES = ("E_elec_weighted_J", "P_elec_peak_W_worst")
+
+
+def set_objective(ds, name: str) -> tuple[np.ndarray, str]:
+    """(values over the stored cells, sense) of a set objective: ``E_elec_weighted_J``,
+    ``E_elec_noregen_weighted_J`` (J/day, min), or ``<metric>_worst``: the metric's worst condition
+    (max over conditions for a 'min' metric, min for a 'max' one)."""
+    if name in ("E_elec_weighted_J", "E_elec_noregen_weighted_J"):
+        return ds[name].values.astype(np.float64), "min"
+    if name.endswith("_worst") and name[:-6] in quantities.OBJECTIVE_METRICS:
+        q = quantities.get(name[:-6])
+        v = ds[q.name].values.astype(np.float64)
+        return (np.max(v, axis=0) if q.sense == "min" else np.min(v, axis=0)), q.sense
+    known = ["E_elec_weighted_J", "E_elec_noregen_weighted_J"] + [f"{m}_worst" for m in quantities.OBJECTIVE_METRICS]
+    raise InputError("objectives", f"unknown set objective {name!r} (known: {', '.join(known)})")
+
+
+def set_pareto_front(ds, objectives=SET_DEFAULT_OBJECTIVES, *, duplicates: str = "first") -> list[dict]:
+    """The exact Pareto front of the designs feasible in every condition, on set objectives; one
+    dict per front design (its axes, objective values and flat index), sorted by the first objective.
+    ``duplicates``: designs with identical objective values, the lowest flat index or all
+    (``pareto.nondominated``)."""
+    from ankle_jax.engine import pareto
+
+    names = list(objectives)
+    if not 2 <= len(names) <= 4 or len(set(names)) != len(names):
+        raise InputError("objectives", f"2 to 4 distinct objectives, got {names}")
+    cols = [set_objective(ds, n) for n in names]
+    feas = ds["feasible_all"].values.reshape(-1)
+    vals = np.stack([c[0].reshape(-1) for c in cols], axis=1)
+    rows = np.flatnonzero(feas)
+    mask = pareto.nondominated(vals[rows], [c[1] for c in cols], duplicates=duplicates, index=rows)
+    front = rows[mask]
+    front = front[np.argsort(vals[front, 0], kind="stable")]
+    out = []
+    for flat in front:
+        r = set_row(ds, int(flat), str(ds["condition"].values[0]))
+        out.append({**{k: r[k] for k in r if k in ("motor", "n", "k_s", "k_p", "theta_eq_deg")},
+                    **{n: float(vals[flat, i]) for i, n in enumerate(names)},
+                    "binding_condition": r["binding_condition"], "flat_index": int(flat)})
+    return out
+
+
+DEFAULT_DRIVE_OBJECTIVES = ("E_elec_J", "actuator_mass_kg")
+
+
+_AXES = ("stage_ratio", "n", "k_s", "k_p", "theta_eq_deg")
+
+
+def parse_drive_objectives(spec: str, ds) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    cell = ds["feasible_all" if "condition" in ds.dims else "feasible"].dims
+    allowed = [k for k, v in ds.data_vars.items() if v.dims == cell and v.dtype.kind == "f"
+               and k != "objective_value"] + ["stage_ratio"] + (["system_mass_kg"] if "condition" in ds.dims else [])
+    names, senses = [], []
+    for i, item in enumerate(s.strip() for s in spec.split(",") if s.strip()):
+        name, _, sense = item.partition(":")
+        if name not in allowed:
+            raise InputError(f"objectives[{i}]", f"unknown objective {name!r} for a drive file "
+                                                 f"(choose from {', '.join(sorted(allowed))})")
+        sense = sense or (quantities.get(name).sense if name in quantities.REGISTRY else "min")
+        if sense not in pareto.SENSES:
+            raise InputError(f"objectives[{i}]", f"sense of {name} must be 'min' or 'max', got {sense!r}")
+        if name in names:
+            raise InputError(f"objectives[{i}]", f"{name} given twice")
+        names.append(name)
+        senses.append(sense)
+    if not 2 <= len(names) <= 4:
+        raise InputError("objectives", f"give 2 to 4 objectives, got {len(names)}")
+    return tuple(names), tuple(senses)
+
+
+def default_objectives(path) -> str:
+    """A drive file's usual front: energy against actuator mass (the day's, over a gait set)."""
+    return ("E_elec_weighted_J,actuator_mass_day_kg" if "weights" in dataset.meta(path)
+            else ",".join(DEFAULT_DRIVE_OBJECTIVES))
+
+
+def drive_pareto(path, objectives: str | None = None, *, duplicates: str = "first") -> dict:
+    """The exact Pareto front (``pareto.front``) of the feasible stored cells on ``objectives``
+    (stored float64 values; default ``default_objectives``). The cells are the (drive, stage ratio)
+    optima of the file's pass, or every point of their fronts where it kept them: over the fronts
+    of energy against mass, the front on those two is the exact front of every spring design.
+    ``duplicates``: cells with identical objective values, the lowest flat index or all."""
+    spec = objectives or default_objectives(path)
+    ds, meta = stored_cells(path, extra=[s.strip().partition(":")[0] for s in spec.split(",")])
+    names, senses = parse_drive_objectives(spec, ds)
+    v = cell_view(ds)
+    feas = v["feasible"]
+    shape = ds["feasible_all" if v["many"] else "feasible"].shape
+    cols = []
+    for n in names:
+        if n == "stage_ratio":
+            cols.append(np.broadcast_to(ds.stage_ratio.values.reshape((1, -1) + (1,) * (len(shape) - 2)),
+                                        shape).reshape(-1))
+        else:
+            cols.append(v[n] if n == "system_mass_kg" else ds[n].values.reshape(-1))
+    values = np.stack(cols, axis=1)
+    idx = np.flatnonzero(feas)
+    f = pareto.front(values[idx], senses, index=idx, duplicates=duplicates)
+    rows = []
+    got = dataset.read_cells(path, _AXES[1:], f.index)
+    for p, flat in enumerate(f.index):
+        at = tuple(int(i) for i in np.unravel_index(int(flat), v["shape"]))
+        d, s = at[0], at[1]
+        rows.append({"flat_index": int(flat), "drive": str(ds.drive.values[d]), "motor": str(ds.motor.values[d]),
+                     "gearbox": str(ds.gearbox.values[d]), "stage_ratio": float(ds.stage_ratio.values[s]),
+                     **{k: float(got[k][p]) for k in _AXES[1:]},
+                     **{n: float(values[flat, j]) for j, n in enumerate(names)}})
+    rows.sort(key=lambda r: (r[names[0]] * (1 if senses[0] == "min" else -1), r["drive"]))
+    return {"cube": str(path), "pass_objective": meta["objective"], "objectives": list(names),
+            "senses": list(senses), "cells": int(feas.size), "feasible_cells": int(feas.sum()), "kept": meta.get("keep", "argmin"),
+            "designs": rows}

@@ -1,9 +1,12 @@
-"""Refining a cube: its best cells polished with gradients, stored as the cube's ``refined`` group.
+"""Refining the best cells of a file of every kind, stored as its ``refined`` group.
 
-For each motor of the cube the ``top`` best feasible cells (and, with ``nearly_feasible``, the
-``top`` best cells whose largest constraint ratio is within ``slack`` of 1) start one batched
-``refinement.refine``; every refined design is re-evaluated with the cube's exact float64 model
-and only the feasible ones are stored.
+Plain cubes (``refine_cube``): for each motor the ``top`` best feasible cells (and, with
+``nearly_feasible``, the ``top`` best cells whose largest constraint ratio is within ``slack`` of
+1) start one batched ``refinement.refine``; every refined design is re-evaluated with the cube's
+exact float64 model and only the feasible ones are stored. Gait-set cubes (``refine_set``): the
+day's energy with every condition's limits, optax then the exact pattern search. Drive files
+(``refine_drives``): each drive fixed, its stage ratio and springs polished exactly (over a day,
+``refinement.refine`` over the set with the drive's gearing).
 """
 
 from __future__ import annotations
@@ -23,6 +26,16 @@ from ankle_jax.engine import refinement as rf
 from ankle_jax._precision import in_float64
 from ankle_jax._version import __version__
 from ankle_jax.errors import InputError, check_count
+import jax.numpy as jnp
+
+from ankle_jax.physics import catalog as catalog_mod
+from ankle_jax.physics.gaitset import GaitSet
+from ankle_jax.space import SPRING_AXES
+from ankle_jax.engine import refinement
+from ankle_jax._precision import float64
+from ankle_jax.engine.drive_sweep import evaluate_row
+from ankle_jax.workflows._best import (check_by, drive_best, drive_context, gearbox_key, set_row, set_row_design,
+                                      stored_cells)
 
 
 class NotStoredError(InputError):
@@ -206,3 +219,235 @@ def _refined_group(res, names, flat, metric_names, obj, options, bounds, mask, g
         "version": __version__, "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     }
     return arrays, attrs
+
+
+@dataclasses.dataclass(frozen=True)
+class SetRefined:
+    """One refined start: the grid cell it started from, the refined design and both exact results."""
+
+    motor: str
+    start: dict  # n, k_s, k_p, theta_eq_deg
+    design: dict
+    start_result: object  # gaitset.SetMetrics, float64, every condition
+    result: object
+    evaluations: int
+
+    @property
+    def improvement(self) -> float:
+        a, b = self.start_result.E_elec_weighted_J, self.result.E_elec_weighted_J
+        return (a - b) / abs(a) if a else 0.0
+
+
+def _starts(ds, top: int) -> list[dict]:
+    """The best ``top`` stored cells feasible in every condition (by the day's energy), per motor."""
+    e = np.where(ds["feasible_all"].values, ds["E_elec_weighted_J"].values, np.inf)
+    out = []
+    for m in range(e.shape[0]):
+        flat = np.argsort(e[m].reshape(-1), kind="stable")[:top]
+        for f in flat:
+            if np.isfinite(e[m].reshape(-1)[f]):
+                idx = int(np.ravel_multi_index((m,) + np.unravel_index(f, e.shape[1:]), e.shape))
+                out.append(set_row(ds, idx, str(ds["condition"].values[0])))
+    return out
+
+
+@in_float64
+def refine_set(ds, gait_set: GaitSet, *, top: int = 4, bounds=None, options=None, iterations: int = 60,
+               catalog=None, refine_options=None) -> list[SetRefined]:
+    """Refine the best cells of a set sweep for the day's energy with every condition's constraints.
+
+    The starts are each motor's best ``top`` stored cells feasible in every condition.
+    ``refinement.refine`` over the set: the optax augmented Lagrangian on the smoothed problem (the
+    day's Σ_c w_c·E_elec,c, J per day; the constraints of eqs. (8)–(11) in every condition), the
+    exact float64 choice among its candidates (the start included, so never worse), then up to
+    ``iterations`` steps of the exact pattern search from the chosen design. Within ``bounds``
+    (default ``refinement.Bounds()``) over the topology's free parameters; every result is
+    rechecked with ``gaitset.evaluate_set`` in every condition.
+    """
+    from ankle_jax.engine import refinement
+    from ankle_jax.physics.gaitset import evaluate_set
+
+    topology = ds.attrs["topology"]
+    bounds = bounds or refinement.Bounds()
+    options = options or model.ModelOptions()
+    catalog = catalog or catalog_mod.load_catalog()
+    rows = _starts(ds, top)
+    if not rows:
+        return []
+    names = [r["motor"] for r in rows]
+    starts = model.Design.make(np.array([r["n"] for r in rows]),
+                               **{k: np.array([r.get(k, dflt) for r in rows])
+                                  for k, dflt in (("k_s", np.inf), ("k_p", 0.0), ("theta_eq_deg", 0.0))})
+    res = refinement.refine(starts, catalog.subset(names).motors, gait_set,
+                            refine_options or refinement.RefineOptions(), free=topology, objective="E_elec_J",
+                            bounds=bounds, model_options=options, search=iterations)
+    out = []
+    for i, row in enumerate(rows):
+        motor = catalog[row["motor"]]
+        start = set_row_design(row)
+        final = model.Design.make(float(res.design["n"][i]),
+                                  **{k: float(res.design[k][i]) for k in ("k_s", "k_p", "theta_eq_deg")})
+        axes = {k: float(v) for k, v in final.to_axes().items() if k in model.free_axes(topology)}
+        out.append(SetRefined(row["motor"], {k: row[k] for k in ("n", "k_s", "k_p", "theta_eq_deg") if k in row},
+                              axes, evaluate_set(start, motor, gait_set, options),
+                              evaluate_set(final, motor, gait_set, options),
+                              0 if res.evaluations is None else int(res.evaluations[i])))
+    return out
+
+
+_batched = jax.jit(jax.vmap(model.evaluate_drive, in_axes=(0, None, None, None, None)), static_argnums=4)
+
+
+def refine_drives(path, *, top: int = 3, objective: str = "E_elec_J", max_energy: float | None = None,
+                  bounds=None, iterations: int = 80, options=None) -> list[dict]:
+    """Polish the best ``top`` drives' stage ratio and springs exactly (float64 ``evaluate_drive``),
+    each drive (motor, gearbox) fixed; the start is its best stored cell (over fronts, the best point).
+
+    One gait: a pattern search from each drive's best stored cell in (log r_s, 1/k_s, k_p, θ_eq):
+    each step tries ± the step on every free coordinate (k_s only where the start has a series
+    spring, k_p and θ_eq only where it has a parallel one), moves to the best feasible neighbour
+    (E_elec ≤ ``max_energy`` too, by default the sweep pass's own cap) if it improves
+    ``objective``, else halves the step. Every accepted design is feasible by
+    ``model.evaluate_drive``; the result is never worse than the start. The box: the swept stage
+    ratios' range, and ``bounds`` (``refinement.Bounds``, default the paper's search ranges; its n
+    range is not used) for the springs, widened to hold the start.
+
+    Over a gait set: see ``_refine_day`` (the day's energy, every condition's limits; ``options``:
+    its ``refinement.RefineOptions``, not used over one gait).
+    """
+    from ankle_jax.engine.refinement import Bounds
+
+    ds, meta = stored_cells(path)
+    if "weights" in meta:
+        return _refine_day(path, ds, meta, top=top, objective=objective, max_energy=max_energy, bounds=bounds,
+                           iterations=iterations, options=options)
+    check_by(objective, "objective")
+    if options is not None:
+        raise InputError("refine options", "the optimizer's options do not apply to a drive file over one gait "
+                                           "(an exact pattern search)")
+    if max_energy is None and math.isfinite(float(meta.get("max_energy_J", math.inf))):
+        max_energy = float(meta["max_energy_J"])  # the pass's own cap holds for the polish too
+    best = drive_best(path, by=objective, max_energy=max_energy, top=top)
+    cat, gait, options = drive_context(path)
+    eff = meta.get("stage_efficiency", 1.0)
+    cap = math.inf if max_energy is None else max_energy
+    b = bounds or Bounds()
+    stages = ds.stage_ratio.values
+    out = []
+    for start in best.rows:
+        x0 = np.array([math.log(start["stage_ratio"]), 0.0 if math.isinf(start["k_s"]) else 1.0 / start["k_s"],
+                       start["k_p"], start["theta_eq_deg"]])
+        lo = np.minimum(x0, [math.log(stages.min()), 1.0 / b.k_s[1], b.k_p[0], b.theta_eq_deg[0]])
+        hi = np.maximum(x0, [math.log(stages.max()), 1.0 / b.k_s[0], b.k_p[1], b.theta_eq_deg[1]])
+        free = [0] + ([1] if x0[1] > 0 else []) + ([2, 3] if start["k_p"] > 0 else [])
+        scale = np.array([0.25, max(x0[1], 1e-4) * 0.5, max(start["k_p"], 10.0) * 0.5, 4.0])
+
+        m, g = cat.drive(start["motor"], start["gearbox"], stage_efficiency=eff)
+        r_g = float(g.gearbox_ratio)
+
+        def score(xs):
+            """Objective (inf where infeasible or over the cap) of each row of xs, exact float64."""
+            xs = np.atleast_2d(xs)
+            with float64():
+                design = model.Design(jnp.asarray(r_g * np.exp(xs[:, 0])), jnp.asarray(xs[:, 1]),
+                                      jnp.asarray(xs[:, 2]), jnp.asarray(np.deg2rad(xs[:, 3])))
+                met, extra = _batched(design, m, g, gait, options)
+                vals = {**met._asdict(), **extra._asdict()}
+                v = np.asarray(vals[objective], np.float64)
+                ok = (np.asarray(met.feasible) & (np.asarray(met.E_elec_J) <= cap)) & np.isfinite(v)
+            return np.where(ok, v, np.inf)
+
+        x, _, evals = refinement.pattern_search(score, x0, free, scale=scale, lo=lo, hi=hi, step=1.0, min_step=1e-3,
+                                                iterations=iterations)
+        springs = {"k_s": math.inf if x[1] == 0 else 1.0 / x[1], "k_p": float(x[2]), "theta_eq_deg": float(x[3])}
+        rx = evaluate_row(cat, start["motor"], start["gearbox"], float(math.exp(x[0])), springs, gait, options,
+                          stage_efficiency=eff)  # the recheck
+        good = rx["feasible"] == 1.0 and rx["E_elec_J"] <= cap and rx[objective] <= start[objective]
+        final = rx if good else start
+        final = {"drive": start["drive"], **final}
+        out.append({"drive": start["drive"], "objective": objective, "start": start, "refined": final,
+                    "start_value": start[objective], "value": final[objective],
+                    "improvement": 1.0 - final[objective] / start[objective] if start[objective] else 0.0,
+                    "evaluations": evals})
+    return out
+
+
+def _day_box(ds, start: dict, r_g: float):
+    """A start's box from the file's axes (the stage ratio's range times r_g; each spring axis's
+    range, the series compliance from 1/max k_s, 0 where the axis holds rigid, to 1/min k_s) and
+    which of (n, compliance, k_p, θ_eq) move: those the design's topology has (a series spring
+    where k_s is finite, a parallel one where k_p > 0) over an axis with more than one value."""
+    from ankle_jax.engine.refinement import Bounds
+
+    def span(values):
+        v = np.asarray(values, np.float64)
+        return float(v.min()), float(v.max())
+
+    stage = span(ds.stage_ratio.values)
+    ks, kp, th = (span(ds[f"spring_{k}"].values) for k in SPRING_AXES)
+    free = np.array([stage[1] > stage[0], math.isfinite(start["k_s"]) and ks[1] > ks[0],
+                     start["k_p"] > 0 and kp[1] > kp[0], start["k_p"] > 0 and th[1] > th[0]])
+    dflt = Bounds()  # a fixed coordinate keeps its start value: its (valid) range is never read
+    box = Bounds(n=(r_g * stage[0], r_g * stage[1]) if free[0] else dflt.n,
+                 k_s=ks if free[1] else dflt.k_s, k_p=kp if free[2] else dflt.k_p,
+                 theta_eq_deg=th if free[3] else dflt.theta_eq_deg)
+    return box, free, stage
+
+
+def _refine_day(path, ds, meta, *, top, objective, max_energy, bounds, iterations, options) -> list[dict]:
+    """Refine the best ``top`` drives of a drive file over a gait set for the day's energy.
+
+    Each drive's best stored cell (by the day's energy Σ_c w_c·E_elec,c, J per day, feasible in
+    every condition and under ``max_energy``, by default the sweep pass's cap) starts
+    ``refinement.refine`` over the set with the drive fixed (``gearing``: its own limits too): the
+    optax augmented Lagrangian on the smoothed problem with every condition's constraints, the
+    exact float64 choice among its candidates, then the exact pattern search from the chosen
+    design (``search``). The stage ratio and springs move within the file's axes (``_day_box``).
+    Each refined design is re-evaluated in every condition by ``gaitset.evaluate_set`` (float64
+    ``evaluate_drive``); one that fails any condition, or the cap, is reported infeasible and
+    claims nothing. ``improvement``: against the stored cell's day energy.
+    """
+    from ankle_jax.engine.refinement import RefineOptions
+
+    if objective not in ("E_elec_J", "E_elec_weighted_J"):
+        raise InputError("objective", f"a drive file over a gait set is refined for the day's energy (E_elec_J, "
+                                      f"J per day); {objective} does not apply")
+    if bounds is not None:
+        raise InputError("bounds", "does not apply to a drive file over a gait set: the stage ratio and springs "
+                                   "stay within the file's axes")
+    if max_energy is None and math.isfinite(float(meta.get("max_energy_J", math.inf))):
+        max_energy = float(meta["max_energy_J"])  # the pass's own cap holds for the polish too
+    best = drive_best(path, by="E_elec_J", max_energy=max_energy, top=top)
+    cat, gs, model_options = drive_context(path)
+    eff = meta.get("stage_efficiency", 1.0)
+    cap = math.inf if max_energy is None else max_energy
+    pairs = [(r["motor"], gearbox_key(r["gearbox"])) for r in best.rows]
+    motors, gearing = cat.drives(pairs, stage_efficiency=eff)
+    boxes, masks, stages = zip(*(_day_box(ds, r, float(g)) for r, g in zip(best.rows, gearing.gearbox_ratio)))
+    starts = model.Design.make(np.array([r["n"] for r in best.rows]),
+                               **{k: np.array([r[k] for r in best.rows]) for k in SPRING_AXES})
+    res = refinement.refine(starts, motors, gs, options or RefineOptions(), free=np.stack(masks),
+                            objective="E_elec_J", bounds=list(boxes), model_options=model_options,
+                            gearing=gearing, search=iterations)
+    out = []
+    for i, start in enumerate(best.rows):
+        d = {k: float(v[i]) for k, v in res.design.items()}
+        stage = float(np.clip(d["n"] / float(gearing.gearbox_ratio[i]), *stages[i]))
+        rx = evaluate_row(cat, start["motor"], pairs[i][1], stage, d, gs, model_options,
+                          stage_efficiency=eff)  # the recheck, every condition
+        rx = {"drive": start["drive"], **rx}
+        stored = start["stored"]["E_elec_weighted_J"]
+        good = bool(res.feasible[i]) and rx["feasible"] == 1.0 and rx["E_elec_weighted_J"] <= cap
+        source, value = str(res.source[i]), rx["E_elec_weighted_J"]
+        if good and not value <= stored:
+            # not better than the stored cell (a rounding of r_s = n / r_g at the box's end): the cell stands,
+            # with its stored energy (its re-evaluation may differ in the last digit)
+            rx, source, value = {k: v for k, v in start.items() if k not in ("stored", "front_point")}, "start", stored
+        gain = (1.0 - value / stored if stored else 0.0) if good else None
+        out.append({"drive": start["drive"], "objective": "E_elec_weighted_J", "start": start, "refined": rx,
+                    "feasible": good, "start_value": stored, "value": value if good else None,
+                    "improvement": gain,
+                    "binding_condition": rx["binding_condition"], "binding_constraint": rx["binding_constraint"],
+                    "source": source,
+                    "evaluations": 0 if res.evaluations is None else int(res.evaluations[i])})
+    return out

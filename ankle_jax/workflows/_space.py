@@ -19,7 +19,7 @@ from ankle_jax.physics import gait as gait_mod
 from ankle_jax.physics import catalog as catalog_mod
 from ankle_jax.physics import mgdb, model
 from ankle_jax.store import dataset as store
-from ankle_jax.workflows import _drives, _gaitset, _sweep
+from ankle_jax.workflows import _sweep
 
 #: Paper motors per block of a drive file (each block: one motor x every n x every spring configuration).
 PAPER_CHUNK = 1
@@ -114,9 +114,9 @@ def sweep(space, path=None, *, overwrite: bool = False, progress=None, force: bo
             raise InputError("kernel", "a front over paper drives runs on the drive engine (one kernel)")
         cat, pairs, configs, conditions = _paper_drive_inputs(spec, force)
         full = {"spec": _sweep.without_directories(spec.source), **(meta or {})}
-        return _drives.sweep_drives_to(path, cat, pairs, spec.grid.axes["n"], configs, conditions, spec.grid.options,
-                                       objective="E_elec_J", chunk=PAPER_CHUNK, meta=full, keep="front",
-                                       front_size=spec.front_size, **common)
+        return _sweep.sweep_drives_to(path, cat, pairs, spec.grid.axes["n"], configs, conditions, spec.grid.options,
+                                      objective="E_elec_J", chunk=PAPER_CHUNK, meta=full, keep="front",
+                                      front_size=spec.front_size, **common)
     if spec.kind == "plain":
         if meta is not None:
             raise InputError("meta", "a plain cube records its own metadata (meta is for set and drive files)")
@@ -124,15 +124,15 @@ def sweep(space, path=None, *, overwrite: bool = False, progress=None, force: bo
     if spec.kind == "set":
         grid = spec.grid
         full = {"grid_spec": _sweep.without_directories(grid.source), **(meta or {})}
-        return _gaitset.sweep_set_to(path, grid, spec.conditions.load_set(force=force), meta=full, kernel=kernel,
-                                     **common)
+        return _sweep.sweep_set_to(path, grid, spec.conditions.load_set(force=force), meta=full, kernel=kernel,
+                                    **common)
     if kernel != "fast":
         raise InputError("kernel", "only for the paper's motors (catalog drives have one engine)")
     d = spec.drive
     catalog, pairs, conditions = _drive_inputs(spec, force)
     full = {"spec": _sweep.without_directories(spec.source), "motor_filter": d.motor_filter,
             "gearbox_filter": d.gearbox_filter, **(meta or {})}
-    return _drives.sweep_drives_to(path, catalog, pairs, d.stage_ratio, d.configs, conditions, d.options,
-                                   objective=d.objective, energy_cap=d.max_energy_J,
-                                   stage_efficiency=d.stage_efficiency, chunk=d.chunk_drives, meta=full,
-                                   keep=spec.keep, front_size=spec.front_size, **common)
+    return _sweep.sweep_drives_to(path, catalog, pairs, d.stage_ratio, d.configs, conditions, d.options,
+                                  objective=d.objective, energy_cap=d.max_energy_J,
+                                  stage_efficiency=d.stage_efficiency, chunk=d.chunk_drives, meta=full,
+                                  keep=spec.keep, front_size=spec.front_size, **common)

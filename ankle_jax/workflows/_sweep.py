@@ -1,10 +1,12 @@
-"""Running a plain grid sweep: the single, resumable writer of a cube.
+"""Sweeps into files of every kind, all written by the one resumable writer loop.
 
-``sweep(spec, path)`` computes the chunks of ``grid.make_plan`` (in process, or from any chunk
-source such as Dask) into a plain cube; ``write_sweep`` is the one writer loop of every kind
-(plain, set and drive files): resume, progress, interruption live there, the plain cube's
-metadata here. The public entry point for every kind, in memory too, is
-``workflows._space.sweep``.
+``write_sweep`` is the one writer loop (lock, open or resume, verify, the chunks not done from
+any chunk source, stop on SIGINT/SIGTERM between chunks, close), fed by a ``ChunkTask`` that this
+process (``run_here``) or Dask (``dask_sweep.chunk_source``) computes. Each kind's layout and
+identity sit beside it: ``sweep`` (plain cubes: the chunks of ``grid.make_plan``, shards),
+``sweep_set_to`` (gait-set cubes: a ``condition`` dimension and the day's aggregates) and
+``sweep_drives_to`` (drive files: catalog drives, or paper motors keeping fronts, over one gait
+or a day). The public entry point for every kind, in memory too, is ``workflows._space.sweep``.
 """
 
 from __future__ import annotations
@@ -33,6 +35,15 @@ from ankle_jax._json import dumps
 from ankle_jax._precision import in_float64, precision, x64_enabled
 from ankle_jax._version import __version__
 from ankle_jax.errors import DifferentSweepError, InputError
+import math
+
+from ankle_jax import quantities
+from ankle_jax.physics import model
+from ankle_jax.physics.gaitset import GaitSet
+from ankle_jax.space import SPRING_AXES
+from ankle_jax.store import dataset as store
+from ankle_jax.engine import drive_sweep
+from ankle_jax.engine.drive_sweep import DriveSweep
 
 
 class Interrupted(Exception):
@@ -462,7 +473,7 @@ class _WriteBehind:
 
 
 # ---------------------------------------------------------------------------------------------
-# entry points
+# plain cubes
 
 @in_float64
 def sweep(spec: space.GridSpec, path, *, overwrite: bool = False, progress=None, kernel: str = "fast",
@@ -508,3 +519,342 @@ def sweep(spec: space.GridSpec, path, *, overwrite: bool = False, progress=None,
                     progress=None if progress is None else lambda done: progress(done, spec.cells))
     return SweepResult(str(path), spec.topology, spec.cells, plan.n_chunks, w.cells, w.seconds, w.complete, w.damaged)
 
+
+# ---------------------------------------------------------------------------------------------
+# gait-set cubes
+
+#: units and comments of the day's aggregates (the per-condition metrics carry quantities' units)
+_AGG_ATTRS = {"E_elec_weighted_J": {"units": "J/day"}, "E_elec_noregen_weighted_J": {"units": "J/day"},
+              "feasible_all": {"units": "1", "bool": True},
+              "binding_condition": {"units": "1", "comment": "index into the condition coordinate: the largest "
+                                                             "constraint ratio's condition"}}
+
+
+def sweep_set(spec: space.GridSpec, gait_set: GaitSet, *, kernel: str = "fast", max_cells: int = 20_000_000,
+              progress=None):
+    """Sweep ``spec`` over every condition of ``gait_set`` into an ``xarray.Dataset`` (``spec.gait``
+    is not used): ``sweep_set_to`` a temporary set cube, read back by ``store.open_dataset``.
+
+    ``progress(done_cells, total_cells)`` after each chunk. Grids over ``max_cells`` stored cells
+    times conditions (about 52 bytes each) are refused before any work.
+    """
+    import tempfile
+
+    from ankle_jax.store import dataset as store
+
+    stored = spec.cells // int(np.prod([len(spec.axes[a]) for a in spec.reduce] or [1]))
+    if stored * len(gait_set) > max_cells:  # ~13 float32 arrays per stored cell and condition
+        raise InputError("spec", f"{stored} stored cells x {len(gait_set)} conditions is more than "
+                                 f"max_cells={max_cells} for an in-memory set sweep (reduce over more axes, "
+                                 f"use a coarser grid, or write a set cube)")
+    with tempfile.TemporaryDirectory(prefix="ankle-jax-set-") as d:
+        path = Path(d) / "set.h5"
+        sweep_set_to(path, spec, gait_set, kernel=kernel, progress=progress)
+        return store.open_dataset(path).load()
+
+
+class SetSweepResult(NamedTuple):
+    """Summary of one ``sweep_set_to`` call."""
+
+    path: str
+    chunks: int
+    computed_chunks: int  # by this call (a resumed sweep computes only the missing chunks)
+    seconds: float
+    complete: bool
+
+
+def set_identity(spec: space.GridSpec, gait_set: GaitSet, catalog, plan, kernel: str) -> dict:
+    """What must match for a set cube to be resumed, each part hashed (named when it differs):
+    each condition's samples (angle, torque, dt, mass) and weight, the motors' catalog rows, the
+    grid, the model options, the objective and reduction, and the chunking."""
+
+    sub = catalog.subset(list(spec.motors))
+    parts = {f"condition {c.name!r} (gait samples)": samples_hash(c.gait) for c in gait_set.conditions}
+    parts |= {"conditions and weights": dict(zip(gait_set.names, gait_set.weights.tolist())),
+              "topology": spec.topology, "grid": {a: np.asarray(v).tolist() for a, v in plan.grid.items()},
+              "motors (catalog rows)": {"names": list(sub.names), "entries": list(sub.entries)},
+              "model": spec.options.asdict() | {"regen": spec.regen},
+              "objective": spec.objective, "reduction": list(spec.reduce),
+              "chunking": [kernel, list(plan.tile), list(plan.cube_tile)]}
+    return hash_parts(parts)
+
+
+def set_estimate(spec: space.GridSpec, n_conditions: int):
+    """``grid.estimate`` of one gait, scaled to a set: per-condition metrics plus the day's aggregates
+    on disk, C times the compute (a chunk's memory is that of one gait's: its tile is 1/C)."""
+    est = grid.estimate(spec)
+    scale = n_conditions + 1
+    return dataclasses.replace(est, cells=est.cells * n_conditions, raw_bytes=est.raw_bytes * scale,
+                               disk_bytes=est.disk_bytes * scale, seconds=est.seconds * n_conditions)
+
+
+def _set_state(spec: space.GridSpec, gait_set: GaitSet, catalog, kernel: str):
+    return grid.make_plan(spec, gait_set, catalog, kernel=kernel)
+
+
+def _set_chunk(plan, cid: int):
+    """One chunk of a set cube: every condition's slabs and the day's aggregates."""
+    return cid, grid.compute_chunk(plan, cid)
+
+
+@in_float64
+def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | None = None, kernel: str = "fast",
+                 overwrite: bool = False, progress=None, force: bool = False, source=None,
+                 on_estimate=None) -> SetSweepResult:
+    """Sweep ``spec`` over every condition of ``gait_set`` into the set cube at ``path``, chunk by chunk,
+    through the one cube writer (format "2": lock, checksums, disk reservation, resume).
+
+    The lock is taken before anything is opened or replaced. A rerun of the same sweep
+    (``set_identity``) resumes an unfinished cube, recomputing only missing chunks and those
+    that fail their checksums; another sweep is refused naming what differs, unless
+    ``overwrite``. The estimate is checked first (``force`` skips it) and given to
+    ``on_estimate(estimate)`` before any work. SIGINT/SIGTERM stop it
+    after the chunk in flight (``Interrupted``). ``progress(done_cells, total_cells)``.
+    ``meta``: extra metadata to store (e.g. the grid spec as given). ``source``: who computes the
+    chunks (default this process; ``dask_sweep.chunk_source`` a cluster), this process writing
+    them: the same file either way.
+    """
+    from ankle_jax.store import cube
+
+    path = Path(path)
+    check_output_path(path)
+    catalog = catalog_mod.load_catalog(*spec.motors_files)
+    plan = grid.make_plan(spec, gait_set, catalog, kernel=kernel)
+    ident = set_identity(spec, gait_set, catalog, plan, kernel)
+    motors = catalog.subset(list(spec.motors))
+    full_meta = {**(meta or {}), "gait_set": gait_set.source, "gait_set_sha256": gait_set.sha256,
+                 "motors": list(spec.motors), "options": spec.options.asdict(),
+                 "motor_tables": dict(zip(motors.names, motors.entries)), "regen": spec.regen,
+                 "topology": spec.topology, "objective": f"weighted {spec.objective}",
+                 "reduced_over": list(spec.reduce), "weights": dict(zip(gait_set.names, gait_set.weights.tolist())),
+                 "kernel": kernel, "identity": ident}
+    est = set_estimate(spec, len(gait_set))
+    grid.check_estimate(est, path, force=force)
+    axes = tuple(a for a in plan.grid if a not in spec.reduce)
+    coords = {a: ((a,), np.asarray(plan.grid[a]), {"units": "" if a == "motor" else quantities.get(a).storage_unit})
+              for a in axes}
+    coords |= {"condition": (("condition",), np.asarray(gait_set.names), {"units": ""}),
+               "weight": (("condition",), gait_set.weights, {"units": "strides/day"})}
+    coords |= {f"grid_{a}": ((f"grid_{a}",), np.asarray(plan.grid[a]), {"units": quantities.get(a).storage_unit})
+               for a in spec.reduce}
+    variables = {m.name: (("condition", *axes), np.uint8 if m.name == "feasible" else np.float32,
+                          0 if m.name == "feasible" else np.nan,
+                          {"units": m.storage_unit} | ({"bool": True} if m.name == "feasible" else {}))
+                 for m in quantities.METRICS}
+    variables |= {n: (axes, np.uint8 if n == "feasible_all" else np.int32 if n == "binding_condition" else np.float32,
+                      0 if n == "feasible_all" else -1 if n == "binding_condition" else np.nan, _AGG_ATTRS[n])
+                  for n in grid.AGGREGATES}
+    variables |= {f"argmin_{a}": (axes, np.int32, -1, {"units": "1", "comment": f"index into grid_{a}"})
+                  for a in spec.reduce}
+    grid_shape = [len(v) for v in plan.grid.values()]
+    chunking = {"tile": {"grid_shape": grid_shape, "tile": list(map(int, plan.cube_tile)),
+                         "grid_axes": list(plan.grid), "reduced_over": list(spec.reduce)}}
+
+    def create(tmp):
+        return cube.CubeWriter.create_dataset(
+            tmp, kind="set", coords=coords, variables=variables, chunking=chunking, meta=full_meta, identity=ident,
+            attrs={"topology": spec.topology}, gaits={c.name: c.gait for c in gait_set.conditions},
+            compression=spec.compression)
+
+    task = chunk_task(identity_fingerprint(ident), _set_state,
+                      (spec, gait_set, catalog, kernel), _set_chunk, here=plan)
+    t0 = time.perf_counter()
+    w = write_sweep(path, ident, create, task, overwrite=overwrite, source=source,
+                    cells_of=chunk_cells(plan.grid, plan.cube_tile),
+                    on_start=None if on_estimate is None else lambda: on_estimate(est),
+                    progress=None if progress is None else lambda done: progress(done, spec.cells))
+    return SetSweepResult(str(path), plan.n_chunks, w.chunks, time.perf_counter() - t0, w.complete)
+
+
+# ---------------------------------------------------------------------------------------------
+# drive files
+
+_UNITS = {"n": "1", "k_s": "N m rad-1", "k_p": "N m rad-1", "theta_eq_deg": "degree", "stage_ratio": "1",
+          "best_config": "1", "config": "1"}
+
+
+def units(name: str) -> str:
+    """The ``units`` attribute of a stored variable (UDUNITS spelling; "" for labels and flags)."""
+    base = name.removeprefix("spring_")
+    if base in _UNITS:
+        return _UNITS[base]
+    return quantities.REGISTRY[name].storage_unit if name in quantities.REGISTRY else ""
+
+
+def _file_state(catalog, pairs, stage, configs, gait, options, sweep: dict, timing: dict):
+    """What each block of a drive file needs: the sweep's plan (its blocks' ``timing`` summed into
+    the dict given: the caller's where the blocks run in its process) and the float64
+    re-evaluation's inputs."""
+    plan = drive_sweep.drive_plan(catalog, pairs, stage, configs, gait, options, timing=timing, **sweep)
+    return plan, (catalog, pairs, stage, configs, gait, options, sweep)
+
+
+def _file_chunk(state, b: int):
+    """One block of a drive file: its optima (or fronts) and every stored cell re-evaluated in float64."""
+    plan, (catalog, pairs, stage, configs, gait, options, sweep) = state
+    arrays = drive_sweep.drive_block(plan, b)
+    chunk, front = sweep["chunk"], sweep["keep"] == "front"
+    c = arrays["best_config"]
+    cells = drive_sweep.block_cells(catalog, pairs[b * chunk:b * chunk + len(c)], stage, configs,
+                                    arrays["front"] if front else c, gait, options,
+                                    stage_efficiency=sweep["stage_efficiency"])
+    out = {"best_config": c, "objective_value": arrays["best_value"]}
+    if front:
+        out |= {"front_config": arrays["front"], "front_truncated": arrays["front_truncated"]}
+    return b, {k: x.astype(np.uint8) if x.dtype == bool else x for k, x in (out | cells).items()}
+
+
+#: The ``catalog`` a drive file of paper motors records (its rows: the motors' TOML tables).
+PAPER = "paper"
+
+
+def _massless(names) -> str:
+    return (f"{', '.join(names)}: no mass_kg in the motor TOML, so the actuator mass is the springs' alone "
+            "(a constant motor mass leaves each (drive, n) front unchanged)")
+
+
+def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, options: model.ModelOptions, *,
+                    objective: str = "E_elec_J", energy_cap: float = math.inf, stage_efficiency: float = 1.0,
+                    chunk: int = 64, meta: dict | None = None, overwrite: bool = False, force: bool = False,
+                    progress=None, keep: str = "argmin", front_size: int = 32, on_estimate=None,
+                    source=None) -> DriveSweep:
+    """``drive_sweep.drive_blocks`` into the drive file at ``path``, each chunk of drives (× every stage
+    ratio) re-evaluated in float64 (``block_cells``) and written by the one cube writer when done.
+
+    ``gait``: one gait, or a gait set (the limits in every condition, the day's energy; each
+    condition's metrics along ``condition``, the day's aggregates beside them). ``keep="front"``:
+    every point of each (drive, stage ratio)'s (energy, actuator mass) front along ``front``.
+    The writer's lock is taken before anything is computed or opened (a second writer is refused
+    at once); the same call resumes an unfinished file (identity: the strides' samples and weights,
+    the catalog rows, drives, stage ratios, springs, model, objective, cap, stage efficiency, what
+    is kept and chunking; another is refused naming what differs unless ``overwrite``). The
+    estimate (file size, a chunk's memory, time) is checked first (``force`` skips it) and given to
+    ``on_estimate(estimate)`` before any work. ``source``:
+    who computes the blocks (default this process; ``dask_sweep.chunk_source`` a cluster), this
+    process writing them: the same file either way (``timing`` counts the blocks computed here
+    only). Returns the sweep read back from the file.
+    """
+    from ankle_jax.physics.gaitset import GaitSet
+
+    path = Path(path)
+    check_output_path(path)
+    pairs, stage = tuple(tuple(p) for p in pairs), np.asarray(stage_ratios, np.float64)
+    drive_sweep.check_drive_sweep(stage, objective=objective, keep=keep)  # before any file is touched
+    D, S, C = len(pairs), len(stage), len(configs["k_s"])
+    many = isinstance(gait, GaitSet)
+    gaits = {c.name: c.gait for c in gait.conditions} if many else {"gait": gait}
+    F = front_size if keep == "front" else 0
+    n_samples = sum(int(g.samples) for g in gaits.values())
+    est = drive_sweep.estimate(D, S * max(F, 1) * len(gaits), C, n_samples, chunk)
+    est = dataclasses.replace(est, cells=D * S * C * len(gaits),
+                              seconds=drive_sweep.sweep_seconds(D, S, C, n_samples, len(gaits), chunk, keep))
+    grid.check_estimate(est, path, force=force)
+    paper = isinstance(catalog, catalog_mod.Catalog)
+    if paper:  # the motors' TOML tables: the file rebuilds each ideal-gearbox drive from them
+        rows = {"motors": {m: dict(catalog.entries[catalog.names.index(m)]) for m in sorted({m for m, _ in pairs})},
+                "gearboxes": {}}
+    else:
+        rows = {"motors": {m: catalog.motors[m] for m in sorted({m for m, _ in pairs})},
+                "gearboxes": {g: catalog.gearboxes[g] for g in sorted({g for _, g in pairs if g is not None})}}
+    opts = dataclasses.asdict(options)
+    values = {t: {k: {f: v for f, v in r.items() if f != "where"} for k, r in rs.items()}  # not the file's path
+              for t, rs in rows.items()}
+    strides = {n: samples_hash(g) for n, g in gaits.items()} if many else samples_hash(gait)
+    parts = {"gait samples": strides, "catalog rows": values, "drives": pairs, "stage_ratio": stage,
+             "springs": configs, "model": opts, "objective": [objective, energy_cap, stage_efficiency],
+             "chunking": chunk}
+    if many:
+        parts["weights"] = gait.weights
+    if F:
+        parts["keep"] = ["front", F]
+    ident = hash_parts(parts)
+    full_meta = {**(meta or {}), "objective": objective, "max_energy_J": energy_cap,
+                 "stage_efficiency": stage_efficiency, "options": opts,
+                 "catalog": PAPER if paper else catalog.source, "catalog_rows": rows, "pairs": pairs,
+                 "cells": D * S * C, "identity": ident, "keep": "front" if F else "argmin"}
+    massless = [m for m in rows["motors"] if paper and "mass_kg" not in rows["motors"][m]]
+    if paper:
+        full_meta |= {"drives": "paper", "ratio": "n (an ideal gearbox: r_g = 1, stage_ratio holds n)"}
+    if massless:
+        full_meta["actuator_mass"] = _massless(massless)
+    if many:
+        full_meta |= {"gait_set": gait.source, "gait_set_sha256": gait.sha256,
+                      "weights": dict(zip(gait.names, gait.weights.tolist()))}
+    cell = ("drive", "stage_ratio", *(("front",) if F else ()))
+    per = (("condition",) if many else ()) + cell
+    names = ("n", *SPRING_AXES, *model.Metrics._fields, *model.DriveMetrics._fields)
+    what = "each front point" if F else "the optimum"
+    variables = {"best_config": (("drive", "stage_ratio"), np.int64, -1,
+                                 {"units": "1", "comment": "index into config (-1: none feasible)"}),
+                 "objective_value": (("drive", "stage_ratio"), np.float64, np.inf,
+                                     {"units": units(objective),
+                                      "comment": f"the sweep's {objective}{' per day' if many else ''} at its "
+                                                 "optimum (inf: none feasible)"})}
+    if F:
+        variables["front_config"] = (cell, np.int64, -1, {"units": "1", "comment": "index into config of each point "
+                                                          "of the (energy, actuator mass) front, by energy (-1: none)"})
+        variables["front_truncated"] = (("drive", "stage_ratio"), np.uint8, 0,
+                                        {"units": "", "bool": True, "comment": f"the front had more than {F} points "
+                                                                               "(the lowest-energy ones kept)"})
+    for k in names:
+        flag = k in ("feasible", "valid")
+        variables[k] = (cell if k in ("n", *SPRING_AXES) else per, np.uint8 if flag else np.float64,
+                        0 if flag else np.nan,
+                        {"units": units(k), "comment": f"{what} re-evaluated in float64 (evaluate_drive)"
+                         + (" in each condition" if many and k not in ("n", *SPRING_AXES) else "")
+                         + (f"; {_massless(massless)}" if massless and k == "actuator_mass_kg" else "")}
+                        | ({"bool": True} if flag else {}))
+    if many:
+        for k, dt, fill, unit, comment in (
+                ("E_elec_weighted_J", np.float64, np.nan, "J day-1", "the day's energy, sum of weight x E_elec_J"),
+                ("E_elec_noregen_weighted_J", np.float64, np.nan, "J day-1", "the day's energy without regeneration"),
+                ("feasible_all", np.uint8, 0, "", "within every limit in every condition"),
+                ("actuator_mass_day_kg", np.float64, np.nan, "kg", "the actuator's mass for the day: the largest "
+                                                                  "over conditions (the springs sized for each)"
+                 + (f"; {_massless(massless)}" if massless else "")),
+                ("binding_condition", np.int64, -1, "1", "index into condition of the largest constraint ratio")):
+            variables[k] = (cell, dt, fill, {"units": unit, "comment": comment} | ({"bool": True} if dt == np.uint8
+                                                                                   else {}))
+    if paper:  # a paper motor is its own drive: no gearbox to name, its ratio axis is n itself
+        labels = {"drive": ([m for m, _ in pairs], "motor name (an ideal gearbox)"),
+                  "motor": ([m for m, _ in pairs], "motor name in the motor TOML"),
+                  "gearbox": (["" for _ in pairs], "none: an ideal gearbox (r_g = 1, no limits)")}
+        ratio = "the gear ratio n (an ideal gearbox: r_g = 1, n = stage_ratio)"
+    else:
+        labels = {"drive": ([f"{m}+{g}" for m, g in pairs], "motor key + gearbox key"),
+                  "motor": ([m for m, _ in pairs], "catalog motor key"),
+                  "gearbox": ([str(g) for _, g in pairs], "catalog gearbox key")}
+        ratio = "final stage ratio r_s"
+    coords = {k: (("drive",), np.asarray(v), {"units": "", "comment": c}) for k, (v, c) in labels.items()}
+    coords |= {"stage_ratio": (("stage_ratio",), stage, {"units": "1", "comment": ratio}),
+              "config": (("config",), np.arange(C, dtype=np.int64), {"units": "1",
+                                                                     "comment": "spring configuration index"})}
+    coords |= {f"spring_{k}": (("config",), np.asarray(configs[k], np.float64),
+                               {"units": units(k), "comment": "spring axis of the configurations swept"})
+               for k in SPRING_AXES}
+    if many:
+        coords["condition"] = (("condition",), np.asarray(gait.names), {"units": "", "comment": "condition name"})
+        coords["weight"] = (("condition",), gait.weights, {"units": "day-1", "comment": "strides per day"})
+    if F:
+        coords["front"] = (("front",), np.arange(F, dtype=np.int64), {"units": "1", "comment": "point of the front, "
+                                                                                              "lowest energy first"})
+
+    def create(tmp):
+        return cube.CubeWriter.create_dataset(tmp, kind="drive", coords=coords, variables=variables,
+                                              chunking={"blocks": {"dim": "drive", "size": int(chunk)}},
+                                              meta=full_meta, identity=ident, gaits=gaits)
+
+    sweep = dict(objective=objective, energy_cap=energy_cap, stage_efficiency=stage_efficiency, chunk=chunk,
+                 force=force, keep=keep, front_size=max(F, 1))
+    timing: dict = {}  # of the blocks computed in this process
+    task = chunk_task(identity_fingerprint(ident), _file_state,
+                      (catalog, pairs, stage, configs, gait, options, sweep, timing), _file_chunk)
+    t0 = time.perf_counter()
+    write_sweep(path, ident, create, task, overwrite=overwrite, source=source,
+                on_start=None if on_estimate is None else lambda: on_estimate(est),
+                cells_of=lambda cid: chunk, progress=None if progress is None else lambda n: progress(min(n, D), D))
+    ds = store.open_dataset(path, variables=["best_config", "objective_value", "front_config", "front_truncated"])
+    return DriveSweep(pairs, stage, configs, objective, ds.best_config.values, ds.objective_value.values,
+                      time.perf_counter() - t0, D * S * C, timing, tuple(gait.names) if many else (),
+                      tuple(gait.weights.tolist()) if many else (), ds.front_config.values if F else None,
+                      ds.front_truncated.values.astype(bool) if F else None)

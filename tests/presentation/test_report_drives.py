@@ -113,7 +113,7 @@ def test_one_gait_page_holds_the_sweep_the_answers_the_front_and_the_curves(file
 
 
 def test_the_selection_is_read_from_either_spelling_of_the_spec(files):
-    from ankle_jax.workflows._report_drives import _swept
+    from ankle_jax.workflows._report import _drive_swept as _swept
 
     path = files["one"][0]
     ds, meta, gait = store.open_dataset(path, variables=[]), store.meta(path), store.gait(path)
@@ -201,9 +201,9 @@ def test_best_on_a_drive_file_with_nothing_feasible_answers_the_least_overloaded
 
 
 def test_least_overloaded_of_a_sample_says_so(files, monkeypatch):
-    from ankle_jax.workflows import _drives
+    from ankle_jax.workflows import _best
 
-    monkeypatch.setattr(_drives, "OVERLOADED_BUDGET", 50)
+    monkeypatch.setattr(_best, "OVERLOADED_BUDGET", 50)
     rc = workflows.drive_report_contents(files["none"][0])
     assert rc.closest_note == "an even sample of 36 of the 108 designs swept (one in 3)"
     assert len(rc.closest) == 5

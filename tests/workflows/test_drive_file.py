@@ -183,7 +183,7 @@ def test_drive_file_errors_are_one_line(drive_file, run_cli, tmp_path):
 def test_answers_among_equal_values_take_the_better_other_objective():
     """The lightest of equal-mass designs is the one of lowest energy (not the first stored), the
     lowest energy of equal-energy ones the lightest; infeasible cells never answer."""
-    from ankle_jax.workflows._drives import answer_cells
+    from ankle_jax.workflows._best import answer_cells
 
     view = {"many": True, "feasible": np.array([True, True, True, False]),
             "energy": np.array([30.0, 25.0, 25.0, 1.0]), "actuator_mass_kg": np.array([0.5, 0.5, 0.4, 0.1]),
@@ -216,7 +216,7 @@ def test_limit_flags_follow_the_limits_that_apply():
     model.drive_feasible does), so an RMS ratio at 1 is no limit flag there; over a set the flag names
     the condition of the largest ratio. Edges: the first and last value swept, a single value none."""
     import xarray as xr
-    from ankle_jax.workflows import _drives
+    from ankle_jax.workflows import _best
 
     ds = xr.Dataset(coords={"stage_ratio": [2.0, 5.0, 9.0], "spring_k_s": ("config", [300.0, np.inf]),
                             "spring_k_p": ("config", [0.0, 200.0]), "spring_theta_eq_deg": ("config", [0.0, 0.0])})
@@ -224,16 +224,16 @@ def test_limit_flags_follow_the_limits_that_apply():
               "gearbox_torque_ratio": 0.1, "gearbox_peak_torque_ratio": 0.1, "winding_temperature_ratio": 0.6}
     row = {"stage_ratio": 9.0, "k_s": np.inf, "k_p": 0.0, "theta_eq_deg": 0.0, **ratios}
     off, on = model.ModelOptions(), model.ModelOptions(thermal_limit=True)
-    assert _drives._flags(ds, row, off) == {"at_limit": ["rms_torque_ratio", "voltage_ratio"],
+    assert _best._drive_limits_edges(ds, row, off) == {"at_limit": ["rms_torque_ratio", "voltage_ratio"],
                                             "at_edge": ["stage_ratio high", "k_p low"]}
-    assert _drives._flags(ds, row, on)["at_limit"] == ["voltage_ratio"]
+    assert _best._drive_limits_edges(ds, row, on)["at_limit"] == ["voltage_ratio"]
     unknown = {**row, "winding_temperature_ratio": float("nan")}  # no thermal data: the RMS limit stands
-    assert _drives._flags(ds, unknown, on)["at_limit"] == ["rms_torque_ratio", "voltage_ratio"]
+    assert _best._drive_limits_edges(ds, unknown, on)["at_limit"] == ["rms_torque_ratio", "voltage_ratio"]
     hot = {**row, "winding_temperature_ratio": 1.2}
-    assert _drives._flags(ds, hot, on)["at_limit"] == ["voltage_ratio", "winding_temperature_ratio"]
-    assert "winding_temperature_ratio" not in _drives._flags(ds, hot, off)["at_limit"]  # said apart, not a limit
+    assert _best._drive_limits_edges(ds, hot, on)["at_limit"] == ["voltage_ratio", "winding_temperature_ratio"]
+    assert "winding_temperature_ratio" not in _best._drive_limits_edges(ds, hot, off)["at_limit"]  # said apart, not a limit
     day = {**row, "conditions": {"slow": {**ratios, "voltage_ratio": 0.5}, "fast": ratios}}
-    assert _drives._flags(ds, day, off)["at_limit"] == ["rms_torque_ratio (slow)", "voltage_ratio (fast)"]
+    assert _best._drive_limits_edges(ds, day, off)["at_limit"] == ["rms_torque_ratio (slow)", "voltage_ratio (fast)"]
 
 
 def test_a_winding_over_its_limit_is_said_in_the_flags_and_the_recommendation():

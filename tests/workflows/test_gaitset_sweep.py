@@ -111,7 +111,7 @@ def test_set_cube_chunk_by_chunk_resumes_after_a_signal_to_the_in_memory_arrays(
 
     from ankle_jax.store import dataset as store
     from ankle_jax.engine import grid
-    from ankle_jax.workflows import _gaitset as wg
+    from ankle_jax.workflows import _sweep as wg
 
     spec = _spec(reduce=["theta_eq_deg"], run={"chunk_cells": 200})
     mem = sweep_set(spec, day)

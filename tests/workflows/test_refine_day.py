@@ -167,7 +167,7 @@ def test_flags_that_do_not_apply_to_a_day_file_are_refused(day_files, run_cli):
 def test_a_design_that_fails_the_recheck_is_reported_and_not_claimed(day_files, monkeypatch, run_cli):
     """Should the refinement hand back a design that breaks a limit, the float64 recheck reports it
     infeasible: no value, no improvement, the stored design standing."""
-    from ankle_jax.workflows import _drives
+    from ankle_jax.workflows import _refine
 
     real = rf.refine
 
@@ -175,7 +175,7 @@ def test_a_design_that_fails_the_recheck_is_reported_and_not_claimed(day_files, 
         res = real(*args, **kw)
         return res._replace(design={**res.design, "k_p": res.design["k_p"] + 5000.0})
 
-    monkeypatch.setattr(_drives.refinement, "refine", overloaded)
+    monkeypatch.setattr(_refine.refinement, "refine", overloaded)
     path = day_files["argmin"]
     rows = aj.refine_cube(path, top=2, options=OPTS, iterations=30)
     assert rows and not any(r["feasible"] for r in rows)
