@@ -34,15 +34,10 @@ from ankle_jax.errors import InputError, check_count
 from ankle_jax.physics import model
 from ankle_jax.store import cube as cube_mod
 from ankle_jax.store import dataset
-from ankle_jax.workflows._best import best_designs, refined_rows
-from ankle_jax.workflows._best import DRIVE_BY, drive_best
-from ankle_jax.workflows._pareto import drive_pareto
-from ankle_jax.workflows._refine import refine_drives
-from ankle_jax.workflows._pareto import SET_DEFAULT_OBJECTIVES, set_objective, set_pareto_front
-from ankle_jax.workflows._refine import refine_set
-from ankle_jax.workflows._best import set_answers
-from ankle_jax.workflows._pareto import DEFAULT_OBJECTIVES, ParetoFront, pareto_front, stored_front
-from ankle_jax.workflows._refine import NotStoredError, check_storable, refine_cube
+from ankle_jax.workflows._best import DRIVE_BY, best_designs, drive_best, refined_rows, set_answers
+from ankle_jax.workflows._pareto import (DEFAULT_OBJECTIVES, SET_DEFAULT_OBJECTIVES, ParetoFront, drive_pareto,
+                                        pareto_front, set_objective, set_pareto_front, stored_front)
+from ankle_jax.workflows._refine import NotStoredError, check_storable, refine_cube, refine_drives, refine_set
 
 #: What each kind is called in a refusal (None: not a file of a sweep; its reader says what is wrong).
 _WHAT = {"plain": "a plain cube", "set": "a gait-set cube", "drive": "a drive file",

@@ -20,27 +20,24 @@ turn each kind's answer into one paragraph.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
+from typing import NamedTuple
 
 import numpy as np
 
-from ankle_jax.store import cube
-from ankle_jax.physics import model
 from ankle_jax import quantities
 from ankle_jax._precision import in_float64
-from ankle_jax.errors import check_count
-import math
-from typing import NamedTuple
-
-
+from ankle_jax.errors import InputError, check_count
 from ankle_jax.physics import gait as gait_mod
 from ankle_jax.physics import gaitset as gaitset_mod
+from ankle_jax.physics import model
 from ankle_jax.physics.gaitset import GaitSet
 from ankle_jax.space import SPRING_AXES
+from ankle_jax.store import cube
 from ankle_jax.store import dataset as store
 from ankle_jax.engine import drive_sweep
 from ankle_jax.engine.drive_sweep import evaluate_row
-from ankle_jax.errors import InputError
 
 #: A constraint ratio at least this is flagged as "at the limit" (within 0.5 % of it).
 LIMIT_RATIO = 0.995

@@ -15,11 +15,11 @@ from typing import Iterator, NamedTuple
 
 import numpy as np
 
-from ankle_jax.store import cube as cube_mod
-from ankle_jax.engine import pareto
 from ankle_jax import quantities
 from ankle_jax.errors import InputError
+from ankle_jax.store import cube as cube_mod
 from ankle_jax.store import dataset
+from ankle_jax.engine import pareto
 from ankle_jax.workflows._best import cell_view, set_row, stored_cells
 
 AXES = tuple(q.name for q in quantities.AXES)

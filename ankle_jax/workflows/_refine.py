@@ -18,21 +18,18 @@ import time
 from typing import NamedTuple
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
-from ankle_jax.store import cube
-from ankle_jax.physics import model
-from ankle_jax.engine import refinement as rf
-from ankle_jax._precision import in_float64
+from ankle_jax._precision import float64, in_float64
 from ankle_jax._version import __version__
 from ankle_jax.errors import InputError, check_count
-import jax.numpy as jnp
-
 from ankle_jax.physics import catalog as catalog_mod
+from ankle_jax.physics import model
 from ankle_jax.physics.gaitset import GaitSet
 from ankle_jax.space import SPRING_AXES
-from ankle_jax.engine import refinement
-from ankle_jax._precision import float64
+from ankle_jax.store import cube
+from ankle_jax.engine import refinement as rf
 from ankle_jax.engine.drive_sweep import evaluate_row
 from ankle_jax.workflows._best import (check_by, drive_best, drive_context, gearbox_key, set_row, set_row_design,
                                       stored_cells)
@@ -264,11 +261,10 @@ def refine_set(ds, gait_set: GaitSet, *, top: int = 4, bounds=None, options=None
     (default ``refinement.Bounds()``) over the topology's free parameters; every result is
     rechecked with ``gaitset.evaluate_set`` in every condition.
     """
-    from ankle_jax.engine import refinement
     from ankle_jax.physics.gaitset import evaluate_set
 
     topology = ds.attrs["topology"]
-    bounds = bounds or refinement.Bounds()
+    bounds = bounds or rf.Bounds()
     options = options or model.ModelOptions()
     catalog = catalog or catalog_mod.load_catalog()
     rows = _starts(ds, top)
@@ -278,9 +274,9 @@ def refine_set(ds, gait_set: GaitSet, *, top: int = 4, bounds=None, options=None
     starts = model.Design.make(np.array([r["n"] for r in rows]),
                                **{k: np.array([r.get(k, dflt) for r in rows])
                                   for k, dflt in (("k_s", np.inf), ("k_p", 0.0), ("theta_eq_deg", 0.0))})
-    res = refinement.refine(starts, catalog.subset(names).motors, gait_set,
-                            refine_options or refinement.RefineOptions(), free=topology, objective="E_elec_J",
-                            bounds=bounds, model_options=options, search=iterations)
+    res = rf.refine(starts, catalog.subset(names).motors, gait_set,
+                    refine_options or rf.RefineOptions(), free=topology, objective="E_elec_J",
+                    bounds=bounds, model_options=options, search=iterations)
     out = []
     for i, row in enumerate(rows):
         motor = catalog[row["motor"]]
@@ -315,7 +311,6 @@ def refine_drives(path, *, top: int = 3, objective: str = "E_elec_J", max_energy
     Over a gait set: see ``_refine_day`` (the day's energy, every condition's limits; ``options``:
     its ``refinement.RefineOptions``, not used over one gait).
     """
-    from ankle_jax.engine.refinement import Bounds
 
     ds, meta = stored_cells(path)
     if "weights" in meta:
@@ -331,7 +326,7 @@ def refine_drives(path, *, top: int = 3, objective: str = "E_elec_J", max_energy
     cat, gait, options = drive_context(path)
     eff = meta.get("stage_efficiency", 1.0)
     cap = math.inf if max_energy is None else max_energy
-    b = bounds or Bounds()
+    b = bounds or rf.Bounds()
     stages = ds.stage_ratio.values
     out = []
     for start in best.rows:
@@ -357,8 +352,8 @@ def refine_drives(path, *, top: int = 3, objective: str = "E_elec_J", max_energy
                 ok = (np.asarray(met.feasible) & (np.asarray(met.E_elec_J) <= cap)) & np.isfinite(v)
             return np.where(ok, v, np.inf)
 
-        x, _, evals = refinement.pattern_search(score, x0, free, scale=scale, lo=lo, hi=hi, step=1.0, min_step=1e-3,
-                                                iterations=iterations)
+        x, _, evals = rf.pattern_search(score, x0, free, scale=scale, lo=lo, hi=hi, step=1.0, min_step=1e-3,
+                                       iterations=iterations)
         springs = {"k_s": math.inf if x[1] == 0 else 1.0 / x[1], "k_p": float(x[2]), "theta_eq_deg": float(x[3])}
         rx = evaluate_row(cat, start["motor"], start["gearbox"], float(math.exp(x[0])), springs, gait, options,
                           stage_efficiency=eff)  # the recheck
@@ -377,7 +372,6 @@ def _day_box(ds, start: dict, r_g: float):
     range, the series compliance from 1/max k_s, 0 where the axis holds rigid, to 1/min k_s) and
     which of (n, compliance, k_p, θ_eq) move: those the design's topology has (a series spring
     where k_s is finite, a parallel one where k_p > 0) over an axis with more than one value."""
-    from ankle_jax.engine.refinement import Bounds
 
     def span(values):
         v = np.asarray(values, np.float64)
@@ -387,8 +381,8 @@ def _day_box(ds, start: dict, r_g: float):
     ks, kp, th = (span(ds[f"spring_{k}"].values) for k in SPRING_AXES)
     free = np.array([stage[1] > stage[0], math.isfinite(start["k_s"]) and ks[1] > ks[0],
                      start["k_p"] > 0 and kp[1] > kp[0], start["k_p"] > 0 and th[1] > th[0]])
-    dflt = Bounds()  # a fixed coordinate keeps its start value: its (valid) range is never read
-    box = Bounds(n=(r_g * stage[0], r_g * stage[1]) if free[0] else dflt.n,
+    dflt = rf.Bounds()  # a fixed coordinate keeps its start value: its (valid) range is never read
+    box = rf.Bounds(n=(r_g * stage[0], r_g * stage[1]) if free[0] else dflt.n,
                  k_s=ks if free[1] else dflt.k_s, k_p=kp if free[2] else dflt.k_p,
                  theta_eq_deg=th if free[3] else dflt.theta_eq_deg)
     return box, free, stage
@@ -407,7 +401,6 @@ def _refine_day(path, ds, meta, *, top, objective, max_energy, bounds, iteration
     ``evaluate_drive``); one that fails any condition, or the cap, is reported infeasible and
     claims nothing. ``improvement``: against the stored cell's day energy.
     """
-    from ankle_jax.engine.refinement import RefineOptions
 
     if objective not in ("E_elec_J", "E_elec_weighted_J"):
         raise InputError("objective", f"a drive file over a gait set is refined for the day's energy (E_elec_J, "
@@ -426,9 +419,9 @@ def _refine_day(path, ds, meta, *, top, objective, max_energy, bounds, iteration
     boxes, masks, stages = zip(*(_day_box(ds, r, float(g)) for r, g in zip(best.rows, gearing.gearbox_ratio)))
     starts = model.Design.make(np.array([r["n"] for r in best.rows]),
                                **{k: np.array([r[k] for r in best.rows]) for k in SPRING_AXES})
-    res = refinement.refine(starts, motors, gs, options or RefineOptions(), free=np.stack(masks),
-                            objective="E_elec_J", bounds=list(boxes), model_options=model_options,
-                            gearing=gearing, search=iterations)
+    res = rf.refine(starts, motors, gs, options or rf.RefineOptions(), free=np.stack(masks),
+                    objective="E_elec_J", bounds=list(boxes), model_options=model_options,
+                    gearing=gearing, search=iterations)
     out = []
     for i, start in enumerate(best.rows):
         d = {k: float(v[i]) for k, v in res.design.items()}

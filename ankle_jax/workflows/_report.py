@@ -12,25 +12,25 @@ page is drawn from ``set_answers`` (``present.report_html``).
 
 from __future__ import annotations
 
+import math
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
+from ankle_jax.errors import InputError
 from ankle_jax.store import cube as cube_mod
+from ankle_jax.store import dataset as store
 from ankle_jax.engine import pareto
 from ankle_jax.physics.catalog import Catalog
 from ankle_jax.physics.gait import Gait
 from ankle_jax.physics.model import ModelOptions
-from ankle_jax.workflows._best import BestDesigns, best_designs
-from ankle_jax.workflows._feasibility import default_y, feasibility_slice
-from ankle_jax.workflows._pareto import check_objectives_in_cube, objective_blocks, pareto_front, stored_front
-import math
-from pathlib import Path
-from ankle_jax.errors import InputError
-from ankle_jax.store import dataset as store
-from ankle_jax.workflows._best import DriveBest, stored_cells, cell_view, drive_best, gearbox_key
-from ankle_jax.workflows._pareto import parse_drive_objectives, default_objectives, drive_pareto
+from ankle_jax.workflows._best import (BestDesigns, DriveBest, best_designs, cell_view, drive_best, gearbox_key,
+                                      stored_cells)
 from ankle_jax.workflows._explore import design_curves
+from ankle_jax.workflows._feasibility import default_y, feasibility_slice
+from ankle_jax.workflows._pareto import (check_objectives_in_cube, default_objectives, drive_pareto, objective_blocks,
+                                        parse_drive_objectives, pareto_front, stored_front)
 
 #: at most this many feasible points drawn behind the front
 BACKGROUND_POINTS = 20000

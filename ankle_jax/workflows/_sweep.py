@@ -15,6 +15,7 @@ import contextlib
 import dataclasses
 import datetime as _dt
 import hashlib
+import math
 import os
 import signal
 import threading
@@ -26,23 +27,19 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
-from ankle_jax.physics import catalog as catalog_mod
-from ankle_jax.store import cube
-from ankle_jax.physics import gait as gait_mod
-from ankle_jax import space
-from ankle_jax.engine import grid
+from ankle_jax import quantities, space
 from ankle_jax._json import dumps
 from ankle_jax._precision import in_float64, precision, x64_enabled
 from ankle_jax._version import __version__
 from ankle_jax.errors import DifferentSweepError, InputError
-import math
-
-from ankle_jax import quantities
+from ankle_jax.physics import catalog as catalog_mod
+from ankle_jax.physics import gait as gait_mod
 from ankle_jax.physics import model
 from ankle_jax.physics.gaitset import GaitSet
 from ankle_jax.space import SPRING_AXES
+from ankle_jax.store import cube
 from ankle_jax.store import dataset as store
-from ankle_jax.engine import drive_sweep
+from ankle_jax.engine import drive_sweep, grid
 from ankle_jax.engine.drive_sweep import DriveSweep
 
 

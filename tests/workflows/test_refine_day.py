@@ -175,7 +175,7 @@ def test_a_design_that_fails_the_recheck_is_reported_and_not_claimed(day_files, 
         res = real(*args, **kw)
         return res._replace(design={**res.design, "k_p": res.design["k_p"] + 5000.0})
 
-    monkeypatch.setattr(_refine.refinement, "refine", overloaded)
+    monkeypatch.setattr(_refine.rf, "refine", overloaded)
     path = day_files["argmin"]
     rows = aj.refine_cube(path, top=2, options=OPTS, iterations=30)
     assert rows and not any(r["feasible"] for r in rows)
