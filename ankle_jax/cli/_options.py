@@ -387,7 +387,12 @@ def drive_metrics_text(r) -> str:
     bad = "".join(f"  {f}" for f in drive_flags(r))
     if "conditions" in r:  # over a gait set: the day's energy, masses and the binding condition
         return (f"E {r['E_elec_weighted_J'] / 3600:.4g} Wh/day  actuator {r['actuator_mass_kg']:.4g} kg  "
-                f"system {r['system_mass_kg']:.4g} kg  winding {r['winding_temperature_C']:.4g} °C  "
+                f"system {r['system_mass_kg']:.4g} kg  {_winding(r)}  "
                 f"binding {r['binding_condition']} ({r['binding_constraint']})" + bad)
-    return (f"E {r['E_elec_J']:.4g} J  mass {r['actuator_mass_kg']:.4g} kg  "
-            f"winding {r['winding_temperature_C']:.4g} °C" + bad)
+    return f"E {r['E_elec_J']:.4g} J  mass {r['actuator_mass_kg']:.4g} kg  {_winding(r)}" + bad
+
+
+def _winding(r) -> str:
+    """'winding 120.7 °C', or where the catalog gives the motor no thermal data, 'winding: no thermal data'."""
+    t = r["winding_temperature_C"]
+    return "winding: no thermal data" if math.isnan(t) else f"winding {t:.4g} °C"

@@ -211,20 +211,19 @@ def _best_drives(paths, given, json_path) -> None:
                     bar["ctx"].__exit__(None, None, None)
         out.append(res)
         day = res.answers.get("least_system_mass", 0) != 0  # a file over a gait set
-        cap = f" under {max_energy:g} J per {'day' if day else 'stride'}" if max_energy is not None else ""
+        cap = "" if max_energy is None else (f" under {max_energy:g} J per day ({max_energy / 3600:.4g} Wh)" if day
+                                             else f" under {max_energy:g} J per stride")
         click.echo(f"{p}: {res.drives} drives × {res.stage_ratios} stage ratios, {res.feasible_cells} feasible "
                    f"stored optima (of the sweep's {res.objective} pass); best {len(res.rows)} drives by {by}{cap} "
                    f"(float64 re-evaluated):")
         for i, r in enumerate(res.rows, 1):
             click.echo(f"  {i:<2d} {drive_design_text(r)}  {drive_metrics_text(r)}")
-        names = {"lowest_energy": "lowest-energy drive", "lightest": "lightest feasible drive",
-                 "lightest_under": f"lightest feasible drive{cap}",
-                 "least_system_mass": "least system mass (actuator + the day's battery)"}
         for k, r in res.answers.items():
             if r is not None:
-                click.echo(f"  {names[k]}: {drive_design_text(r)}  {drive_metrics_text(r)}")
+                click.echo(f"  {_ANSWER_NAMES[k]}{cap if k == 'lightest_under' else ''}: {drive_design_text(r)}  "
+                           f"{drive_metrics_text(r)}")
         if res.condition is not None:
-            _echo_alone(res.condition)
+            _echo_alone(res.condition, cap)
         _echo_refined(res.refined, lambda r: f"{drive_design_text(r)}  objective {r['objective']:.6g}")
         if res.closest:
             click.echo(f"  none feasible; the least overloaded (largest limit ratio, of {res.closest_note}):")
@@ -237,6 +236,12 @@ def _best_drives(paths, given, json_path) -> None:
         write_json(json_path, {"drive_files": _json.jsonable([r.as_dict() for r in out])})
 
 
+#: How ``best`` names a drive file's answers (``lightest_under`` followed by its cap).
+_ANSWER_NAMES = {"lowest_energy": "lowest-energy drive", "lightest": "lightest feasible drive",
+                 "lightest_under": "lightest feasible drive", "least_system_mass": "least system mass (actuator + "
+                                                                                  "the day's battery)"}
+
+
 def _echo_refined(rows, text) -> None:
     """The file's refined designs (``refine``'s 'refined' group), one line each, with the start's value."""
     if rows:
@@ -246,7 +251,7 @@ def _echo_refined(rows, text) -> None:
                    f"{100 * r['improvement']:.2f} %)")
 
 
-def _echo_alone(c) -> None:
+def _echo_alone(c, cap: str) -> None:
     """The drive best for one condition of a day's file alone, and what it costs on the day."""
     name, r = c["condition"], c["best"]
     if r is None:
@@ -260,6 +265,13 @@ def _echo_alone(c) -> None:
     else:
         click.echo(f"  the best drive for {name} alone is NOT feasible on the day "
                    f"(binding {r['binding_condition']}, {r['binding_constraint']})")
+    said: dict = {}  # one line per design, naming every answer it is
+    for key, d in c.get("against", {}).items():
+        said.setdefault(tuple(d.values()), []).append(_ANSWER_NAMES[key] + (cap if key == "lightest_under" else ""))
+    if said:
+        click.echo(f"  the day's answers against the best for {name} alone, over the day:")
+    for (wh, act, system), names in said.items():
+        click.echo(f"    {', '.join(names)}: {wh:+.3g} Wh/day, actuator {act:+.3g} kg, system {system:+.3g} kg")
 
 
 COMMANDS = (best_cmd,)

@@ -734,7 +734,9 @@ class DriveBest:
         names = [("lightest", f"Lightest feasible{' all day' if day else ''}"),
                  ("least_system_mass", "Least system mass (actuator + the day's battery)")]
         if self.max_energy_J is not None:
-            names.insert(1, ("lightest_under", f"Lightest under {self.max_energy_J:g} J per {'day' if day else 'stride'}"))
+            cap = (f"{self.max_energy_J:g} J per day ({self.max_energy_J / gaitset_mod.J_PER_WH:.4g} Wh)" if day
+                   else f"{self.max_energy_J:g} J per stride")
+            names.insert(1, ("lightest_under", f"Lightest under {cap}"))
         said = [("lowest-energy design", low)]
         for key, name in names:
             r = self.answers.get(key)
@@ -744,7 +746,8 @@ class DriveBest:
                                                        ("drive", "stage_ratio", "k_s", "k_p", "theta_eq_deg"))), None)
             text += f" {name}: the {same}." if same else f" {name}: {drive_text(r)}, {_amounts(r, day)}."
             said.append((f"{name[0].lower()}{name[1:].split(' (')[0]}", r))
-        return text + _kg_price(low, self.answers.get("lightest"), day)
+        text += _kg_price(low, self.answers.get("lightest"), day)
+        return text + (_alone_text(self.condition) if self.condition is not None else "")
 
     def as_dict(self) -> dict:
         return {**dataclasses.asdict(self), "recommendation": self.recommendation}
@@ -1020,8 +1023,34 @@ def drive_best(path, *, by: str = "E_elec_J", max_energy: float | None = None, t
         day = answers["lowest_energy"]
         if alone["best"] is not None and alone["best"]["feasible"] == 1.0:
             alone["costs_on_day_J"] = alone["best"]["E_elec_weighted_J"] - day["E_elec_weighted_J"]
+        if alone["best"] is not None:
+            alone["against"] = {name: against_alone(r, alone["best"]) for name, r in answers.items() if r is not None}
     return DriveBest(str(path), meta["objective"], by, max_energy, ds.sizes["drive"], ds.sizes["stage_ratio"],
                      int(feas.sum()), rows, answers, alone)
+
+
+def against_alone(r: dict, alone: dict) -> dict:
+    """What a day's answer ``r`` spends and weighs beyond the best design for one condition alone
+    (``alone``, re-evaluated over the day): the day's energy (Wh per day), the actuator's and the
+    system's mass (kg); negative where the day's answer needs less."""
+    return {"Wh_per_day": (r["E_elec_weighted_J"] - alone["E_elec_weighted_J"]) / gaitset_mod.J_PER_WH,
+            "actuator_mass_kg": r["actuator_mass_kg"] - alone["actuator_mass_kg"],
+            "system_mass_kg": r["system_mass_kg"] - alone["system_mass_kg"]}
+
+
+def _alone_text(c: dict) -> str:
+    """The recommendation's sentence on the best drive for one condition alone: whether it holds all
+    day, what it costs on the day, or the limit it fails there."""
+    name, r = c["condition"], c["best"]
+    if r is None:
+        return f" No drive of the file is feasible in {name} alone."
+    head = f" The best drive for {name} alone, {drive_text(r)},"
+    if r["feasible"] == 1.0:
+        return (f"{head} holds all day and spends {c['costs_on_day_J'] / gaitset_mod.J_PER_WH:+.3g} Wh per day "
+                "against the lowest-energy drive for the day.")
+    ratio = r["conditions"][r["binding_condition"]][r["binding_constraint"]]
+    return (f"{head} fails the day: its {r['binding_constraint']} is {ratio:.3g}x its limit in "
+            f"{r['binding_condition']}; designing for {name} alone is not enough.")
 
 
 def best_for_condition(path, condition: str, context=None, *, progress=None) -> dict:
@@ -1034,8 +1063,9 @@ def best_for_condition(path, condition: str, context=None, *, progress=None) -> 
     day (``evaluate_row`` over the set: feasible all day or not, the binding condition, Wh/day).
     Returns ``condition``, ``drives`` swept, ``seconds``, ``best`` (that row, with ``E_elec_J``
     and ``feasible`` in the condition alone under ``alone``; None where no drive is feasible in it);
-    ``drive_best`` adds ``costs_on_day_J`` where that design is feasible all day: its J/day beyond
-    the day's lowest-energy design.
+    ``drive_best`` adds ``costs_on_day_J`` where that design is feasible all day (its J/day beyond
+    the day's lowest-energy design) and ``against``: for each of its answers, what it spends and
+    weighs beyond this design over the day (``against_alone``).
     """
     cat, gait_set, options = context or drive_context(path)
     meta = store.meta(path)

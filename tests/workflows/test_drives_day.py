@@ -165,6 +165,15 @@ def test_best_for_one_condition_alone_and_what_it_costs_on_the_day(day_file):
         assert alone["costs_on_day_J"] >= -1e-9 * b["E_elec_weighted_J"]
     else:
         assert "costs_on_day_J" not in alone
+    # each of the day's answers against it, over the day: the differences of the float64 rows
+    assert set(alone["against"]) == {k for k, r in res.answers.items() if r is not None}
+    for k, d in alone["against"].items():
+        r = res.answers[k]
+        assert d["Wh_per_day"] == pytest.approx((r["E_elec_weighted_J"] - b["E_elec_weighted_J"]) / 3600, abs=1e-12)
+        assert d["actuator_mass_kg"] == pytest.approx(r["actuator_mass_kg"] - b["actuator_mass_kg"], abs=1e-15)
+        assert d["system_mass_kg"] == pytest.approx(r["system_mass_kg"] - b["system_mass_kg"], abs=1e-15)
+    assert "The best drive for natural alone, " in res.recommendation
+    assert ("holds all day" if b["feasible"] == 1.0 else "fails the day") in res.recommendation
     with pytest.raises(aj.InputError, match="'stairs' is not a condition"):
         workflows.drive_best(path, condition="stairs")
 
@@ -175,5 +184,8 @@ def test_best_for_one_condition_cli(day_file, run_cli):
     assert r.exit_code == 0, r.output
     assert "best for slow alone (" in r.output and "drives swept again over slow" in r.output
     assert "designing for slow alone costs" in r.output or "NOT feasible on the day" in r.output
+    assert "the day's answers against the best for slow alone, over the day:" in r.output
+    assert "    lowest-energy drive" in r.output and " Wh/day, actuator " in r.output, r.output
+    assert "The best drive for slow alone, " in r.output
     r = run_cli("best", path, "--condition", "stairs")
     assert r.one_line_error("--condition", "natural, slow"), r.output
