@@ -154,7 +154,7 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
                        f"{'in every condition' if key == 'day' else 'in ' + b.condition}")
             continue
         res = a.results[key]
-        e = res.E_elec_weighted_J if a.regen else res.E_elec_noregen_weighted_J
+        e = a.day_J(res)
         click.echo(f"  {labels[key]}: {set_design_text(row)}  ->  {e:.5g} J/day = {e / gaitset_mod.J_PER_WH:.4g} "
                    f"Wh/day, battery {1000 * res.battery_mass_kg(battery_wh_per_kg, regen=a.regen):.4g} g; "
                    f"feasible in every condition: {'yes' if res.feasible else 'NO'} (binding {res.binding_condition})")
@@ -177,7 +177,7 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
                        + ("  " + "; ".join(marks) if marks else ""))
     _echo_refined(a.refined, lambda r: f"{set_design_text(r)}  {r['objective']:.6g} J/day")
     if b.only is not None and out["only"]["feasible"] and b.day is not None:
-        d = out["only"]["E_elec_weighted_J"] - out["day"]["E_elec_weighted_J"]
+        d = a.day_J(a.results["only"]) - a.day_J(a.results["day"])
         click.echo(f"  designing for {b.condition} only costs {d:+.4g} J/day ({d / gaitset_mod.J_PER_WH:+.3g} Wh) "
                    "on the day")
     elif b.only is not None and not out["only"]["feasible"]:

@@ -286,6 +286,7 @@ def _robustness_html(res: gaitset_mod.SetMetrics) -> str:
 def _set_report(path, out: Path, condition: str | None, top: int) -> ReportFiles:
     a = workflows.set_answers(path, condition, top)
     b, gs, topology = a.best, a.gait_set, a.topology
+    noregen = "" if a.regen else " without regeneration"
     out.mkdir(exist_ok=True)  # after the checks: a refused report creates nothing
     saved = _Figures(out)
 
@@ -305,14 +306,15 @@ def _set_report(path, out: Path, condition: str | None, top: int) -> ReportFiles
         res = a.results[key]
         sections.append(
             f"<h2>{html.escape(labels[key])}</h2><p>{html.escape(title(row))}: "
-            f"{res.E_elec_weighted_J:.5g} J/day = {res.E_elec_weighted_Wh:.4g} Wh/day, battery "
-            f"{1000 * res.battery_mass_kg():.4g} g ({gaitset_mod.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG:g} Wh/kg cells); "
+            f"{a.day_J(res):.5g} J/day = {a.day_J(res) / gaitset_mod.J_PER_WH:.4g} Wh/day{noregen}, battery "
+            f"{1000 * res.battery_mass_kg(regen=a.regen):.4g} g ({gaitset_mod.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG:g} "
+            "Wh/kg cells); "
             f"feasible in every condition: <b>{'yes' if res.feasible else 'no'}</b>; binding "
             f"{html.escape(res.binding_condition)} ({html.escape(res.binding_constraint)}). Rechecked in float64.</p>"
             + _robustness_html(res))
     if b.day is not None and b.only is not None:
         only = a.results["only"]
-        d = only.E_elec_weighted_J - a.results["day"].E_elec_weighted_J
+        d = a.day_J(only) - a.day_J(a.results["day"])
         sections.append(f"<p>Designing for {html.escape(b.condition)} only costs {d:+.4g} J/day on the day.</p>"
                         if only.feasible else
                         f"<p>The best design for {html.escape(b.condition)} only is not feasible in every "

@@ -376,24 +376,28 @@ class SetBest:
     """The best design of a set sweep for the day, and for one condition only.
 
     Each of ``day`` and ``only`` is a dict: the design axes (motor, n, k_s, k_p, theta_eq_deg),
-    ``E_elec_weighted_J`` and ``E_elec_weighted_Wh`` (its day), ``feasible_all``,
-    ``binding_condition``, and the chosen condition's ``E_elec_J`` and ``feasible``; None where no
-    design qualifies (``day``: feasible in every condition; ``only``: feasible in that condition).
-    ``closest``: where no design is feasible all day, the least overloaded one (the least largest
-    constraint ratio over every condition), so the answer says how far the swept designs fall short.
+    ``E_elec_weighted_J``, ``E_elec_noregen_weighted_J`` and ``E_elec_weighted_Wh`` (its day, with
+    regeneration and without), ``feasible_all``, ``binding_condition``, and the chosen condition's
+    ``E_elec_J`` and ``feasible``; None where no design qualifies (``day``: feasible in every
+    condition; ``only``: feasible in that condition). ``closest``: where no design is feasible all
+    day, the least overloaded one (the least largest constraint ratio over every condition), so the
+    answer says how far the swept designs fall short. ``energy``: the day's energy the cube ranks by
+    (``energy_names``), in which ``extra_J_per_day`` and the recommendation count too.
     """
 
     condition: str
     day: dict | None
     only: dict | None
     closest: dict | None = None
+    energy: str = "E_elec_weighted_J"
 
     @property
     def extra_J_per_day(self) -> float | None:
-        """What designing for ``condition`` only costs on the day (J/day), where both are feasible."""
+        """What designing for ``condition`` only costs on the day (J/day of ``energy``), where both are
+        feasible."""
         if self.day is None or self.only is None or not self.only["feasible_all"]:
             return None
-        return self.only["E_elec_weighted_J"] - self.day["E_elec_weighted_J"]
+        return self.only[self.energy] - self.day[self.energy]
 
 
 def set_row(ds, flat: int, condition: str) -> dict:
@@ -409,7 +413,8 @@ def set_row(ds, flat: int, condition: str) -> dict:
     e = float(ds["E_elec_weighted_J"].values[idx])
     names = list(ds["condition"].values)
     c = names.index(condition)
-    out.update(E_elec_weighted_J=e, E_elec_weighted_Wh=e / 3600.0, feasible_all=bool(ds["feasible_all"].values[idx]),
+    out.update(E_elec_weighted_J=e, E_elec_noregen_weighted_J=float(ds["E_elec_noregen_weighted_J"].values[idx]),
+               E_elec_weighted_Wh=e / 3600.0, feasible_all=bool(ds["feasible_all"].values[idx]),
                binding_condition=names[int(ds["binding_condition"].values[idx])],
                E_elec_J=float(ds["E_elec_J"].values[(c,) + tuple(sel.values())]),
                feasible=bool(ds["feasible"].values[(c,) + tuple(sel.values())]))
@@ -452,7 +457,7 @@ def best_for_set(ds, condition: str | None = None) -> SetBest:
         worst = np.where(np.isnan(worst), np.inf, worst)
         if np.isfinite(worst).any():
             closest = set_row(ds, int(np.argmin(worst)), condition) | {"worst_ratio": float(np.min(worst))}
-    return SetBest(condition, day, only, closest)
+    return SetBest(condition, day, only, closest, day_key)
 
 
 def _cell_designs(ds, flat: np.ndarray) -> tuple[dict, np.ndarray]:
@@ -583,6 +588,11 @@ class SetAnswers(NamedTuple):
         """The day's energy the cube ranks by (``energy_names``): ``designs`` are ordered by it."""
         return energy_names(self.dataset)[0]
 
+    def day_J(self, result) -> float:
+        """A row's float64 recheck (``gaitset.SetMetrics``) in the day's energy the cube counts: with
+        regeneration, or without where its sweep's objective is the energy without it."""
+        return result.E_elec_weighted_J if self.day_energy == "E_elec_weighted_J" else result.E_elec_noregen_weighted_J
+
     @property
     def recommendation(self) -> str:
         """One paragraph: ``set_recommendation`` of the answer."""
@@ -621,8 +631,10 @@ def set_recommendation(best: SetBest, topology: str) -> str:
                 f"({design_text({**model.ABSENT, **c})}), its largest constraint "
                 f"ratio {c['worst_ratio']:.3g}x its limit.")
     row = {**model.ABSENT, **day}
-    text = (f"Lowest energy for the day: {name} with {day['motor']} ({design_text(row)}), "
-            f"{day['E_elec_weighted_Wh']:.4g} Wh per day; binding condition {day['binding_condition']}.")
+    noregen = " (without regeneration)" if "noregen" in best.energy else ""
+    text = (f"Lowest energy for the day{noregen}: {name} with {day['motor']} ({design_text(row)}), "
+            f"{day[best.energy] / gaitset_mod.J_PER_WH:.4g} Wh per day; binding condition "
+            f"{day['binding_condition']}.")
     if best.extra_J_per_day is not None:
         text += f" The best design for {best.condition} only costs {best.extra_J_per_day / 3600:+.3g} Wh per day more."
     elif only is not None:

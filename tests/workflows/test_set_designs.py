@@ -135,6 +135,34 @@ def test_a_set_swept_without_regeneration_ranks_by_that_energy(day):
     for v in rows.values():
         energies = [r["E_elec_noregen_weighted_J"] for r in v]
         assert energies == sorted(energies)
+    # what it costs and the recommendation count in that energy too, not in the one with regeneration
+    assert b.energy == "E_elec_noregen_weighted_J"
+    assert b.day["E_elec_noregen_weighted_J"] == float(np.min(e))
+    if b.extra_J_per_day is not None:
+        assert b.extra_J_per_day == b.only["E_elec_noregen_weighted_J"] - b.day["E_elec_noregen_weighted_J"]
+    from ankle_jax.workflows._best import set_recommendation
+
+    text = set_recommendation(b, "pea")
+    assert "for the day (without regeneration)" in text and f"{float(np.min(e)) / 3600:.4g} Wh per day" in text
+
+
+def test_a_set_cube_without_regeneration_states_that_energy_everywhere(tmp_path, run_cli):
+    """best and the report give the day's energy without regeneration (the cube's objective) and what
+    one condition's design costs in it, rechecked in float64."""
+    cube = _swept(tmp_path, run_cli, "regen = false\n")
+    a = aj.best(cube)
+    day, only = a.results["day"], a.results["only"]
+    assert a.day_J(day) == day.E_elec_noregen_weighted_J != day.E_elec_weighted_J
+    r = run_cli("best", cube)
+    assert r.exit_code == 0, r.output
+    assert f"{day.E_elec_noregen_weighted_J:.5g} J/day" in r.output
+    if only.feasible:
+        d = only.E_elec_noregen_weighted_J - day.E_elec_noregen_weighted_J
+        assert f"only costs {d:+.4g} J/day" in r.output
+    r = run_cli("report", cube, "-o", tmp_path / "rep")
+    assert r.exit_code == 0, r.output
+    page = (tmp_path / "rep" / "index.html").read_text()
+    assert f"{day.E_elec_noregen_weighted_J:.5g} J/day = " in page and "Wh/day without regeneration" in page
 
 
 def test_where_nothing_is_feasible_all_day_each_motors_least_overloaded_designs(day, tmp_path, run_cli):
