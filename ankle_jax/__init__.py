@@ -57,6 +57,7 @@ from ankle_jax.engine.refinement import RefineOptions as RefineOptions
 from ankle_jax.engine.refinement import RefineResult as RefineResult
 from ankle_jax.engine.refinement import refine as refine
 from ankle_jax.engine.reproduce import reproduce as reproduce_table2
+from ankle_jax.workflows import Answer as Answer
 from ankle_jax.workflows import BestDesigns as BestDesigns
 from ankle_jax.workflows import Interrupted as Interrupted
 from ankle_jax.workflows import ParetoFront as ParetoFront
@@ -64,6 +65,7 @@ from ankle_jax.workflows import RefinedCube as RefinedCube
 from ankle_jax.workflows import SetSweepResult as SetSweepResult
 from ankle_jax.workflows import SweepResult as SweepResult
 from ankle_jax.workflows import DriveBest as DriveBest
+from ankle_jax.workflows import SetAnswers as SetAnswers
 from ankle_jax.workflows import feasibility_slice as feasibility_slice
 from ankle_jax.workflows import recommend as recommend
 from ankle_jax.workflows import best as best
@@ -72,6 +74,7 @@ from ankle_jax.workflows import refine as refine_cube
 from ankle_jax.workflows import sweep as sweep
 
 __all__ = [
+    "Answer",
     "BestDesigns",
     "Bounds",
     "C3DTrial",
@@ -107,6 +110,7 @@ __all__ = [
     "SweepResult",
     "SweepSpec",
     "DriveBest",
+    "SetAnswers",
     "best",
     "enable_compilation_cache",
     "evaluate",

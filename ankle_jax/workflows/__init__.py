@@ -16,6 +16,7 @@ from ankle_jax.workflows._sweep import sweep_set as sweep_set
 from ankle_jax.workflows._sweep import sweep_set_to as sweep_set_to
 from ankle_jax.workflows._sweep import sweep_drives_to as sweep_drives_to
 from ankle_jax.workflows._space import sweep as sweep
+from ankle_jax.workflows._best import Answer as Answer
 from ankle_jax.workflows._best import BestDesigns as BestDesigns
 from ankle_jax.workflows._best import LIMIT_RATIO as LIMIT_RATIO
 from ankle_jax.workflows._best import limit_edge_words as limit_edge_words

@@ -80,7 +80,8 @@ def best(path, *, top: int | None = None, condition: str | None = None, by: str 
         return dataclasses.replace(res, refined=refined_rows(path)[0])
     _refuse(path, k, f"it holds no drive masses to rank by ({' or '.join(DRIVE_BY)})", by=by, max_energy=max_energy)
     if k == "set":
-        return set_answers(path, condition, 5 if top is None else top)._replace(refined=refined_rows(path)[0])
+        return dataclasses.replace(set_answers(path, condition, 5 if top is None else top),
+                                   refined=refined_rows(path)[0])
     _refuse(path, k, "it was swept over one gait (sweep a gait set to compare conditions)", condition=condition)
     return best_designs(path, 5 if top is None else top)
 

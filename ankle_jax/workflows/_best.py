@@ -22,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from typing import NamedTuple
+from typing import ClassVar
 
 import numpy as np
 
@@ -45,8 +45,36 @@ LIMIT_RATIO = 0.995
 MAX_CANDIDATES = 2048
 
 
+class Answer:
+    """What ``best`` answers from a file of every kind, whichever it is: ``BestDesigns`` (a plain
+    cube), ``SetAnswers`` (a gait-set cube) or ``DriveBest`` (a drive file, over one gait or a day).
+
+    Each has ``kind`` ("plain", "set" or "drive", as ``workflows.kind_of`` names the file),
+    ``recommendation`` (one paragraph), ``closest`` (where nothing is feasible, the least overloaded
+    designs, least first; else empty), ``refined`` (the rows of the file's ``refined`` group),
+    ``table()`` and ``as_dict()`` (the document ``best --json`` writes); beside them, what its kind
+    holds.
+    """
+
+    kind: ClassVar[str]
+
+    def _listed(self) -> list[tuple[str, list[dict]]]:
+        """(group, its rows best first) of the designs listed."""
+        raise NotImplementedError
+
+    def table(self) -> list[dict]:
+        """The designs listed, one dict each, best first within each group (a motor; on a drive file,
+        the drives in the order ranked): ``group`` (the motor, or the drive), ``rank`` (from 1 within
+        the group; on a drive file among the drives), the design's axes (``motor``, ``n``, ``k_s``,
+        ``k_p``, ``theta_eq_deg``, the neutral value where the topology has no such spring; a drive
+        file's ``drive``, ``gearbox``, ``stage_ratio`` too), its float64 metrics as its kind gives them
+        and its flags (``at_limit``, ``at_edge``): e.g. ``pandas.DataFrame(aj.best(path).table())``."""
+        return [{"group": g, "rank": i, **model.ABSENT, **r} for g, rows in self._listed()
+                for i, r in enumerate(rows, 1)]
+
+
 @dataclasses.dataclass(frozen=True)
-class BestDesigns:
+class BestDesigns(Answer):
     """Best designs of one cube. Rows are dicts: flat_index, motor, the design axes, every metric,
     and the flags ``at_limit`` (constraint names) and ``at_edge`` ('axis low' / 'axis high')."""
 
@@ -68,6 +96,11 @@ class BestDesigns:
     #: where no design is feasible in a complete cube: the least overloaded (float64 rows with
     #: ``worst_ratio`` and ``binding_constraint``), least first
     closest: list[dict] = dataclasses.field(default_factory=list)
+
+    kind: ClassVar[str] = "plain"
+
+    def _listed(self) -> list[tuple[str, list[dict]]]:
+        return list(self.motors.items())
 
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -563,7 +596,8 @@ def set_row_design(row: dict):
                              theta_eq_deg=row.get("theta_eq_deg", 0.0))
 
 
-class SetAnswers(NamedTuple):
+@dataclasses.dataclass(frozen=True)
+class SetAnswers(Answer):
     """``best`` of a set cube: ``best_for_set``'s rows, each rechecked in float64 in every condition.
 
     ``results``: "day", "closest", "only" -> ``gaitset.SetMetrics`` of that row (absent where
@@ -582,6 +616,19 @@ class SetAnswers(NamedTuple):
     dataset: object
     refined: tuple | list = ()  # the cube's 'refined' group (``refine``), as rows
     designs: dict | None = None  # motor -> its best distinct designs for the day (``set_designs``)
+
+    kind: ClassVar[str] = "set"
+
+    def _listed(self) -> list[tuple[str, list[dict]]]:
+        return list((self.designs or {}).items())
+
+    @property
+    def closest(self) -> list[dict]:
+        """Where no design is feasible all day: each motor's least overloaded distinct designs
+        (``designs``, ``worst_ratio`` the largest float64 constraint ratio over every condition), least
+        first; else empty."""
+        rows = [r for rs in (self.designs or {}).values() for r in rs if "worst_ratio" in r]
+        return sorted(rows, key=lambda r: r["worst_ratio"])
 
     @property
     def day_energy(self) -> str:
@@ -710,7 +757,7 @@ DRIVE_BY = ("E_elec_J", "actuator_mass_kg")
 
 
 @dataclasses.dataclass(frozen=True)
-class DriveBest:
+class DriveBest(Answer):
     """The best drives of a drive file: ``rows`` (each drive's best stored cell by ``by``, re-evaluated
     in float64, best first) and ``answers`` (lowest_energy, lightest, and lightest_under with a cap)."""
 
@@ -727,6 +774,11 @@ class DriveBest:
     closest: list = dataclasses.field(default_factory=list)  # nothing feasible: the least overloaded designs
     closest_note: str = ""  # which designs ``closest`` was chosen from
     refined: list = dataclasses.field(default_factory=list)  # the file's 'refined' group (``refine``), as rows
+
+    kind: ClassVar[str] = "drive"
+
+    def table(self) -> list[dict]:
+        return [{"group": r["drive"], "rank": i, **model.ABSENT, **r} for i, r in enumerate(self.rows, 1)]
 
     @property
     def recommendation(self) -> str:

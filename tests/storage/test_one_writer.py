@@ -1,6 +1,7 @@
 """One writer for every kind of sweep file (plain cube, set cube, drive file): killed writers resume to
 the uninterrupted file, a full disk stops cleanly and resumes, damaged bytes never give another
-answer, changed inputs are refused by name, and the writer's lock comes before anything is touched."""
+answer, changed inputs are refused by name, and the writer's lock comes before anything is touched;
+and whichever kind it wrote, ``best`` answers it through one interface."""
 
 import json
 import os
@@ -18,6 +19,7 @@ import xarray as xr
 import pytest
 
 import ankle_jax as aj
+from ankle_jax.physics import model
 from ankle_jax.store import cube
 from catalogs import COMPAT3, GEARS3, MOTORS3, folder
 from gaitsets import MINE_AND_NATURAL
@@ -662,3 +664,30 @@ def test_chunks_holding_only_the_fill_value_are_not_stored(tmp_path):
     w = cube.CubeWriter.resume(tmp_path / "c.h5")
     assert w.verify() == []  # the chunks never stored are not damaged ones
     w.close()
+
+
+@pytest.mark.parametrize("kind", (*KINDS, *FRONT_KINDS, "reduced"))
+def test_best_answers_every_kind_through_one_interface(files, kind):
+    """Whatever wrote the file, ``best`` gives an ``Answer``: the file's kind, a recommendation, the
+    least overloaded (none here: each file has feasible designs), the refined designs, ``as_dict()``,
+    and ``table()``: every design the kind lists, in its order, with the same design columns."""
+    _, ref = files
+    a = aj.best(ref[kind], top=3)
+    assert isinstance(a, aj.Answer)
+    assert a.kind == aj.workflows.kind_of(ref[kind]) == {"plain": "plain", "reduced": "plain", "set": "set"}.get(
+        kind, "drive")
+    assert isinstance(a.recommendation, str) and a.recommendation
+    assert a.closest == [] and list(a.refined) == []
+    assert a.as_dict()["recommendation"] == a.recommendation
+    rows = a.table()
+    if a.kind == "drive":
+        own = [(r["drive"], i, r) for i, r in enumerate(a.rows, 1)]
+    else:
+        listed = a.motors if a.kind == "plain" else a.designs
+        own = [(m, i, r) for m, rs in listed.items() for i, r in enumerate(rs, 1)]
+    assert rows and len(rows) == len(own)
+    for got, (group, rank, r) in zip(rows, own):
+        assert (got["group"], got["rank"]) == (group, rank)
+        assert {"motor", "n", "k_s", "k_p", "theta_eq_deg", "at_limit", "at_edge"} <= set(got)
+        assert {k: got[k] for k in r} == r  # the kind's own row, the absent springs at their neutral values
+        assert all(got[k] == v for k, v in model.ABSENT.items() if k not in r)

@@ -193,6 +193,9 @@ def test_where_nothing_is_feasible_all_day_each_motors_least_overloaded_designs(
     r = run_cli("best", cube, "--top", "3")
     assert r.exit_code == 0, r.output
     assert "the 3 least overloaded distinct designs per motor" in r.output and "largest ratio" in r.output
+    a = aj.best(cube, top=3)  # the Answer's closest: every motor's of them, least first
+    ratios = [x["worst_ratio"] for x in a.closest]
+    assert ratios == sorted(ratios) and len(a.closest) == sum(len(v) for v in a.designs.values())
     assert run_cli("report", cube, "-o", tmp_path / "rep", "--top", "3").exit_code == 0
     page = (tmp_path / "rep" / "index.html").read_text()
     assert "Least overloaded distinct designs, per motor" in page and "largest limit ratio" in page
