@@ -158,7 +158,7 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
         click.echo(f"  {labels[key]}: {set_design_text(row)}  ->  {e:.5g} J/day = {e / gaitset_mod.J_PER_WH:.4g} "
                    f"Wh/day, battery {1000 * res.battery_mass_kg(battery_wh_per_kg, regen=a.regen):.4g} g; "
                    f"feasible in every condition: {'yes' if res.feasible else 'NO'} (binding {res.binding_condition})")
-        click.echo(res.format_table())
+        click.echo(res.format_table(regen=a.regen))
     top = 5 if given["top"] is None else given["top"]
     day = a.day_energy
     if b.day is None:

@@ -62,7 +62,8 @@ _LABELS = {"drive": "drive (motor + gearbox)", "answer": "answer", "#": "#", "fe
            "worst_ratio": "largest limit ratio", "binding_constraint": "binding limit",
            "binding_condition": "binding condition", "condition": "condition", "total": "all conditions",
            "motor": "motor", "weight": "weight [strides/day]", "stride_time": "stride time [s]", "source": "gait",
-           "mass": "body mass [kg]", "E_elec_day_J": "electrical energy on the day [J/day]", "flags": "flags",
+           "mass": "body mass [kg]", "E_elec_day_J": "electrical energy on the day [J/day]",
+           "E_elec_noregen_day_J": "electrical energy on the day, no regeneration [J/day]", "flags": "flags",
            "objective": "objective", "start_objective": "objective at the grid start", "improvement": "improvement"}
 
 
@@ -276,11 +277,12 @@ limit), a value at the first or last value of a grid axis (the optimum may lie b
 # ---------------------------------------------------------------------------------------------
 # a gait-set cube
 
-def _robustness_html(res: gaitset_mod.SetMetrics) -> str:
-    """One row per condition: its weight, energy per stride and on the day, constraint ratios, feasibility
-    (the binding condition's row marked)."""
-    cols = ["condition", "weight", "E_elec_J", "E_elec_day_J", *quantities.CONSTRAINTS, "feasible"]
-    return _table_html(res.table(), cols, marked=lambda r: r["condition"] == res.binding_condition)
+def _robustness_html(res: gaitset_mod.SetMetrics, regen: bool = True) -> str:
+    """One row per condition: its weight, energy per stride and on the day (without regeneration where
+    ``regen`` is off), constraint ratios, feasibility (the binding condition's row marked)."""
+    e = "E_elec_J" if regen else "E_elec_noregen_J"
+    cols = ["condition", "weight", e, e.replace("_J", "_day_J"), *quantities.CONSTRAINTS, "feasible"]
+    return _table_html(res.table(regen=regen), cols, marked=lambda r: r["condition"] == res.binding_condition)
 
 
 def _set_report(path, out: Path, condition: str | None, top: int) -> ReportFiles:
@@ -311,7 +313,7 @@ def _set_report(path, out: Path, condition: str | None, top: int) -> ReportFiles
             "Wh/kg cells); "
             f"feasible in every condition: <b>{'yes' if res.feasible else 'no'}</b>; binding "
             f"{html.escape(res.binding_condition)} ({html.escape(res.binding_constraint)}). Rechecked in float64.</p>"
-            + _robustness_html(res))
+            + _robustness_html(res, a.regen))
     if b.day is not None and b.only is not None:
         only = a.results["only"]
         d = a.day_J(only) - a.day_J(a.results["day"])

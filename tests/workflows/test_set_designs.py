@@ -156,6 +156,9 @@ def test_a_set_cube_without_regeneration_states_that_energy_everywhere(tmp_path,
     r = run_cli("best", cube)
     assert r.exit_code == 0, r.output
     assert f"{day.E_elec_noregen_weighted_J:.5g} J/day" in r.output
+    assert "E nreg J" in r.output and "E_elec J" not in r.output  # each condition's table: the same energy
+    for name, m in day.conditions.items():
+        assert f"{m['E_elec_noregen_J']:9.4g}" in r.output
     if only.feasible:
         d = only.E_elec_noregen_weighted_J - day.E_elec_noregen_weighted_J
         assert f"only costs {d:+.4g} J/day" in r.output
@@ -163,6 +166,7 @@ def test_a_set_cube_without_regeneration_states_that_energy_everywhere(tmp_path,
     assert r.exit_code == 0, r.output
     page = (tmp_path / "rep" / "index.html").read_text()
     assert f"{day.E_elec_noregen_weighted_J:.5g} J/day = " in page and "Wh/day without regeneration" in page
+    assert "electrical energy on the day, no regeneration" in page
 
 
 def test_where_nothing_is_feasible_all_day_each_motors_least_overloaded_designs(day, tmp_path, run_cli):
