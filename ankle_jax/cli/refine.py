@@ -173,22 +173,27 @@ def _refine_set(path, kw, json_path) -> None:
                "exact pattern search; rechecked in float64)")
     if not rows:
         click.echo("  no stored design is feasible in every condition: nothing to refine")
+    regen = all(r.energy == "E_elec_weighted_J" for r in rows)
+    if rows and not regen:
+        click.echo("  (the day's energy without regeneration, as the cube was swept)")
     for r in rows:
         start, design = set_design_text({'motor': r.motor, **r.start}), set_design_text({'motor': r.motor, **r.design})
-        click.echo(f"  {r.motor}: {start} ({r.start_result.E_elec_weighted_J:.6g}"
-                   f" J/day) -> {design}: {r.result.E_elec_weighted_J:.6g} J/day "
-                   f"({r.result.E_elec_weighted_Wh:.4g} Wh, {100 * r.improvement:.2f} % better), feasible in every "
+        e = r.day_J(r.result)
+        click.echo(f"  {r.motor}: {start} ({r.day_J(r.start_result):.6g}"
+                   f" J/day) -> {design}: {e:.6g} J/day "
+                   f"({e / gaitset_mod.J_PER_WH:.4g} Wh, {100 * r.improvement:.2f} % better), feasible in every "
                    f"condition: {'yes' if r.result.feasible else 'NO'}, binding {r.result.binding_condition}")
     if rows:
-        best = min(rows, key=lambda r: r.result.E_elec_weighted_J if r.result.feasible else np.inf)
+        best = min(rows, key=lambda r: r.day_J(r.result) if r.result.feasible else np.inf)
         click.echo("  the best refined design in every condition:")
-        click.echo(best.result.format_table())
+        click.echo(best.result.format_table(regen=regen))
     if json_path:
         write_json(json_path, {"set_cube": str(path), "refined": [
             {"motor": r.motor, "start": {k: jsonable(v) for k, v in r.start.items()},
              "design": {k: jsonable(v) for k, v in r.design.items()}, "evaluations": r.evaluations,
-             "start_E_elec_weighted_J": r.start_result.E_elec_weighted_J,
-             **workflows.set_json(r.result, gs, regen=True,
+             "start_E_elec_weighted_J": r.start_result.E_elec_weighted_J, "objective": r.energy,
+             "start_objective_J": r.day_J(r.start_result),
+             **workflows.set_json(r.result, gs, regen=regen,
                                   battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG)}
             for r in rows]})
     _stored_or_not(path, kw, not_stored)

@@ -209,12 +209,13 @@ def _set_refined(rows) -> tuple[dict, dict]:
     design = [{**model.ABSENT, **r.start, **r.design} for r in ok]
     arrays = {"motor": np.asarray([r.motor for r in ok], dtype=np.str_),
               **{a: np.asarray([d[a] for d in design], np.float64) for a in ("n", "k_s", "k_p", "theta_eq_deg")},
-              "objective": np.asarray([r.result.E_elec_weighted_J for r in ok], np.float64),
-              "start_objective": np.asarray([r.start_result.E_elec_weighted_J for r in ok], np.float64),
+              "objective": np.asarray([r.day_J(r.result) for r in ok], np.float64),
+              "start_objective": np.asarray([r.day_J(r.start_result) for r in ok], np.float64),
               "improvement": np.asarray([r.improvement for r in ok], np.float64),
               "binding_condition": np.asarray([r.result.binding_condition for r in ok], dtype=np.str_),
               "evaluations": np.asarray([r.evaluations for r in ok], np.int64)}
-    return arrays, {"objective": "E_elec_weighted_J", "units": "J/day", "starts": len(rows), "reported": len(ok)}
+    return arrays, {"objective": rows[0].energy if rows else "E_elec_weighted_J", "units": "J/day", "starts": len(rows),
+                    "reported": len(ok)}
 
 
 def _drive_refined(rows, objective: str) -> tuple[dict, dict]:

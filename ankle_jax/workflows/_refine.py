@@ -31,8 +31,8 @@ from ankle_jax.space import SPRING_AXES
 from ankle_jax.store import cube
 from ankle_jax.engine import refinement as rf
 from ankle_jax.engine.drive_sweep import evaluate_row
-from ankle_jax.workflows._best import (check_by, drive_best, drive_context, gearbox_key, set_row, set_row_design,
-                                      stored_cells)
+from ankle_jax.workflows._best import (check_by, drive_best, drive_context, energy_names, gearbox_key, set_row,
+                                      set_row_design, stored_cells)
 
 
 class NotStoredError(InputError):
@@ -228,16 +228,22 @@ class SetRefined:
     start_result: object  # gaitset.SetMetrics, float64, every condition
     result: object
     evaluations: int
+    energy: str = "E_elec_weighted_J"  # the day's energy refined: the cube's (``energy_names``)
+
+    def day_J(self, result) -> float:
+        """``result``'s day energy in the one refined (J/day)."""
+        return getattr(result, self.energy)
 
     @property
     def improvement(self) -> float:
-        a, b = self.start_result.E_elec_weighted_J, self.result.E_elec_weighted_J
+        a, b = self.day_J(self.start_result), self.day_J(self.result)
         return (a - b) / abs(a) if a else 0.0
 
 
 def _starts(ds, top: int) -> list[dict]:
-    """The best ``top`` stored cells feasible in every condition (by the day's energy), per motor."""
-    e = np.where(ds["feasible_all"].values, ds["E_elec_weighted_J"].values, np.inf)
+    """The best ``top`` stored cells feasible in every condition (by the day's energy the cube counts,
+    ``energy_names``), per motor."""
+    e = np.where(ds["feasible_all"].values, ds[energy_names(ds)[0]].values, np.inf)
     out = []
     for m in range(e.shape[0]):
         flat = np.argsort(e[m].reshape(-1), kind="stable")[:top]
@@ -255,7 +261,8 @@ def refine_set(ds, gait_set: GaitSet, *, top: int = 4, bounds=None, options=None
 
     The starts are each motor's best ``top`` stored cells feasible in every condition.
     ``refinement.refine`` over the set: the optax augmented Lagrangian on the smoothed problem (the
-    day's Σ_c w_c·E_elec,c, J per day; the constraints of eqs. (8)–(11) in every condition), the
+    day's Σ_c w_c·E_elec,c, J per day, without regeneration where the cube was swept without it,
+    ``energy_names``; the constraints of eqs. (8)–(11) in every condition), the
     exact float64 choice among its candidates (the start included, so never worse), then up to
     ``iterations`` steps of the exact pattern search from the chosen design. Within ``bounds``
     (default ``refinement.Bounds()``) over the topology's free parameters; every result is
@@ -270,12 +277,13 @@ def refine_set(ds, gait_set: GaitSet, *, top: int = 4, bounds=None, options=None
     rows = _starts(ds, top)
     if not rows:
         return []
+    day, one = energy_names(ds)
     names = [r["motor"] for r in rows]
     starts = model.Design.make(np.array([r["n"] for r in rows]),
                                **{k: np.array([r.get(k, dflt) for r in rows])
                                   for k, dflt in (("k_s", np.inf), ("k_p", 0.0), ("theta_eq_deg", 0.0))})
     res = rf.refine(starts, catalog.subset(names).motors, gait_set,
-                    refine_options or rf.RefineOptions(), free=topology, objective="E_elec_J",
+                    refine_options or rf.RefineOptions(), free=topology, objective=one,
                     bounds=bounds, model_options=options, search=iterations)
     out = []
     for i, row in enumerate(rows):
@@ -287,7 +295,7 @@ def refine_set(ds, gait_set: GaitSet, *, top: int = 4, bounds=None, options=None
         out.append(SetRefined(row["motor"], {k: row[k] for k in ("n", "k_s", "k_p", "theta_eq_deg") if k in row},
                               axes, evaluate_set(start, motor, gait_set, options),
                               evaluate_set(final, motor, gait_set, options),
-                              0 if res.evaluations is None else int(res.evaluations[i])))
+                              0 if res.evaluations is None else int(res.evaluations[i]), day))
     return out
 
 

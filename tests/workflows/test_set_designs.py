@@ -169,6 +169,31 @@ def test_a_set_cube_without_regeneration_states_that_energy_everywhere(tmp_path,
     assert "electrical energy on the day, no regeneration" in page
 
 
+def test_a_set_cube_without_regeneration_is_refined_for_that_energy(tmp_path, run_cli):
+    """refine starts from the cells best without regeneration, lowers that energy (never raising it)
+    and stores it as the refined designs' objective."""
+    from ankle_jax.store import cube as cube_mod
+
+    cube = _swept(tmp_path, run_cli, "regen = false\n")
+    rows = aj.refine_cube(cube, top=1, iterations=10, options=aj.RefineOptions(rounds=2, steps=5))
+    assert rows and all(r.energy == "E_elec_noregen_weighted_J" for r in rows)
+    ds = aj.open_dataset(cube)
+    e = np.where(ds["feasible_all"].values, ds["E_elec_noregen_weighted_J"].values, np.inf)
+    for m, r in zip(ds["motor"].values.astype(str), rows):  # each motor's start: its stored best
+        assert r.motor == m
+        assert r.start_result.E_elec_noregen_weighted_J == pytest.approx(float(np.min(e[list(ds["motor"].values).index(m)])),
+                                                                        rel=1e-5)
+        assert r.result.E_elec_noregen_weighted_J <= r.start_result.E_elec_noregen_weighted_J * (1 + 1e-12)
+        a, b = r.start_result.E_elec_noregen_weighted_J, r.result.E_elec_noregen_weighted_J
+        assert r.improvement == pytest.approx((a - b) / a, rel=1e-12)
+    arrays, attrs = cube_mod.read_group(cube, "refined")
+    assert attrs["objective"] == "E_elec_noregen_weighted_J"
+    assert sorted(arrays["objective"].tolist()) == sorted(r.result.E_elec_noregen_weighted_J for r in rows
+                                                          if r.result.feasible)
+    out = run_cli("refine", cube, "--top", "1", "--rounds", "2", "--steps", "5", "--no-store")
+    assert out.exit_code == 0 and "without regeneration" in out.output and "E nreg J" in out.output, out.output
+
+
 def test_where_nothing_is_feasible_all_day_each_motors_least_overloaded_designs(day, tmp_path, run_cli):
     """A 2 V supply: no design is feasible. Each motor's rows are its least overloaded distinct
     designs, ranked by the float64 largest constraint ratio over every condition, the first the
