@@ -42,8 +42,9 @@ def _rows(table) -> list[dict]:
 @click.option("--objectives", default=None,
               help="2 to 4 comma-separated objectives, each optionally NAME:min or NAME:max "
                    f"({', '.join(quantities.OBJECTIVES)}). Default: {','.join(workflows.DEFAULT_OBJECTIVES)} on a "
-                   f"plain cube, {','.join(workflows.SET_DEFAULT_OBJECTIVES)} on a gait-set cube, the energy "
-                   "against the actuator mass on a drive file.")
+                   f"plain cube, {','.join(workflows.SET_DEFAULT_OBJECTIVES)} on a gait-set cube (the energy "
+                   "without regeneration on a cube swept without it), the energy against the actuator mass on a "
+                   "drive file.")
 @click.option("--duplicates", type=click.Choice(pareto.DUPLICATES), default="first", show_default=True,
               help="Designs with identical objective values: keep the lowest flat index, or all.")
 @click.option("--limit", type=click.IntRange(min=0), default=40, show_default=True, help="Rows printed (all are stored).")

@@ -83,7 +83,8 @@ def feasibility_cmd(cube_path, x, y, objective, fix, output):
 @click.option("--objectives", default=None,
               help="2 to 4 objectives (NAME or NAME:min/max); uses the stored 'pareto' group when it matches "
                    f"[default: {','.join(workflows.DEFAULT_OBJECTIVES)}; a gait-set cube "
-                   f"{','.join(workflows.SET_DEFAULT_OBJECTIVES)}; a drive file energy against actuator mass, "
+                   f"{','.join(workflows.SET_DEFAULT_OBJECTIVES)}; the energy without regeneration on a cube "
+                   "swept without it; a drive file energy against actuator mass, "
                    "the day's over a gait set].")
 @output_option
 @flags(CUBE_FLAGS)

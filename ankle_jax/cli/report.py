@@ -17,7 +17,8 @@ _WHAT = {"set": "gait set: best for the day, robustness, front, figures",
 @click.option("-o", "--output", "outdir", type=click.Path(), required=True, help="Directory for the figures and HTML.")
 @click.option("--objectives", default=None,
               help="Objectives of the Pareto front [default: " + ",".join(workflows.DEFAULT_OBJECTIVES)
-                   + "; for a drive file energy against actuator mass, the day's over a gait set].")
+                   + " (E_elec_noregen_J on a cube swept without regeneration); for a drive file energy against "
+                     "actuator mass, the day's over a gait set].")
 @click.option("--top", type=click.IntRange(min=1), default=None,
               help="Best designs listed per motor (for a drive file: the best drives listed) [default: 5].")
 @flags({"outdir": "-o", "objectives": "--objectives", "top": "--top"})

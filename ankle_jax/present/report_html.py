@@ -188,7 +188,7 @@ def report(cube_path: str | Path, outdir: str | Path, *, objectives: str | None 
 # a plain cube
 
 def _plain_report(cube_path, out: Path, *, objectives: str | None, top: int) -> ReportFiles:
-    rc = report_contents(cube_path, objectives=objectives or "E_elec_J,P_elec_peak_W", top=top)
+    rc = report_contents(cube_path, objectives=objectives, top=top)
     best, names, senses, table, sl = rc.best, rc.objectives, rc.senses, rc.front, rc.feasibility
     gait, catalog, options, topology, axes = rc.gait, rc.catalog, rc.options, rc.topology, rc.axes
     objective, background = best.objective, rc.background
@@ -341,9 +341,9 @@ def _set_report(path, out: Path, condition: str | None, top: int) -> ReportFiles
                         + ", rechecked in float64 there; a design within one grid step on every axis of a better one "
                         "is not listed (as <code>ankle-jax best</code>).</p>" + tables)
     ds = a.dataset
-    front = workflows.set_pareto_front(ds) if ds["feasible_all"].values.any() else []
+    names = workflows.default_objectives(path).split(",")
+    front = workflows.set_pareto_front(ds, names) if ds["feasible_all"].values.any() else []
     if front:
-        names = list(workflows.SET_DEFAULT_OBJECTIVES)
         cols = [c for c in ("motor", *model.free_axes(topology)) if c in front[0]] + names + ["binding_condition"]
         sections.append("<h2>Pareto front (feasible in every condition)</h2>"
                         + _table_html(front[:40], cols, "front"))

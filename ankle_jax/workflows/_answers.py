@@ -35,8 +35,8 @@ from ankle_jax.physics import model
 from ankle_jax.store import cube as cube_mod
 from ankle_jax.store import dataset
 from ankle_jax.workflows._best import DRIVE_BY, best_designs, drive_best, refined_rows, set_answers
-from ankle_jax.workflows._pareto import (DEFAULT_OBJECTIVES, SET_DEFAULT_OBJECTIVES, ParetoFront, drive_pareto,
-                                        pareto_front, set_objective, set_pareto_front, stored_front)
+from ankle_jax.workflows._pareto import (ParetoFront, default_objectives, drive_pareto, pareto_front, set_objective,
+                                        set_pareto_front, stored_front)
 from ankle_jax.workflows._refine import NotStoredError, check_storable, refine_cube, refine_drives, refine_set
 
 #: What each kind is called in a refusal (None: not a file of a sweep; its reader says what is wrong).
@@ -89,11 +89,11 @@ def best(path, *, top: int | None = None, condition: str | None = None, by: str 
 def pareto(path, objectives=None, *, duplicates: str = "first", store: bool = True) -> ParetoFront:
     """The exact Pareto front of any file, stored as its ``pareto`` group unless ``store=False``.
 
-    A plain cube: every feasible cell, streamed (``pareto_front``; default ``DEFAULT_OBJECTIVES``).
-    A set cube: the designs feasible in every condition, on the day's aggregates or a metric's
-    worst condition (``set_objective``; default ``SET_DEFAULT_OBJECTIVES``). A drive file: its
-    feasible stored cells, the (drive, stage ratio) optima or every point of their fronts
-    (``drive_pareto``; default the energy against the actuator mass, the day's over a set).
+    A plain cube: every feasible cell, streamed (``pareto_front``). A set cube: the designs
+    feasible in every condition, on the day's aggregates or a metric's worst condition
+    (``set_objective``). A drive file: its feasible stored cells, the (drive, stage ratio) optima
+    or every point of their fronts (``drive_pareto``). The default objectives on every kind:
+    ``default_objectives`` (the energy the file counts, with or without regeneration).
     ``objectives``: 2 to 4 names ("NAME:min|max" where the kind allows a sense), a list or one
     comma-separated string. ``duplicates``: designs with identical objective values, the lowest flat
     index or all. An empty front is a one-line error, and nothing is stored.
@@ -102,13 +102,13 @@ def pareto(path, objectives=None, *, duplicates: str = "first", store: bool = Tr
         raise InputError("duplicates", f"must be 'first' or 'all', got {duplicates!r}")
     k = kind_of(path)
     if k in ("plain", None):
-        return pareto_front(path, DEFAULT_OBJECTIVES if objectives is None else objectives, duplicates=duplicates,
+        return pareto_front(path, default_objectives(path) if objectives is None else objectives, duplicates=duplicates,
                             store=store)
     if isinstance(objectives, (list, tuple)):
         objectives = ",".join(objectives)
     if k == "set":
         ds = dataset.open_dataset(path)
-        names = tuple(o.strip() for o in (objectives or ",".join(SET_DEFAULT_OBJECTIVES)).split(",") if o.strip())
+        names = tuple(o.strip() for o in (objectives or default_objectives(path)).split(",") if o.strip())
         rows = set_pareto_front(ds, names, duplicates=duplicates)
         senses = tuple(set_objective(ds, n)[1] for n in names)
         cells = int(ds["feasible_all"].size)
@@ -131,7 +131,7 @@ def front_values(path, objectives=None) -> tuple[tuple[str, ...], tuple[str, ...
     cube's stored front where it holds these objectives and senses)."""
     table = None
     if kind_of(path) in ("plain", None):
-        names, senses = pareto_mod.parse_objectives(objectives or ",".join(DEFAULT_OBJECTIVES))
+        names, senses = pareto_mod.parse_objectives(objectives or default_objectives(path))
         table = stored_front(path, names, senses)
     if table is None:
         f = pareto(path, objectives, store=False)

@@ -311,10 +311,11 @@ def _plain(path, objectives, include, max_points) -> ExplorationTable:
     from ankle_jax.engine import pareto
     from ankle_jax.store import cube as cube_mod
     from ankle_jax.workflows._best import LeastOverloaded, best_designs
+    from ankle_jax.workflows._pareto import default_objectives
 
     with cube_mod.open(path) as c:
         metrics = tuple(m for m in c.metric_names if m != "feasible")
-        front = _check_front(objectives or "E_elec_J,P_elec_peak_W", metrics, path)
+        front = _check_front(objectives or default_objectives(path), metrics, path)
         cells = int(np.prod(c.shape))
         include = _check_include(include, cells)
         names = c.metric_names
@@ -455,13 +456,13 @@ def _motor_flags(meta) -> list[str]:
 def _set(path, objectives, include, max_points) -> ExplorationTable:
     """A gait-set cube: per-condition metrics and the day's aggregates."""
     from ankle_jax.store import dataset as store
-    from ankle_jax.workflows._pareto import SET_DEFAULT_OBJECTIVES, set_objective
+    from ankle_jax.workflows._pareto import default_objectives, set_objective
     from ankle_jax.workflows._best import best_for_set, set_recommendation, stored_worst
 
     ds = store.open_dataset(path)
     metrics = ("E_elec_weighted_J", "E_elec_noregen_weighted_J",
                *(f"{m}_worst" for m in quantities.OBJECTIVE_METRICS))
-    front = _check_front(objectives or ",".join(SET_DEFAULT_OBJECTIVES), metrics, path)
+    front = _check_front(objectives or default_objectives(path), metrics, path)
     shape = ds["E_elec_weighted_J"].shape
     cells = int(np.prod(shape))
     include = _check_include(include, cells)

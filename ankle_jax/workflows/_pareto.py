@@ -212,9 +212,22 @@ def parse_drive_objectives(spec: str, ds) -> tuple[tuple[str, ...], tuple[str, .
 
 
 def default_objectives(path) -> str:
-    """A drive file's usual front: energy against actuator mass (the day's, over a gait set)."""
-    return ("E_elec_weighted_J,actuator_mass_day_kg" if "weights" in dataset.meta(path)
-            else ",".join(DEFAULT_DRIVE_OBJECTIVES))
+    """The front a file of any kind shows when none is asked for. A plain cube: the energy it counts
+    (without regeneration where it was swept without it) against the peak electrical power; a
+    gait-set cube: the day's energy it counts against the worst condition's peak power; a drive
+    file: the energy against the actuator's mass (the day's, over a gait set)."""
+    k = dataset.kind(path)
+    if k in ("drive", "drive-1"):
+        return ("E_elec_weighted_J,actuator_mass_day_kg" if "weights" in dataset.meta(path)
+                else ",".join(DEFAULT_DRIVE_OBJECTIVES))
+    if k == "set":
+        regen = dataset.meta(path).get("regen", True)
+        return ",".join(SET_DEFAULT_OBJECTIVES if regen else ("E_elec_noregen_weighted_J", *SET_DEFAULT_OBJECTIVES[1:]))
+    if k == "plain":
+        with cube_mod.open(path) as c:
+            if not c.regen:
+                return ",".join(("E_elec_noregen_J", *DEFAULT_OBJECTIVES[1:]))
+    return ",".join(DEFAULT_OBJECTIVES)
 
 
 def drive_pareto(path, objectives: str | None = None, *, duplicates: str = "first") -> dict:

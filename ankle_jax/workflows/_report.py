@@ -68,9 +68,10 @@ def _background(c, names) -> np.ndarray:
     return sample
 
 
-def report_contents(path, *, objectives="E_elec_J,P_elec_peak_W", top: int = 5) -> ReportContents:
-    """Best designs, Pareto front and background, feasibility slice and model inputs of a cube."""
-    names, senses = pareto.parse_objectives(objectives)
+def report_contents(path, *, objectives: str | None = None, top: int = 5) -> ReportContents:
+    """Best designs, Pareto front and background, feasibility slice and model inputs of a cube
+    (``objectives``: the front's, default ``default_objectives``)."""
+    names, senses = pareto.parse_objectives(objectives or default_objectives(path))
     with cube_mod.open(path) as c:
         check_objectives_in_cube(c, names)
         best = best_designs(path, top)
@@ -195,7 +196,7 @@ def drive_report_contents(path, *, objectives: str | None = None, top: int = 5) 
     drives ``drive_best`` lists."""
     if not (isinstance(top, int) and top >= 1):
         raise InputError("top", f"must be an integer >= 1, got {top!r}")
-    spec = objectives or (default_objectives(path) if store.kind(path) in ("drive", "drive-1") else "")
+    spec = objectives or default_objectives(path)
     # one read of the cells, with the variables the objectives name (checked as drive_pareto checks them)
     ds, meta = stored_cells(path, extra=[x.strip().partition(":")[0] for x in spec.split(",")])
     names, senses = parse_drive_objectives(spec, ds)

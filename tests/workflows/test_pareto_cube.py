@@ -56,3 +56,24 @@ def test_no_feasible_design_writes_nothing(infeasible_cube, tmp_path):
     assert cube_mod.read_group(infeasible_cube, "pareto") is None
     with pytest.raises(aj.InputError, match="no such file"):
         aj.pareto(tmp_path / "missing.h5")
+
+
+def test_the_default_front_counts_the_energy_the_cube_counts(tmp_path, run_cli):
+    """A cube swept without regeneration (plain, or over a set) fronts the energy without it by
+    default, as its best and ranking count it; a cube with regeneration the energy with it."""
+    grid = ('topology = "pea"\nmotors = ["RE40", "RE50"]\n{regen}[axes]\n'
+            'n = {{logspace = [60, 600, 6]}}\nk_p = [0, 300, 600]\ntheta_eq_deg = [-4, 0]\n')
+    for regen in (True, False):
+        spec = tmp_path / f"g{regen}.toml"
+        spec.write_text(grid.format(regen="" if regen else "regen = false\n"))
+        plain, day = tmp_path / f"p{regen}.h5", tmp_path / f"s{regen}.h5"
+        assert run_cli("sweep", spec, "-o", plain, "--quiet").exit_code == 0
+        assert run_cli("sweep", spec, "--gait-set", "day", "-o", day, "--quiet", "--mass", "60").exit_code == 0
+        e = "E_elec_J" if regen else "E_elec_noregen_J"
+        assert workflows.default_objectives(plain) == f"{e},P_elec_peak_W"
+        assert aj.pareto(plain, store=False).objectives == (e, "P_elec_peak_W")
+        assert workflows.front_values(plain)[0] == (e, "P_elec_peak_W")
+        e_day = "E_elec_weighted_J" if regen else "E_elec_noregen_weighted_J"
+        assert workflows.default_objectives(day) == f"{e_day},P_elec_peak_W_worst"
+        if aj.open_dataset(day)["feasible_all"].values.any():
+            assert aj.pareto(day, store=False).objectives == (e_day, "P_elec_peak_W_worst")
