@@ -223,7 +223,7 @@ def _best_drives(paths, given, json_path) -> None:
                 click.echo(f"  {_ANSWER_NAMES[k]}{cap if k == 'lightest_under' else ''}: {drive_design_text(r)}  "
                            f"{drive_metrics_text(r)}")
         if res.condition is not None:
-            _echo_alone(res.condition, cap)
+            _echo_alone(res.condition, res.answers, cap)
         _echo_refined(res.refined, lambda r: f"{drive_design_text(r)}  objective {r['objective']:.6g}")
         if res.closest:
             click.echo(f"  none feasible; the least overloaded (largest limit ratio, of {res.closest_note}):")
@@ -251,7 +251,7 @@ def _echo_refined(rows, text) -> None:
                    f"{100 * r['improvement']:.2f} %)")
 
 
-def _echo_alone(c, cap: str) -> None:
+def _echo_alone(c, answers: dict, cap: str) -> None:
     """The drive best for one condition of a day's file alone, and what it costs on the day."""
     name, r = c["condition"], c["best"]
     if r is None:
@@ -267,11 +267,13 @@ def _echo_alone(c, cap: str) -> None:
                    f"(binding {r['binding_condition']}, {r['binding_constraint']})")
     said: dict = {}  # one line per design, naming every answer it is
     for key, d in c.get("against", {}).items():
-        said.setdefault(tuple(d.values()), []).append(_ANSWER_NAMES[key] + (cap if key == "lightest_under" else ""))
+        names, _ = said.setdefault(workflows.drive_design(answers[key]), ([], d))
+        names.append(_ANSWER_NAMES[key] + (cap if key == "lightest_under" else ""))
     if said:
         click.echo(f"  the day's answers against the best for {name} alone, over the day:")
-    for (wh, act, system), names in said.items():
-        click.echo(f"    {', '.join(names)}: {wh:+.3g} Wh/day, actuator {act:+.3g} kg, system {system:+.3g} kg")
+    for names, d in said.values():
+        click.echo(f"    {', '.join(names)}: {d['Wh_per_day']:+.3g} Wh/day, actuator {d['actuator_mass_kg']:+.3g} kg, "
+                   f"system {d['system_mass_kg']:+.3g} kg")
 
 
 COMMANDS = (best_cmd,)

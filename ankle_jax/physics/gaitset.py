@@ -324,18 +324,23 @@ class SetMetrics:
         e = self.E_elec_weighted_J if regen else self.E_elec_noregen_weighted_J
         return float(battery_mass_kg(e, specific_energy_Wh_per_kg))
 
+    @staticmethod
+    def energy_columns(regen: bool = True) -> tuple[str, str]:
+        """The keys of ``table``'s energy per stride and on the day: with regeneration, or without."""
+        return ("E_elec_J", "E_elec_day_J") if regen else ("E_elec_noregen_J", "E_elec_noregen_day_J")
+
     def table(self, *, regen: bool = True) -> list[dict]:
         """The robustness table: one row per condition (weight, energy per stride and per day, each
         ratio, the worst ratio and its constraint, feasible). ``regen=False``: the energy without
         regeneration (``E_elec_noregen_J``, ``E_elec_noregen_day_J``) in place of ``E_elec_J`` and
         ``E_elec_day_J``, as a battery that takes no charge back counts it."""
-        e = "E_elec_J" if regen else "E_elec_noregen_J"
+        e, e_day = self.energy_columns(regen)
         rows = []
         for name, w in zip(self.names, self.weights):
             m = self.conditions[name]
             ratios = {k: m[k] for k in self.constraints}
             worst = max(ratios, key=lambda k: (math.inf if math.isnan(ratios[k]) else ratios[k]))
-            rows.append({"condition": name, "weight": w, e: m[e], e.replace("_J", "_day_J"): w * m[e],
+            rows.append({"condition": name, "weight": w, e: m[e], e_day: w * m[e],
                          **ratios, "worst_ratio": ratios[worst], "worst_constraint": worst, "feasible": m["feasible"]})
         return rows
 
@@ -344,13 +349,13 @@ class SetMetrics:
         short = {"speed_ratio": "speed", "rms_torque_ratio": "rms_T", "peak_current_ratio": "I_peak",
                  "voltage_ratio": "U", "winding_temperature_ratio": "heat", "gearbox_torque_ratio": "gb_T",
                  "gearbox_peak_torque_ratio": "gb_Tpk"}
-        e = "E_elec_J" if regen else "E_elec_noregen_J"
+        e, e_day = self.energy_columns(regen)
         head = (f"  {'condition':18s} {'strides/d':>9s} {'E_elec J' if regen else 'E nreg J':>9s} {'J/day':>9s} "
                 + " ".join(f"{short[k]:>7s}" for k in self.constraints) + "  feasible")
         lines = [head]
         for r in self.table(regen=regen):
             mark = "  <- binding" if r["condition"] == self.binding_condition else ""
-            lines.append(f"  {r['condition']:18s} {r['weight']:9.4g} {r[e]:9.4g} {r[e.replace('_J', '_day_J')]:9.4g} "
+            lines.append(f"  {r['condition']:18s} {r['weight']:9.4g} {r[e]:9.4g} {r[e_day]:9.4g} "
                          + " ".join(f"{r[k]:7.3f}" for k in self.constraints)
                          + f"  {'yes' if r['feasible'] else 'NO':>8s}{mark}")
         return "\n".join(lines)

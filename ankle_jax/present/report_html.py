@@ -280,8 +280,7 @@ limit), a value at the first or last value of a grid axis (the optimum may lie b
 def _robustness_html(res: gaitset_mod.SetMetrics, regen: bool = True) -> str:
     """One row per condition: its weight, energy per stride and on the day (without regeneration where
     ``regen`` is off), constraint ratios, feasibility (the binding condition's row marked)."""
-    e = "E_elec_J" if regen else "E_elec_noregen_J"
-    cols = ["condition", "weight", e, e.replace("_J", "_day_J"), *quantities.CONSTRAINTS, "feasible"]
+    cols = ["condition", "weight", *res.energy_columns(regen), *quantities.CONSTRAINTS, "feasible"]
     return _table_html(res.table(regen=regen), cols, marked=lambda r: r["condition"] == res.binding_condition)
 
 

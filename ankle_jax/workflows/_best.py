@@ -632,13 +632,14 @@ class SetAnswers(Answer):
 
     @property
     def day_energy(self) -> str:
-        """The day's energy the cube ranks by (``energy_names``): ``designs`` are ordered by it."""
-        return energy_names(self.dataset)[0]
+        """The day's energy the cube ranks by (``energy_names``, as ``best`` chose it): ``designs`` are
+        ordered by it."""
+        return self.best.energy
 
     def day_J(self, result) -> float:
         """A row's float64 recheck (``gaitset.SetMetrics``) in the day's energy the cube counts: with
         regeneration, or without where its sweep's objective is the energy without it."""
-        return result.E_elec_weighted_J if self.day_energy == "E_elec_weighted_J" else result.E_elec_noregen_weighted_J
+        return getattr(result, self.day_energy)
 
     @property
     def recommendation(self) -> str:
@@ -806,8 +807,7 @@ class DriveBest(Answer):
             r = self.answers.get(key)
             if r is None:
                 continue
-            same = next((who for who, x in said if all(r[k] == x[k] for k in
-                                                       ("drive", "stage_ratio", "k_s", "k_p", "theta_eq_deg"))), None)
+            same = next((who for who, x in said if drive_design(r) == drive_design(x)), None)
             text += f" {name}: the {same}." if same else f" {name}: {drive_text(r)}, {_amounts(r, day)}."
             said.append((f"{name[0].lower()}{name[1:].split(' (')[0]}", r))
         text += _kg_price(low, self.answers.get("lightest"), day)
@@ -815,6 +815,12 @@ class DriveBest(Answer):
 
     def as_dict(self) -> dict:
         return {**dataclasses.asdict(self), "recommendation": self.recommendation}
+
+
+def drive_design(r: dict) -> tuple:
+    """What makes a drive row one design: its drive, stage ratio and springs (answers that share it
+    are one design, said once)."""
+    return tuple(r[k] for k in ("drive", "stage_ratio", *SPRING_AXES))
 
 
 def _kg_price(low: dict, light: dict | None, day: bool) -> str:
