@@ -10,12 +10,12 @@ from ankle_jax.physics import model
 _batch = jax.jit(jax.vmap(model.evaluate_drive, in_axes=(0, None, None, None, None)), static_argnums=4)
 
 
-def day(cat, pairs, stage, configs, gait_set, opts):
+def day(cat, pairs, stage, configs, gait_set, opts, stage_efficiency=1.0):
     """Per (drive, stage): (d, s, feasible in every condition, Σ w·E, the day's actuator mass) of every
     configuration, by evaluate_drive in float64."""
     with aj.float64():
         for d, (mk, gk) in enumerate(pairs):
-            m, g = cat.drive(mk, gk)
+            m, g = cat.drive(mk, gk, stage_efficiency=stage_efficiency)
             for s, st in enumerate(stage):
                 des = model.Design.make(np.full(len(configs["k_s"]), float(g.gearbox_ratio) * st), **configs)
                 runs = [_batch(des, m, g, c.gait, opts) for c in gait_set.conditions]

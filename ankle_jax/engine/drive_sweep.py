@@ -10,7 +10,9 @@ T_l, the gearbox kinematics θ̇_g, θ̈_g, θ⃛_g (eq. 6/14) and the sign of t
 depend on the drive, and eq. (7) is linear in four signals with per-drive coefficients:
 k_t·I = c·s, s = (θ̈_g, θ̇_g, T_l⁺, T_l⁻), c = (n·J, n·ν, 1/(η·n), η/n), where T_l⁺ is T_l where
 the gearbox drives (eq. 5's 1/η branch, ties included) and T_l⁻ elsewhere (with
-``gearbox_efficiency = "constant"`` the last coefficient is 1/(η·n) too). So every stride
+``gearbox_efficiency = "constant"`` the last coefficient is 1/(η·n) too). With the smooth switch
+(``switch_width`` w > 0, C = C̄ + ΔC·tanh(P/w)) the last two signals are T_l and tanh(P/w)·T_l with
+coefficients C̄/n and ΔC/n (P = T_l·θ̇_g does not depend on the drive either). So every stride
 integral is a quadratic form: E_elec = dt·(R/k_t²·cᵀGc + n·c·g), ⟨I²⟩ = cᵀGc/(N·k_t²), with the
 4×4 Gram matrix G = Σ s sᵀ and g = Σ θ̇_g·s per configuration: one small matrix product per
 (drive, stage ratio) against all configurations. The peak speed, the gearbox output torque
@@ -58,24 +60,42 @@ from ankle_jax.space import DRIVE_OBJECTIVES as OBJECTIVES
 _PAIRS = [(i, j) for i in range(4) for j in range(i, 4)]  # the 10 products of the quadratic form
 
 
-def _config_terms(compliance, k_p, theta, angle, torque, options):
-    """Per configuration: Gram terms, the samples of s and ṡ, and the per-configuration constants."""
+def _smooth(options) -> bool:
+    """The smooth efficiency switch of eq. (5) (``switch_width`` > 0), where it applies."""
+    return options.switch_width > 0 and not options.constant_efficiency
+
+
+def _config_terms(compliance, k_p, theta, angle, torque, options, stage_efficiency=1.0):
+    """Per configuration: Gram terms, the samples of s and ṡ, and the per-configuration constants.
+
+    With the smooth switch ``tp2`` and ``tpmax`` are the mean square and peak of the gearbox output
+    torque C_s·T_l (r_s = 1), C_s the final stage's factor of eq. (5) at ``stage_efficiency`` (one
+    for every drive of a sweep), and ``tm2``, ``tmmax`` zero."""
     load = springs.load_torque(torque, angle, k_p, theta, kind=options.parallel, smoothing=options.smoothing)
     kin = springs.gearbox_kinematics(load, angle, compliance)
     w1, w2, w3 = kin[0], kin[1], kin[2]
-    drv = motor_mod.driving(load[0] * w1)
-    if options.constant_efficiency:
-        drv = jnp.ones_like(drv)
-    tp, tm = jnp.where(drv, load[0], 0.0), jnp.where(drv, 0.0, load[0])
-    tp1, tm1 = jnp.where(drv, load[1], 0.0), jnp.where(drv, 0.0, load[1])
+    power = load[0] * w1
+    if _smooth(options):  # C·T_l = C̄·T_l + ΔC·tanh(P/w)·T_l, and likewise Ṫ_l (C held, as motor.drive)
+        tanh = jnp.tanh(power / options.switch_width)
+        tp, tm, tp1, tm1 = load[0], tanh * load[0], load[1], tanh * load[1]
+        out = motor_mod.gearbox_output_torque(load[0], power, 1.0, stage_efficiency,
+                                              switch_width=options.switch_width)
+        zero = jnp.zeros((), w1.dtype)
+        gb = dict(tp2=jnp.mean(out * out), tm2=zero, tpmax=jnp.max(jnp.abs(out)), tmmax=zero)
+    else:
+        drv = motor_mod.driving(power)
+        if options.constant_efficiency:
+            drv = jnp.ones_like(drv)
+        tp, tm = jnp.where(drv, load[0], 0.0), jnp.where(drv, 0.0, load[0])
+        tp1, tm1 = jnp.where(drv, load[1], 0.0), jnp.where(drv, 0.0, load[1])
+        gb = dict(tp2=jnp.mean(tp * tp), tm2=jnp.mean(tm * tm), tpmax=jnp.max(jnp.abs(tp)), tmmax=jnp.max(jnp.abs(tm)))
     s = jnp.stack([w2, w1, tp, tm])
     samples = jnp.stack([w2, w1, tp, tm, w3, tp1, tm1])
     reps = jnp.concatenate([jnp.argmax(jnp.abs(samples), axis=1), jnp.argmax(jnp.abs(load[0]))[None]])
     gram = jnp.stack([jnp.sum(s[i] * s[j]) for i, j in _PAIRS])
     return dict(
         gram=gram, g=jnp.sum(w1[None, :] * s, axis=1), w1sq=jnp.sum(w1 * w1),
-        wmax=jnp.max(jnp.abs(w1)), tp2=jnp.mean(tp * tp), tm2=jnp.mean(tm * tm),
-        tpmax=jnp.max(jnp.abs(tp)), tmmax=jnp.max(jnp.abs(tm)),
+        wmax=jnp.max(jnp.abs(w1)), **gb,
         spring_kg=springs.spring_mass(load[0], torque[0], compliance, k_p),
         pm_peak=jnp.max(jnp.abs(load[0] * w1)), em_abs=jnp.sum(jnp.abs(load[0] * w1)),
         samples=samples,
@@ -115,11 +135,14 @@ class DriveArrays:
         return DriveArrays(**{f.name: getattr(self, f.name)[idx] for f in dataclasses.fields(self)})
 
 
-def _coeffs(d, n, constant):
-    """c of k_t·I = c·s, (Dc, S, 4)."""
+def _coeffs(d, n, options):
+    """c of k_t·I = c·s, (Dc, S, 4); with the smooth switch (C̄/n, ΔC/n) on (T_l, tanh(P/w)·T_l)."""
     eta = d["eta"][:, None]
-    last = 1.0 / (eta * n) if constant else eta / n
-    return jnp.stack([n * d["J"][:, None], n * d["nu"][:, None], 1.0 / (eta * n), last], axis=-1)
+    if _smooth(options):
+        third, last = 0.5 * (1.0 / eta + eta) / n, 0.5 * (1.0 / eta - eta) / n
+    else:
+        third, last = 1.0 / (eta * n), 1.0 / (eta * n) if options.constant_efficiency else eta / n
+    return jnp.stack([n * d["J"][:, None], n * d["nu"][:, None], third, last], axis=-1)
 
 
 def _bounds_ok(c, n, d, reps, options, cand=False):
@@ -148,7 +171,7 @@ def _chunk_fn(terms, stage, conds, options, objective, energy_cap, K, *, dense=F
     samples, weight). Limits hold in every condition; the energy is Σ w_c·E_c (one condition: E
     itself) and the spring mass the largest over conditions.
     """
-    constant = options.constant_efficiency
+    constant, smooth = options.constant_efficiency, _smooth(options)
     C = terms["gram"].shape[1]
     Kp = max(K, min(Kp, C))
     per = [{k: v[c] for k, v in terms.items()} for c in range(len(conds))]
@@ -156,12 +179,12 @@ def _chunk_fn(terms, stage, conds, options, objective, energy_cap, K, *, dense=F
 
     def phase1(d):
         n = d["r_g"][:, None] * stage[None, :]  # (Dc, S)
-        c = _coeffs(d, n, constant)
+        c = _coeffs(d, n, options)
         prods = jnp.stack([c[..., i] * c[..., j] * (1.0 if i == j else 2.0) for i, j in _PAIRS], axis=-1)
         kt2 = (d["k_t"] * d["k_t"])[:, None, None]
         rs = stage[None, :, None]
-        a_plus = 1.0 / d["eta_s"][:, None, None]
-        a_minus = a_plus if constant else d["eta_s"][:, None, None]
+        a_plus = 1.0 if smooth else 1.0 / d["eta_s"][:, None, None]  # smooth: the terms hold C_s·T_l
+        a_minus = a_plus if constant or smooth else d["eta_s"][:, None, None]
         energy = spring = ok = None
         for (dt, nsamp, w), t, cfg in zip(conds, per, cfgs):
             quad = jnp.einsum("dsp,cp->dsc", prods, t["gram"])  # cᵀGc (Dc, S, C)
@@ -216,11 +239,10 @@ def _chunk_fn(terms, stage, conds, options, objective, energy_cap, K, *, dense=F
 def _peaks_fn(samples, stage, options):
     """jit: drives (Dc,) × stage (S) × candidates (Dc, S, K) -> peak-limit pass flags (Dc, S, K), in
     every condition (``samples``: (conditions, C, 7, N))."""
-    constant = options.constant_efficiency
 
     def check(d, idx):
         n = d["r_g"][:, None] * stage[None, :]
-        c = _coeffs(d, n, constant)  # (Dc, S, 4); k_t·İ has the same on (θ⃛_g, θ̈_g, Ṫ_l⁺, Ṫ_l⁻)
+        c = _coeffs(d, n, options)  # (Dc, S, 4); k_t·İ has the same on (θ⃛_g, θ̈_g, Ṫ_l⁺, Ṫ_l⁻)
         c1 = c
 
         def one(ik):
@@ -273,10 +295,11 @@ class DriveSweep:
 
 
 @in_float64
-def _terms(configs, gaits, options):
+def _terms(configs, gaits, options, stage_efficiency=1.0):
     """Every configuration's terms in every condition, (conditions, C, ...) each."""
     comp = np.where(np.isinf(configs["k_s"]), 0.0, 1.0 / configs["k_s"])
-    f = jax.jit(jax.vmap(functools.partial(_config_terms, options=options), in_axes=(0, 0, 0, None, None)))
+    f = jax.jit(jax.vmap(functools.partial(_config_terms, options=options, stage_efficiency=stage_efficiency),
+                         in_axes=(0, 0, 0, None, None)))
     per = [f(jnp.asarray(comp), jnp.asarray(configs["k_p"]), jnp.asarray(np.deg2rad(configs["theta_eq_deg"])),
              jnp.asarray(g.angle), jnp.asarray(g.torque)) for g in gaits]
     return {k: np.stack([np.asarray(p[k]) for p in per]) for k in per[0]}
@@ -399,7 +422,7 @@ def drive_plan(catalog: MgdbCatalog, pairs, stage_ratios, configs: dict, gait: G
     timing.update(main_s=0.0, deeper_s=0.0, deeper_cells=0)
     t0 = time.perf_counter()
     drives = DriveArrays.of(catalog, pairs, stage_efficiency, options.driver_current)
-    terms = {k: jnp.asarray(v, dtype) for k, v in _terms(configs, gaits, options).items()}
+    terms = {k: jnp.asarray(v, dtype) for k, v in _terms(configs, gaits, options, stage_efficiency).items()}
     samples = terms.pop("samples")
     conds = [(jnp.asarray(g.dt, dtype), float(g.samples), w) for g, w in zip(gaits, weights or (1.0,))]
     K = min(K, C)

@@ -147,9 +147,6 @@ class DriveSpec:
         if isinstance(chunk, bool) or not isinstance(chunk, int) or not chunk >= 1:
             raise InputError("chunk_drives", f"must be an integer >= 1, got {chunk!r}")
         options = parse_spec_model(doc.get("model", {}))
-        if options.switch_width > 0:  # the drive kernel splits T_l by the hard switch of eq. (5)
-            raise InputError("model.switch_width", "not supported by sweeps over catalog drives yet (their kernel "
-                                                   "uses the hard efficiency switch); evaluate a drive with it instead")
         gait = parse_spec_gait(doc.get("gait", {}), base, default_samples=DEFAULT_SAMPLES)
         return cls(src, filters[0], filters[1], float(eff), objective, float(cap), stage,
                    spring_configs(springs_["k_s"], springs_["k_p"], springs_["theta_eq_deg"]), gait, options,

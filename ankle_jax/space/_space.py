@@ -317,9 +317,6 @@ def _paper_front(grid: _spec.GridSpec, red) -> None:
     if n_cfg > MAX_CONFIGS:
         raise InputError("axes", f"{n_cfg:.3g} spring configurations, more than {MAX_CONFIGS:.0e} (bounded memory: "
                                  "each keeps its stride's samples); use fewer values")
-    if grid.options.switch_width > 0:  # the drive kernel splits T_l by the hard switch of eq. (5)
-        raise InputError("model.switch_width", "not supported by a kept front (the drive engine uses the hard "
-                                               "efficiency switch); evaluate a design with it instead")
 
 
 def _set_path(src: str, base: Path | None) -> str:

@@ -155,6 +155,42 @@ def test_drives_over_a_set_are_the_exact_argmin_of_the_day(setup, objective, cap
     assert (np.isfinite(one.best_value) & ~np.isfinite(r.best_value)).any()
 
 
+@pytest.mark.parametrize("one", [True, False])
+def test_the_smooth_efficiency_switch_is_the_exact_argmin_and_front(setup, one):
+    """switch_width > 0 (C = C̄ + ΔC·tanh(P/w), eq. 5) with a lossy final stage and tight limits, over one
+    gait and over a day: the energy and mass argmins and the front are the brute force's with the same
+    options, and differ from the hard switch's."""
+    from ankle_jax.physics import gaitset
+
+    cat, configs, gait = setup
+    day = gaitset.single(gait) if one else _two_conditions()
+    pairs = space.select_pairs(cat, "mass_kg <= 1")
+    stage, eff = [1.0, 2.5, 6.0, 15.0], 0.8
+    hard = model.ModelOptions(driver_current=40.0, u_max=48.0)
+    smooth = model.ModelOptions(driver_current=40.0, u_max=48.0, switch_width=20.0)
+    rows = list(_day(cat, pairs, stage, configs, day, smooth, stage_efficiency=eff))
+    kw = dict(stage_efficiency=eff, dtype=jnp.float64, chunk=4)
+    with aj.float64():
+        for objective in ("E_elec_J", "actuator_mass_kg"):
+            r = ds.sweep_drives(cat, pairs, stage, configs, day, smooth, objective=objective, K=1, **kw)
+            want = np.full(r.best_value.shape, np.inf)
+            for d, s, ok, e, ms in rows:
+                if ok.any():
+                    want[d, s] = (e if objective == "E_elec_J" else ms)[ok].min()
+            assert np.isfinite(want).sum() >= 4 and (~np.isfinite(want)).sum() >= 1
+            np.testing.assert_allclose(r.best_value, want, rtol=1e-9)
+            if objective == "E_elec_J":
+                h = ds.sweep_drives(cat, pairs, stage, configs, day, hard, K=1, **kw).best_value
+                ok = np.isfinite(h) & np.isfinite(want)
+                assert (np.abs(h[ok] / want[ok] - 1) > 1e-4).any()
+        f = ds.sweep_drives(cat, pairs, stage, configs, day, smooth, keep="front", **kw)
+    got = {(d, s): {int(i) for i in f.front[d, s] if i >= 0} for d in range(len(pairs)) for s in range(len(stage))}
+    assert got == {(d, s): front(ok, e, ms) for d, s, ok, e, ms in rows}
+    cells = ds.cell_metrics(cat, r, day, smooth, stage_efficiency=eff)
+    found = r.best_config >= 0
+    assert cells["feasible_all"][found].all()
+
+
 def test_a_set_of_one_condition_is_the_plain_drive_sweep(setup):
     from ankle_jax.physics import gaitset
 

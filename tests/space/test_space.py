@@ -84,6 +84,15 @@ def test_the_subjects_mass_reaches_every_condition_of_a_set():
             .conditions.load_set().conditions} == {75.0}
 
 
+def test_the_smooth_efficiency_switch_reaches_every_kind():
+    """``model.switch_width`` is honoured by every engine: catalog drives and a kept front take it."""
+    width = {"model": {"switch_width": 0.5}}
+    drives = space.SweepSpec.from_dict({**DRIVES, **width})
+    grid = {k: v for k, v in GRID.items() if k != "regen"}
+    front = space.SweepSpec.from_dict({**grid, **width, "reduce": {"keep": ["front", "E_elec_J", "actuator_mass_kg"]}})
+    assert drives.drive.options.switch_width == 0.5 and front.grid.options.switch_width == 0.5
+
+
 def test_a_set_file_that_gives_another_mass_is_refused(tmp_path):
     (tmp_path / "s.toml").write_text('mass = 70\n[[condition]]\nname = "a"\ngait = "winter1991"\nweight = 1\n')
     s = space.SweepSpec.from_dict(GRID, gait_set=str(tmp_path / "s.toml"))
@@ -105,7 +114,6 @@ def test_a_set_file_that_gives_another_mass_is_refused(tmp_path):
     ({**DRIVES, "max_energy_J": 30}, {"gait_set": "day"}, "max_energy_J"),
     ({**DRIVES, "motor_filter": "  "}, {}, "motor_filter"),
     ({**DRIVES, "motor_filter": None, "pairs": [["A", "B"]], "gearbox_filter": "ratio > 3"}, {}, "pairs"),
-    ({**DRIVES, "model": {"switch_width": 0.5}}, {}, "model.switch_width"),
     ({**GRID, "objective": {"metric": "actuator_mass_kg"}, "regen": None}, {}, "objective.metric"),
     ({**GRID, "reduce": {"axes": ["k_p"], "keep": "front"}}, {}, "reduce.keep"),
     # a front over paper drives: of the energy with regeneration, over every spring axis, no [run] chunks
@@ -116,8 +124,6 @@ def test_a_set_file_that_gives_another_mass_is_refused(tmp_path):
                                         "keep": ["front", "E_elec_J", "actuator_mass_kg"]}}, {}, "reduce.axes"),
     ({**GRID, "regen": None, "run": {"chunk_cells": 100}, "reduce": {"keep": ["front", "E_elec_J",
                                                                                "actuator_mass_kg"]}}, {}, "run"),
-    ({**GRID, "regen": None, "model": {"switch_width": 0.5},
-      "reduce": {"keep": ["front", "E_elec_J", "actuator_mass_kg"]}}, {}, "model.switch_width"),
     ({**GRID, "regen": None, "reduce": {"keep": ["front", "E_elec_J", "P_elec_peak_W"]}}, {}, "reduce.keep"),
     ({**DRIVES, "reduce": {"keep": ["front", "E_elec_J", "P_elec_peak_W"]}}, {}, "reduce.keep"),
     ({**DRIVES, "objective": {"max_energy_Wh_per_day": 30}}, {}, "objective.max_energy_Wh_per_day"),
