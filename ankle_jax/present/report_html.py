@@ -445,8 +445,8 @@ def _answers_html(rc) -> str:
     rows = [_row(r, rc.many, answer=_ANSWERS.get(k, k)) for k, r in b.answers.items() if r is not None]
     cols = ["answer", *_DESIGN, *_metric_cols(rc.many)]
     per = "all day (feasible in every condition)" if rc.many else "feasible"
-    out = (f"<h2>Answers (best)</h2><p>{b.feasible_cells} feasible stored cells of {b.drives} drives × "
-           f"{b.stage_ratios} stage ratios; each answer is the stored design that is best {per}, re-evaluated in "
+    out = (f"<h2>Answers (best)</h2><p>{b.feasible_cells} feasible stored cells of {b.drives} {b.axes[0]} × "
+           f"{b.stage_ratios} {b.axes[1]}; each answer is the stored design that is best {per}, re-evaluated in "
            f"float64 (as <code>ankle-jax best</code>).</p>" + _table_html(rows, cols, "answers"))
     ranked = [_row(r, rc.many, **{"#": i}) for i, r in enumerate(b.rows, 1)]
     by = quantities.get("E_elec_weighted_J" if rc.many else "E_elec_J").label if b.by == "E_elec_J" else \

@@ -775,6 +775,8 @@ class DriveBest(Answer):
     closest: list = dataclasses.field(default_factory=list)  # nothing feasible: the least overloaded designs
     closest_note: str = ""  # which designs ``closest`` was chosen from
     refined: list = dataclasses.field(default_factory=list)  # the file's 'refined' group (``refine``), as rows
+    axes: tuple[str, str] = ("drives", "stage ratios")  # what the file's two axes hold, in words
+    mass_note: str = ""  # paper motors without mass_kg: their actuator mass is the springs' alone
 
     kind: ClassVar[str] = "drive"
 
@@ -810,7 +812,11 @@ class DriveBest(Answer):
             same = next((who for who, x in said if drive_design(r) == drive_design(x)), None)
             text += f" {name}: the {same}." if same else f" {name}: {drive_text(r)}, {_amounts(r, day)}."
             said.append((f"{name[0].lower()}{name[1:].split(' (')[0]}", r))
-        text += _kg_price(low, self.answers.get("lightest"), day)
+        light = self.answers.get("lightest")
+        if self.mass_note:  # a motor's unknown mass counts as 0: no price per kg across motors
+            text += f" {self.mass_note[0].upper()}{self.mass_note[1:]}."
+        if not self.mass_note or (light is not None and light["drive"] == low["drive"]):
+            text += _kg_price(low, light, day)
         return text + (_alone_text(self.condition) if self.condition is not None else "")
 
     def as_dict(self) -> dict:
@@ -1039,6 +1045,14 @@ def _drive_least_overloaded(ds, meta, cat, gait, options) -> tuple[list, str]:
     return rows, what
 
 
+def _drive_words(meta: dict) -> dict:
+    """A drive file's ``DriveBest.axes`` and ``mass_note``: paper motors (an ideal gearbox each) are
+    motors × gear ratios n, and their actuator mass may be the springs' alone."""
+    if meta.get("drives") != "paper":
+        return {}
+    return {"axes": ("motors", "gear ratios n"), "mass_note": meta.get("actuator_mass", "")}
+
+
 def drive_best(path, *, by: str = "E_elec_J", max_energy: float | None = None, top: int = 10,
                condition: str | None = None, progress=None) -> DriveBest:
     """Each drive's best stored cell by ``by`` (feasible, its energy ≤ ``max_energy`` when given: J
@@ -1072,7 +1086,7 @@ def drive_best(path, *, by: str = "E_elec_J", max_energy: float | None = None, t
         cat, gait, options = drive_context(path)
         closest, note = _drive_least_overloaded(ds, meta, cat, gait, options)
         return DriveBest(str(path), meta["objective"], by, max_energy, ds.sizes["drive"], ds.sizes["stage_ratio"], 0,
-                         [], {}, None, closest, note)
+                         [], {}, None, closest, note, **_drive_words(meta))
     ok = feas & (energy <= max_energy) if max_energy is not None else feas
     if not ok.any():
         raise InputError("max_energy", f"no feasible stored design under {max_energy:g} {unit} in {path} "
@@ -1096,7 +1110,7 @@ def drive_best(path, *, by: str = "E_elec_J", max_energy: float | None = None, t
         if alone["best"] is not None:
             alone["against"] = {name: against_alone(r, alone["best"]) for name, r in answers.items() if r is not None}
     return DriveBest(str(path), meta["objective"], by, max_energy, ds.sizes["drive"], ds.sizes["stage_ratio"],
-                     int(feas.sum()), rows, answers, alone)
+                     int(feas.sum()), rows, answers, alone, **_drive_words(meta))
 
 
 def against_alone(r: dict, alone: dict) -> dict:

@@ -3,6 +3,7 @@ ideal-gearbox drives on the drive engine, written by the one writer as a drive f
 front is the non-dominated filter of the full grid evaluated in float64 by ``model.evaluate``
 (the oracle: not the engine); best, pareto and report read the file; what does not apply is one line."""
 
+import dataclasses
 import json
 
 import jax
@@ -112,6 +113,17 @@ def test_best_and_pareto_read_a_paper_drive_file(files, run_cli, kind):
     r = run_cli("best", out[kind], "--top", "2")
     assert r.exit_code == 0, r.output
     assert "lowest-energy drive: RE" in r.output and "stage" not in r.output.split("lowest-energy")[1].split("\n")[0]
+    assert " 2 motors × 10 gear ratios n, " in r.output and "stage ratio" not in r.output
+    res = aj.best(out[kind])
+    assert res.axes == ("motors", "gear ratios n")
+    massless = "RE50: no mass_kg" if kind == "plain" else "RE40, RE50: no mass_kg"  # RE50kg has a mass
+    assert res.mass_note.startswith(massless) and massless in res.recommendation
+    low, light = res.answers["lowest_energy"], res.answers["lightest"]
+    # a motor without a mass weighs 0 here: no price per kg between two motors
+    assert ("per kg" in res.recommendation) == (low["drive"] == light["drive"] and low != light)
+    other = dataclasses.replace(res, answers={**res.answers, "lightest": {**light, "drive": "another motor"}})
+    assert "per kg" not in other.recommendation and massless in other.recommendation
+    assert "per kg" in dataclasses.replace(other, mass_note="").recommendation
     r = run_cli("pareto", out[kind])
     assert r.exit_code == 0, r.output
     assert "Pareto-optimal" in r.output
