@@ -1,6 +1,7 @@
 """Sweep kernels and grid specs: the fast path against the reference kernel and the oracle, bad specs."""
 
 import copy
+import json
 import dataclasses
 import math
 
@@ -243,6 +244,9 @@ PRUNED_GRID = {"topology": "sea_ups", "reduce": ["k_p", "theta_eq_deg"], "gait":
                         "k_p": {"linspace": [0, 1500, 30]}, "theta_eq_deg": {"linspace": [-10, 10, 9]}}}
 
 
+_EVERY_CELL: dict[str, list] = {}  # the full computation of a grid, once per grid
+
+
 @pytest.mark.parametrize("case", ["default", "levels_1_2", "ties", "reduce_n_ks", "random", "small_blocks"])
 def test_reduced_pruning_equals_every_cells_peaks(monkeypatch, g400, catalog, case):
     """The reduced E_elec sweep's argmin from peak bounds and candidate checks (``grid._argmin``)
@@ -264,7 +268,10 @@ def test_reduced_pruning_equals_every_cells_peaks(monkeypatch, g400, catalog, ca
         kw = {"blocks": (7, 5)}
     spec = space.GridSpec.from_dict(doc)
     pruned = _reduced_chunks(monkeypatch, spec, g400, catalog, jnp.float32, **kw)
-    full = _reduced_chunks(monkeypatch, spec, g400, catalog, jnp.float32, full=True)
+    key = json.dumps(doc, sort_keys=True)  # the cases that only change the bounds' settings share one reference
+    if key not in _EVERY_CELL:
+        _EVERY_CELL[key] = _reduced_chunks(monkeypatch, spec, g400, catalog, jnp.float32, full=True)
+    full = _EVERY_CELL[key]
     feasible = 0
     for a, b in zip(pruned, full):
         assert a.keys() == b.keys()
