@@ -33,10 +33,12 @@ def select_pairs(catalog: MgdbCatalog, motor_filter: str | None = None, gearbox_
     keep_m = keys("motors", motor_filter, "drives.motor_filter")
     keep_g = keys("gearboxes", gearbox_filter, "drives.gearbox_filter")
     pairs = [p for p in catalog.pairs if p[0] in keep_m and p[1] in keep_g]
-    if not pairs:
+    if not pairs:  # each filter keeps rows (``catalog.select`` refuses one that keeps none), no pair of them
+        shown = lambda e: quote(e) if e else "(none)"  # noqa: E731
         raise InputError("drives.motor_filter" if motor_filter else "drives.gearbox_filter",
-                         f"no compatible pair passes motor filter {quote(motor_filter)} and gearbox filter "
-                         f"{quote(gearbox_filter)}")
+                         f"motor_filter {shown(motor_filter)} keeps {len(keep_m)} motors and gearbox_filter "
+                         f"{shown(gearbox_filter)} {len(keep_g)} gearboxes, but {catalog.source} pairs none of "
+                         "them; widen a filter")
     return pairs
 
 

@@ -66,6 +66,10 @@ def test_filters_select_pairs(setup):
     assert {g for _, g in space.select_pairs(cat, None, "ratio >= 35")} == {"CU_G35", "CU_G80"}
     with pytest.raises(aj.InputError):
         space.select_pairs(cat, "mass_kg > 5")
+    # both filters keep rows, but no compatible pair (CU_B takes CU_G35 and CU_G80 only): said so, not "none passes"
+    with pytest.raises(aj.InputError, match=r"drives.motor_filter: motor_filter .* keeps 1 motors and gearbox_filter "
+                                            r".* 1 gearboxes, but .* pairs none of them"):
+        space.select_pairs(cat, 'key == "CU_B"', "ratio < 20")
 
 
 def test_thermal_limit_is_the_exact_argmin(setup):
