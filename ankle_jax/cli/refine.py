@@ -171,8 +171,6 @@ def _refine_set(path, kw, json_path) -> None:
     click.echo(f"{path}: {ds.attrs['topology']}, gait set {gs.source}: {len(rows)} start(s) feasible in every "
                "condition, refined for the day's energy with every condition's constraints (optimizer, then the "
                "exact pattern search; rechecked in float64)")
-    if not rows:
-        click.echo("  no stored design is feasible in every condition: nothing to refine")
     regen = all(r.energy == "E_elec_weighted_J" for r in rows)
     if rows and not regen:
         click.echo("  (the day's energy without regeneration, as the cube was swept)")

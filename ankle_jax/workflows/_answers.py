@@ -187,6 +187,9 @@ def refine(path, *, top: int | None = None, objective=None, nearly_feasible: boo
         rows = refine_set(ds, dataset.gait_set(path), top=8 if top is None else top, bounds=bounds,
                           options=dataset.options(meta), catalog=dataset.set_catalog(meta),
                           refine_options=options, iterations=60 if iterations is None else iterations)
+        if not rows:  # as on every kind: nothing to start from is one line, and nothing is stored
+            raise InputError("cube", f"{path} has no stored design feasible in every condition to start from "
+                                     "(`ankle-jax best` lists the least overloaded designs)")
         arrays, attrs = _set_refined(rows)
     else:
         rows = refine_drives(path, top=8 if top is None else top, objective=objective or "E_elec_J", bounds=bounds,

@@ -302,6 +302,15 @@ def refine_set(ds, gait_set: GaitSet, *, top: int = 4, bounds=None, options=None
 _batched = jax.jit(jax.vmap(model.evaluate_drive, in_axes=(0, None, None, None, None)), static_argnums=4)
 
 
+def _drive_starts(path, **kw):
+    """``drive_best``'s rows, the refinement's starts; a file with none feasible is refused in one line."""
+    best = drive_best(path, **kw)
+    if not best.rows:
+        raise InputError("cube", f"{path} has no feasible stored design to start from (`ankle-jax best` lists the "
+                                 "least overloaded designs)")
+    return best
+
+
 def refine_drives(path, *, top: int = 3, objective: str = "E_elec_J", max_energy: float | None = None,
                   bounds=None, iterations: int = 80, options=None) -> list[dict]:
     """Polish the best ``top`` drives' stage ratio and springs exactly (float64 ``evaluate_drive``),
@@ -330,7 +339,7 @@ def refine_drives(path, *, top: int = 3, objective: str = "E_elec_J", max_energy
                                            "(an exact pattern search)")
     if max_energy is None and math.isfinite(float(meta.get("max_energy_J", math.inf))):
         max_energy = float(meta["max_energy_J"])  # the pass's own cap holds for the polish too
-    best = drive_best(path, by=objective, max_energy=max_energy, top=top)
+    best = _drive_starts(path, by=objective, max_energy=max_energy, top=top)
     cat, gait, options = drive_context(path)
     eff = meta.get("stage_efficiency", 1.0)
     cap = math.inf if max_energy is None else max_energy
@@ -418,7 +427,7 @@ def _refine_day(path, ds, meta, *, top, objective, max_energy, bounds, iteration
                                    "stay within the file's axes")
     if max_energy is None and math.isfinite(float(meta.get("max_energy_J", math.inf))):
         max_energy = float(meta["max_energy_J"])  # the pass's own cap holds for the polish too
-    best = drive_best(path, by="E_elec_J", max_energy=max_energy, top=top)
+    best = _drive_starts(path, by="E_elec_J", max_energy=max_energy, top=top)
     cat, gs, model_options = drive_context(path)
     eff = meta.get("stage_efficiency", 1.0)
     cap = math.inf if max_energy is None else max_energy

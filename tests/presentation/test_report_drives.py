@@ -8,6 +8,7 @@ import re
 import shutil
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 
@@ -198,6 +199,9 @@ def test_best_on_a_drive_file_with_nothing_feasible_answers_the_least_overloaded
     assert doc["rows"] == [] and doc["feasible_cells"] == 0
     r = run_cli("best", path, "--max-energy", "1")
     assert r.one_line_error("--max-energy", "no feasible design"), r.output
+    r = run_cli("refine", path)  # nothing to start from: one line, no traceback, nothing stored
+    assert r.one_line_error("cube", "no feasible stored design to start from"), r.output
+    assert "refined" not in h5py.File(path, "r")
 
 
 def test_least_overloaded_of_a_sample_says_so(files, monkeypatch):

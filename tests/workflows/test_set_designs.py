@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 
+import h5py
 import numpy as np
 import pytest
 
@@ -228,3 +229,6 @@ def test_where_nothing_is_feasible_all_day_each_motors_least_overloaded_designs(
     assert run_cli("report", cube, "-o", tmp_path / "rep", "--top", "3").exit_code == 0
     page = (tmp_path / "rep" / "index.html").read_text()
     assert "Least overloaded distinct designs, per motor" in page and "largest limit ratio" in page
+    r = run_cli("refine", cube)  # nothing to start from, as on every kind: one line, nothing stored
+    assert r.one_line_error("cube", "no stored design feasible in every condition to start from"), r.output
+    assert "refined" not in h5py.File(cube, "r")
