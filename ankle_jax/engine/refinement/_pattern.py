@@ -1,6 +1,6 @@
 """Exact compass (pattern) search: the derivative-free polish of designs whose feasibility must hold exactly.
 
-Where the objective is checked with the exact model (hard efficiency switch, every condition of a
+Where the objective is checked with the exact model (the sweep's own efficiency switch, every condition of a
 gait set, a catalog drive's limits), a gradient of a smoothed problem is not needed: each step
 evaluates the 2·d neighbours x ± step·scale along the free coordinates (clipped to the box) in
 one batch, moves to the best one if it improves, else halves the step. Infeasible points score
