@@ -50,6 +50,9 @@ MAX_NAME_CHARS = 200
 #: always (weighted energies must stay finite, float32 sweeps included).
 PLAUSIBLE_STRIDES_PER_DAY = 1e6
 MAX_STRIDES_PER_DAY = 1e12
+#: The strides of one prosthetic ankle in a day (5,929 steps a day, two steps a stride, rounded: the
+#: shipped ``day`` and ``natural`` sets' total), the day of a subject's strides file by default.
+STRIDES_PER_DAY = 2970.0
 _GAIT_FIELD = {"gait": "gait", "gait.mass": "mass", "gait.stride_time": "stride_time", "gait.harmonics": "harmonics",
                "gait.samples": "samples", "gait.angle_offset_deg": "angle_offset_deg", "gait.periodic": "periodic"}
 

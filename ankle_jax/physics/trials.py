@@ -937,11 +937,14 @@ class Strides:
 
 
     def as_set(self, *, harmonics: int = gait_mod.DEFAULT_HARMONICS, samples: int = gait_mod.DEFAULT_SAMPLES,
-               name: str = "strides", sha256: str = "", force: bool = False) -> gaitset_mod.GaitSet:
-        """Every stride as one condition of a gait set (``stride_1`` ...), each of weight 1/S: the set's
-        weighted energy is the mean energy per stride, and a design feasible for the set is feasible
-        in every stride (the worst stride)."""
-        conds = tuple(gaitset_mod.Condition(gait=g, name=f"stride_{k + 1}", weight=1.0 / len(self))
+               name: str = "strides", sha256: str = "", force: bool = False,
+               strides_per_day: float = gaitset_mod.STRIDES_PER_DAY) -> gaitset_mod.GaitSet:
+        """Every stride as one condition of a gait set (``stride_1`` ...), each of weight
+        ``strides_per_day``/S: a day of this walking, its strides shared equally among the S measured
+        ones, so the set's weighted energy is ``strides_per_day`` times the mean energy per stride
+        (J per day, as every set's), and a design feasible for the set is feasible in every stride
+        (the worst stride)."""
+        conds = tuple(gaitset_mod.Condition(gait=g, name=f"stride_{k + 1}", weight=strides_per_day / len(self))
                       for k, g in enumerate(self._fits(harmonics, samples, name, force)))
         return gaitset_mod.GaitSet(conds, source=name, sha256=sha256, description=f"{len(self)} strides of {name}")
 

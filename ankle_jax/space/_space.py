@@ -40,7 +40,8 @@ _TOP = {"topology", "drives", "conditions", "axes", "objective", "reduce", "mode
         "motors", "motors_files", "catalog", "motor_filter", "gearbox_filter", "stage_efficiency", "pairs",
         "regen", "max_energy_J", "gait"}
 _DRIVE_KEYS = {"motors", "motors_files", "catalog", "motor_filter", "gearbox_filter", "pairs", "stage_efficiency"}
-_COND_KEYS = {"gait", "gait_set", "strides", "feasible_at", "mass", "stride_time", "harmonics", "samples"}
+_COND_KEYS = {"gait", "gait_set", "strides", "strides_per_day", "feasible_at", "mass", "stride_time", "harmonics",
+              "samples"}
 _OBJ_KEYS = {"metric", "over", "max_energy_J", "max_energy_Wh_per_day"}
 #: The front a sweep over catalog drives can keep per drive and stage ratio (either order).
 FRONT = ("E_elec_J", "actuator_mass_kg")
@@ -62,7 +63,8 @@ class Conditions:
     gait: dict[str, Any]
     gait_set: str | None = None
     given: dict[str, Any] = dataclasses.field(default_factory=dict)
-    strides: str | None = None  # a strides file (``gait import``): one condition per stride, weight 1/S
+    strides: str | None = None  # a strides file (``gait import``): one condition per stride, weight N/S
+    strides_per_day: float = gaitset_mod.STRIDES_PER_DAY  # N: the day of a strides file
 
     def load_set(self, *, force: bool = False) -> gaitset_mod.GaitSet:
         """The gait set, every condition loaded (the spec's mass etc. as its defaults)."""
@@ -73,7 +75,7 @@ class Conditions:
                                                     f"here and {st.mass!r} in {Path(self.strides).name}")
             return st.as_set(harmonics=self.given.get("harmonics", gait_mod.DEFAULT_HARMONICS),
                              samples=self.given.get("samples", self.gait["samples"]), name=Path(self.strides).name,
-                             sha256=sha, force=force)
+                             sha256=sha, force=force, strides_per_day=self.strides_per_day)
         try:
             return gaitset_mod.load(self.gait_set, force=force, defaults=self.given)
         except InputError as e:
@@ -171,11 +173,19 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
         if "gait_set" in cond or cli_set is not None:
             raise InputError("conditions.strides", "give either a gait set or a strides file")
         strides = str(Path(strides) if base is None or Path(strides).is_absolute() else (base / strides).resolve())
+    per_day = cond.get("strides_per_day", gaitset_mod.STRIDES_PER_DAY)
+    if "strides_per_day" in cond and strides is None:
+        raise InputError("conditions.strides_per_day", "only with conditions.strides (a gait set's conditions give "
+                                                       "their own strides per day)")
+    if isinstance(per_day, bool) or not isinstance(per_day, (int, float)) or not (
+            0 < per_day <= gaitset_mod.PLAUSIBLE_STRIDES_PER_DAY):
+        raise InputError("conditions.strides_per_day", f"must be a number of strides per day in (0, "
+                                                       f"{gaitset_mod.PLAUSIBLE_STRIDES_PER_DAY:.0e}], got {per_day!r}")
     if cond.get("feasible_at", "worst") != "worst":
         raise InputError("conditions.feasible_at", "a sweep is feasible at the worst stride only ('worst'); "
                                                    "evaluate a design with --feasible-at for a percentile")
     for k, v in cond.items():
-        if k not in ("gait_set", "strides", "feasible_at"):
+        if k not in ("gait_set", "strides", "strides_per_day", "feasible_at"):
             _merge(gait_in, "source" if k == "gait" else k, v, f"conditions.{k}", seen)
     if cli_mass is not None:
         _merge(gait_in, "mass", float(cli_mass), "--mass", seen)
@@ -199,7 +209,7 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
     except InputError as e:
         raise InputError(seen.get(e.field.removeprefix("gait."), e.field), e.message) from None
     given = {k: gait[k] for k in _SET_DEFAULTS if k in gait_in}
-    conditions = Conditions(gait=gait, gait_set=set_src, given=given, strides=strides)
+    conditions = Conditions(gait=gait, gait_set=set_src, given=given, strides=strides, strides_per_day=float(per_day))
     set_src = set_src or strides  # below: many conditions
 
     obj: dict[str, Any] = {}

@@ -83,12 +83,14 @@ def test_sweep_runs_a_catalog_spec_as_drives_does_and_refuses_what_does_not_appl
 
 
 def test_a_sweep_over_a_subjects_strides_is_a_set_of_one_condition_per_stride(run_cli, tmp_path):
-    """[conditions] strides: every accepted stride a condition of weight 1/S (the mean energy per stride),
-    feasible only where the worst stride is."""
+    """[conditions] strides: every accepted stride a condition of weight N/S, N the strides per day (by
+    default the shipped day's 2,970: the weighted energy is J per day, as every set's), feasible only where
+    the worst stride is."""
     import numpy as np
 
     from ankle_jax import space
     from ankle_jax._data import data_path
+    from ankle_jax.physics import gaitset
     from ankle_jax.store import dataset as store
 
     real = data_path("opensim_subject01_walk")
@@ -102,12 +104,24 @@ def test_a_sweep_over_a_subjects_strides_is_a_set_of_one_condition_per_stride(ru
     spec = space.SweepSpec.load(cfg)
     assert spec.kind == "set"
     gs = spec.conditions.load_set()
-    assert gs.names == ("stride_1", "stride_2") and np.allclose(gs.weights, 0.5) and gs.gaits[0].mass == 72.6
+    assert gs.names == ("stride_1", "stride_2") and np.allclose(gs.weights, 2970 / 2) and gs.gaits[0].mass == 72.6
+    assert gaitset.load("day").weights.sum() == gaitset.load("natural").weights.sum() == gaitset.STRIDES_PER_DAY
     out = tmp_path / "st.h5"
     r = run_cli("sweep", cfg, "-o", out, "--quiet")
     assert r.exit_code == 0, r.output
     ds = store.open_dataset(out)
-    np.testing.assert_allclose(ds["E_elec_weighted_J"].values, ds["E_elec_J"].values.mean(axis=0), rtol=1e-6)
+    np.testing.assert_allclose(ds["E_elec_weighted_J"].values, 2970 * ds["E_elec_J"].values.mean(axis=0), rtol=1e-6)
+    per_day = tmp_path / "pd.toml"
+    per_day.write_text(cfg.read_text().replace("samples = 120", "samples = 120\nstrides_per_day = 1000"))
+    assert np.allclose(space.SweepSpec.load(per_day).conditions.load_set().weights, 500.0)
+    for value, field in (("0", "conditions.strides_per_day"), ('"many"', "conditions.strides_per_day"),
+                         ("2e6", "conditions.strides_per_day")):
+        per_day.write_text(cfg.read_text().replace("samples = 120", f"samples = 120\nstrides_per_day = {value}"))
+        r = run_cli("sweep", per_day, "-o", tmp_path / "pd.h5", "--quiet")
+        assert r.one_line_error(field, "strides per day") and not (tmp_path / "pd.h5").exists(), r.output
+    per_day.write_text(GRID.replace("[gait]\nmass = 80", "[conditions]\nmass = 80\nstrides_per_day = 1000"))
+    r = run_cli("sweep", per_day, "-o", tmp_path / "pd.h5", "--quiet")
+    assert r.one_line_error("conditions.strides_per_day", "only with conditions.strides"), r.output
     assert (ds["feasible_all"].values == ds["feasible"].values.all(axis=0)).all()
     bad = tmp_path / "b.toml"
     bad.write_text(GRID.replace("[gait]\nmass = 80", f'[conditions]\nstrides = "{strides.name}"\nmass = 80'))
