@@ -428,7 +428,7 @@ def _swept_html(rc) -> str:
         ("sweep pass", f"objective {s['objective']}, energy cap {cap}, final-stage efficiency "
                        f"{s['stage_efficiency']:g}; kept: {kept}"),
         ("model options", ", ".join(f"{k} = {v}" for k, v in o.items())),
-        ("gait", f"gait set {s['gait_set']} ({len(rc.conditions)} conditions, below)" if rc.many else s["gait"]),
+        ("gait", f"gait set {s['gait_set']} ({_count(len(rc.conditions), 'condition')}, below)" if rc.many else s["gait"]),
         ("body mass", f"{mass} kg"),
         ("units", f"energy in {s['energy_unit']}{' (and Wh per day)' if rc.many else ''}, masses in kg, "
                   "stiffness in N·m/rad, angles in degrees, torque in N·m; every value re-evaluated in float64"),
@@ -512,7 +512,7 @@ def _drive_report(path, out: Path, *, objectives: str | None, top: int) -> Repor
     fig = saved.add
 
     name = html.escape(Path(path).name)
-    over = f"over the gait set {rc.swept['gait_set']} ({len(rc.conditions)} conditions)" if rc.many else \
+    over = f"over the gait set {rc.swept['gait_set']} ({_count(len(rc.conditions), 'condition')})" if rc.many else \
         f"over one gait ({rc.swept['gait']})"
     parts = ["<h1>ankle-jax drive report</h1>"]
     if rc.best is not None:  # best's own paragraph, as `ankle-jax best` prints it
