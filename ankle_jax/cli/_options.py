@@ -328,9 +328,10 @@ battery_option = click.option(
     show_default=True, help="Battery specific energy for the battery-mass estimate of a gait set, Wh/kg (cells).")
 
 
-#: The plain gait option that ``evaluate --gait-set`` takes as the set's default (the subject's mass, for every
-#: condition that gives none of its own, as a sweep spec's [conditions] does; a set file giving another is refused).
-SET_DEFAULT_PARAMS = ("mass",)
+#: The plain gait options that ``evaluate --gait-set`` takes as the set's defaults (the subject's mass, the
+#: harmonics and samples, for every condition that gives none of its own, as a sweep spec's [conditions] does;
+#: a set file giving another is refused).
+SET_DEFAULT_PARAMS = ("mass", "harmonics", "samples")
 
 
 def given_set_defaults(**values) -> dict:
@@ -350,7 +351,8 @@ def check_no_gait_flags(allow=()) -> None:
 
 
 def load_gait_set(source: str, force: bool = False, defaults: dict | None = None) -> gaitset_mod.GaitSet:
-    """The set of --gait-set; ``defaults``: its set-level mass where the command takes it (``given_set_defaults``)."""
+    """The set of --gait-set; ``defaults``: its set-level mass, harmonics and samples where the command takes
+    them (``given_set_defaults``)."""
     check_no_gait_flags(allow=tuple(defaults or ()))
     try:
         return gaitset_mod.load(source, force=force, defaults=defaults or None)

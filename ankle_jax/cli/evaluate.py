@@ -59,9 +59,9 @@ def evaluate_cmd(topology, n, ks, kp, theta_eq, motor_name, gait_src, mass, stri
                  stage_efficiency, driver_current, gearbox_efficiency, thermal_limit, ambient_C, max_winding_C,
                  no_regen, json_path, timeseries, gait_set=None, battery_wh_per_kg=None, strides_path=None,
                  feasible_at=None):
-    """Metrics and constraint ratios of one design over one stride (or every condition of a --gait-set;
-    with it --mass is the subject's mass for the conditions that give none, as a sweep spec's
-    [conditions] mass).
+    """Metrics and constraint ratios of one design over one stride (or every condition of a --gait-set,
+    a gait-set TOML or a strides file; with it --mass, --harmonics and --samples are the set's defaults
+    for the conditions that give none, as a sweep spec's [conditions] mass, harmonics and samples).
 
     With --catalog mgdb (or a folder of MGDB-format files) the design is a catalog drive:
     --motor and --gearbox are catalog keys, n = gearbox ratio × --stage-ratio, and the output adds
@@ -90,7 +90,7 @@ def evaluate_cmd(topology, n, ks, kp, theta_eq, motor_name, gait_src, mass, stri
         return _evaluate_set(topology, n, ks, kp, theta_eq, motor_name, motor, options, gait_set, force_gait,
                              no_regen, json_path, timeseries, battery_wh_per_kg,
                              gearing=gearing if drive else None, gearbox_key=gearbox_key,
-                             defaults=given_set_defaults(mass=mass))
+                             defaults=given_set_defaults(mass=mass, harmonics=harmonics, samples=samples))
     gait = load_gait(gait_src, mass, stride_time, harmonics, samples, force_gait)
     design = model.Design.make(n, k_s=ks, k_p=kp, theta_eq_deg=theta_eq)
     if drive:
@@ -167,7 +167,8 @@ def _refuse_with_strides(gait_set, timeseries, drive):
     if timeseries:
         raise InputError("--timeseries", "one stride's series: not with --strides")
     if drive:
-        raise InputError("--strides", "a catalog drive over strides is not built yet (evaluate it with --gait)")
+        raise InputError("--strides", "a catalog drive's summary over strides is not built yet; --gait-set "
+                                      "STRIDES_FILE evaluates it in every stride (a day of them)")
 
 
 def _evaluate_strides(topology, n, ks, kp, theta_eq, motor_name, motor, options, path, feasible_at, harmonics,
@@ -218,7 +219,8 @@ def _write_timeseries(path, series: dict):
 def _echo_set(result: gaitset_mod.SetMetrics, gait_set: gaitset_mod.GaitSet, *, regen: bool,
              battery_wh_per_kg: float) -> None:
     """The robustness table and the day's aggregates, for people."""
-    click.echo(f"gait set {gait_set.source}: {len(gait_set)} conditions, {sum(result.weights):g} strides/day")
+    click.echo(f"gait set {gait_set.source}: {len(gait_set)} condition{'s' * (len(gait_set) != 1)}, "
+               f"{sum(result.weights):g} strides/day")
     click.echo(result.format_table())
     e = result.E_elec_weighted_J if regen else result.E_elec_noregen_weighted_J
     click.echo(f"  E_elec per day {e:.5g} J = {e / gaitset_mod.J_PER_WH:.4g} Wh"

@@ -9,7 +9,6 @@ from pathlib import Path
 import click
 
 from ankle_jax import space
-from ankle_jax.physics import gaitset as gaitset_mod
 from ankle_jax.engine import grid
 from ankle_jax import workflows
 from ankle_jax.cli._options import (DASK_FLAGS, check_not_input, chunk_source, dask_options, flags, gait_set_option,
@@ -192,7 +191,7 @@ def _set_sweep(config, output, gait_set, overwrite, quiet, kernel, scheduler, cl
         Path(DEFAULT_DIR).mkdir(exist_ok=True)
         output = Path(DEFAULT_DIR) / f"{Path(config).stem}_set.h5"
     conds = spec.conditions
-    set_path = conds.strides or (conds.gait_set if conds.gait_set not in gaitset_mod.BUILTIN_SETS else None)
+    set_path = conds.set_path
     gs = conds.load_set(force=force)
     with dask as source:
         _run_set_sweep(spec.grid, output, gs, overwrite=overwrite, quiet=quiet, force=force, kernel=kernel,
@@ -208,7 +207,7 @@ def _run_set_sweep(spec, out, gait_set, *, overwrite: bool, quiet: bool, force: 
     out = Path(out)
     check_not_input(out, "output", [*([set_path] if set_path else []), *(c.gait.source for c in gait_set.conditions),
                                     *spec.motors_files])
-    meta = {"grid_spec": workflows.without_directories(spec.source)}
+    meta = {"grid_spec": workflows.without_directories(spec.source), **({"gait_set_path": set_path} if set_path else {})}
     bar, progress = progress_bar(f"{spec.topology} {spec.cells:.3g} designs x {len(gait_set)} conditions",
                                  spec.cells, quiet, unit="designs")
     try:

@@ -167,14 +167,19 @@ def builtin_path(name: str) -> Path:
     return data_path(f"gaitsets/{name}.toml")
 
 
-def load(path_or_name: str | Path = DEFAULT_SET, *, force: bool = False, defaults: Mapping | None = None) -> GaitSet:
-    """A shipped set by name (``BUILTIN_SETS``) or a gait-set TOML file (format in the docs, gait sets).
+def load(path_or_name: str | Path = DEFAULT_SET, *, force: bool = False, defaults: Mapping | None = None,
+         strides_per_day: float = STRIDES_PER_DAY) -> GaitSet:
+    """A shipped set by name (``BUILTIN_SETS``), a gait-set TOML file (format in the docs, gait sets),
+    or a subject's strides file (``ankle-jax gait import``'s ``*.csv``): a day of that walking, each of
+    its S strides a condition of weight ``strides_per_day``/S (``trials.Strides.as_set``).
 
     ``defaults``: the set-level ``mass``, ``harmonics`` or ``samples`` given elsewhere (a sweep
     spec, ``--mass``); they apply to every condition that gives none of its own, and a set file
-    that gives another value is refused (one line), never silently overridden.
+    (a strides file: its mass) that gives another value is refused (one line), never silently overridden.
     """
     key = str(path_or_name)
+    if key not in BUILTIN_SETS and key.lower().endswith(".csv"):
+        return _strides_set(Path(key), force, dict(defaults or {}), strides_per_day)
     path = builtin_path(key) if key in BUILTIN_SETS else Path(key)
     try:
         text = path.read_text(encoding="utf-8-sig")
@@ -182,6 +187,21 @@ def load(path_or_name: str | Path = DEFAULT_SET, *, force: bool = False, default
         raise InputError("gait_set", f"cannot read {path}: {e.strerror if isinstance(e, OSError) else e}") from None
     return from_toml(text, name=key if key in BUILTIN_SETS else path.name, base_dir=path.parent, force=force,
                      defaults=defaults)
+
+
+def _strides_set(path: Path, force: bool, defaults: dict, strides_per_day: float) -> GaitSet:
+    from ankle_jax.physics import trials  # builds on this module
+
+    st, sha = trials.load_strides(path)
+    for k, v in defaults.items():
+        if k not in ("mass", "harmonics", "samples"):
+            raise InputError("gait_set", f"{path.name}: {k!r} is not a set-level default")
+    if "mass" in defaults and defaults["mass"] != st.mass:
+        raise InputError("mass", f"given twice with different values: {quote(defaults['mass'])} in the spec and "
+                                 f"{quote(st.mass)} in {path.name}")
+    return st.as_set(harmonics=defaults.get("harmonics", gait_mod.DEFAULT_HARMONICS),
+                     samples=defaults.get("samples", gait_mod.DEFAULT_SAMPLES), name=path.name, sha256=sha, force=force,
+                     strides_per_day=strides_per_day)
 
 
 def _number(field: str, v, *, integer: bool = False):

@@ -26,7 +26,6 @@ from typing import Any
 from ankle_jax.physics import gait as gait_mod
 from ankle_jax.physics import gaitset as gaitset_mod
 from ankle_jax.physics import model
-from ankle_jax.physics import trials
 from ankle_jax.errors import InputError, quote, read_toml
 from ankle_jax.space import _spec
 from ankle_jax.space._drives import DriveSpec
@@ -66,16 +65,20 @@ class Conditions:
     strides: str | None = None  # a strides file (``gait import``): one condition per stride, weight N/S
     strides_per_day: float = gaitset_mod.STRIDES_PER_DAY  # N: the day of a strides file
 
+    @property
+    def set_path(self) -> str | None:
+        """The file the conditions come from (a strides file or a gait-set TOML), None for a shipped set or one gait."""
+        path = self.strides or (self.gait_set if self.gait_set not in (None, *gaitset_mod.BUILTIN_SETS) else None)
+        return None if path is None else str(Path(path).resolve())
+
     def load_set(self, *, force: bool = False) -> gaitset_mod.GaitSet:
         """The gait set, every condition loaded (the spec's mass etc. as its defaults)."""
-        if self.strides is not None:
-            st, sha = trials.load_strides(self.strides)
-            if "mass" in self.given and self.given["mass"] != st.mass:
-                raise InputError("conditions.mass", f"given twice with different values: {self.given['mass']!r} "
-                                                    f"here and {st.mass!r} in {Path(self.strides).name}")
-            return st.as_set(harmonics=self.given.get("harmonics", gait_mod.DEFAULT_HARMONICS),
-                             samples=self.given.get("samples", self.gait["samples"]), name=Path(self.strides).name,
-                             sha256=sha, force=force, strides_per_day=self.strides_per_day)
+        if self.strides is not None:  # the spec's samples whether given or not, as for one gait
+            try:
+                return gaitset_mod.load(self.strides, force=force, strides_per_day=self.strides_per_day,
+                                        defaults={**self.given, "samples": self.given.get("samples", self.gait["samples"])})
+            except InputError as e:
+                raise InputError(f"conditions.{e.field}" if e.field in _SET_DEFAULTS else e.field, e.message) from None
         try:
             return gaitset_mod.load(self.gait_set, force=force, defaults=self.given)
         except InputError as e:

@@ -517,17 +517,17 @@ def _set(path, objectives, include, max_points) -> ExplorationTable:
     catalog = store.set_catalog(meta_)
     curve_rows = _curve_rows(ids, nd, columns[front[0]], rec_row, include)
     curves = _grid_curves(columns, curve_rows, catalog, gs, options)
-    set_src = meta_.get("gait_set") or gs.source
-    base = ["--gait-set", set_src, *_options_flags(options)]
+    set_words, note = _set_source(meta_, gs)  # as a drive file's: the set's file, its defaults
+    base = [*set_words, *_options_flags(options)]
     commands = []
     for i in range(len(ids)):
         row = {a: columns[a][i] if a in columns else model.ABSENT[a] for a in ("n", "k_s", "k_p", "theta_eq_deg")}
         commands.append(_command([*_design_flags(topology, row), "--motor", columns["motor"][i], *base]))
     summary = (f"{TOPOLOGY_NAMES.get(topology, topology)} gait-set cube over {len(conditions)} condition{'s' * (len(conditions) != 1)} "
                f"({', '.join(conditions)}), motors {', '.join(ds['motor'].values.astype(str))}, {cells:,} designs, "
-               f"{int(feas.sum()):,} feasible in every condition.")
+               f"{int(feas.sum()):,} feasible in every condition.{note}")
     return ExplorationTable(str(path), "set", f"{os.path.basename(str(path))}: {TOPOLOGY_NAMES.get(topology, topology)}, "
-                            f"gait set {set_src}", summary, axes, ("motor", "binding_condition"), metrics,
+                            f"gait set {gs.source}", summary, axes, ("motor", "binding_condition"), metrics,
                             {n: quantity_info(n) for n in (*axes, "motor", "binding_condition", *metrics)},
                             columns, ids, nd, front, rec_row, recommendation, feasible, cells, int(feas.sum()), rule,
                             curves, commands, conditions)
@@ -657,13 +657,18 @@ def _set_source(meta, stored) -> tuple[list[str], str]:
     from ankle_jax.workflows._sweep import samples_hash
 
     cond = (meta.get("spec") or {}).get("conditions") or {}
-    src = str(cond.get("gait_set") or meta.get("gait_set") or stored.source)
+    src = str(meta.get("gait_set_path") or cond.get("gait_set") or cond.get("strides") or meta.get("gait_set")
+              or stored.source)
     if src not in gaitset_mod.BUILTIN_SETS and not os.path.isabs(src) and meta.get("spec_path"):
         src = os.path.join(os.path.dirname(os.path.abspath(meta["spec_path"])), src)
-    defaults = {"mass": float(cond["mass"])} if "mass" in cond else {}
-    words = ["--gait-set", src, *(("--mass", _num(defaults["mass"])) if defaults else ())]
+    defaults = {k: cond[k] for k in ("mass", "harmonics", "samples") if k in cond}
+    if src.lower().endswith(".csv"):  # a strides file, fitted at the spec's harmonics and samples, given or not
+        first = stored.conditions[0].gait
+        defaults |= {"harmonics": int(first.harmonics), "samples": int(first.samples)}
+    words = ["--gait-set", src, *(w for k, v in defaults.items() for w in (f"--{k}", _num(v) if k == "mass"
+                                                                           else str(int(v))))]
     try:
-        loaded = gaitset_mod.load(src, defaults=defaults or None)
+        loaded = gaitset_mod.load(src, defaults=defaults or None)  # a strides file: its day of 2,970 strides
         same = ([(c.name, c.weight, samples_hash(c.gait)) for c in loaded.conditions]
                 == [(c.name, c.weight, samples_hash(c.gait)) for c in stored.conditions])
     except InputError:

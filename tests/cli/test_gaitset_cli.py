@@ -84,8 +84,13 @@ def test_bad_gait_sets_one_line_exit_2_nothing_written(run_cli, tmp_path, body, 
 
 
 def test_gait_flags_conflict_with_a_gait_set(run_cli, tmp_path):
-    r = run_cli("evaluate", *PEA, "--gait-set", "natural", "--harmonics", "10")
-    assert r.one_line_error("--gait-set", "--harmonics")
+    r = run_cli("evaluate", *PEA, "--gait-set", "natural", "--stride-time", "1.2")
+    assert r.one_line_error("--gait-set", "--stride-time")
+    # --mass, --harmonics and --samples are the set's defaults, as a sweep spec's [conditions] gives them
+    r = run_cli("evaluate", *PEA, "--gait-set", "natural", "--harmonics", "10", "--samples", "400")
+    assert r.exit_code == 0, r.output
+    r = run_cli("evaluate", *PEA, "--gait-set", "natural", "--samples", "300")  # the set gives 400: never overridden
+    assert r.one_line_error("--samples", "given twice", "400"), r.output
     r = run_cli("evaluate", *PEA, "--gait-set", "natural", "--battery-wh-per-kg", "0")
     assert r.one_line_error("--battery-wh-per-kg")
     r = run_cli("evaluate", *PEA, "--gait-set", tmp_path / "missing.toml")

@@ -88,9 +88,13 @@ def test_a_sweep_over_a_subjects_strides_is_a_set_of_one_condition_per_stride(ru
     the worst stride is."""
     import numpy as np
 
+    import json
+    import shlex
+
     from ankle_jax import space
     from ankle_jax._data import data_path
     from ankle_jax.physics import gaitset
+    from ankle_jax.workflows import exploration_table
     from ankle_jax.store import dataset as store
 
     real = data_path("opensim_subject01_walk")
@@ -123,6 +127,18 @@ def test_a_sweep_over_a_subjects_strides_is_a_set_of_one_condition_per_stride(ru
     r = run_cli("sweep", per_day, "-o", tmp_path / "pd.h5", "--quiet")
     assert r.one_line_error("conditions.strides_per_day", "only with conditions.strides"), r.output
     assert (ds["feasible_all"].values == ds["feasible"].values.all(axis=0)).all()
+    # a strides file is a gait set everywhere: explore's evaluate command reloads this day, at the spec's samples
+    t = exploration_table(out)
+    r = t.recommended
+    words = shlex.split(t.commands[r])
+    assert words[words.index("--gait-set") + 1] == str(strides) and words[words.index("--samples") + 1] == "120"
+    assert "the strides this file was swept over" not in t.summary  # the commands give its strides
+    res = run_cli(*words[1:], "--json", tmp_path / "e.json")
+    assert res.exit_code == 0, res.output
+    e = json.loads((tmp_path / "e.json").read_text())
+    assert e["E_elec_weighted_J"] == pytest.approx(float(t.columns["E_elec_weighted_J"][r]), rel=1e-5)
+    r = run_cli("evaluate", "--topology", "sea", "--n", "200", "--ks", "400", "--gait-set", strides, "--mass", "80")
+    assert r.one_line_error("--mass", "given twice", "72.6"), r.output
     bad = tmp_path / "b.toml"
     bad.write_text(GRID.replace("[gait]\nmass = 80", f'[conditions]\nstrides = "{strides.name}"\nmass = 80'))
     r = run_cli("sweep", bad, "-o", tmp_path / "b.h5", "--quiet")
