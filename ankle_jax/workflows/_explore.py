@@ -656,7 +656,8 @@ def _set_source(meta, stored) -> tuple[list[str], str]:
     from ankle_jax.physics import gaitset as gaitset_mod
     from ankle_jax.workflows._sweep import samples_hash
 
-    cond = (meta.get("spec") or {}).get("conditions") or {}
+    spec = meta.get("spec") or meta.get("grid_spec") or {}  # a drive file's spec, a set cube's grid spec
+    cond = {**(spec.get("gait") or {}), **(spec.get("conditions") or {})}
     src = str(meta.get("gait_set_path") or cond.get("gait_set") or cond.get("strides") or meta.get("gait_set")
               or stored.source)
     if src not in gaitset_mod.BUILTIN_SETS and not os.path.isabs(src) and meta.get("spec_path"):
