@@ -117,7 +117,7 @@ def test_include_gets_curves_and_the_page_is_self_contained(pea_cube, pea_table,
 
 def test_gait_set_cube_and_drive_file(tmp_path, run_cli):
     grid, s = tmp_path / "g.toml", tmp_path / "s.toml"
-    grid.write_text('topology = "pea"\nmotors = ["RE40", "RE50"]\n[axes]\nn = {logspace = [100, 400, 8]}\n'
+    grid.write_text('topology = "pea"\nmotors = ["RE40", "RE50"]\n[gait]\nmass = 82\n[axes]\nn = {logspace = [100, 400, 8]}\n'
                     'k_p = {linspace = [0, 900, 6]}\ntheta_eq_deg = [-4, 0]\n')
     s.write_text('samples = 120\n[[condition]]\nname = "nat"\ngait = "bovi2011/level_natural"\nweight = 1000\n'
                  '[[condition]]\nname = "medium"\ngait = "bovi2011/level_medium"\nweight = 100\n')
@@ -134,7 +134,14 @@ def test_gait_set_cube_and_drive_file(tmp_path, run_cli):
         assert t.recommendation.startswith("Lowest energy for the day")
     else:
         assert "least overloaded" in t.rule
-    assert "--gait-set" in t.commands[0]
+    # each command reloads this day: the set's file, the grid spec's subject mass (82 kg, not the set's 75)
+    words = shlex.split(t.commands[0])
+    assert words[words.index("--gait-set") + 1] == str(s) and words[words.index("--mass") + 1] == "82.0"
+    assert "the strides this file was swept over" not in t.summary
+    out = tmp_path / "e.json"
+    assert run_cli(*words[1:], "--json", out).exit_code == 0
+    assert json.loads(out.read_text())["E_elec_weighted_J"] == pytest.approx(
+        float(t.columns["E_elec_weighted_J"][0]), rel=1e-5)
     r = run_cli("explore", cube, "-o", tmp_path / "set.html")
     assert r.exit_code == 0, r.output
 
