@@ -71,7 +71,7 @@ def evaluate_cmd(topology, n, ks, kp, theta_eq, motor_name, gait_src, mass, stri
         raise InputError("--feasible-at", "only with --strides")
     drive = catalog_src is not None and mgdb.is_mgdb(catalog_src)
     if strides_path is not None:
-        _refuse_with_strides(gait_set, timeseries, drive)
+        _refuse_with_strides(gait_set, timeseries)
     if gearbox_key is not None and not drive:
         raise InputError("--gearbox", "needs an MGDB catalog (--catalog mgdb or a folder)")
     if drive:
@@ -85,7 +85,8 @@ def evaluate_cmd(topology, n, ks, kp, theta_eq, motor_name, gait_src, mass, stri
         motor = catalog_mod.load_catalog(*files)[motor_name]
     if strides_path is not None:
         return _evaluate_strides(topology, n, ks, kp, theta_eq, motor_name, motor, options, strides_path,
-                                 feasible_at or "worst", harmonics, samples, force_gait, no_regen, json_path)
+                                 feasible_at or "worst", harmonics, samples, force_gait, no_regen, json_path,
+                                 gearing=gearing if drive else None, gearbox_key=gearbox_key)
     if gait_set is not None:
         return _evaluate_set(topology, n, ks, kp, theta_eq, motor_name, motor, options, gait_set, force_gait,
                              no_regen, json_path, timeseries, battery_wh_per_kg,
@@ -156,7 +157,7 @@ def _evaluate_set(topology, n, ks, kp, theta_eq, motor_name, motor, options, sou
         })
 
 
-def _refuse_with_strides(gait_set, timeseries, drive):
+def _refuse_with_strides(gait_set, timeseries):
     """--strides replaces the one stride: the flags that choose it (or that need one stride) are refused."""
     ctx = click.get_current_context()
     for param, flag in (("gait_src", "--gait"), ("mass", "--mass"), ("stride_time", "--stride-time")):
@@ -166,21 +167,19 @@ def _refuse_with_strides(gait_set, timeseries, drive):
         raise InputError("--gait-set", "not with --strides")
     if timeseries:
         raise InputError("--timeseries", "one stride's series: not with --strides")
-    if drive:
-        raise InputError("--strides", "a catalog drive's summary over strides is not built yet; --gait-set "
-                                      "STRIDES_FILE evaluates it in every stride (a day of them)")
 
 
 def _evaluate_strides(topology, n, ks, kp, theta_eq, motor_name, motor, options, path, feasible_at, harmonics,
-                      samples, force, no_regen, json_path):
+                      samples, force, no_regen, json_path, *, gearing=None, gearbox_key=None):
     strides, sha = trials_mod.load_strides(path)
     gaits = strides.gaits(harmonics=harmonics, samples=samples, name=Path(path).name, sha256=sha, force=force)
     design = model.Design.make(n, k_s=ks, k_p=kp, theta_eq_deg=theta_eq)
-    result = trials_mod.evaluate_strides(design, motor, gaits, options, feasible_at=feasible_at)
+    result = trials_mod.evaluate_strides(design, motor, gaits, options, feasible_at=feasible_at, gearing=gearing)
     summary = result.summary()
     energy_key = "E_elec_noregen_J" if no_regen else "E_elec_J"
-    click.echo(f"{topology} n={n:g} k_s={ks:g} N·m/rad k_p={kp:g} N·m/rad θ_eq={theta_eq:g}° motor={motor_name} "
-               f"strides={Path(path).name} ({len(strides)} strides, {strides.mass:g} kg, {harmonics} harmonics)")
+    drive = "" if gearing is None else f" gearbox={gearbox_key}"
+    click.echo(f"{topology} n={n:g} k_s={ks:g} N·m/rad k_p={kp:g} N·m/rad θ_eq={theta_eq:g}° motor={motor_name}{drive} "
+               f"strides={Path(path).name} ({len(strides)} stride{'s' * (len(strides) != 1)}, {strides.mass:g} kg, {harmonics} harmonics)")
     click.echo(f"  {'':24s} {'mean':>12} {'SD':>12} {'worst':>12}")
     for k, v in summary.items():
         mark, unit = ("  <- battery energy" if k == energy_key else ""), quantities.get(k).unit
@@ -202,6 +201,7 @@ def _evaluate_strides(topology, n, ks, kp, theta_eq, motor_name, motor, options,
                        for t, a, d in zip(strides.trial, strides.start_s, strides.duration_s)],
             "design": {"topology": topology, "n": n, "k_s": jsonable(ks), "k_p": kp, "theta_eq_deg": theta_eq},
             "motor": motor_name, "regeneration": not no_regen,
+            **({} if gearing is None else {"gearbox": gearbox_key}),
         })
 
 

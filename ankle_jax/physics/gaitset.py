@@ -423,12 +423,18 @@ def evaluate_set(design: model.Design, motor, gait_set: GaitSet,
         per[c.name] = {k: (bool(v) if k == "feasible" else float(v)) for k, v in m._asdict().items() if k != "valid"}
         per[c.name] |= extra
     if gearing is not None:
-        heat = [per[n]["winding_temperature_ratio"] for n in gait_set.names]
-        known = not np.any(np.isnan(heat))  # nan: no thermal data (the RMS limit stays, as in drive_feasible)
-        rms = "winding_temperature_ratio" if options.thermal_limit and known else "rms_torque_ratio"
-        constraints = tuple(rms if k == "rms_torque_ratio" else k for k in constraints) + (
-            "gearbox_torque_ratio", "gearbox_peak_torque_ratio")
+        constraints = drive_constraints(options, [per[n]["winding_temperature_ratio"] for n in gait_set.names])
     return aggregate(per, dict(zip(gait_set.names, gait_set.weights)), constraints)
+
+
+def drive_constraints(options: model.ModelOptions, heat) -> tuple[str, ...]:
+    """A catalog drive's limit ratios (as ``model.drive_feasible``): eqs. (8)–(11), the winding
+    temperature in place of the RMS limit with ``thermal_limit`` where ``heat`` (its ratios) is
+    known (nan: no thermal data), and the gearbox's continuous and peak torque."""
+    known = not np.any(np.isnan(np.asarray(heat, float)))
+    rms = "winding_temperature_ratio" if options.thermal_limit and known else "rms_torque_ratio"
+    return tuple(rms if k == "rms_torque_ratio" else k for k in quantities.CONSTRAINTS) + (
+        "gearbox_torque_ratio", "gearbox_peak_torque_ratio")
 
 
 def _evaluate_stacked(design, motor, gaits, options):
@@ -437,6 +443,9 @@ def _evaluate_stacked(design, motor, gaits, options):
 
 
 _evaluate_stacked_jit = jax.jit(_evaluate_stacked, static_argnums=3)
+#: A catalog drive in every condition of ``GaitSet.stacked()``: (Metrics, DriveMetrics), leaves (C,).
+evaluate_drive_stacked = jax.jit(jax.vmap(model.evaluate_drive, in_axes=(None, None, None, 0, None)),
+                                 static_argnums=4)
 
 
 @in_float64

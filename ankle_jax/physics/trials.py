@@ -1115,19 +1115,26 @@ class StrideMetrics:
 
 @in_float64
 def evaluate_strides(design: model.Design, motor, strides: Gait, options: model.ModelOptions = model.ModelOptions(),
-                     *, feasible_at: str = "worst") -> StrideMetrics:
+                     *, feasible_at: str = "worst", gearing=None) -> StrideMetrics:
     """One design over every stride of ``Strides.gaits()`` (``gaitset.evaluate_stacked``: ``model.evaluate``
-    vmapped over the strides). Feasible at 'worst': in every stride (eqs. 8-11 each); at 'pNN': the
-    NN-th percentile over the strides of each constraint ratio ≤ 1 (and the design valid)."""
+    vmapped over the strides; with ``gearing``, a catalog drive, ``model.evaluate_drive``, its limits and
+    metrics included). Feasible at 'worst': in every stride (every limit in each); at 'pNN': the
+    NN-th percentile over the strides of each limit ratio ≤ 1 (and the design valid)."""
     p = parse_feasible_at(feasible_at)
-    one = model.Design(*(np.reshape(np.asarray(x, np.float64), (1,)) for x in
-                         (design.n, design.compliance, design.k_p, design.theta_eq)))
-    m = gaitset_mod.evaluate_stacked(one, motor, strides, options)
-    per = {k: np.asarray(v)[:, 0] for k, v in m._asdict().items()}
+    if gearing is None:
+        one = model.Design(*(np.reshape(np.asarray(x, np.float64), (1,)) for x in
+                             (design.n, design.compliance, design.k_p, design.theta_eq)))
+        m = gaitset_mod.evaluate_stacked(one, motor, strides, options)
+        per = {k: np.asarray(v)[:, 0] for k, v in m._asdict().items()}
+        constraints = model.CONSTRAINTS
+    else:
+        m, dm = gaitset_mod.evaluate_drive_stacked(design, motor, gearing, strides, options)
+        per = {k: np.asarray(v) for k, v in {**m._asdict(), **dm._asdict()}.items()}
+        constraints = gaitset_mod.drive_constraints(options, per["winding_temperature_ratio"])
     if p is None:
         feasible = bool(np.all(per["feasible"]))
     else:
-        ratios = np.stack([per[c] for c in model.CONSTRAINTS])
+        ratios = np.stack([per[c] for c in constraints])
         feasible = bool(np.all(per["valid"]) and np.all(np.percentile(ratios, p, axis=1) <= 1.0))
     return StrideMetrics(per_stride=per, feasible=feasible, feasible_at=str(feasible_at).strip().lower(),
                          strides=int(np.asarray(strides.dt).size))

@@ -42,6 +42,24 @@ def test_real_trial_imports_with_one_command(run_cli, tmp_path):
     assert e["strides_file"]["strides"] == 2 and e["feasible_at"] == "p95"
     per = np.array(e["per_stride"]["E_elec_J"])
     assert e["summary"]["E_elec_J"]["worst"] == per.max() and abs(e["summary"]["E_elec_J"]["mean"] - per.mean()) < 1e-9
+    # a catalog drive over the strides: evaluate_drive in each, its limits and metrics; the same numbers as the
+    # strides file taken as a set (--gait-set), stride by stride
+    from catalogs import COMPAT3, GEARS3, MOTORS3, folder
+
+    (tmp_path / "cat").mkdir()
+    cat = folder(tmp_path / "cat", MOTORS3, GEARS3, COMPAT3)
+    drive = ("--topology", "pea", "--kp", "300", "--theta-eq", "0", "--catalog", cat, "--motor", "CU_A",
+             "--gearbox", "CU_G35", "--stage-ratio", "4", "--stage-efficiency", "0.9")
+    r = run_cli("evaluate", *drive, "--strides", tmp_path / "s01_strides.csv", "--json", tmp_path / "d.json")
+    assert r.exit_code == 0, r.output
+    assert "gearbox=CU_G35" in r.output and "actuator_mass_kg" in r.output and "gearbox_peak_torque_ratio" in r.output
+    d = json.loads((tmp_path / "d.json").read_text())
+    r = run_cli("evaluate", *drive, "--gait-set", tmp_path / "s01_strides.csv", "--json", tmp_path / "ds.json")
+    assert r.exit_code == 0, r.output
+    day = json.loads((tmp_path / "ds.json").read_text())["conditions"]
+    for k in ("E_elec_J", "gearbox_torque_ratio", "winding_temperature_C", "actuator_mass_kg"):
+        assert d["per_stride"][k] == pytest.approx([day[c][k] for c in ("stride_1", "stride_2")], rel=1e-12), k
+    assert d["feasible"] == all(day[c]["feasible"] for c in ("stride_1", "stride_2")) and d["gearbox"] == "CU_G35"
 
 
 def test_as_set_writes_a_gait_set_that_loads_back(run_cli, tmp_path):
