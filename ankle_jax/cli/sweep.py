@@ -207,7 +207,7 @@ def _run_set_sweep(spec, out, gait_set, *, overwrite: bool, quiet: bool, force: 
     out = Path(out)
     check_not_input(out, "output", [*([set_path] if set_path else []), *(c.gait.source for c in gait_set.conditions),
                                     *spec.motors_files])
-    meta = {"grid_spec": workflows.without_directories(spec.source), **({"gait_set_path": set_path} if set_path else {})}
+    meta = workflows.set_meta(spec, set_path)
     bar, progress = progress_bar(f"{spec.topology} {spec.cells:.3g} designs x {len(gait_set)} conditions",
                                  spec.cells, quiet, unit="designs")
     try:

@@ -193,15 +193,21 @@ def _strides_set(path: Path, force: bool, defaults: dict, strides_per_day: float
     from ankle_jax.physics import trials  # builds on this module
 
     st, sha = trials.load_strides(path)
-    for k, v in defaults.items():
-        if k not in ("mass", "harmonics", "samples"):
-            raise InputError("gait_set", f"{path.name}: {k!r} is not a set-level default")
-    if "mass" in defaults and defaults["mass"] != st.mass:
-        raise InputError("mass", f"given twice with different values: {quote(defaults['mass'])} in the spec and "
-                                 f"{quote(st.mass)} in {path.name}")
+    _check_defaults(defaults, {"mass": st.mass}, path.name)  # the file holds the subject's mass
     return st.as_set(harmonics=defaults.get("harmonics", gait_mod.DEFAULT_HARMONICS),
                      samples=defaults.get("samples", gait_mod.DEFAULT_SAMPLES), name=path.name, sha256=sha, force=force,
                      strides_per_day=strides_per_day)
+
+
+def _check_defaults(defaults: Mapping, given: Mapping, name: str) -> None:
+    """``load``'s ``defaults``: set-level keys only, and none that the set file ``name`` (``given``: what
+    it sets at its top) gives with another value."""
+    for k, v in defaults.items():
+        if k not in ("mass", "harmonics", "samples"):
+            raise InputError("gait_set", f"{name}: {k!r} is not a set-level default")
+        if k in given and given[k] != v:
+            raise InputError(k, f"given twice with different values: {quote(v)} in the spec and {quote(given[k])} in "
+                                f"{name}")
 
 
 def _number(field: str, v, *, integer: bool = False):
@@ -222,12 +228,7 @@ def from_toml(text: str, *, name: str, base_dir: str | Path | None = None, force
     for k in doc:
         if k not in _TOP_KEYS:
             raise InputError("gait_set", f"{name}: unknown key {quote(k)} (known: {', '.join(sorted(_TOP_KEYS))})")
-    for k, v in (defaults or {}).items():
-        if k not in ("mass", "harmonics", "samples"):
-            raise InputError("gait_set", f"{name}: {k!r} is not a set-level default")
-        if k in doc and doc[k] != v:
-            raise InputError(k, f"given twice with different values: {quote(v)} in the spec and {quote(doc[k])} in "
-                                f"{name}")
+    _check_defaults(defaults or {}, doc, name)
     doc = {**doc, **(defaults or {})}
     defaults = dict(mass=_number("mass", doc.get("mass", gait_mod.DEFAULT_MASS)),
                     harmonics=_number("harmonics", doc.get("harmonics", gait_mod.DEFAULT_HARMONICS), integer=True),

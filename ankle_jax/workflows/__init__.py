@@ -10,7 +10,7 @@ from ankle_jax.workflows._answers import pareto as pareto
 from ankle_jax.workflows._answers import refine as refine
 from ankle_jax.workflows._sweep import Interrupted as Interrupted
 from ankle_jax.workflows._sweep import SweepResult as SweepResult
-from ankle_jax.workflows._sweep import without_directories as without_directories
+from ankle_jax.workflows._sweep import set_meta as set_meta
 from ankle_jax.workflows._sweep import SetSweepResult as SetSweepResult
 from ankle_jax.workflows._sweep import sweep_set as sweep_set
 from ankle_jax.workflows._sweep import sweep_set_to as sweep_set_to

@@ -123,9 +123,7 @@ def sweep(space, path=None, *, overwrite: bool = False, progress=None, force: bo
         return _sweep.sweep(spec.grid, path, kernel=kernel, **common, **plain)
     if spec.kind == "set":
         grid = spec.grid
-        path_of = spec.conditions.set_path  # where explore's commands reload the set from
-        full = {"grid_spec": _sweep.without_directories(grid.source),
-                **({"gait_set_path": path_of} if path_of else {}), **(meta or {})}
+        full = {**_sweep.set_meta(grid, spec.conditions.set_path), **(meta or {})}
         return _sweep.sweep_set_to(path, grid, spec.conditions.load_set(force=force), meta=full, kernel=kernel,
                                     **common)
     if kernel != "fast":

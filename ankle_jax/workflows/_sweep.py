@@ -124,6 +124,12 @@ def without_directories(doc: dict) -> dict:
     return doc
 
 
+def set_meta(spec: space.GridSpec, set_path: str | None) -> dict:
+    """What a set cube records of how it was asked for: the grid spec as given (file names only) and,
+    for a set from a file, the file's path (explore's evaluate commands reload the day from it)."""
+    return {"grid_spec": without_directories(spec.source), **({"gait_set_path": set_path} if set_path else {})}
+
+
 def identity_fingerprint(ident: dict) -> str:
     return hashlib.sha256(dumps(ident).encode()).hexdigest()
 
