@@ -368,16 +368,18 @@ def feasibility(sl: dict, *, title: str = "") -> Figure:
     ax.imshow(shade.T, origin="lower", cmap=cmap_c, vmin=-0.5, vmax=len(cons) - 0.5, aspect="auto", extent=ext,
               interpolation="nearest")
     feas = np.where(np.isfinite(best), best, np.nan)
-    im = ax.imshow(feas.T, origin="lower", cmap="viridis", aspect="auto", extent=ext, interpolation="nearest")
-    cb = fig.colorbar(im, ax=ax, pad=0.02)
-    cb.set_label(quantities.axis_label(sl["objective"]) + " (feasible)")
-    i, j = np.unravel_index(np.nanargmin(feas), feas.shape)
-    ax.plot(i, j, marker="*", ms=14, color="tab:red", mec="w", mew=1.0, ls="none",
-            label=f"optimum {sl['objective']} = {best[i, j]:.4g}")
+    any_feasible = bool(np.isfinite(feas).any())
+    if any_feasible:  # nothing feasible: the binding constraints alone, no colour scale or optimum
+        im = ax.imshow(feas.T, origin="lower", cmap="viridis", aspect="auto", extent=ext, interpolation="nearest")
+        cb = fig.colorbar(im, ax=ax, pad=0.02)
+        cb.set_label(quantities.axis_label(sl["objective"]) + " (feasible)")
+        i, j = np.unravel_index(np.nanargmin(feas), feas.shape)
+        ax.plot(i, j, marker="*", ms=14, color="tab:red", mec="w", mew=1.0, ls="none",
+                label=f"optimum {sl['objective']} = {best[i, j]:.4g}")
     present = sorted(set(int(b) for b in np.unique(shade[np.isfinite(shade)])))
     handles = [Patch(color=CONSTRAINT_COLORS[cons[b]], label=f"infeasible: {CONSTRAINT_LABELS[cons[b]]}")
                for b in present]
-    handles.append(ax.get_legend_handles_labels()[0][0])
+    handles += ax.get_legend_handles_labels()[0]
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
     for axis, vals in ((ax.xaxis, sl["x_values"]), (ax.yaxis, sl["y_values"])):
         axis.set_major_locator(MaxNLocator(nbins=min(8, len(vals)), integer=True))
@@ -390,7 +392,8 @@ def feasibility(sl: dict, *, title: str = "") -> Figure:
         sub.append("fixed " + ", ".join(f"{k}={v}" for k, v in sl["fix"].items()))
     if sl["minimized_over"]:
         sub.append("minimized over " + ", ".join(sl["minimized_over"]))
-    ax.set_title((title or "feasible region") + (" — " + "; ".join(sub) if sub else ""))
+    ax.set_title((title or "feasible region") + (" — " + "; ".join(sub) if sub else "")
+                 + ("" if any_feasible else "\nnothing feasible: the binding limit of each cell's least overloaded design"))
     return fig
 
 

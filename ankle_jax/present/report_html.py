@@ -79,7 +79,9 @@ def _table_html(rows: list[dict], cols: list[str], cls: str = "", header=_head, 
     head = "".join(f"<th>{header(c)}</th>" for c in cols)
     body = "".join(("<tr class=\"bind\">" if marked is not None and marked(r) else "<tr>")
                    + "".join(f"<td>{_fmt(r.get(c, float('nan')))}</td>" for c in cols) + "</tr>" for r in rows)
-    return f"<table{f' class={cls!r}' if cls else ''}><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+    # in a scrolling box: a wide table (many conditions, long drive names) scrolls, the page keeps its width
+    return (f"<div class=\"scroll\"><table{f' class={cls!r}' if cls else ''}><thead><tr>{head}</tr></thead>"
+            f"<tbody>{body}</tbody></table></div>")
 
 
 #: the reports' one style sheet (no external resources)
@@ -89,7 +91,7 @@ padding:2px 4px;text-align:right}th{font-weight:600;vertical-align:bottom}table.
 table.facts td,table.facts th{text-align:left;vertical-align:top}tr.bind{background:#fde0dc}
 p.recommendation{background:#eef5ee;border-left:4px solid #4a8a4a;padding:0.6em 1em}
 p.notice{background:#fdf1dc;border-left:4px solid #c58a1a;padding:0.6em 1em}
-figure{margin:1.5em 0}img{max-width:100%}figcaption{font-size:0.9em;color:#444}"""
+figure{margin:1.5em 0}img{max-width:100%}figcaption{font-size:0.9em;color:#444}div.scroll{overflow-x:auto}"""
 
 
 def _generated() -> str:
@@ -200,11 +202,12 @@ def _plain_report(cube_path, out: Path, *, objectives: str | None, top: int) -> 
     def add(fig, stem, caption):
         figs.append(saved.add(fig, stem, caption, sized=False))
 
-    if sl is not None:
-        x, y = sl["x"], sl["y"]
-        add(plots.feasibility(sl, title=f"{label} feasible region"), "feasibility",
-            f"Feasible region over {x} × {y} ({', '.join(sl['minimized_over']) or 'no other axes'} minimized over); "
-            f"infeasible cells shaded by the binding constraint; ★ the optimum.")
+    x, y = sl["x"], sl["y"]
+    add(plots.feasibility(sl, title=f"{label} feasible region"), "feasibility",
+        f"Feasible region over {x} × {y} ({', '.join(sl['minimized_over']) or 'no other axes'} minimized over); "
+        "infeasible cells shaded by the binding constraint"
+        + ("; ★ the optimum." if np.isfinite(sl["best"]).any() else " of their least overloaded design: "
+                                                                     "nothing is feasible."))
     if table is not None:
         values = np.stack([np.asarray(table[o], dtype=np.float64) for o in names], axis=1)
         add(plots.pareto_front(values, names, senses=senses, background=background,

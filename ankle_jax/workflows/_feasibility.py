@@ -55,6 +55,8 @@ def feasibility_slice(cube, x: str, y: str | None = None, objective: str = "E_el
     """A 2-D slice of a cube: per (x, y) cell the best feasible objective over the other axes
     (fixed ones held at the nearest grid value), and for cells without a feasible design the
     binding constraint of the least-violating design (the largest ratio). Streams over blocks.
+    Where nothing is feasible in a finished cube every cell has its binding constraint (``best``
+    all inf), which is what a designer needs to see then.
 
     ``cube`` is an open cube; ``y`` defaults to ``default_y``; ``fix`` maps axes to values
     (strings as on a command line, or numbers).
@@ -111,8 +113,8 @@ def feasibility_slice(cube, x: str, y: str | None = None, objective: str = "E_el
         c, w, b = cell[o][first], worst[o][first], np.argmax(ratios[o][first], axis=1)
         better = w < viol[c]
         viol[c[better]], binding[c[better]] = w[better], b[better]
-    if not np.isfinite(best).any():
-        raise cube.nothing_found("no feasible design in this slice")
+    if not np.isfinite(best).any() and not (cube.complete and (binding >= 0).any()):
+        raise cube.nothing_found("no feasible design in this slice")  # unfinished: "none yet"
     return {"x": x, "y": y, "objective": objective, "fix": fix, "constraints": cons,
             "x_values": cube.axes[x], "y_values": cube.axes[y],
             "best": best.reshape(nx, ny), "best_flat_index": arg.reshape(nx, ny),

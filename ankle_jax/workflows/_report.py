@@ -47,7 +47,7 @@ class ReportContents(NamedTuple):
     senses: tuple[str, ...]
     front: dict | None  # the Pareto table (stored group when it matches, else computed); None: nothing feasible
     background: np.ndarray  # (b, k) sample of the feasible designs' objective values
-    feasibility: dict | None  # feasibility_slice over (x, y); None: nothing feasible
+    feasibility: dict  # feasibility_slice over (x, y) (nothing feasible: the binding limits alone)
     gait: Gait
     catalog: Catalog
     options: ModelOptions
@@ -75,19 +75,20 @@ def report_contents(path, *, objectives: str | None = None, top: int = 5) -> Rep
     with cube_mod.open(path) as c:
         check_objectives_in_cube(c, names)
         best = best_designs(path, top)
-        if best.smallest_feasible_motor is None:
-            if not best.closest:  # an unfinished cube, or no valid cell at all
-                raise c.nothing_found()
-            return ReportContents(str(path), c.topology, {k: len(v) for k, v in c.axes.items()}, best, names, senses,
-                                  None, np.empty((0, len(names))), None, c.gait(), c.catalog(), c.options())
-        table = stored_front(path, names, senses)
-        if table is None:
-            table = pareto_front(path, names, store=False).table
+        feasible = best.smallest_feasible_motor is not None
+        if not (feasible or best.closest):  # an unfinished cube, or no valid cell at all
+            raise c.nothing_found()
+        table, background = None, np.empty((0, len(names)))
+        if feasible:
+            table = stored_front(path, names, senses)
+            if table is None:
+                table = pareto_front(path, names, store=False).table
+            background = _background(c, names)
         x = "n" if "n" in c.axes else next(iter(c.axes))
         objective = best.objective if best.objective in c.metric_names else "E_elec_J"
-        sl = feasibility_slice(c, x, default_y(c, x), objective)
+        sl = feasibility_slice(c, x, default_y(c, x), objective)  # nothing feasible: the binding limits alone
         return ReportContents(str(path), c.topology, {k: len(v) for k, v in c.axes.items()}, best, names, senses,
-                              table, _background(c, names), sl, c.gait(), c.catalog(), c.options())
+                              table, background, sl, c.gait(), c.catalog(), c.options())
 
 
 #: drives listed in the binding map (those with the most feasible cells)

@@ -233,8 +233,8 @@ def test_report_cli(pea_cube, infeasible_cube, run_cli, tmp_path):
         "--objectives: unknown objective 'bogus'")
     r = run_cli("report", infeasible_cube, "-o", tmp_path / "b")  # nothing feasible: the least overloaded
     assert r.exit_code == 0 and "least overloaded" in (tmp_path / "b" / "index.html").read_text(), r.output
-    for args in (("plot", "feasibility", infeasible_cube), ("plot", "pareto", infeasible_cube)):
-        assert run_cli(*args, "-o", tmp_path / "fig").one_line_error("no feasible design")
+    # no front to draw; the feasible region draws where each limit binds (tests/presentation/test_plots.py)
+    assert run_cli("plot", "pareto", infeasible_cube, "-o", tmp_path / "fig").one_line_error("no feasible design")
     assert not (tmp_path / "fig.png").exists()
     (tmp_path / "file").write_text("x")
     assert run_cli("report", pea_cube, "-o", tmp_path / "file").one_line_error("-o: ", "not a directory")

@@ -95,6 +95,26 @@ def test_feasibility_slice_and_figure(pea_cube, tmp_path):
     check(plots.feasibility(sl, title="PEA"), tmp_path, "feas")
 
 
+def test_feasibility_with_nothing_feasible_shows_every_cells_binding_limit(infeasible_cube, tmp_path, run_cli):
+    """Nothing feasible: the slice and figure still show which limit binds where (what a designer needs then),
+    each cell's the brute force's least overloaded design's; the report draws it too."""
+    with cube_mod.open(infeasible_cube) as c:
+        sl = aj.feasibility_slice(c, "n", "k_p")
+        ratios = np.stack([np.asarray(c[k][...], dtype=np.float64)[0] for k in model.CONSTRAINTS], axis=-1)
+    assert not np.isfinite(sl["best"]).any()
+    cells = np.where(np.isnan(ratios), np.inf, ratios)  # (n, k_p, θ_eq, constraint): θ_eq minimized over
+    j = np.argmin(np.max(cells, axis=-1), axis=2)
+    bind = np.argmax(np.take_along_axis(cells, j[..., None, None], axis=2)[:, :, 0], axis=-1)
+    np.testing.assert_array_equal(sl["binding"], bind)
+    assert (sl["binding"] >= 0).all()
+    check(plots.feasibility(sl, title="PEA"), tmp_path, "none")
+    r = run_cli("plot", "feasibility", infeasible_cube, "-o", tmp_path / "cli.png")
+    assert r.exit_code == 0, r.output
+    check_png(tmp_path / "cli.png")
+    page = aj.report(infeasible_cube, tmp_path / "rep").html.read_text()
+    assert "feasibility.png" in page and "nothing is feasible" in page
+
+
 def test_plot_cli(pea_cube, tmp_path, run_cli):
     cases = [
         ("feasibility", pea_cube, "--x", "n", "--y", "k_p", "--fix", "motor=RE50"),
