@@ -350,12 +350,14 @@ def check_no_gait_flags(allow=()) -> None:
                                            "(set it in the file)")
 
 
-def load_gait_set(source: str, force: bool = False, defaults: dict | None = None) -> gaitset_mod.GaitSet:
+def load_gait_set(source: str, force: bool = False, defaults: dict | None = None,
+                  strides_per_day: float | None = None) -> gaitset_mod.GaitSet:
     """The set of --gait-set; ``defaults``: its set-level mass, harmonics and samples where the command takes
-    them (``given_set_defaults``)."""
+    them (``given_set_defaults``); ``strides_per_day``: a strides file's day (default ``STRIDES_PER_DAY``)."""
     check_no_gait_flags(allow=tuple(defaults or ()))
+    per_day = {} if strides_per_day is None else {"strides_per_day": strides_per_day}
     try:
-        return gaitset_mod.load(source, force=force, defaults=defaults or None)
+        return gaitset_mod.load(source, force=force, defaults=defaults or None, **per_day)
     except InputError as e:
         field = f"--{e.field}" if e.field in SET_DEFAULT_PARAMS and defaults and e.field in defaults else e.field
         raise InputError("--gait-set" if e.field == "gait_set" else field,

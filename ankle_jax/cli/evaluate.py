@@ -47,18 +47,23 @@ def _catalog_drive(catalog_src, motor_name, gearbox_key, stage_ratio, stage_effi
 @click.option("--json", "json_path", type=click.Path(), help="Write metrics as JSON here.")
 @click.option("--timeseries", type=click.Path(), help="Write the stride's time series as CSV here.")
 @gait_set_option
+@click.option("--strides-per-day", "strides_per_day", type=float, default=None,
+              help="With --gait-set of a strides file: the strides of the day it stands for, shared equally among "
+                   f"its strides [default: {gaitset_mod.STRIDES_PER_DAY:,.0f}, as a spec's [conditions] "
+                   "strides_per_day].")
 @battery_option
 @click.option("--strides", "strides_path", type=click.Path(), default=None,
               help="Evaluate over every stride of a strides file ('ankle-jax gait import'): mean, SD, worst.")
 @click.option("--feasible-at", default=None,
               help="With --strides: 'worst' (feasible in every stride, the default) or a percentile of each "
                    "constraint ratio over the strides, e.g. p95.")
-@flags(DESIGN_FLAGS | GAIT_FLAGS | MODEL_FLAGS | DRIVE_FLAGS | {"strides": "--strides", "feasible_at": "--feasible-at"})
+@flags(DESIGN_FLAGS | GAIT_FLAGS | MODEL_FLAGS | DRIVE_FLAGS | {"strides": "--strides", "feasible_at": "--feasible-at",
+                                                                "strides_per_day": "--strides-per-day"})
 def evaluate_cmd(topology, n, ks, kp, theta_eq, motor_name, gait_src, mass, stride_time, harmonics, samples, force_gait,
                  u_max, smoothing, parallel, switch_width, motors_files, catalog_src, gearbox_key, stage_ratio,
                  stage_efficiency, driver_current, gearbox_efficiency, thermal_limit, ambient_C, max_winding_C,
-                 no_regen, json_path, timeseries, gait_set=None, battery_wh_per_kg=None, strides_path=None,
-                 feasible_at=None):
+                 no_regen, json_path, timeseries, gait_set=None, strides_per_day=None, battery_wh_per_kg=None,
+                 strides_path=None, feasible_at=None):
     """Metrics and constraint ratios of one design over one stride (or every condition of a --gait-set,
     a gait-set TOML or a strides file; with it --mass, --harmonics and --samples are the set's defaults
     for the conditions that give none, as a sweep spec's [conditions] mass, harmonics and samples).
@@ -69,6 +74,11 @@ def evaluate_cmd(topology, n, ks, kp, theta_eq, motor_name, gait_src, mass, stri
     """
     if feasible_at is not None and strides_path is None:
         raise InputError("--feasible-at", "only with --strides")
+    if strides_per_day is not None:
+        if gait_set is None or not gaitset_mod.is_strides_file(gait_set):
+            raise InputError("--strides-per-day", "only with --gait-set of a strides file (a gait set's conditions "
+                                                  "give their own strides per day)")
+        gaitset_mod.check_strides_per_day(strides_per_day, "--strides-per-day")
     drive = catalog_src is not None and mgdb.is_mgdb(catalog_src)
     if strides_path is not None:
         _refuse_with_strides(gait_set, timeseries)
@@ -91,7 +101,8 @@ def evaluate_cmd(topology, n, ks, kp, theta_eq, motor_name, gait_src, mass, stri
         return _evaluate_set(topology, n, ks, kp, theta_eq, motor_name, motor, options, gait_set, force_gait,
                              no_regen, json_path, timeseries, battery_wh_per_kg,
                              gearing=gearing if drive else None, gearbox_key=gearbox_key,
-                             defaults=given_set_defaults(mass=mass, harmonics=harmonics, samples=samples))
+                             defaults=given_set_defaults(mass=mass, harmonics=harmonics, samples=samples),
+                             strides_per_day=strides_per_day)
     gait = load_gait(gait_src, mass, stride_time, harmonics, samples, force_gait)
     design = model.Design.make(n, k_s=ks, k_p=kp, theta_eq_deg=theta_eq)
     if drive:
@@ -135,14 +146,15 @@ def evaluate_cmd(topology, n, ks, kp, theta_eq, motor_name, gait_src, mass, stri
 
 
 def _evaluate_set(topology, n, ks, kp, theta_eq, motor_name, motor, options, source, force, no_regen, json_path,
-                  timeseries, battery_wh_per_kg, *, gearing=None, gearbox_key=None, defaults=None):
+                  timeseries, battery_wh_per_kg, *, gearing=None, gearbox_key=None, defaults=None,
+                  strides_per_day=None):
     if timeseries:
         raise InputError("--timeseries", "one stride's series: not with --gait-set (use --gait for one condition)")
     try:
         gaitset_mod.battery_mass_kg(0.0, battery_wh_per_kg)
     except InputError as e:
         raise InputError("--battery-wh-per-kg", e.message) from None
-    gait_set = load_gait_set(source, force, defaults)
+    gait_set = load_gait_set(source, force, defaults, strides_per_day)
     design = model.Design.make(n, k_s=ks, k_p=kp, theta_eq_deg=theta_eq)
     result = gaitset_mod.evaluate_set(design, motor, gait_set, options, gearing=gearing)
     drive = "" if gearing is None else f" gearbox={gearbox_key}"

@@ -163,6 +163,21 @@ def single(gait: Gait, weight: float = 1.0, name: str | None = None) -> GaitSet:
     return GaitSet((Condition(gait=gait, name=name, weight=float(weight)),), source=name, sha256=gait.sha256)
 
 
+def is_strides_file(path_or_name) -> bool:
+    """Whether ``load`` reads ``path_or_name`` as a subject's strides file (a ``*.csv``, not a shipped set)."""
+    key = str(path_or_name)
+    return key not in BUILTIN_SETS and key.lower().endswith(".csv")
+
+
+def check_strides_per_day(value, field: str = "strides_per_day") -> float:
+    """A strides file's day: a number of strides in (0, ``PLAUSIBLE_STRIDES_PER_DAY``]; one line otherwise."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+            0 < value <= PLAUSIBLE_STRIDES_PER_DAY):
+        raise InputError(field, f"must be a number of strides per day in (0, {PLAUSIBLE_STRIDES_PER_DAY:.0e}], "
+                                f"got {value!r}")
+    return float(value)
+
+
 def builtin_path(name: str) -> Path:
     return data_path(f"gaitsets/{name}.toml")
 
@@ -178,7 +193,7 @@ def load(path_or_name: str | Path = DEFAULT_SET, *, force: bool = False, default
     (a strides file: its mass) that gives another value is refused (one line), never silently overridden.
     """
     key = str(path_or_name)
-    if key not in BUILTIN_SETS and key.lower().endswith(".csv"):
+    if is_strides_file(key):
         return _strides_set(Path(key), force, dict(defaults or {}), strides_per_day)
     path = builtin_path(key) if key in BUILTIN_SETS else Path(key)
     try:

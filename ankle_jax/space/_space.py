@@ -180,10 +180,7 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
     if "strides_per_day" in cond and strides is None:
         raise InputError("conditions.strides_per_day", "only with conditions.strides (a gait set's conditions give "
                                                        "their own strides per day)")
-    if isinstance(per_day, bool) or not isinstance(per_day, (int, float)) or not (
-            0 < per_day <= gaitset_mod.PLAUSIBLE_STRIDES_PER_DAY):
-        raise InputError("conditions.strides_per_day", f"must be a number of strides per day in (0, "
-                                                       f"{gaitset_mod.PLAUSIBLE_STRIDES_PER_DAY:.0e}], got {per_day!r}")
+    per_day = gaitset_mod.check_strides_per_day(per_day, "conditions.strides_per_day")
     if cond.get("feasible_at", "worst") != "worst":
         raise InputError("conditions.feasible_at", "a sweep is feasible at the worst stride only ('worst'); "
                                                    "evaluate a design with --feasible-at for a percentile")
@@ -212,7 +209,7 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
     except InputError as e:
         raise InputError(seen.get(e.field.removeprefix("gait."), e.field), e.message) from None
     given = {k: gait[k] for k in _SET_DEFAULTS if k in gait_in}
-    conditions = Conditions(gait=gait, gait_set=set_src, given=given, strides=strides, strides_per_day=float(per_day))
+    conditions = Conditions(gait=gait, gait_set=set_src, given=given, strides=strides, strides_per_day=per_day)
     set_src = set_src or strides  # below: many conditions
 
     obj: dict[str, Any] = {}

@@ -663,13 +663,17 @@ def _set_source(meta, stored) -> tuple[list[str], str]:
     if src not in gaitset_mod.BUILTIN_SETS and not os.path.isabs(src) and meta.get("spec_path"):
         src = os.path.join(os.path.dirname(os.path.abspath(meta["spec_path"])), src)
     defaults = {k: cond[k] for k in ("mass", "harmonics", "samples") if k in cond}
-    if src.lower().endswith(".csv"):  # a strides file, fitted at the spec's harmonics and samples, given or not
+    per_day = {}
+    if gaitset_mod.is_strides_file(src):  # a strides file, fitted at the spec's harmonics and samples, given or not
         first = stored.conditions[0].gait
         defaults |= {"harmonics": int(first.harmonics), "samples": int(first.samples)}
+        if "strides_per_day" in cond:  # its day, where the spec gave one
+            per_day = {"strides_per_day": float(cond["strides_per_day"])}
     words = ["--gait-set", src, *(w for k, v in defaults.items() for w in (f"--{k}", _num(v) if k == "mass"
-                                                                           else str(int(v))))]
+                                                                           else str(int(v)))),
+             *(w for v in per_day.values() for w in ("--strides-per-day", _num(v)))]
     try:
-        loaded = gaitset_mod.load(src, defaults=defaults or None)  # a strides file: its day of 2,970 strides
+        loaded = gaitset_mod.load(src, defaults=defaults or None, **per_day)
         same = ([(c.name, c.weight, samples_hash(c.gait)) for c in loaded.conditions]
                 == [(c.name, c.weight, samples_hash(c.gait)) for c in stored.conditions])
     except InputError:

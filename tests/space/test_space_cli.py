@@ -137,7 +137,27 @@ def test_a_sweep_over_a_subjects_strides_is_a_set_of_one_condition_per_stride(ru
     assert res.exit_code == 0, res.output
     e = json.loads((tmp_path / "e.json").read_text())
     assert e["E_elec_weighted_J"] == pytest.approx(float(t.columns["E_elec_weighted_J"][r]), rel=1e-5)
-    r = run_cli("evaluate", "--topology", "sea", "--n", "200", "--ks", "400", "--gait-set", strides, "--mass", "80")
+    # another day of the same strides: the commands give it (--strides-per-day), so they re-evaluate it exactly
+    per_day.write_text(cfg.read_text().replace("samples = 120", "samples = 120\nstrides_per_day = 1000"))
+    r = run_cli("sweep", per_day, "-o", tmp_path / "pd.h5", "--quiet")
+    assert r.exit_code == 0, r.output
+    t = exploration_table(tmp_path / "pd.h5")
+    r = t.recommended
+    words = shlex.split(t.commands[r])
+    assert words[words.index("--strides-per-day") + 1] == "1000.0"
+    assert "the strides this file was swept over" not in t.summary
+    res = run_cli(*words[1:], "--json", tmp_path / "e.json")
+    assert res.exit_code == 0, res.output
+    day = json.loads((tmp_path / "e.json").read_text())["E_elec_weighted_J"]
+    assert day == pytest.approx(float(t.columns["E_elec_weighted_J"][r]), rel=1e-5)
+    assert day == pytest.approx(e["E_elec_weighted_J"] * 1000 / 2970, rel=1e-5)  # the same design, a shorter day
+    design = ("evaluate", "--topology", "sea", "--n", "200", "--ks", "400")
+    for args, words_ in ((("--strides-per-day", "1000"), ["--strides-per-day", "only with --gait-set of a strides"]),
+                         (("--gait-set", "day", "--strides-per-day", "1000"), ["--strides-per-day", "strides file"]),
+                         (("--gait-set", strides, "--strides-per-day", "0"), ["--strides-per-day", "strides per day"])):
+        r = run_cli(*design, *args)
+        assert r.one_line_error(*words_), (args, r.output)
+    r = run_cli(*design, "--gait-set", strides, "--mass", "80")
     assert r.one_line_error("--mass", "given twice", "72.6"), r.output
     bad = tmp_path / "b.toml"
     bad.write_text(GRID.replace("[gait]\nmass = 80", f'[conditions]\nstrides = "{strides.name}"\nmass = 80'))
