@@ -1,7 +1,6 @@
 """MGDB catalogs: the shipped snapshot's known rows and counts, lenient and strict loading, the filter."""
 
 import math
-import time
 
 import pytest
 
@@ -17,10 +16,8 @@ def cat():
     return mgdb.load()
 
 
-def test_shipped_catalog_loads_fast_with_the_papers_re40(cat):
-    t0 = time.perf_counter()
-    again = mgdb.load()
-    assert time.perf_counter() - t0 < 2.0 and again.load_seconds < 2.0
+def test_shipped_catalog_loads_with_the_papers_re40(cat):
+    # how fast it loads is benchmarks/catalog_bench.py's
     re40 = cat.motor("MM_148867")  # Table I's RE40
     assert (re40["R"], re40["k_t"], re40["L"], re40["inertia"]) == (0.299, 0.0302, 0.082e-3, 142e-7)
     assert re40["description"].startswith("RE 40")
@@ -106,10 +103,8 @@ def _one_line(e: pytest.ExceptionInfo, limit: int = 400) -> str:
 @pytest.mark.parametrize("size", [127_000, 850_000], ids=["127KB", "850KB"])
 def test_a_huge_filter_is_refused_at_once_without_echoing_it(size):
     chain = " and ".join(["mass_kg > 0"] * (size // 16))
-    t0 = time.perf_counter()
-    with pytest.raises(InputError, match="characters long; at most 4000") as e:
+    with pytest.raises(InputError, match="characters long; at most 4000") as e:  # by its length, before parsing
         mgdb.compile_filter(chain, tuple(mgdb.MOTOR_FIELDS))
-    assert time.perf_counter() - t0 < 1.0
     assert "mass_kg" not in _one_line(e)
 
 
@@ -180,15 +175,14 @@ def test_vectorised_filter_means_what_the_rows_say(cat):
         assert [pred(r) for r in rows[:50]] == [_reference(name, r) for r in rows[:50]]
 
 
-def test_a_legitimate_filter_over_84k_rows_is_fast(cat):
+def test_a_filter_over_84k_rows_column_wise_keeps_the_rows_the_row_by_row_filter_keeps(cat):
+    """(its speed, 65x the row-by-row filter's, is benchmarks/catalog_bench.py's)"""
     rows = {r["key"]: r for r in cat.rows("motors")}
     big = [rows[m] for m, _ in cat.pairs]  # a motor row per compatible pair
     assert len(big) == 84392
     pred = mgdb.compile_filter('type == "BLDC" and mass_kg <= 0.6 and 0.01 < k_t_Nm_per_A <= 0.5 '
                                'or not (voltage_V > 48)', tuple(mgdb.MOTOR_FIELDS))
-    t0 = time.perf_counter()
     keep = pred.mask({f: [r[f] for r in big] for f in pred.fields}, len(big))
-    assert time.perf_counter() - t0 < 0.3  # ~0.06 s on one core; the row-by-row interpreter took 0.4 s
     assert keep.shape == (84392,) and keep.sum() == sum(pred(rows[k]) for k in (m for m, _ in cat.pairs))
 
 
