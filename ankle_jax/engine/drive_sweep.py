@@ -621,11 +621,13 @@ def evaluate_winners(catalog: MgdbCatalog, result: DriveSweep, gait: Gait, optio
 def evaluate_row(catalog: MgdbCatalog, motor_key: str, gearbox_key: str, stage_ratio: float, springs_: dict,
                  gait: Gait, options: model.ModelOptions, *, stage_efficiency: float = 1.0) -> dict:
     """One drive design (stage ratio, springs k_s, k_p, theta_eq_deg) by ``model.evaluate_drive`` in
-    float64: its keys, axes, every metric and drive metric, as a flat dict of Python floats."""
+    float64: its keys and name in words (``drive_name``), axes, every metric and drive metric, as a flat
+    dict of Python floats."""
     m, g = catalog.drive(motor_key, gearbox_key, stage_efficiency=stage_efficiency)
     cfg = {k: float(springs_[k]) for k in ("k_s", "k_p", "theta_eq_deg")}
     design = model.Design.make(float(g.gearbox_ratio) * stage_ratio, **cfg)
-    head = {"motor": motor_key, "gearbox": gearbox_key, "stage_ratio": float(stage_ratio), "n": float(design.n), **cfg}
+    head = {"motor": motor_key, "gearbox": gearbox_key, "drive_name": catalog.drive_name(motor_key, gearbox_key),
+            "stage_ratio": float(stage_ratio), "n": float(design.n), **cfg}
     if isinstance(gait, GaitSet):
         return head | _set_row(gaitset_mod.evaluate_set(design, m, gait, options, gearing=g))
     met, extra = model.evaluate_drive(design, m, g, gait, options)

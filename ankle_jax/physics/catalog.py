@@ -138,6 +138,10 @@ class Catalog:
                           gearbox_torque_cont=ones * math.inf, gearbox_torque_int=ones * math.inf, **opt)
         return motor, gearing
 
+    def drive_name(self, motor_key: str, gearbox_key: str | None = None) -> str:
+        """A paper motor's drive in words: the motor's name (its gearbox is ideal, unnamed)."""
+        return motor_key
+
     def drive(self, motor_key: str, gearbox_key: str | None = None, *, stage_efficiency: float = 1.0
               ) -> tuple[Motor, Gearing]:
         """The ``Motor`` and ``Gearing`` of one paper motor as a drive (``drives``), float64."""

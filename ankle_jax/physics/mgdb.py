@@ -191,6 +191,10 @@ class MgdbCatalog:
             raise InputError("gearbox", f"gearbox {gearbox_key} does not fit motor {motor_key} "
                                         f"(not in the catalog's compatibility lists)")
 
+    def drive_name(self, motor_key: str, gearbox_key: str | None = None) -> str:
+        """``drive_name`` of a pair of this catalog (``gearbox_key`` None: the motor alone)."""
+        return drive_name(self.motor(motor_key), self.gearbox(gearbox_key) if gearbox_key else None)
+
     # -- drives ----------------------------------------------------------------------------------
     def drive(self, motor_key: str, gearbox_key: str | None = None, *, stage_efficiency: float = 1.0
               ) -> tuple[Motor, Gearing]:
@@ -395,6 +399,21 @@ def _truth(node, cols, n) -> np.ndarray:
     if kind == "obj":
         return np.asarray([bool(x) for x in np.asarray(v, dtype=object).ravel()], bool).reshape(np.shape(v))
     return np.asarray(v != ("" if kind == "str" else 0), bool)
+
+
+def drive_name(motor_row: dict, gearbox_row: dict | None = None) -> str:
+    """A drive in a buyer's words, from its catalog rows: each part's manufacturer and part number, the
+    first clause of its description where the catalog has one, and the gearbox ratio, e.g. 'Maxon
+    579165 (EC-i 52 Ø52 mm) + Maxon 223080 (Planetary Gearhead GP 52 C Ø52 mm) 3.5:1'."""
+
+    def part(row: dict) -> str:
+        said = str(row.get("description") or "").split(",")[0].strip()
+        name = f"{str(row['manufacturer']).replace('_', ' ')} {row['ID']}"
+        return f"{name} ({said})" if said else name
+
+    if gearbox_row is None:
+        return part(motor_row)
+    return f"{part(motor_row)} + {part(gearbox_row)} {float(gearbox_row['ratio']):.4g}:1"
 
 
 def compile_filter(expr: str, fields: tuple[str, ...], field: str = "filter") -> Filter:

@@ -57,7 +57,7 @@ def _fmt(v) -> str:
 
 
 #: headers of the columns the registry does not name
-_LABELS = {"drive": "drive (motor + gearbox)", "answer": "answer", "#": "#", "feasible": "feasible (float64)",
+_LABELS = {"drive": "drive (motor + gearbox)", "drive_name": "catalog name (maker, part, description, ratio)", "answer": "answer", "#": "#", "feasible": "feasible (float64)",
            "E_day_Wh": "electrical energy per day [Wh]", "binding": "binding condition (limit)",
            "worst_ratio": "largest limit ratio", "binding_constraint": "binding limit",
            "binding_condition": "binding condition", "condition": "condition", "total": "all conditions",
@@ -73,12 +73,17 @@ def _head(name: str) -> str:
     return html.escape(text).replace(" [", "<br>[")
 
 
+#: columns of words, not numbers: left-aligned and wide enough to read
+_TEXT_COLS = {"drive_name"}
+
+
 def _table_html(rows: list[dict], cols: list[str], cls: str = "", header=_head, marked=None) -> str:
     """A table of ``rows`` (dicts) on ``cols``, each header by ``header(name)`` (HTML), each value by ``_fmt``;
     the rows where ``marked(row)`` holds get the class 'bind'."""
     head = "".join(f"<th>{header(c)}</th>" for c in cols)
     body = "".join(("<tr class=\"bind\">" if marked is not None and marked(r) else "<tr>")
-                   + "".join(f"<td>{_fmt(r.get(c, float('nan')))}</td>" for c in cols) + "</tr>" for r in rows)
+                   + "".join(("<td class=\"text\">" if c in _TEXT_COLS else "<td>") + f"{_fmt(r.get(c, float('nan')))}</td>"
+                             for c in cols) + "</tr>" for r in rows)
     # in a scrolling box: a wide table (many conditions, long drive names) scrolls, the page keeps its width
     return (f"<div class=\"scroll\"><table{f' class={cls!r}' if cls else ''}><thead><tr>{head}</tr></thead>"
             f"<tbody>{body}</tbody></table></div>")
@@ -91,7 +96,8 @@ padding:2px 4px;text-align:right}th{font-weight:600;vertical-align:bottom}table.
 table.facts td,table.facts th{text-align:left;vertical-align:top}tr.bind{background:#fde0dc}
 p.recommendation{background:#eef5ee;border-left:4px solid #4a8a4a;padding:0.6em 1em}
 p.notice{background:#fdf1dc;border-left:4px solid #c58a1a;padding:0.6em 1em}
-figure{margin:1.5em 0}img{max-width:100%}figcaption{font-size:0.9em;color:#444}div.scroll{overflow-x:auto}"""
+figure{margin:1.5em 0}img{max-width:100%}figcaption{font-size:0.9em;color:#444}div.scroll{overflow-x:auto}
+td.text{text-align:left;min-width:18em}"""
 
 
 def _generated() -> str:
@@ -377,6 +383,15 @@ objective: the day's electrical energy; a design is feasible iff feasible in eve
 # a drive file
 
 _DESIGN = ["drive", "stage_ratio", "n", "k_s", "k_p", "theta_eq_deg"]
+
+
+def _named(rows: list[dict], cols: list[str]) -> list[str]:
+    """``cols`` with the drives' names in words after their keys, where the rows have names other than the keys
+    (catalog drives; a paper motor's name is its key)."""
+    if not any(r.get("drive_name", r.get("drive")) != r.get("drive") for r in rows):
+        return cols
+    at = cols.index("drive") + 1
+    return [*cols[:at], "drive_name", *cols[at:]]
 _ANSWERS = {"lowest_energy": "lowest energy", "lightest": "lightest feasible", "lightest_under": "lightest under the cap",
             "least_system_mass": "least system mass (actuator + the day's battery)"}
 
@@ -450,12 +465,13 @@ def _answers_html(rc) -> str:
     per = "all day (feasible in every condition)" if rc.many else "feasible"
     out = (f"<h2>Answers (best)</h2><p>{b.feasible_cells} feasible stored cells of {b.drives} {b.axes[0]} × "
            f"{b.stage_ratios} {b.axes[1]}; each answer is the stored design that is best {per}, re-evaluated in "
-           f"float64 (as <code>ankle-jax best</code>).</p>" + _table_html(rows, cols, "answers"))
+           f"float64 (as <code>ankle-jax best</code>).</p>" + _table_html(rows, _named(rows, cols), "answers"))
     ranked = [_row(r, rc.many, **{"#": i}) for i, r in enumerate(b.rows, 1)]
     by = quantities.get("E_elec_weighted_J" if rc.many else "E_elec_J").label if b.by == "E_elec_J" else \
         quantities.axis_label(b.by)  # drive_best's energy is the day's over a set
     out += (f"<h3>The best {_count(len(ranked), 'drive')} by {html.escape(by)}</h3>"
-            "<p>Each drive's best stored design.</p>" + _table_html(ranked, ["#", *_DESIGN, *_metric_cols(rc.many)]))
+            "<p>Each drive's best stored design.</p>"
+            + _table_html(ranked, _named(ranked, ["#", *_DESIGN, *_metric_cols(rc.many)])))
     return out
 
 
@@ -497,7 +513,8 @@ def _closest_html(rc) -> str:
     return (f"<h2>Nothing is feasible</h2><p class=\"notice\">No stored design is feasible ({where}): a drive file "
             "keeps only feasible optima, so there are no answers and no Pareto front. The least overloaded designs "
             f"(the smallest largest limit ratio; 1 is at the limit), of {html.escape(rc.closest_note)}, re-evaluated "
-            "in float64:</p>" + (_table_html(rows, cols, "closest") if rows else "<p>None of them has a finite ratio.</p>"))
+            "in float64:</p>" + (_table_html(rows, _named(rows, cols), "closest") if rows
+                                 else "<p>None of them has a finite ratio.</p>"))
 
 
 def _peaks_html(c) -> str:

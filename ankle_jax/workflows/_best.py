@@ -848,11 +848,12 @@ def _kg_price(low: dict, light: dict | None, day: bool) -> str:
 
 
 def drive_text(r: dict) -> str:
-    """'DRIVE at stage ratio 9.75 (n=..., k_s=..., ...)' of a drive row, for the answers' text (a paper
-    motor, gearbox "": n alone)."""
+    """'DRIVE — its name in words — at stage ratio 9.75 (n=..., k_s=..., ...)' of a drive row, for the
+    answers' text (a paper motor, gearbox "": its name and n alone)."""
 
     where = "" if r.get("gearbox") == "" else f" at stage ratio {r['stage_ratio']:.4g}"
-    return f"{r['drive']}{where} ({design_text(r)})"
+    name = r.get("drive_name", r["drive"])
+    return f"{r['drive']}{'' if name == r['drive'] else f' — {name} —'}{where} ({design_text(r)})"
 
 
 def _winding_over(r: dict) -> bool:

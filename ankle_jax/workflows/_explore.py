@@ -103,6 +103,7 @@ def quantity_info(name: str) -> dict:
 
 
 _LABELS = {"motor": "motor", "drive": "drive (motor + gearbox)", "gearbox": "gearbox",
+           "drive_name": "catalog name (maker, part, description, ratio)",
            "drive_family": "drive family (motor type + gearbox type)",
            "binding_condition": "condition with the largest constraint ratio",
            "binding_limit": "largest constraint ratio's limit"}
@@ -609,15 +610,21 @@ def _drive_labels(ds, dd, rows: dict, paper: bool) -> dict:
     """Label columns of some drives (indices ``dd`` into the file's ``drive``): drive, motor, gearbox and
     the drive family (motor type + gearbox type, from the catalog rows the file stores; a paper motor's
     is its ideal gearbox)."""
+    from ankle_jax.physics import mgdb
+
     motor, gearbox = ds["motor"].values.astype(str), ds["gearbox"].values.astype(str)
+    drive = ds["drive"].values.astype(str)
     if paper:
         fam = np.asarray(["paper motor + ideal gearbox"] * len(motor))
+        name = drive
     else:
         fam = np.asarray([f"{rows['motors'][m].get('type', '?')} + "
                           f"{rows['gearboxes'][g].get('type', '?') if g != 'None' else 'direct'}"
                           for m, g in zip(motor, gearbox)])
-    return {"drive": ds["drive"].values.astype(str)[dd], "motor": motor[dd], "gearbox": gearbox[dd],
-            "drive_family": fam[dd]}
+        name = np.asarray([mgdb.drive_name(rows["motors"][m], rows["gearboxes"].get(g) if g != "None" else None)
+                           for m, g in zip(motor[dd], gearbox[dd])])
+    return {"drive": drive[dd], "motor": motor[dd], "gearbox": gearbox[dd], "drive_family": fam[dd],
+            **({} if paper else {"drive_name": name})}
 
 
 def _drive_grid(ds, pairs, stage, gait, cat, options, eff, include, ratios):
@@ -755,7 +762,7 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
     columns = {"stage_ratio": stage[ss], **springs}
     axes = tuple(columns)
     columns |= _drive_labels(ds, dd, meta["catalog_rows"], paper)
-    labels = ("drive", "motor", "drive_family", "gearbox")
+    labels = ("drive", *(() if paper else ("drive_name",)), "motor", "drive_family", "gearbox")
     if many:
         columns["binding_condition"] = np.asarray(conditions)[np.clip(np.asarray(vals["binding_condition"]), 0, None)]
         labels += ("binding_condition",)

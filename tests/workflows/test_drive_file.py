@@ -102,7 +102,8 @@ def test_best_per_drive_is_the_brute_force(drive_file, by, cap):
     np.testing.assert_allclose([r[by] for r in res.rows], [w[0] for w in want], rtol=1e-12)
     assert all(r["feasible"] == 1.0 for r in res.rows)
     low = res.answers["lowest_energy"]  # one paragraph from the float64 answers, as best prints it
-    assert res.recommendation.startswith(f"Lowest energy: {low['drive']} at stage ratio {low['stage_ratio']:.4g}")
+    assert res.recommendation.startswith(f"Lowest energy: {low['drive']} — {low['drive_name']} — at stage ratio "
+                                         f"{low['stage_ratio']:.4g}")
     assert f"{low['E_elec_J']:.4g} J per stride" in res.recommendation
     lightest = min(zip(c["actuator_mass_kg"][ok], c["E_elec_J"][ok]))
     key = "lightest_under" if cap is not None else "lightest"
@@ -157,6 +158,32 @@ def test_best_and_refine_cli(drive_file, run_cli, tmp_path):
     r = run_cli("refine", path, "--top", "2", "--no-store")
     assert r.exit_code == 0 and "not stored" in r.output, r.output
     assert cube_mod.read_group(path, "refined")[1]["created"] == attrs["created"]  # --no-store: left as it was
+
+
+def test_answers_name_each_drive_in_a_buyers_words(drive_file, run_cli, tmp_path):
+    """A catalog key says nothing to a buyer: every answer carries the maker, part number, description and
+    gearbox ratio (``drive_name``), in best's lines, its JSON, the report's tables and explore's labels."""
+    shipped = mgdb.load()
+    assert shipped.drive_name("MM_148867", "MM_223097") == (  # Table I's RE40 on a 150:1 planetary gearhead
+        "Maxon 148867 (RE 40 Ø40 mm) + Maxon 223097 (Planetary Gearhead GP 52 C Ø52 mm) 150:1")
+    assert shipped.drive_name("MM_148867") == "Maxon 148867 (RE 40 Ø40 mm)"
+    assert shipped.drive_name("AM_MF0150025_150V") == "Allied Motion MF0150025_150V"  # no description in MGDB
+    path = drive_file[0]
+    out = tmp_path / "b.json"
+    r = run_cli("best", path, "--json", out)
+    assert r.exit_code == 0, r.output
+    doc = json.loads(out.read_text())["drive_files"][0]
+    cat = store.drive_catalog(path)
+    for row in (*doc["rows"], *doc["answers"].values()):
+        assert row["drive_name"] == cat.drive_name(row["motor"], row["gearbox"]), row
+        assert f"    {row['drive']} = {row['drive_name']}" in r.output
+    assert re.fullmatch(r"Me [ABC] \+ Me G(10|35|80) \d+:1", doc["rows"][0]["drive_name"])  # maker Me, parts A, G10
+    page = aj.report(path, tmp_path / "rep").html.read_text()
+    assert "catalog name" in page and doc["rows"][0]["drive_name"] in page
+    t = workflows.exploration_table(path)
+    assert "drive_name" in t.labels
+    assert {str(x) for x in t.columns["drive_name"]} == {cat.drive_name(str(m), str(g))
+                                                          for m, g in zip(t.columns["motor"], t.columns["gearbox"])}
 
 
 def test_drive_file_errors_are_one_line(drive_file, run_cli, tmp_path):

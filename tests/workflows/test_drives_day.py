@@ -120,7 +120,8 @@ def test_the_days_answers(day_file, run_cli, tmp_path):
     assert all(x["feasible"] == 1.0 and set(x["conditions"]) == {"natural", "slow"} for x in a.values())
     rec = json.loads(out.read_text())["drive_files"][0]["recommendation"]  # the paragraph best prints, from these
     low, light = a["lowest_energy"], a["lightest"]
-    assert rec.startswith(f"Lowest energy for the day: {low['drive']} at stage ratio {low['stage_ratio']:.4g}")
+    assert rec.startswith(f"Lowest energy for the day: {low['drive']} — {low['drive_name']} — at stage ratio "
+                          f"{low['stage_ratio']:.4g}")
     assert f"{low['E_elec_weighted_J'] / 3600:.4g} Wh per day" in rec and f"Recommendation: {rec}" in r.output
     assert f"Lightest feasible all day: {'the lowest-energy design' if light == low else light['drive']}" in rec
     assert f"Lightest under {budget:g} J per day" in rec and "Least system mass" in rec
