@@ -120,6 +120,7 @@ def evaluate_cmd(topology, n, ks, kp, theta_eq, motor_name, gait_src, mass, stri
         click.echo(f"  {k:24s} {v!s:>12} {unit}{mark}" if isinstance(v, bool) else f"  {k:24s} {v:12.4g} {unit}{mark}")
     if drive:
         click.echo(f"  {'n':24s} {n:12.4g}   (gearbox {float(gearing.gearbox_ratio):g} × stage {stage_ratio:g})")
+        click.echo(f"  drive: {cat.drive_name(motor_name, gearbox_key)}")
         click.echo(f"catalog {cat.summary()}", err=True)
     if json_path:
         payload = {
@@ -132,6 +133,7 @@ def evaluate_cmd(topology, n, ks, kp, theta_eq, motor_name, gait_src, mass, stri
         if drive:
             payload |= {"n": n, "gearbox": gearbox_key, "drive": {
                 "catalog": cat.source, "motor": motor_name, "gearbox": gearbox_key,
+                "name": cat.drive_name(motor_name, gearbox_key),
                 "gearbox_ratio": float(gearing.gearbox_ratio), "stage_ratio": stage_ratio,
                 "stage_efficiency": stage_efficiency, "efficiency": float(motor.eta_tr),
                 "driver_current_A": jsonable(driver_current), "gearbox_efficiency": gearbox_efficiency,

@@ -20,6 +20,8 @@ def test_evaluate_a_catalog_drive(run_cli, tmp_path):
         assert key in doc
     assert doc["n"] == pytest.approx(150 * 1.667) and doc["actuator_mass_kg"] == pytest.approx(0.48 + 0.92)
     assert doc["drive"]["gearbox_row"]["ratio"] == 150.0 and doc["drive"]["efficiency"] == pytest.approx(0.68)
+    name = "Maxon 148867 (RE 40 Ø40 mm) + Maxon 223097 (Planetary Gearhead GP 52 C Ø52 mm) 150:1"
+    assert doc["drive"]["name"] == name and f"  drive: {name}" in r.output
 
 
 
