@@ -385,6 +385,16 @@ def drive_design_text(r) -> str:
             f"θ_eq {r['theta_eq_deg']:+.3g}°")
 
 
+def echo_drive_names(rows) -> None:
+    """Under 'drives:', each catalog key of ``rows`` once, in a buyer's words (``drive_name``; a paper
+    motor, named by its key, is not listed)."""
+    named = {r["drive"]: r["drive_name"] for r in rows if r.get("drive_name", r["drive"]) != r["drive"]}
+    if named:
+        click.echo("  drives:")
+        for key, name in named.items():
+            click.echo(f"    {key} = {name}")
+
+
 def drive_metrics_text(r) -> str:
     """A drive design's float64 energy, masses and winding temperature (the day's over a gait set), and
     its flags: infeasible, the winding over its limit, at a limit, at an edge of the swept axes."""

@@ -10,7 +10,7 @@ import numpy as np
 from ankle_jax import _json
 from ankle_jax import quantities, workflows
 from ankle_jax.physics import gaitset as gaitset_mod
-from ankle_jax.cli._options import (drive_design_text, drive_metrics_text, flags, jsonable, phase, progress_bar,
+from ankle_jax.cli._options import (drive_design_text, drive_metrics_text, echo_drive_names, flags, jsonable, phase, progress_bar,
                                     set_design_text,
                                     write_json)
 from ankle_jax.errors import InputError
@@ -231,12 +231,7 @@ def _best_drives(paths, given, json_path) -> None:
                 where = f" in {r['binding_condition']}" if "conditions" in r else ""
                 click.echo(f"  {i:<2d} {drive_design_text(r)}  {r['binding_constraint']} {r['worst_ratio']:.3g}x"
                            f"{where}  {drive_metrics_text(r)}")
-        named = {r["drive"]: r["drive_name"] for r in (*res.rows, *(a for a in res.answers.values() if a), *res.closest)
-                 if r.get("drive_name", r["drive"]) != r["drive"]}
-        if named:  # the catalog keys above, in a buyer's words
-            click.echo("  drives:")
-            for k, v in named.items():
-                click.echo(f"    {k} = {v}")
+        echo_drive_names((*res.rows, *(a for a in res.answers.values() if a), *res.closest))
         click.echo(f"  Recommendation: {res.recommendation}")
     if json_path:
         write_json(json_path, {"drive_files": _json.jsonable([r.as_dict() for r in out])})

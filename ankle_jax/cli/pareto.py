@@ -9,7 +9,7 @@ import numpy as np
 
 from ankle_jax.engine import pareto
 from ankle_jax import quantities, workflows
-from ankle_jax.cli._options import drive_design_text, flags, jsonable, write_json
+from ankle_jax.cli._options import drive_design_text, echo_drive_names, flags, jsonable, write_json
 
 FLAGS = {"objectives": "--objectives", "duplicates": "--duplicates"}
 
@@ -71,6 +71,9 @@ def pareto_cmd(cube_path, objectives, duplicates, limit, no_store, json_path):
         click.echo("  " + line)
     if count > limit:
         click.echo(f"  ... {count - limit} more (see --json or the file's 'pareto' group)")
+    if f.kind == "drive":
+        echo_drive_names({"drive": str(d), "drive_name": str(n)}
+                         for d, n in zip(table["drive"][:limit], table["drive_name"][:limit]))
     if json_path:
         write_json(json_path, {"cube": str(cube_path), "objectives": list(names), "senses": list(senses),
                                "duplicates": duplicates, "designs": _rows(table)})

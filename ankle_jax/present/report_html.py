@@ -488,7 +488,8 @@ def _front_html(rc, figure: tuple | None) -> str:
                " (each (drive, stage ratio)'s optimum of the pass, not every spring design)")
             + f", as <code>ankle-jax pareto</code>.</p>{_figures_html([figure]) if figure else ''}"
             f"<details{' open' if count <= 50 else ''}><summary>{_count(count, 'row')}, sorted by "
-            f"{html.escape(quantities.axis_label(names[0]))}</summary>{_table_html(f['designs'], cols, 'front')}</details>")
+            f"{html.escape(quantities.axis_label(names[0]))}</summary>"
+            f"{_table_html(f['designs'], _named(f['designs'], cols), 'front')}</details>")
 
 
 def _binding_html(rc, figure) -> str:

@@ -254,11 +254,15 @@ def drive_pareto(path, objectives: str | None = None, *, duplicates: str = "firs
     f = pareto.front(values[idx], senses, index=idx, duplicates=duplicates)
     rows = []
     got = dataset.read_cells(path, _AXES[1:], f.index)
+    cat, named = dataset.drive_catalog(path), {}
     for p, flat in enumerate(f.index):
         at = tuple(int(i) for i in np.unravel_index(int(flat), v["shape"]))
         d, s = at[0], at[1]
-        rows.append({"flat_index": int(flat), "drive": str(ds.drive.values[d]), "motor": str(ds.motor.values[d]),
-                     "gearbox": str(ds.gearbox.values[d]), "stage_ratio": float(ds.stage_ratio.values[s]),
+        motor, gearbox = str(ds.motor.values[d]), str(ds.gearbox.values[d])
+        if d not in named:
+            named[d] = cat.drive_name(motor, gearbox)
+        rows.append({"flat_index": int(flat), "drive": str(ds.drive.values[d]), "drive_name": named[d],
+                     "motor": motor, "gearbox": gearbox, "stage_ratio": float(ds.stage_ratio.values[s]),
                      **{k: float(got[k][p]) for k in _AXES[1:]},
                      **{n: float(values[flat, j]) for j, n in enumerate(names)}})
     rows.sort(key=lambda r: (r[names[0]] * (1 if senses[0] == "min" else -1), r["drive"]))

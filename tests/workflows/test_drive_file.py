@@ -178,6 +178,12 @@ def test_answers_name_each_drive_in_a_buyers_words(drive_file, run_cli, tmp_path
         assert row["drive_name"] == cat.drive_name(row["motor"], row["gearbox"]), row
         assert f"    {row['drive']} = {row['drive_name']}" in r.output
     assert re.fullmatch(r"Me [ABC] \+ Me G(10|35|80) \d+:1", doc["rows"][0]["drive_name"])  # maker Me, parts A, G10
+    r = run_cli("pareto", path, "--no-store", "--json", tmp_path / "f.json")
+    front = json.loads((tmp_path / "f.json").read_text())["designs"]
+    assert r.exit_code == 0 and front, r.output
+    for row in front:
+        assert row["drive_name"] == cat.drive_name(row["motor"], row["gearbox"])
+        assert f"    {row['drive']} = {row['drive_name']}" in r.output
     page = aj.report(path, tmp_path / "rep").html.read_text()
     assert "catalog name" in page and doc["rows"][0]["drive_name"] in page
     t = workflows.exploration_table(path)
