@@ -156,6 +156,7 @@
   function describe(i) {
     const parts = [`id ${D._id[i]}`];
     for (const n of META.labels.slice(0, 1)) parts.push(D[n][i]);
+    if (META.labels.includes("drive_name")) parts.push(D.drive_name[i]);  // a catalog drive in words
     for (const n of META.axes) parts.push(`${n}=${fmt(D[n][i])}`);
     return parts.join(", ");
   }
