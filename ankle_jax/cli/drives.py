@@ -90,6 +90,7 @@ def drives_cmd(spec_path, top, objective, max_energy, json_path, quiet, out_path
         from ankle_jax.workflows import Interrupted
         from ankle_jax.workflows._sweep import sweep_drives_to
 
+        existed = Path(out_path).exists()  # a file made here with nothing under a cap is removed again
         sources = [c.gait.source for c in gait.conditions] if many else [g["source"]]
         set_file = [whole.conditions.gait_set or whole.conditions.strides] if many else []
         inputs = [spec_path, *sources, *set_file, *(p for p in Path(spec.catalog).glob("*") if spec.catalog != "mgdb")]
@@ -116,9 +117,16 @@ def drives_cmd(spec_path, top, objective, max_energy, json_path, quiet, out_path
     per = "day" if many else "stride"
     best = drive_sweep.best_drives(result, top)
     if not len(best):
-        raise InputError("spec", f"no feasible design among {total:.4g} ({len(pairs)} drives)"
-                                 + (f" under {cap:g} J per {per}" if math.isfinite(cap) else "")
-                                 + (f" in every condition of {gait.source}" if many else ""))
+        where = f" in every condition of {gait.source}" if many else ""
+        if math.isfinite(cap):  # a cap nothing meets is bad input: the file this call made is not kept
+            if out_path and not existed:
+                Path(out_path).unlink(missing_ok=True)
+            raise InputError("--max-energy" if max_energy is not None else "max_energy_J",
+                             f"no design among {total:.4g} ({len(pairs)} drives) is feasible under {cap:g} J per "
+                             f"{per}{where}" + ("; nothing written" if out_path and not existed else ""))
+        click.echo(f"{total:.4g} designs, {len(pairs)} drives: none is feasible{where}"
+                   + (f"; `ankle-jax best {out_path}` lists the least overloaded" if out_path else ""))
+        return
     with phase("float64 re-evaluation"):
         rows = drive_sweep.evaluate_winners(cat, result, gait, spec.options, best,
                                             stage_efficiency=spec.stage_efficiency)

@@ -213,6 +213,29 @@ def test_drive_file_errors_are_one_line(drive_file, run_cli, tmp_path):
     assert r.one_line_error("--output") and not bad.exists(), r.output
 
 
+def test_nothing_feasible_is_a_result_a_cap_nothing_meets_is_bad_input(drive_file, run_cli, tmp_path):
+    """As a plain or set sweep: a sweep where no design is feasible exits 0 with its file (best lists the
+    least overloaded); a cap that nothing meets is one line naming it, exit 2, and the file it made is not kept."""
+    _, spec, _ = drive_file
+    none = tmp_path / "none.toml"
+    none.write_text(spec.read_text().replace("u_max = 60.0", "u_max = 2.0"))
+    r = run_cli("drives", none, "-o", tmp_path / "none.h5", "--quiet")
+    assert r.exit_code == 0 and "none is feasible" in r.output and (tmp_path / "none.h5").is_file(), r.output
+    assert "least overloaded" in run_cli("best", tmp_path / "none.h5").output
+    def after_the_sweep(r, *words):  # the estimate came before the sweep, then one line of error
+        return (r.exit_code == 2 and r.lines[-1].startswith("error: ") and "Traceback" not in r.output
+                and all(w in r.lines[-1] for w in words) and len(r.lines) == 2 and "estimate" in r.lines[0])
+
+    r = run_cli("drives", spec, "-o", tmp_path / "cap.h5", "--max-energy", "1e-6", "--quiet")
+    assert after_the_sweep(r, "--max-energy", "feasible under 1e-06 J per stride", "nothing written"), r.output
+    assert not (tmp_path / "cap.h5").exists()
+    capped = tmp_path / "capped.toml"
+    capped.write_text(spec.read_text().replace('motor_filter', 'max_energy_J = 1e-6\nobjective = '
+                                               '"actuator_mass_kg"\nmotor_filter'))
+    r = run_cli("sweep", capped, "-o", tmp_path / "cap2.h5", "--quiet")
+    assert after_the_sweep(r, "max_energy_J", "nothing written") and not (tmp_path / "cap2.h5").exists(), r.output
+
+
 def test_answers_among_equal_values_take_the_better_other_objective():
     """The lightest of equal-mass designs is the one of lowest energy (not the first stored), the
     lowest energy of equal-energy ones the lightest; infeasible cells never answer."""
