@@ -10,9 +10,8 @@ import numpy as np
 from ankle_jax import _json
 from ankle_jax import quantities, workflows
 from ankle_jax.physics import gaitset as gaitset_mod
-from ankle_jax.cli._options import (drive_design_text, drive_metrics_text, echo_drive_names, flags, jsonable, phase, progress_bar,
-                                    set_design_text,
-                                    write_json)
+from ankle_jax.cli._options import (drive_design_text, drive_metrics_text, echo_drive_names, flags, jsonable, phase,
+                                    progress_bar, set_design_text, write_json)
 from ankle_jax.errors import InputError
 
 

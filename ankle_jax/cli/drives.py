@@ -13,7 +13,8 @@ from ankle_jax.physics import mgdb
 from ankle_jax.physics import gait as gait_mod
 from ankle_jax._data import data_path
 from ankle_jax.cli._options import (DASK_FLAGS, check_not_input, chunk_source, dask_options, drive_design_text,
-                                    drive_metrics_text, flags, jsonable, phase, progress_bar, write_json)
+                                    drive_metrics_text, echo_drive_names, flags, jsonable, phase, progress_bar,
+                                    write_json)
 from ankle_jax.errors import InputError, read_toml
 
 
@@ -140,6 +141,7 @@ def drives_cmd(spec_path, top, objective, max_energy, json_path, quiet, out_path
                + f"{objective}" + (f" under {cap:g} J per {per}" if math.isfinite(cap) else "") + ":")
     for r in rows:
         click.echo(f"  {drive_design_text(r)}  {drive_metrics_text(r)}")
+    echo_drive_names(rows)
     if json_path:
         used_m = sorted({r["motor"] for r in rows})
         used_g = sorted({r["gearbox"] for r in rows})

@@ -14,8 +14,8 @@ from ankle_jax import _json
 from ankle_jax.store import dataset as store
 from ankle_jax import workflows
 from ankle_jax.physics import gaitset as gaitset_mod
-from ankle_jax.cli._options import (drive_design_text, drive_metrics_text, flags, jsonable, phase, set_design_text,
-                                    write_json)
+from ankle_jax.cli._options import (drive_design_text, drive_metrics_text, echo_drive_names, flags, jsonable, phase,
+                                    set_design_text, write_json)
 from ankle_jax.errors import InputError
 
 FLAGS = {"top": "--top", "slack": "--slack", "gear_ratios": "--gear-ratios", "bounds": "--bounds",
@@ -218,6 +218,7 @@ def _refine_drives(path, kw, json_path) -> None:
         else:
             tail = "(not claimed: infeasible in the float64 recheck; the stored design stands)"
         click.echo(f"  {drive_design_text(r['refined'])}  {drive_metrics_text(r['refined'])}  {tail}")
+    echo_drive_names([r["refined"] for r in rows])
     if json_path:
         write_json(json_path, {"cube": str(path), "objective": rows[0]["objective"] if rows else objective,
                                "refined": _json.jsonable(rows)})
