@@ -166,7 +166,7 @@ def day_drives(tmp_path_factory, run_cli):
         spec.write_text(DAY_DRIVES.format(cat=tmp / "cat", u_max=u_max))
         out[key] = tmp / f"{key}.h5"
         r = run_cli("drives", spec, "-o", out[key], "--quiet")
-        assert r.exit_code == (0 if key == "ok" else 2), r.output  # nothing feasible: written, then said so
+        assert r.exit_code == 0, r.output  # nothing feasible is a result: the file is written, the sweep says so
         assert out[key].exists()
     return out
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from ankle_jax.errors import InputError, StorageError
 from ankle_jax.physics import catalog as catalog_mod, gait as gait_mod, gaitset as gaitset_mod, model
-from ankle_jax.physics.mgdb import MgdbCatalog
+from ankle_jax.physics.mgdb import MgdbCatalog, drive_name as mgdb_drive_name
 from ankle_jax.store import _hdf5
 from ankle_jax.store.cube import FORMAT2, PLAIN_FORMATS, Cube, _get_json
 
@@ -266,6 +266,15 @@ def options(meta_: dict) -> model.ModelOptions:
 def set_catalog(meta_: dict) -> catalog_mod.Catalog:
     """The motors a set cube was swept with, from the rows it stores (user motors included)."""
     return catalog_mod.from_tables(meta_["motor_tables"])
+
+
+def drive_name(meta: dict, motor: str, gearbox: str) -> str:
+    """A drive of a drive file in words (``mgdb.drive_name``) from the catalog rows its ``meta`` stores; a
+    paper motor's is its name."""
+    if meta.get("drives") == "paper":
+        return motor
+    rows = meta["catalog_rows"]
+    return mgdb_drive_name(rows["motors"][motor], rows["gearboxes"][gearbox] if gearbox not in ("", "None") else None)
 
 
 def drive_catalog(path) -> MgdbCatalog | catalog_mod.Catalog:

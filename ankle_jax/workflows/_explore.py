@@ -606,12 +606,13 @@ def _drive_metrics(vals: dict, many: bool, metrics) -> dict:
     return out
 
 
-def _drive_labels(ds, dd, rows: dict, paper: bool) -> dict:
-    """Label columns of some drives (indices ``dd`` into the file's ``drive``): drive, motor, gearbox and
-    the drive family (motor type + gearbox type, from the catalog rows the file stores; a paper motor's
-    is its ideal gearbox)."""
-    from ankle_jax.physics import mgdb
+def _drive_labels(ds, dd, meta: dict, paper: bool) -> dict:
+    """Label columns of some drives (indices ``dd`` into the file's ``drive``): drive, its name in words,
+    motor, gearbox and the drive family (motor type + gearbox type, from the catalog rows the file's
+    ``meta`` stores; a paper motor's is its ideal gearbox)."""
+    from ankle_jax.store import dataset as store
 
+    rows = meta["catalog_rows"]
     motor, gearbox = ds["motor"].values.astype(str), ds["gearbox"].values.astype(str)
     drive = ds["drive"].values.astype(str)
     if paper:
@@ -621,8 +622,7 @@ def _drive_labels(ds, dd, rows: dict, paper: bool) -> dict:
         fam = np.asarray([f"{rows['motors'][m].get('type', '?')} + "
                           f"{rows['gearboxes'][g].get('type', '?') if g != 'None' else 'direct'}"
                           for m, g in zip(motor, gearbox)])
-        name = np.asarray([mgdb.drive_name(rows["motors"][m], rows["gearboxes"].get(g) if g != "None" else None)
-                           for m, g in zip(motor[dd], gearbox[dd])])
+        name = np.asarray([store.drive_name(meta, m, g) for m, g in zip(motor[dd], gearbox[dd])])
     return {"drive": drive[dd], "motor": motor[dd], "gearbox": gearbox[dd], "drive_family": fam[dd],
             **({} if paper else {"drive_name": name})}
 
@@ -761,7 +761,7 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
                           f"marked ({least:.3g}×)." if rec_row is not None else "No valid design.")
     columns = {"stage_ratio": stage[ss], **springs}
     axes = tuple(columns)
-    columns |= _drive_labels(ds, dd, meta["catalog_rows"], paper)
+    columns |= _drive_labels(ds, dd, meta, paper)
     labels = ("drive", *(() if paper else ("drive_name",)), "motor", "drive_family", "gearbox")
     if many:
         columns["binding_condition"] = np.asarray(conditions)[np.clip(np.asarray(vals["binding_condition"]), 0, None)]

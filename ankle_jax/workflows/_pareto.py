@@ -254,13 +254,13 @@ def drive_pareto(path, objectives: str | None = None, *, duplicates: str = "firs
     f = pareto.front(values[idx], senses, index=idx, duplicates=duplicates)
     rows = []
     got = dataset.read_cells(path, _AXES[1:], f.index)
-    cat, named = dataset.drive_catalog(path), {}
+    named = {}
     for p, flat in enumerate(f.index):
         at = tuple(int(i) for i in np.unravel_index(int(flat), v["shape"]))
         d, s = at[0], at[1]
         motor, gearbox = str(ds.motor.values[d]), str(ds.gearbox.values[d])
         if d not in named:
-            named[d] = cat.drive_name(motor, gearbox)
+            named[d] = dataset.drive_name(meta, motor, gearbox)
         rows.append({"flat_index": int(flat), "drive": str(ds.drive.values[d]), "drive_name": named[d],
                      "motor": motor, "gearbox": gearbox, "stage_ratio": float(ds.stage_ratio.values[s]),
                      **{k: float(got[k][p]) for k in _AXES[1:]},
