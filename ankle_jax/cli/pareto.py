@@ -18,7 +18,8 @@ def format_table(table, names, *, limit: int | None = None, kind: str = "plain")
     """Rows sorted by the first objective, one line each; a drive file's rows name the drive (and come sorted)."""
     if kind == "drive":
         rows = [{k: v[i].item() for k, v in table.items()} for i in range(len(table["flat_index"]))[:limit]]
-        return [f"{drive_design_text(r)}  " + "  ".join(f"{n}={r[n]:.6g}" for n in names) for r in rows]
+        return [f"{drive_design_text(r)}  " + "  ".join(f"{n}={r[n]:.6g}" for n in names) + _price(r, names)
+                for r in rows]
     order = np.argsort(table[names[0]], kind="stable")[:limit]
     count = len(table["flat_index"])
     table = {"k_s": np.full(count, np.inf), "k_p": np.zeros(count), "theta_eq_deg": np.zeros(count), **table}
@@ -30,6 +31,18 @@ def format_table(table, names, *, limit: int | None = None, kind: str = "plain")
                      + " ".join(f"{table[o][i]:22.6g}" for o in names)
                      + (f"  binding {table['binding_condition'][i]}" if "binding_condition" in table else ""))
     return lines
+
+
+def _price(r: dict, names) -> str:
+    """'  +0.02 kg over the next lighter saves 0.822 Wh/day (40.5 Wh/day per kg)' of a front point
+    (``workflows.kg_prices``), or '' (the lightest, or a front not of energy against mass)."""
+    price = r.get("energy_saved_per_kg", math.nan)
+    if not math.isfinite(price):
+        return ""
+    day = any("weighted" in n for n in names)
+    scale, unit = (3600.0, "Wh/day") if day else (1.0, "J per stride")
+    return (f"  +{r['kg_more']:.3g} kg over the next lighter saves {price * r['kg_more'] / scale:.3g} {unit} "
+            f"({price / scale:.3g} {unit} per kg)")
 
 
 def _rows(table) -> list[dict]:

@@ -57,7 +57,10 @@ def _fmt(v) -> str:
 
 
 #: headers of the columns the registry does not name
-_LABELS = {"drive": "drive (motor + gearbox)", "drive_name": "catalog name (maker, part, description, ratio)", "answer": "answer", "#": "#", "feasible": "feasible (float64)",
+_LABELS = {"kg_more": "mass above the next lighter point [kg]",
+           "Wh_day_per_kg": "energy it saves per kg added [Wh/day per kg]",
+           "J_stride_per_kg": "energy it saves per kg added [J per stride per kg]",
+           "drive": "drive (motor + gearbox)", "drive_name": "catalog name (maker, part, description, ratio)", "answer": "answer", "#": "#", "feasible": "feasible (float64)",
            "E_day_Wh": "electrical energy per day [Wh]", "binding": "binding condition (limit)",
            "worst_ratio": "largest limit ratio", "binding_constraint": "binding limit",
            "binding_condition": "binding condition", "condition": "condition", "total": "all conditions",
@@ -481,15 +484,22 @@ def _front_html(rc, figure: tuple | None) -> str:
     what = ", ".join(f"{s} {quantities.axis_label(o)}" for o, s in zip(names, rc.senses))
     cols = [*_DESIGN, *[n for n in names if n not in _DESIGN]]
     count = len(f["designs"])
+    rows, priced = f["designs"], any(math.isfinite(r.get("energy_saved_per_kg", math.nan)) for r in f["designs"])
+    if priced:  # a front of energy against mass: what each step's kg buys (workflows.kg_prices)
+        price = "Wh_day_per_kg" if rc.many else "J_stride_per_kg"
+        rows = [{**r, price: r["energy_saved_per_kg"] / (gaitset_mod.J_PER_WH if rc.many else 1.0)} for r in rows]
+        cols += ["kg_more", price]
     return (f"<h2>Pareto front ({_count(count, 'design')}; {html.escape(what)})</h2>"
             f"<p>The exact front of the {f['feasible_cells']} feasible stored cells"
             + (" (every point of each (drive, stage ratio)'s energy–mass front: on those two objectives the exact "
                "front of every spring design)" if f["kept"] == "front" else
                " (each (drive, stage ratio)'s optimum of the pass, not every spring design)")
-            + f", as <code>ankle-jax pareto</code>.</p>{_figures_html([figure]) if figure else ''}"
+            + ", as <code>ankle-jax pareto</code>."
+            + (" What each kg buys: every point's mass above the next lighter point, and the energy that saves per "
+               "kg added." if priced else "") + f"</p>{_figures_html([figure]) if figure else ''}"
             f"<details{' open' if count <= 50 else ''}><summary>{_count(count, 'row')}, sorted by "
             f"{html.escape(quantities.axis_label(names[0]))}</summary>"
-            f"{_table_html(f['designs'], _named(f['designs'], cols), 'front')}</details>")
+            f"{_table_html(rows, _named(rows, cols), 'front')}</details>")
 
 
 def _binding_html(rc, figure) -> str:

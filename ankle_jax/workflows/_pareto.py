@@ -11,6 +11,7 @@ file's ``pareto`` group.
 
 from __future__ import annotations
 
+import math
 from typing import Iterator, NamedTuple
 
 import numpy as np
@@ -211,6 +212,31 @@ def parse_drive_objectives(spec: str, ds) -> tuple[tuple[str, ...], tuple[str, .
     return tuple(names), tuple(senses)
 
 
+#: The (energy, mass) pairs of a front whose steps ``kg_prices`` prices: what each kg added buys in energy.
+_ENERGIES = ("E_elec_J", "E_elec_noregen_J", "E_elec_weighted_J", "E_elec_noregen_weighted_J")
+_MASSES = ("actuator_mass_kg", "actuator_mass_day_kg", "system_mass_kg")
+
+
+def kg_prices(rows: list[dict], names, senses) -> None:
+    """On a front of energy against mass (both minimized), what each step buys: to every point but the
+    lightest, ``kg_more`` (its mass above the next lighter point's) and ``energy_saved_per_kg`` (the
+    energy it saves against that point per kg added: J per stride per kg, or J per day per kg over a
+    gait set). Other fronts are left as they are."""
+    if len(names) != 2 or set(senses) != {"min"}:
+        return
+    energy = next((n for n in names if n in _ENERGIES), None)
+    mass = next((n for n in names if n in _MASSES), None)
+    if energy is None or mass is None:
+        return
+    by_mass = sorted(rows, key=lambda r: (r[mass], r[energy]))
+    for lighter, r in zip(by_mass, by_mass[1:]):
+        kg = r[mass] - lighter[mass]
+        r["kg_more"] = kg
+        r["energy_saved_per_kg"] = (lighter[energy] - r[energy]) / kg if kg > 0 else math.nan
+    if by_mass:
+        by_mass[0] |= {"kg_more": math.nan, "energy_saved_per_kg": math.nan}
+
+
 def default_objectives(path) -> str:
     """The front a file of any kind shows when none is asked for. A plain cube: the energy it counts
     (without regeneration where it was swept without it) against the peak electrical power; a
@@ -266,6 +292,7 @@ def drive_pareto(path, objectives: str | None = None, *, duplicates: str = "firs
                      **{k: float(got[k][p]) for k in _AXES[1:]},
                      **{n: float(values[flat, j]) for j, n in enumerate(names)}})
     rows.sort(key=lambda r: (r[names[0]] * (1 if senses[0] == "min" else -1), r["drive"]))
+    kg_prices(rows, names, senses)
     return {"cube": str(path), "pass_objective": meta["objective"], "objectives": list(names),
             "senses": list(senses), "cells": int(feas.size), "feasible_cells": int(feas.sum()), "kept": meta.get("keep", "argmin"),
             "designs": rows}

@@ -100,7 +100,8 @@ def test_one_gait_page_holds_the_sweep_the_answers_the_front_and_the_curves(file
     got = _rows(page, "front")
     assert len(got) == len(front["designs"]) > 0
     assert [r[0] for r in got] == [d["drive"] for d in front["designs"]]
-    assert [r[-2] for r in got] == [_fmt(d["E_elec_J"]) for d in front["designs"]]
+    assert [r[-4] for r in got] == [_fmt(d["E_elec_J"]) for d in front["designs"]]  # then mass, kg_more, price
+    assert [r[-1] for r in got] == [_fmt(d["energy_saved_per_kg"]) for d in front["designs"]]
     # headers and figure axes from the registry, never raw names such as "E_elec_J [J]"
     assert "E_elec_J [J]" not in page and "electrical energy per stride<br>[J]" in page
     names = tuple(front["objectives"])
@@ -142,7 +143,9 @@ def test_day_page_holds_the_conditions_the_days_answers_and_the_binding_map(file
         assert r[1] == a["drive"] and _fmt(a["E_elec_weighted_J"]) in r and _fmt(a["system_mass_kg"]) in r
         assert f"{a['binding_condition']} ({a['binding_constraint']})" in r
     front = workflows.drive_pareto(path)
-    assert [r[-2] for r in _rows(page, "front")] == [_fmt(d["E_elec_weighted_J"]) for d in front["designs"]]
+    got = _rows(page, "front")
+    assert [r[-4] for r in got] == [_fmt(d["E_elec_weighted_J"]) for d in front["designs"]]
+    assert [r[-1] for r in got] == [_fmt(d["energy_saved_per_kg"] / 3600) for d in front["designs"]]  # Wh/day/kg
     # the binding map: the stored binding condition of the feasible cells, counted in all and per drive
     ds = store.open_dataset(path, variables=["binding_condition", "feasible_all"])
     ok, bc = ds["feasible_all"].values.astype(bool), ds["binding_condition"].values

@@ -130,6 +130,21 @@ def test_pareto_is_the_brute_force_front(drive_file, run_cli, tmp_path):
     assert {(x["drive"], x["stage_ratio"]) for x in doc["designs"]} == want and len(want) >= 2
     e = [x["E_elec_J"] for x in doc["designs"]]
     assert e == sorted(e)
+    # what each kg buys: every step of the front against the next lighter point (the lightest: none)
+    by_mass = sorted(doc["designs"], key=lambda x: x["actuator_mass_kg"])
+    assert by_mass[0]["energy_saved_per_kg"] is None and by_mass[0]["kg_more"] is None  # NaN in JSON: null
+    for lighter, x in zip(by_mass, by_mass[1:]):
+        kg = x["actuator_mass_kg"] - lighter["actuator_mass_kg"]
+        assert x["kg_more"] == pytest.approx(kg, rel=1e-12) and kg > 0
+        saved = lighter["E_elec_J"] - x["E_elec_J"]
+        assert x["energy_saved_per_kg"] == pytest.approx(saved / kg, rel=1e-12) and saved > 0
+        assert f"+{kg:.3g} kg over the next lighter saves {saved:.3g} J per stride ({saved / kg:.3g} J per stride " \
+               "per kg)" in r.output
+    page = aj.report(path, tmp_path / "rep").html.read_text()
+    assert "What each kg buys" in page and "energy it saves per kg added" in page
+    r = run_cli("pareto", path, "--objectives", "E_elec_J,P_elec_peak_W", "--no-store", "--json", out)
+    assert r.exit_code == 0 and "kg over the next lighter" not in r.output, r.output  # not a front against mass
+    assert all("energy_saved_per_kg" not in x for x in json.loads(out.read_text())["designs"])
 
 
 def test_best_and_refine_cli(drive_file, run_cli, tmp_path):
