@@ -259,8 +259,9 @@ def _plain_report(cube_path, out: Path, *, objectives: str | None, top: int) -> 
         count = len(table["flat_index"])
         order = np.argsort(np.asarray(table[names[0]], dtype=np.float64), kind="stable")
         prow = [{k: (table[k][i]) for k in table} for i in order]
-        front_html = f"""<h2>Pareto front ({count} designs; {html.escape(', '.join(f'{s} {o}' for o, s in zip(names, senses)))})</h2>
-<details{' open' if count <= 50 else ''}><summary>{count} rows, sorted by {html.escape(names[0])}</summary>
+        what = ", ".join(f"{s} {quantities.axis_label(o)}" for o, s in zip(names, senses))  # the registry's words
+        front_html = f"""<h2>Pareto front ({_count(count, 'design')}; {html.escape(what)})</h2>
+<details{' open' if count <= 50 else ''}><summary>{_count(count, 'row')}, sorted by {html.escape(quantities.axis_label(names[0]))}</summary>
 {_table_html(prow, ['motor', *design_cols, *[o for o in names if o not in design_cols]])}
 </details>"""
     refined = ""

@@ -38,7 +38,8 @@ def test_report_writes_figures_and_self_contained_html(pea_cube, tmp_path):
     assert str(pea_cube.parent) not in page  # the cube by name: no user directories in a report
     # the page holds the best designs and the Pareto table, matching the cube's front
     f = aj.pareto(pea_cube, ("E_elec_J", "P_elec_peak_W"), store=False)
-    assert f"Pareto front ({len(f)} designs" in page
+    assert f"Pareto front ({len(f)} designs; min electrical energy per stride [J], min peak electrical power [W])" \
+        in page  # the registry's words, as on every kind's page, not raw names
     assert "smallest motor with a feasible design" in page
     best = f"{np.min(f.table['E_elec_J']):.4g}"
     assert best in page
