@@ -9,6 +9,8 @@
   let doc, M = {}, D, N, pcAxes = [], pcNorm = {}, mask, nd = new Set(META.nondominated);
 
   function model(name) { return doc.get_model_by_name(name); }
+  // labels are a catalog's words (a user's MGDB folder may hold any): text, never markup
+  const esc = (t) => String(t).replace(/[&<>"]/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;" })[c]);
   function fmt(v) {
     if (typeof v === "string") return v;
     if (v === null || v === undefined || Number.isNaN(v)) return "";
@@ -75,7 +77,7 @@
       const idx = new Map(cats.map((c, i) => [c, pal[i % pal.length]]));
       for (let i = 0; i < N; i++) out[i] = idx.get(v[i]);
       legend.innerHTML = `colour: ${label(n)}: ` + cats.slice(0, 20).map((c) =>
-        `<span class="sw" style="background:${idx.get(c)}"></span>${c}`).join("") + (cats.length > 20 ? " …" : "");
+        `<span class="sw" style="background:${idx.get(c)}"></span>${esc(c)}`).join("") + (cats.length > 20 ? " …" : "");
     } else {
       const s = scaleOf(n), pal = META.viridis;
       for (let i = 0; i < N; i++) {
@@ -217,9 +219,9 @@
     M.limit_voltage.data = lim(c.U_max);
     const peak = (a) => Math.max(...a);
     const cond = k > 1 ? " Conditions: " + c.conditions.map((n, j) =>
-      `<span style="color:${colour(j)}">■</span> ${n}`).join(" ") : "";
+      `<span style="color:${colour(j)}">■</span> ${esc(n)}`).join(" ") : "";
     title.dataset.curves = "1";
-    title.innerHTML = `<b>${describe(i)}</b>. Solid: joint torque T, dashed: springs' share T<sub>s</sub>; ` +
+    title.innerHTML = `<b>${esc(describe(i))}</b>. Solid: joint torque T, dashed: springs' share T<sub>s</sub>; ` +
       `peak |I| ${fmt(peak(c.peak_I))} A of ${fmt(c.I_max)} A, peak |U| ${fmt(peak(c.peak_U))} V of ` +
       `${fmt(c.U_max)} V (dotted: limits), peak |P| ${fmt(peak(c.peak_P))} W.${cond}`;
   };

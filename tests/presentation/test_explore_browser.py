@@ -234,6 +234,46 @@ def test_day_drive_page_in_chromium(chromium, day_drives, run_cli, tmp_path):
     assert "drive family" in state["tooltip"]  # hover_shows_design: the day's energy under its label in Wh/day
 
 
+def test_catalog_words_are_text_not_markup(chromium, run_cli, tmp_path):
+    """A user's MGDB folder may describe a part with any characters: the page shows its words as text (the
+    picked design's line, the condition names, the colour legend), never as markup of the page."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from catalogs import COMPAT3, GEARS3, MOTORS3, folder
+    from conftest import DAY_DRIVES, DAY_SET
+
+    (tmp_path / "cat").mkdir()
+    cat = folder(tmp_path / "cat", MOTORS3, GEARS3, COMPAT3)
+    evil = "<img src=x id=injected>&amp"  # then ', more': the name keeps the description's first clause
+    (cat / "motors_catalog.csv").write_text("key,description\n" + "".join(f'CU_{m},"{evil}, more"\n' for m in "ABC"))
+    (tmp_path / "day.toml").write_text(DAY_SET.replace('name = "nat"', 'name = "<b id=\'cond\'>nat"'))
+    spec = tmp_path / "s.toml"
+    spec.write_text(DAY_DRIVES.format(cat=cat, u_max=120.0))
+    r = run_cli("drives", spec, "-o", tmp_path / "d.h5", "--quiet")
+    assert r.exit_code == 0, r.output
+    out = tmp_path / "e.html"
+    assert run_cli("explore", tmp_path / "d.h5", "-o", out).exit_code == 0
+    with Browser(chromium, height=1000) as b:
+        start = len(b.events)
+        b.send("Page.navigate", url=out.resolve().as_uri())
+        b.wait_event("Page.loadEventFired", since=start)
+        t0 = time.monotonic()
+        while not b.evaluate("!!(window.explore && window.explore.ready)"):
+            assert time.monotonic() - t0 < READY_TIMEOUT
+            time.sleep(0.02)
+        rec = b.evaluate("window.explore.meta.recommended")
+        b.evaluate(f"window.explore.onPick([{rec}])")
+        pick = b.evaluate("document.getElementById('curve-title').textContent")
+        b.evaluate("(() => { const s = document.getElementById('pick-colour'); s.value = 'drive_name';"
+                   " s.dispatchEvent(new Event('change')); })()")
+        legend = b.evaluate("document.getElementById('colour-legend').textContent")
+        injected = b.evaluate("document.querySelectorAll('#injected, #cond').length")
+    assert injected == 0, (pick, legend)  # no element made of the catalog's or the set's words
+    assert evil in pick and "<b id='cond'>nat" in pick, pick  # shown as they were written
+    assert evil in legend, legend
+
+
 #: one fault per check, injected after the page's own script
 BREAK_JS = """<script>
 console.error('injected console error');
