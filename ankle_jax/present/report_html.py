@@ -60,7 +60,8 @@ def _fmt(v) -> str:
 _LABELS = {"kg_more": "mass above the next lighter point [kg]",
            "Wh_day_per_kg": "energy it saves per kg added [Wh/day per kg]",
            "J_stride_per_kg": "energy it saves per kg added [J per stride per kg]",
-           "drive": "drive (motor + gearbox)", "drive_name": "catalog name (maker, part, description, ratio)", "answer": "answer", "#": "#", "feasible": "feasible (float64)",
+           "drive": "drive (motor + gearbox)", "drive_name": "catalog name (maker, part, description, ratio)",
+           "answer": "answer", "#": "#", "feasible": "feasible (float64)",
            "E_day_Wh": "electrical energy per day [Wh]", "binding": "binding condition (limit)",
            "worst_ratio": "largest limit ratio", "binding_constraint": "binding limit",
            "binding_condition": "binding condition", "condition": "condition", "total": "all conditions",
@@ -85,8 +86,8 @@ def _table_html(rows: list[dict], cols: list[str], cls: str = "", header=_head, 
     the rows where ``marked(row)`` holds get the class 'bind'."""
     head = "".join(f"<th>{header(c)}</th>" for c in cols)
     body = "".join(("<tr class=\"bind\">" if marked is not None and marked(r) else "<tr>")
-                   + "".join(("<td class=\"text\">" if c in _TEXT_COLS else "<td>") + f"{_fmt(r.get(c, float('nan')))}</td>"
-                             for c in cols) + "</tr>" for r in rows)
+                   + "".join(("<td class=\"text\">" if c in _TEXT_COLS else "<td>")
+                             + f"{_fmt(r.get(c, float('nan')))}</td>" for c in cols) + "</tr>" for r in rows)
     # in a scrolling box: a wide table (many conditions, long drive names) scrolls, the page keeps its width
     return (f"<div class=\"scroll\"><table{f' class={cls!r}' if cls else ''}><thead><tr>{head}</tr></thead>"
             f"<tbody>{body}</tbody></table></div>")
@@ -261,7 +262,8 @@ def _plain_report(cube_path, out: Path, *, objectives: str | None, top: int) -> 
         prow = [{k: (table[k][i]) for k in table} for i in order]
         what = ", ".join(f"{s} {quantities.axis_label(o)}" for o, s in zip(names, senses))  # the registry's words
         front_html = f"""<h2>Pareto front ({_count(count, 'design')}; {html.escape(what)})</h2>
-<details{' open' if count <= 50 else ''}><summary>{_count(count, 'row')}, sorted by {html.escape(quantities.axis_label(names[0]))}</summary>
+<details{' open' if count <= 50 else ''}><summary>{_count(count, 'row')}, sorted by
+{html.escape(quantities.axis_label(names[0]))}</summary>
 {_table_html(prow, ['motor', *design_cols, *[o for o in names if o not in design_cols]])}
 </details>"""
     refined = ""
