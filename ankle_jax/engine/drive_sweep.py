@@ -325,17 +325,29 @@ BYTES_PER_CANDIDATE = 1120
 BYTES_PER_CONFIG_SAMPLE = 320
 
 
-def estimate(n_drives: int, n_stage: int, n_configs: int, samples: int, chunk: int = 64):
+def estimate(n_drives: int, n_stage: int, n_configs: int, samples: int, chunk: int = 64, *, conditions: int = 1,
+             front: int = 0):
     """``grid.estimate``'s ``Estimate`` of a drive sweep: the drive file's bytes (about 45 float64
-    values per (drive, stage ratio)) and the peak memory of one chunk, from the sizes alone."""
+    values per (drive, stage ratio) and condition, each of ``front`` points where fronts are kept) and
+    the peak memory of one chunk, from the sizes alone (``samples``: summed over the conditions).
+
+    The computation is per (drive, stage ratio) whatever is kept: the conditions and front points
+    count in the bytes stored, not in the passes' memory. A front's slots without a point are not
+    stored (chunks of nothing but the fill value), so the file is expected at one point per (drive,
+    stage ratio); every slot filled is the bound (``bound_bytes``, which the summary states)."""
     from ankle_jax.engine.grid._estimate import BASE_MEMORY, Estimate
 
-    cells = n_drives * n_stage * n_configs
-    raw = n_drives * n_stage * 45 * 8 + n_configs * 3 * 8
+    cells = n_drives * n_stage * n_configs * conditions
+    per_cell = 45 * 8 * conditions
+    configs = n_configs * 3 * 8
+    raw = n_drives * n_stage * per_cell + configs
     memory = int(BASE_MEMORY + chunk * n_stage * (n_configs * BYTES_PER_DRIVE_CELL  # chunks are padded
-                                                  + min(64, n_configs) * BYTES_PER_CANDIDATE)
+                                                  + min(64, n_configs) * BYTES_PER_CANDIDATE
+                                                  + max(front, 1) * per_cell)  # the chunk's stored arrays
                  + n_configs * samples * BYTES_PER_CONFIG_SAMPLE)
-    return Estimate(cells, n_drives * n_stage, -(-n_drives // chunk), raw, raw, memory, cells * 1e-8)
+    bound = n_drives * n_stage * front * per_cell + configs if front else 0
+    return Estimate(cells, n_drives * n_stage * max(front, 1), -(-n_drives // chunk), raw, raw, memory,
+                    cells * 1e-8, bound)
 
 
 #: Seconds of a drive sweep on 2 CPU cores, measured from 12 designs to 6.7e9, and 3e8 designs x 7

@@ -273,3 +273,19 @@ def test_every_front_point_is_re_evaluated_in_float64(setup):
     for d, s in zip(*np.nonzero(on[..., 0])):  # along each front: energy up, mass down
         k = on[d, s].sum()
         assert (np.diff(e[d, s, :k]) >= 0).all() and (np.diff(m[d, s, :k]) < 0).all()
+
+
+def test_the_estimate_counts_conditions_and_front_points_in_bytes_not_in_memory():
+    """A chunk's passes are per (drive, stage ratio) whatever is kept: conditions and front slots add to the
+    file, not to the memory. The day's catalog front sweep (84,242 drives x 8 x 441 x 7 conditions, 40
+    points per front) was estimated at 15.2 GB of memory and a 67.9 GB file, and refused on less free disk;
+    it peaked at 0.75 GB and wrote 8.8 MB (a front's empty slots are not stored)."""
+    day = dict(conditions=7)
+    argmin = ds.estimate(84242, 8, 441, 7 * 400, 64, **day)
+    front = ds.estimate(84242, 8, 441, 7 * 400, 64, **day, front=40)
+    one = ds.estimate(84242, 8, 441, 400, 64)
+    assert front.disk_bytes == argmin.disk_bytes < 2e9 and front.bound_bytes > 35 * front.disk_bytes
+    assert argmin.bound_bytes == 0 and "if every front slot holds a point" in front.summary()
+    assert "if every front slot" not in argmin.summary()
+    assert one.memory_bytes < argmin.memory_bytes < front.memory_bytes < 1.5e9  # the samples of 7 conditions
+    assert front.cells == argmin.cells == 7 * one.cells == 7 * 84242 * 8 * 441

@@ -54,11 +54,13 @@ class Estimate:
     disk_bytes: int  # the cube as compressed with the spec's compression
     memory_bytes: int  # peak memory of the process
     seconds: float  # computing on 2 CPU cores
+    bound_bytes: int = 0  # a drive file's fronts: the file if every front slot held a point (0: no bound)
 
     def summary(self) -> str:
-        """One line: 'cells, chunks, ~disk (raw), ~peak memory, ~time'."""
+        """One line: 'cells, chunks, ~disk (raw[, up to the bound]), ~peak memory, ~time'."""
+        bound = f", up to {_size(self.bound_bytes)} if every front slot holds a point" if self.bound_bytes else ""
         return (f"{self.cells:.3g} cells in {self.chunks} chunks; cube ~{_size(self.disk_bytes)} "
-                f"({_size(self.raw_bytes)} raw), peak memory ~{_size(self.memory_bytes)}, "
+                f"({_size(self.raw_bytes)} raw{bound}), peak memory ~{_size(self.memory_bytes)}, "
                 f"~{_duration(self.seconds)} on 2 CPU cores")
 
 
