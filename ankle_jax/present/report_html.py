@@ -77,16 +77,22 @@ def _head(name: str) -> str:
     return html.escape(text).replace(" [", "<br>[")
 
 
-#: columns of words, not numbers: left-aligned and wide enough to read
-_TEXT_COLS = {"drive_name"}
+#: columns of words, not numbers, and the class that left-aligns them wide enough to read
+_TEXT_COLS = {"drive_name": "name", "flags": "flags"}
+#: the columns that say which design a row is: its flags follow them, read with them (not scrolled off the end)
+_DESIGN_COLS = {"#", "answer", "motor", "drive", "drive_name", "stage_ratio", "n", "k_s", "k_p", "theta_eq_deg"}
 
 
 def _table_html(rows: list[dict], cols: list[str], cls: str = "", header=_head, marked=None) -> str:
     """A table of ``rows`` (dicts) on ``cols``, each header by ``header(name)`` (HTML), each value by ``_fmt``;
-    the rows where ``marked(row)`` holds get the class 'bind'."""
+    the rows where ``marked(row)`` holds get the class 'bind'; a 'flags' column follows the design's columns."""
+    if "flags" in cols:
+        cols = [c for c in cols if c != "flags"]
+        at = max((i + 1 for i, c in enumerate(cols) if c in _DESIGN_COLS), default=0)
+        cols = [*cols[:at], "flags", *cols[at:]]
     head = "".join(f"<th>{header(c)}</th>" for c in cols)
     body = "".join(("<tr class=\"bind\">" if marked is not None and marked(r) else "<tr>")
-                   + "".join(("<td class=\"text\">" if c in _TEXT_COLS else "<td>")
+                   + "".join((f"<td class=\"{_TEXT_COLS[c]}\">" if c in _TEXT_COLS else "<td>")
                              + f"{_fmt(r.get(c, float('nan')))}</td>" for c in cols) + "</tr>" for r in rows)
     # in a scrolling box: a wide table (many conditions, long drive names) scrolls, the page keeps its width
     return (f"<div class=\"scroll\"><table{f' class={cls!r}' if cls else ''}><thead><tr>{head}</tr></thead>"
@@ -96,12 +102,12 @@ def _table_html(rows: list[dict], cols: list[str], cls: str = "", header=_head, 
 #: the reports' one style sheet (no external resources)
 _CSS = """body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}
 table{border-collapse:collapse;font-size:0.8em;margin:0.5em 0;max-width:100%}td,th{border:1px solid #ccc;
-padding:2px 4px;text-align:right}th{font-weight:600;vertical-align:bottom}table.best td:last-child{text-align:left;min-width:9em}
+padding:2px 4px;text-align:right}th{font-weight:600;vertical-align:bottom}
 table.facts td,table.facts th{text-align:left;vertical-align:top}tr.bind{background:#fde0dc}
 p.recommendation{background:#eef5ee;border-left:4px solid #4a8a4a;padding:0.6em 1em}
 p.notice{background:#fdf1dc;border-left:4px solid #c58a1a;padding:0.6em 1em}
 figure{margin:1.5em 0}img{max-width:100%}figcaption{font-size:0.9em;color:#444}div.scroll{overflow-x:auto}
-td.text{text-align:left;min-width:18em}"""
+td.name{text-align:left;min-width:18em}td.flags{text-align:left;min-width:9em}"""
 
 
 def _generated() -> str:
