@@ -327,9 +327,10 @@ BYTES_PER_CONFIG_SAMPLE = 320
 
 def estimate(n_drives: int, n_stage: int, n_configs: int, samples: int, chunk: int = 64, *, conditions: int = 1,
              front: int = 0):
-    """``grid.estimate``'s ``Estimate`` of a drive sweep: the drive file's bytes (about 45 float64
-    values per (drive, stage ratio) and condition, each of ``front`` points where fronts are kept) and
-    the peak memory of one chunk, from the sizes alone (``samples``: summed over the conditions).
+    """``grid.estimate``'s ``Estimate`` of a drive sweep: the drive file's bytes (about 45 float64 values
+    per (drive, stage ratio) and condition, each of ``front`` points where fronts are kept), the peak
+    memory of one chunk and the time (``sweep_seconds``), from the sizes alone (``samples``: summed
+    over the conditions).
 
     The computation is per (drive, stage ratio) whatever is kept: the conditions and front points
     count in the bytes stored, not in the passes' memory. A front's slots without a point are not
@@ -346,8 +347,9 @@ def estimate(n_drives: int, n_stage: int, n_configs: int, samples: int, chunk: i
                                                   + max(front, 1) * per_cell)  # the chunk's stored arrays
                  + n_configs * samples * BYTES_PER_CONFIG_SAMPLE)
     bound = n_drives * n_stage * front * per_cell + configs if front else 0
-    return Estimate(cells, n_drives * n_stage * max(front, 1), -(-n_drives // chunk), raw, raw, memory,
-                    cells * 1e-8, bound)
+    seconds = sweep_seconds(n_drives, n_stage, n_configs, samples, conditions, chunk, "front" if front else "argmin")
+    return Estimate(cells, n_drives * n_stage * max(front, 1), -(-n_drives // chunk), raw, raw, memory, seconds,
+                    bound)
 
 
 #: Seconds of a drive sweep on 2 CPU cores, measured from 12 designs to 6.7e9, and 3e8 designs x 7

@@ -749,7 +749,6 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
     F = front_size if keep == "front" else 0
     n_samples = sum(int(g.samples) for g in gaits.values())
     est = drive_sweep.estimate(D, S, C, n_samples, chunk, conditions=len(gaits), front=F)
-    est = dataclasses.replace(est, seconds=drive_sweep.sweep_seconds(D, S, C, n_samples, len(gaits), chunk, keep))
     grid.check_estimate(est, path, force=force)
     paper = isinstance(catalog, catalog_mod.Catalog)
     if paper:  # the motors' TOML tables: the file rebuilds each ideal-gearbox drive from them
