@@ -613,18 +613,14 @@ def _drive_labels(ds, dd, meta: dict, paper: bool) -> dict:
     from ankle_jax.store import dataset as store
 
     rows = meta["catalog_rows"]
-    motor, gearbox = ds["motor"].values.astype(str), ds["gearbox"].values.astype(str)
-    drive = ds["drive"].values.astype(str)
-    if paper:
-        fam = np.asarray(["paper motor + ideal gearbox"] * len(motor))
-        name = drive
-    else:
-        fam = np.asarray([f"{rows['motors'][m].get('type', '?')} + "
-                          f"{rows['gearboxes'][g].get('type', '?') if g != 'None' else 'direct'}"
-                          for m, g in zip(motor, gearbox)])
-        name = np.asarray([store.drive_name(meta, m, g) for m, g in zip(motor[dd], gearbox[dd])])
-    return {"drive": drive[dd], "motor": motor[dd], "gearbox": gearbox[dd], "drive_family": fam[dd],
-            **({} if paper else {"drive_name": name})}
+    motor, gearbox = ds["motor"].values.astype(str)[dd], ds["gearbox"].values.astype(str)[dd]
+    labels = {"drive": ds["drive"].values.astype(str)[dd], "motor": motor, "gearbox": gearbox}
+    if paper:  # a paper motor's name is its key: no name column
+        return labels | {"drive_family": np.asarray(["paper motor + ideal gearbox"] * len(motor))}
+    fam = [f"{rows['motors'][m].get('type', '?')} + "
+           f"{rows['gearboxes'][g].get('type', '?') if g != 'None' else 'direct'}" for m, g in zip(motor, gearbox)]
+    return labels | {"drive_family": np.asarray(fam),
+                     "drive_name": np.asarray([store.drive_name(meta, m, g) for m, g in zip(motor, gearbox)])}
 
 
 def _drive_grid(ds, pairs, stage, gait, cat, options, eff, include, ratios):
