@@ -138,3 +138,8 @@ def axis_label(name: str) -> str:
     if base is not None:  # a set objective: the metric's worst condition
         return f"{base.label}, worst condition" + (f" [{base.unit}]" if base.unit else "")
     return q.axis_label if q is not None else name
+
+
+def count(k: int, noun: str) -> str:
+    """'1 condition', '7 conditions': a count in words, as every layer's text says one."""
+    return f"{k} {noun}{'' if k == 1 else 's'}"

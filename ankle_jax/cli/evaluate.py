@@ -193,7 +193,8 @@ def _evaluate_strides(topology, n, ks, kp, theta_eq, motor_name, motor, options,
     energy_key = "E_elec_noregen_J" if no_regen else "E_elec_J"
     drive = "" if gearing is None else f" gearbox={gearbox_key}"
     click.echo(f"{topology} n={n:g} k_s={ks:g} N·m/rad k_p={kp:g} N·m/rad θ_eq={theta_eq:g}° motor={motor_name}{drive} "
-               f"strides={Path(path).name} ({len(strides)} stride{'s' * (len(strides) != 1)}, {strides.mass:g} kg, {harmonics} harmonics)")
+               f"strides={Path(path).name} ({quantities.count(len(strides), 'stride')}, {strides.mass:g} kg, "
+               f"{harmonics} harmonics)")
     click.echo(f"  {'':24s} {'mean':>12} {'SD':>12} {'worst':>12}")
     for k, v in summary.items():
         mark, unit = ("  <- battery energy" if k == energy_key else ""), quantities.get(k).unit
@@ -233,7 +234,7 @@ def _write_timeseries(path, series: dict):
 def _echo_set(result: gaitset_mod.SetMetrics, gait_set: gaitset_mod.GaitSet, *, regen: bool,
              battery_wh_per_kg: float) -> None:
     """The robustness table and the day's aggregates, for people."""
-    click.echo(f"gait set {gait_set.source}: {len(gait_set)} condition{'s' * (len(gait_set) != 1)}, "
+    click.echo(f"gait set {gait_set.source}: {quantities.count(len(gait_set), 'condition')}, "
                f"{sum(result.weights):g} strides/day")
     click.echo(result.format_table())
     e = result.E_elec_weighted_J if regen else result.E_elec_noregen_weighted_J

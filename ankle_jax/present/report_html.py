@@ -267,8 +267,8 @@ def _plain_report(cube_path, out: Path, *, objectives: str | None, top: int) -> 
         order = np.argsort(np.asarray(table[names[0]], dtype=np.float64), kind="stable")
         prow = [{k: (table[k][i]) for k in table} for i in order]
         what = ", ".join(f"{s} {quantities.axis_label(o)}" for o, s in zip(names, senses))  # the registry's words
-        front_html = f"""<h2>Pareto front ({_count(count, 'design')}; {html.escape(what)})</h2>
-<details{' open' if count <= 50 else ''}><summary>{_count(count, 'row')}, sorted by
+        front_html = f"""<h2>Pareto front ({quantities.count(count, 'design')}; {html.escape(what)})</h2>
+<details{' open' if count <= 50 else ''}><summary>{quantities.count(count, 'row')}, sorted by
 {html.escape(quantities.axis_label(names[0]))}</summary>
 {_table_html(prow, ['motor', *design_cols, *[o for o in names if o not in design_cols]])}
 </details>"""
@@ -408,10 +408,6 @@ _ANSWERS = {"lowest_energy": "lowest energy", "lightest": "lightest feasible", "
             "least_system_mass": "least system mass (actuator + the day's battery)"}
 
 
-def _count(k: int, noun: str) -> str:
-    return f"{k} {noun}{'' if k == 1 else 's'}"
-
-
 def _design(r: dict) -> str:
     ks = "rigid" if math.isinf(r["k_s"]) else f"{r['k_s']:.4g} N·m/rad"
     return (f"{r['drive']} at stage ratio {r['stage_ratio']:.4g} (n = {r['n']:.4g}), k_s = {ks}, "
@@ -437,7 +433,7 @@ def _metric_cols(many: bool) -> list[str]:
 def _axis(v: np.ndarray) -> str:
     v = np.asarray(v, np.float64)
     shown = ", ".join(_fmt(x) for x in v) if len(v) <= 8 else f"{_fmt(v[0])} … {_fmt(v[-1])}"
-    return f"{len(v)} value{'s' if len(v) != 1 else ''}: {shown}"
+    return f"{quantities.count(len(v), 'value')}: {shown}"
 
 
 def _swept_html(rc) -> str:
@@ -458,7 +454,7 @@ def _swept_html(rc) -> str:
         ("sweep pass", f"objective {s['objective']}, energy cap {cap}, final-stage efficiency "
                        f"{s['stage_efficiency']:g}; kept: {kept}"),
         ("model options", ", ".join(f"{k} = {v}" for k, v in o.items())),
-        ("gait", f"gait set {s['gait_set']} ({_count(len(rc.conditions), 'condition')}, below)" if rc.many else s["gait"]),
+        ("gait", f"gait set {s['gait_set']} ({quantities.count(len(rc.conditions), 'condition')}, below)" if rc.many else s["gait"]),
         ("body mass", f"{mass} kg"),
         ("units", f"energy in {s['energy_unit']}{' (and Wh per day)' if rc.many else ''}, masses in kg, "
                   "stiffness in N·m/rad, angles in degrees, torque in N·m; every value re-evaluated in float64"),
@@ -481,7 +477,7 @@ def _answers_html(rc) -> str:
     ranked = [_row(r, rc.many, **{"#": i}) for i, r in enumerate(b.rows, 1)]
     by = quantities.get("E_elec_weighted_J" if rc.many else "E_elec_J").label if b.by == "E_elec_J" else \
         quantities.axis_label(b.by)  # drive_best's energy is the day's over a set
-    out += (f"<h3>The best {_count(len(ranked), 'drive')} by {html.escape(by)}</h3>"
+    out += (f"<h3>The best {quantities.count(len(ranked), 'drive')} by {html.escape(by)}</h3>"
             "<p>Each drive's best stored design.</p>"
             + _table_html(ranked, _named(ranked, ["#", *_DESIGN, *_metric_cols(rc.many)])))
     return out
@@ -498,7 +494,7 @@ def _front_html(rc, figure: tuple | None) -> str:
         price = "Wh_day_per_kg" if rc.many else "J_stride_per_kg"
         rows = [{**r, price: r["energy_saved_per_kg"] / (gaitset_mod.J_PER_WH if rc.many else 1.0)} for r in rows]
         cols += ["kg_more", price]
-    return (f"<h2>Pareto front ({_count(count, 'design')}; {html.escape(what)})</h2>"
+    return (f"<h2>Pareto front ({quantities.count(count, 'design')}; {html.escape(what)})</h2>"
             f"<p>The exact front of the {f['feasible_cells']} feasible stored cells"
             + (" (every point of each (drive, stage ratio)'s energy–mass front: on those two objectives the exact "
                "front of every spring design)" if f["kept"] == "front" else
@@ -506,7 +502,7 @@ def _front_html(rc, figure: tuple | None) -> str:
             + ", as <code>ankle-jax pareto</code>."
             + (" What each kg buys: every point's mass above the next lighter point, and the energy that saves per "
                "kg added." if priced else "") + f"</p>{_figures_html([figure]) if figure else ''}"
-            f"<details{' open' if count <= 50 else ''}><summary>{_count(count, 'row')}, sorted by "
+            f"<details{' open' if count <= 50 else ''}><summary>{quantities.count(count, 'row')}, sorted by "
             f"{html.escape(quantities.axis_label(names[0]))}</summary>"
             f"{_table_html(rows, _named(rows, cols), 'front')}</details>")
 
@@ -552,7 +548,7 @@ def _drive_report(path, out: Path, *, objectives: str | None, top: int) -> Repor
     fig = saved.add
 
     name = html.escape(Path(path).name)
-    over = f"over the gait set {rc.swept['gait_set']} ({_count(len(rc.conditions), 'condition')})" if rc.many else \
+    over = f"over the gait set {rc.swept['gait_set']} ({quantities.count(len(rc.conditions), 'condition')})" if rc.many else \
         f"over one gait ({rc.swept['gait']})"
     parts = ["<h1>ankle-jax drive report</h1>"]
     if rc.best is not None:  # best's own paragraph, as `ankle-jax best` prints it
@@ -567,7 +563,7 @@ def _drive_report(path, out: Path, *, objectives: str | None, top: int) -> Repor
         parts.append(_answers_html(rc))
         values = np.asarray([[r[n] for n in rc.objectives] for r in rc.front["designs"]], np.float64)
         front_fig = fig(plots.pareto_front(values, rc.objectives, senses=rc.senses, background=rc.background,
-                                           title=f"Pareto front, {_count(len(values), 'design')}"), "pareto",
+                                           title=f"Pareto front, {quantities.count(len(values), 'design')}"), "pareto",
                         "Exact Pareto front of the feasible stored designs (grey: the feasible stored designs).")
         parts.append(_front_html(rc, front_fig))
         if rc.binding is not None:

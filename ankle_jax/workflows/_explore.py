@@ -524,7 +524,8 @@ def _set(path, objectives, include, max_points) -> ExplorationTable:
     for i in range(len(ids)):
         row = {a: columns[a][i] if a in columns else model.ABSENT[a] for a in ("n", "k_s", "k_p", "theta_eq_deg")}
         commands.append(_command([*_design_flags(topology, row), "--motor", columns["motor"][i], *base]))
-    summary = (f"{TOPOLOGY_NAMES.get(topology, topology)} gait-set cube over {len(conditions)} condition{'s' * (len(conditions) != 1)} "
+    summary = (f"{TOPOLOGY_NAMES.get(topology, topology)} gait-set cube over "
+               f"{quantities.count(len(conditions), 'condition')} "
                f"({', '.join(conditions)}), motors {', '.join(ds['motor'].values.astype(str))}, {cells:,} designs, "
                f"{int(feas.sum()):,} feasible in every condition.{note}")
     return ExplorationTable(str(path), "set", f"{os.path.basename(str(path))}: {TOPOLOGY_NAMES.get(topology, topology)}, "
@@ -794,8 +795,8 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
         commands.append(_command([*_design_flags(_topology_of(row["k_s"], row["k_p"]), row, paper), "--motor",
                                   columns["motor"][i], *(["--gearbox", g] if g not in ("", "None") else []),
                                   *ratio, *base]))
-    over = (f"gait set {gait.source} ({len(conditions)} condition{'s' * (len(conditions) != 1)}: {', '.join(conditions)})" if many
-            else f"gait {gait.source} ({gait.mass:g} kg)")
+    over = (f"gait set {gait.source} ({quantities.count(len(conditions), 'condition')}: {', '.join(conditions)})"
+            if many else f"gait {gait.source} ({gait.mass:g} kg)")
     kept_text = ("each cell a point of the (energy, actuator mass) front of its drive and stage ratio over the "
                  "swept springs" if fronts else f"each cell the best spring design of the sweep pass by "
                  f"{meta['objective']}")
