@@ -92,7 +92,7 @@ def main():
     import xarray as xr
 
     with xr.open_dataset(day, engine="h5netcdf") as ds:
-        D, S, C = ds.sizes["drive"], ds.sizes["stage_ratio"], ds.sizes["config"]
+        D, S, C = ds.sizes["drive"], ds.sizes["ratio"], ds.sizes["config"]
         K = ds.sizes["condition"]
         points = int((ds["front_config"].values >= 0).sum())
     answers = json.loads((work / "b.json").read_text())["drive_files"][0]["answers"]

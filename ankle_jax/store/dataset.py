@@ -30,6 +30,11 @@ LEGACY = {"ankle_jax_set_cube": ("set-1", "ankle-jax sweep SPEC --gait-set SET -
           "ankle_jax_drive_cube": ("drive-1", "ankle-jax drives SPEC -o FILE --overwrite")}
 
 
+#: Dims an earlier layout named otherwise, as the one reader names them: a drive file's ratio axis
+#: (the final stage's, or n itself for paper motors) was ``stage_ratio``.
+RENAMED = {"stage_ratio": "ratio"}
+
+
 def kind(path) -> str | None:
     """"plain", "set" or "drive" for an ankle-jax file of the current formats, else None."""
     try:
@@ -108,8 +113,9 @@ def open_dataset(path, variables=None):
 
     A plain cube: its stored axes, metrics and ``argmin_<axis>`` (``grid_<axis>`` coordinates), as
     ``sweep(spec)`` returns them in memory; a set cube: (condition, motor, <axes>) metrics and the day's
-    aggregates over (motor, <axes>), as ``sweep_set``; a drive file: (drive, stage_ratio) optima,
-    the spring configurations along ``config``. Attributes: topology, objective, reduced_over and
+    aggregates over (motor, <axes>), as ``sweep_set``; a drive file: (drive, ratio) optima (``ratio``
+    the final stage's, ``n`` = ``gearbox_ratio`` x ``ratio``; a file of an earlier release named that dim
+    ``stage_ratio``), the spring configurations along ``config``. Attributes: topology, objective, reduced_over and
     ``meta`` (the sweep's metadata, JSON text).
     """
     import xarray as xr
@@ -130,7 +136,8 @@ def open_dataset(path, variables=None):
                 values = values.astype(bool)
             attrs = {a: (x.decode() if isinstance(x, bytes) else x) for a, x in f[name].attrs.items()
                      if a in ("units", "comment")}
-            (data if v["data"] else coords)[name] = (v["dims"], values, attrs)
+            (data if v["data"] else coords)[RENAMED.get(name, name)] = (
+                [RENAMED.get(d, d) for d in v["dims"]], values, attrs)
         attrs = {"kind": str(f.attrs["kind"]), "meta": json.dumps(meta)}
         for a in ("topology", "objective", "gait_set"):
             if a in meta:
@@ -142,7 +149,7 @@ def open_dataset(path, variables=None):
 def variables(path) -> dict[str, tuple[str, ...]]:
     """The data variables of a finished format "2" file and their dims (no values read)."""
     with _open2(path) as f:
-        return {n: tuple(v["dims"]) for n, v in _get_json(f, "variables", path).items()
+        return {n: tuple(RENAMED.get(d, d) for d in v["dims"]) for n, v in _get_json(f, "variables", path).items()
                 if v["data"] and n not in ("done", "chunk")}
 
 
@@ -150,7 +157,7 @@ def read_cells(path, names, index) -> dict[str, np.ndarray]:
     """Some cells of a finished format "2" file, without reading its variables whole.
 
     ``index``: flat cell indices (C order over a variable's dims other than ``condition``, e.g.
-    (drive, stage_ratio[, front]) of a drive file). Returns, per name, the values at those cells:
+    (drive, ratio[, front]) of a drive file). Returns, per name, the values at those cells:
     (len(index),), or (conditions, len(index)) for a variable along ``condition``. Read one stored
     chunk's slab along the first cell dim at a time (only the slabs that hold a wanted cell), so
     memory stays at a slab: a day's drive fronts hold every metric of every condition, too much

@@ -934,7 +934,7 @@ def _drive_row(path, ds, meta, at, context) -> dict:
     shape = ds["feasible_all" if "condition" in ds.dims else "feasible"].shape
     got = store.read_cells(path, SPRING_AXES, [np.ravel_multi_index(at, shape)])
     springs = {k: float(got[k][0]) for k in SPRING_AXES}
-    row = evaluate_row(cat, str(ds.motor.values[d]), str(ds.gearbox.values[d]), float(ds.stage_ratio.values[s]),
+    row = evaluate_row(cat, str(ds.motor.values[d]), str(ds.gearbox.values[d]), float(ds.ratio.values[s]),
                        springs, gait, options, stage_efficiency=meta.get("stage_efficiency", 1.0))
     names = ("E_elec_weighted_J", "actuator_mass_day_kg") if "condition" in ds.dims else ("E_elec_J",
                                                                                            "actuator_mass_kg")
@@ -961,7 +961,7 @@ def _drive_limits_edges(ds, row: dict, options: model.ModelOptions) -> dict:
         c = max(vals, key=lambda c: -math.inf if math.isnan(vals[c]) else vals[c])
         if vals[c] >= LIMIT_RATIO:
             limits.append(f"{k} ({c})" if c else k)
-    axes = {"stage_ratio": ds.stage_ratio.values, **{k: ds[f"spring_{k}"].values for k in SPRING_AXES}}
+    axes = {"stage_ratio": ds.ratio.values, **{k: ds[f"spring_{k}"].values for k in SPRING_AXES}}
     edges = axis_edges(axes, row)
     return {"at_limit": limits, "at_edge": edges}
 
@@ -996,7 +996,7 @@ def answer_cells(view: dict, ok=None) -> dict:
 def _drive_least_overloaded(ds, meta, cat, gait, options) -> tuple[list, str]:
     """The CLOSEST_ROWS designs with the smallest largest limit ratio (over the conditions of a set)
     among every swept design, or an even sample of OVERLOADED_BUDGET of them, float64."""
-    D, S, C = ds.sizes["drive"], ds.sizes["stage_ratio"], ds.sizes["config"]
+    D, S, C = ds.sizes["drive"], ds.sizes["ratio"], ds.sizes["config"]
     total = D * S * C
     step = max(1, math.ceil(total / OVERLOADED_BUDGET))
     flat = np.arange(0, total, step)
@@ -1008,7 +1008,7 @@ def _drive_least_overloaded(ds, meta, cat, gait, options) -> tuple[list, str]:
     which[d, s, j] = c
     pairs = [(str(m), gearbox_key(str(g))) for m, g in zip(ds.motor.values, ds.gearbox.values)]
     configs = {k: np.asarray(ds[f"spring_{k}"].values, np.float64) for k in ("k_s", "k_p", "theta_eq_deg")}
-    stage = np.asarray(ds.stage_ratio.values, np.float64)
+    stage = np.asarray(ds.ratio.values, np.float64)
     eff = float(meta.get("stage_efficiency", 1.0))
     cells = drive_sweep.block_cells(cat, pairs, stage, configs, which, gait, options, stage_efficiency=eff)
     ratios = {k: np.asarray(cells[k], np.float64) for k in _LIMITS}
@@ -1086,7 +1086,7 @@ def drive_best(path, *, by: str = "E_elec_J", max_energy: float | None = None, t
         ds = ds.drop_vars(list(ds.data_vars))
         cat, gait, options = drive_context(path)
         closest, note = _drive_least_overloaded(ds, meta, cat, gait, options)
-        return DriveBest(str(path), meta["objective"], by, max_energy, ds.sizes["drive"], ds.sizes["stage_ratio"], 0,
+        return DriveBest(str(path), meta["objective"], by, max_energy, ds.sizes["drive"], ds.sizes["ratio"], 0,
                          [], {}, None, closest, note, **_drive_words(meta))
     ok = feas & (energy <= max_energy) if max_energy is not None else feas
     if not ok.any():
@@ -1110,7 +1110,7 @@ def drive_best(path, *, by: str = "E_elec_J", max_energy: float | None = None, t
             alone["costs_on_day_J"] = alone["best"]["E_elec_weighted_J"] - day["E_elec_weighted_J"]
         if alone["best"] is not None:
             alone["against"] = {name: against_alone(r, alone["best"]) for name, r in answers.items() if r is not None}
-    return DriveBest(str(path), meta["objective"], by, max_energy, ds.sizes["drive"], ds.sizes["stage_ratio"],
+    return DriveBest(str(path), meta["objective"], by, max_energy, ds.sizes["drive"], ds.sizes["ratio"],
                      int(feas.sum()), rows, answers, alone, **_drive_words(meta))
 
 
@@ -1157,7 +1157,7 @@ def best_for_condition(path, condition: str, context=None, *, progress=None) -> 
     ds = store.open_dataset(path, variables=["best_config"])
     configs = {k: ds[f"spring_{k}"].values for k in SPRING_AXES}
     pairs = tuple((str(m), gearbox_key(str(g))) for m, g in zip(ds.motor.values, ds.gearbox.values))
-    stage, eff = ds.stage_ratio.values, meta.get("stage_efficiency", 1.0)
+    stage, eff = ds.ratio.values, meta.get("stage_efficiency", 1.0)
     one = gait_set.conditions[list(gait_set.names).index(condition)].gait
     res = drive_sweep.sweep_drives(cat, pairs, stage, configs, one, options, objective="E_elec_J",
                                    stage_efficiency=eff, progress=progress)

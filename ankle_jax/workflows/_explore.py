@@ -717,7 +717,7 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
     eff = float(meta.get("stage_efficiency", 1.0))
     pairs = [(m, None if g is None else str(g)) for m, g in meta["pairs"]]
     paper = meta.get("drives") == "paper"  # paper motors as ideal-gearbox drives: the ratio axis is n
-    stage = ds["stage_ratio"].values.astype(np.float64)
+    stage = ds["ratio"].values.astype(np.float64)
     conditions = tuple(str(c) for c in ds["condition"].values) if many else ()
     ratios = _drive_ratios(options)
     feasible = bool(feas.any())

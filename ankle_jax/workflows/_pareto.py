@@ -271,7 +271,7 @@ def drive_pareto(path, objectives: str | None = None, *, duplicates: str = "firs
     cols = []
     for n in names:
         if n == "stage_ratio":
-            cols.append(np.broadcast_to(ds.stage_ratio.values.reshape((1, -1) + (1,) * (len(shape) - 2)),
+            cols.append(np.broadcast_to(ds.ratio.values.reshape((1, -1) + (1,) * (len(shape) - 2)),
                                         shape).reshape(-1))
         else:
             cols.append(v[n] if n == "system_mass_kg" else ds[n].values.reshape(-1))
@@ -288,7 +288,7 @@ def drive_pareto(path, objectives: str | None = None, *, duplicates: str = "firs
         if d not in named:
             named[d] = dataset.drive_name(meta, motor, gearbox)
         rows.append({"flat_index": int(flat), "drive": str(ds.drive.values[d]), "drive_name": named[d],
-                     "motor": motor, "gearbox": gearbox, "stage_ratio": float(ds.stage_ratio.values[s]),
+                     "motor": motor, "gearbox": gearbox, "stage_ratio": float(ds.ratio.values[s]),
                      **{k: float(got[k][p]) for k in _AXES[1:]},
                      **{n: float(values[flat, j]) for j, n in enumerate(names)}})
     rows.sort(key=lambda r: (r[names[0]] * (1 if senses[0] == "min" else -1), r["drive"]))

@@ -344,7 +344,7 @@ def refine_drives(path, *, top: int = 3, objective: str = "E_elec_J", max_energy
     eff = meta.get("stage_efficiency", 1.0)
     cap = math.inf if max_energy is None else max_energy
     b = bounds or rf.Bounds()
-    stages = ds.stage_ratio.values
+    stages = ds.ratio.values
     out = []
     for start in best.rows:
         x0 = np.array([math.log(start["stage_ratio"]), 0.0 if math.isinf(start["k_s"]) else 1.0 / start["k_s"],
@@ -394,7 +394,7 @@ def _day_box(ds, start: dict, r_g: float):
         v = np.asarray(values, np.float64)
         return float(v.min()), float(v.max())
 
-    stage = span(ds.stage_ratio.values)
+    stage = span(ds.ratio.values)
     ks, kp, th = (span(ds[f"spring_{k}"].values) for k in SPRING_AXES)
     free = np.array([stage[1] > stage[0], math.isfinite(start["k_s"]) and ks[1] > ks[0],
                      start["k_p"] > 0 and kp[1] > kp[0], start["k_p"] > 0 and th[1] > th[0]])

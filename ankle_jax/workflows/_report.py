@@ -134,7 +134,7 @@ def _drive_swept(ds, meta, gait) -> dict:
     return {"catalog": Path(str(meta.get("catalog", ""))).name or str(meta.get("catalog", "")),
             "drives": ds.sizes["drive"], "motors": len(rows.get("motors", {})),
             "gearboxes": len(rows.get("gearboxes", {})), "selection": selection,
-            "stage_ratio": np.asarray(ds.stage_ratio.values, np.float64), "springs": springs,
+            "stage_ratio": np.asarray(ds.ratio.values, np.float64), "springs": springs,
             "configs": ds.sizes["config"], "options": dict(meta.get("options", {})),
             "objective": meta.get("objective", ""), "max_energy_J": cap,
             "stage_efficiency": float(meta.get("stage_efficiency", 1.0)), "keep": meta.get("keep", "argmin"),
@@ -154,7 +154,7 @@ def _drive_background(path, ds, v, names) -> np.ndarray:
     for n in names:
         if n == "stage_ratio":
             at = np.unravel_index(idx, v["shape"])[1]
-            cols.append(np.asarray(ds.stage_ratio.values, np.float64)[at])
+            cols.append(np.asarray(ds.ratio.values, np.float64)[at])
         elif n == "system_mass_kg":
             cols.append(v[n][idx])
         else:

@@ -672,7 +672,7 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
 # ---------------------------------------------------------------------------------------------
 # drive files
 
-_UNITS = {"n": "1", "k_s": "N m rad-1", "k_p": "N m rad-1", "theta_eq_deg": "degree", "stage_ratio": "1",
+_UNITS = {"n": "1", "k_s": "N m rad-1", "k_p": "N m rad-1", "theta_eq_deg": "degree", "ratio": "1",
           "best_config": "1", "config": "1"}
 
 
@@ -775,26 +775,26 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
                  "cells": D * S * C, "identity": ident, "keep": "front" if F else "argmin"}
     massless = [m for m in rows["motors"] if paper and "mass_kg" not in rows["motors"][m]]
     if paper:
-        full_meta |= {"drives": "paper", "ratio": "n (an ideal gearbox: r_g = 1, stage_ratio holds n)"}
+        full_meta |= {"drives": "paper", "ratio": "n (an ideal gearbox: r_g = 1, ratio holds n)"}
     if massless:
         full_meta["actuator_mass"] = _massless(massless)
     if many:
         full_meta |= {"gait_set": gait.source, "gait_set_sha256": gait.sha256,
                       "weights": dict(zip(gait.names, gait.weights.tolist()))}
-    cell = ("drive", "stage_ratio", *(("front",) if F else ()))
+    cell = ("drive", "ratio", *(("front",) if F else ()))
     per = (("condition",) if many else ()) + cell
     names = ("n", *SPRING_AXES, *model.Metrics._fields, *model.DriveMetrics._fields)
     what = "each front point" if F else "the optimum"
-    variables = {"best_config": (("drive", "stage_ratio"), np.int64, -1,
+    variables = {"best_config": (("drive", "ratio"), np.int64, -1,
                                  {"units": "1", "comment": "index into config (-1: none feasible)"}),
-                 "objective_value": (("drive", "stage_ratio"), np.float64, np.inf,
+                 "objective_value": (("drive", "ratio"), np.float64, np.inf,
                                      {"units": units(objective),
                                       "comment": f"the sweep's {objective}{' per day' if many else ''} at its "
                                                  "optimum (inf: none feasible)"})}
     if F:
         variables["front_config"] = (cell, np.int64, -1, {"units": "1", "comment": "index into config of each point "
                                                           "of the (energy, actuator mass) front, by energy (-1: none)"})
-        variables["front_truncated"] = (("drive", "stage_ratio"), np.uint8, 0,
+        variables["front_truncated"] = (("drive", "ratio"), np.uint8, 0,
                                         {"units": "", "bool": True, "comment": f"the front had more than {F} points "
                                                                                "(the lowest-energy ones kept)"})
     for k in names:
@@ -820,14 +820,16 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
         labels = {"drive": ([m for m, _ in pairs], "motor name (an ideal gearbox)"),
                   "motor": ([m for m, _ in pairs], "motor name in the motor TOML"),
                   "gearbox": (["" for _ in pairs], "none: an ideal gearbox (r_g = 1, no limits)")}
-        ratio = "the gear ratio n (an ideal gearbox: r_g = 1, n = stage_ratio)"
+        ratio = "the gear ratio n (an ideal gearbox: r_g = 1, n = ratio)"
     else:
         labels = {"drive": ([f"{m}+{g}" for m, g in pairs], "motor key + gearbox key"),
                   "motor": ([m for m, _ in pairs], "catalog motor key"),
                   "gearbox": ([str(g) for _, g in pairs], "catalog gearbox key")}
         ratio = "final stage ratio r_s"
     coords = {k: (("drive",), np.asarray(v), {"units": "", "comment": c}) for k, (v, c) in labels.items()}
-    coords |= {"stage_ratio": (("stage_ratio",), stage, {"units": "1", "comment": ratio}),
+    coords["gearbox_ratio"] = (("drive",), np.asarray(catalog.drives(pairs)[1].gearbox_ratio, np.float64),
+                               {"units": "1", "comment": "r_g: n = gearbox_ratio x ratio"})
+    coords |= {"ratio": (("ratio",), stage, {"units": "1", "comment": ratio}),
               "config": (("config",), np.arange(C, dtype=np.int64), {"units": "1",
                                                                      "comment": "spring configuration index"})}
     coords |= {f"spring_{k}": (("config",), np.asarray(configs[k], np.float64),

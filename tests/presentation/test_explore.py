@@ -193,7 +193,7 @@ def _cell_metrics(path):
 
     ds, m = aj.open_dataset(path), store.meta(path)
     cfg = {k: ds[f"spring_{k}"].values for k in ("k_s", "k_p", "theta_eq_deg")}
-    res = DriveSweep(tuple(tuple(p) for p in m["pairs"]), ds.stage_ratio.values, cfg, m["objective"],
+    res = DriveSweep(tuple(tuple(p) for p in m["pairs"]), ds.ratio.values, cfg, m["objective"],
                      ds.best_config.values, ds.objective_value.values, 0.0, 0, front=ds.front_config.values)
     return cell_metrics(store.drive_catalog(path), res, store.gait(path), store.options(m),
                         stage_efficiency=m["stage_efficiency"], front=True)
@@ -226,7 +226,7 @@ def test_day_drive_file_table_is_its_float64_cells_and_each_command_re_evaluates
         np.testing.assert_array_equal(t.columns[a], at(a))
     d, s, _ = np.unravel_index(t.ids, cm["feasible_all"].shape)
     ds = aj.open_dataset(path)
-    np.testing.assert_array_equal(t.columns["stage_ratio"], ds.stage_ratio.values[s])
+    np.testing.assert_array_equal(t.columns["stage_ratio"], ds.ratio.values[s])
     np.testing.assert_array_equal(t.columns["drive"], ds.drive.values[d])
     assert set(t.columns["drive_family"]) <= {"BLDC + planetary", "DC + planetary"}
     # the non-dominated: the exact front of every feasible point on the day's energy and mass (drive_pareto)

@@ -477,7 +477,7 @@ def test_xarray_opens_every_kind_with_named_dims(files, kind):
     # cube's 10 chunks and 10 k_p values)
     assert dims["done"] == ("chunk",) and dims["chunk"] == ("chunk",)
     want = {"plain": ("motor", "n", "k_p", "theta_eq_deg"), "set": ("condition", "motor", "n", "k_p", "theta_eq_deg"),
-            "drive": ("drive", "stage_ratio"), "drive_set": ("condition", "drive", "stage_ratio", "front"),
+            "drive": ("drive", "ratio"), "drive_set": ("condition", "drive", "ratio", "front"),
             "reduced": ("motor", "n")}[kind]
     assert dims["E_elec_J"] == want
     if kind == "reduced":
@@ -627,14 +627,14 @@ def test_large_coordinates_are_deflated_and_read_back_exactly(tmp_path):
 
     names = np.asarray([f"MM_{i:08d}+FH_GEARBOX_{i % 97:03d}_R{i % 13}:1" for i in range(20_000)])
     coords = {"drive": (("drive",), names, {"units": "", "comment": "motor key + gearbox key"}),
-              "stage_ratio": (("stage_ratio",), np.array([2.0, 5.0]), {"units": "1", "comment": "r_s"})}
-    variables = {"x": (("drive", "stage_ratio"), np.float64, np.nan, {"units": "1", "comment": "a value"})}
+              "ratio": (("ratio",), np.array([2.0, 5.0]), {"units": "1", "comment": "r_s"})}
+    variables = {"x": (("drive", "ratio"), np.float64, np.nan, {"units": "1", "comment": "a value"})}
     w = cube.CubeWriter.create_dataset(tmp_path / "c.h5", kind="drive", coords=coords, variables=variables,
                                        chunking={"blocks": {"dim": "drive", "size": 64}}, meta={}, identity={})
     w.close()
     with h5py.File(tmp_path / "c.h5") as f:
         assert f["drive"].compression == "gzip" and f["drive"].id.get_storage_size() < names.nbytes / 10
-        assert f["stage_ratio"].compression is None
+        assert f["ratio"].compression is None
     ds = xr.open_dataset(tmp_path / "c.h5", engine="h5netcdf")
     assert list(ds["drive"].values) == list(names)
     ds.close()

@@ -36,24 +36,51 @@ def drive_file(tmp_path_factory, run_cli):
     return out, spec, cat_dir
 
 
+def test_a_drive_file_of_the_earlier_layout_reads_in_the_one_layout(drive_file, tmp_path):
+    """An earlier release named the ratio dim ``stage_ratio``: the one reader names it ``ratio``."""
+    from ankle_jax.store import cube
+
+    path, _, _ = drive_file
+    old = tmp_path / "old.h5"
+    old.write_bytes(path.read_bytes())
+    with h5py.File(old, "r+") as f:
+        f.move("ratio", "stage_ratio")
+        spec = json.loads(f.attrs["variables"])
+        spec = {("stage_ratio" if k == "ratio" else k): {**v, "dims": ["stage_ratio" if d == "ratio" else d
+                                                                       for d in v["dims"]]}
+                for k, v in spec.items() if k != "gearbox_ratio"}
+        del f["gearbox_ratio"]
+        cube._put_json(f, "variables", spec)
+    new, was = aj.open_dataset(path), aj.open_dataset(old)
+    assert was.E_elec_J.dims == new.E_elec_J.dims == ("drive", "ratio") and "stage_ratio" not in was.variables
+    np.testing.assert_array_equal(was.ratio.values, new.ratio.values)
+    np.testing.assert_array_equal(was.E_elec_J.values, new.E_elec_J.values)
+    a, b = aj.best(old), aj.best(path)
+    assert a.table() == b.table() and a.recommendation == b.recommendation
+
+
 def _stored(path):
     with h5py.File(path, "r") as f:
-        return {k: f[k][...] for k in ("feasible", "E_elec_J", "actuator_mass_kg", "stage_ratio")}, \
+        return {k: f[k][...] for k in ("feasible", "E_elec_J", "actuator_mass_kg", "ratio")}, \
             [x.decode() for x in f["drive"][...]]
 
 
 def test_drive_file_round_trip(drive_file, run_cli):
     path, spec, cat_dir = drive_file
     ds = aj.open_dataset(path)
-    assert dict(ds.sizes) == {"drive": 8, "stage_ratio": 5, "config": 6}
-    assert ds.E_elec_J.dims == ("drive", "stage_ratio") and ds.E_elec_J.attrs["units"] == "J"
+    assert dict(ds.sizes) == {"drive": 8, "ratio": 5, "config": 6}
+    assert ds.E_elec_J.dims == ("drive", "ratio") and ds.E_elec_J.attrs["units"] == "J"
     assert ds.actuator_mass_kg.attrs["units"] == "kg" and ds.feasible.dtype == bool
     assert list(ds.drive.values[:2]) == ["CU_A+CU_G10", "CU_A+CU_G35"] and ds.motor.values[0] == "CU_A"
     ok = ds.best_config.values >= 0
     assert ok.sum() >= 6 and (ds.feasible.values == ok).all()
     np.testing.assert_allclose(ds.E_elec_J.values[ok], ds.objective_value.values[ok], rtol=1e-5)  # float32 sweep
     with h5py.File(path, "r") as f:  # plain h5py: dimension scales and units
-        assert f["E_elec_J"].dims[1][0].name == "/stage_ratio" and f["k_s"].dims[0][0].name == "/drive"
+        assert f["E_elec_J"].dims[1][0].name == "/ratio" and f["k_s"].dims[0][0].name == "/drive"
+    # each stored design's n = gearbox ratio x ratio, the gearbox ratio a coordinate along drive
+    n = ds.gearbox_ratio.values[:, None] * ds.ratio.values[None, :]
+    np.testing.assert_allclose(ds.n.values[ok], n[ok], rtol=1e-12)
+    assert np.isnan(ds.n.values[~ok]).all()
     # what it was swept with, rebuilt from the file alone
     cat = mgdb.load(cat_dir)
     stored = store.drive_catalog(path)
@@ -66,7 +93,7 @@ def test_drive_file_round_trip(drive_file, run_cli):
     # a stored cell is evaluate_drive's answer for its design
     d, s = np.argwhere(ok)[0]
     want = aj.engine.drive_sweep.evaluate_row(cat, str(ds.motor.values[d]), str(ds.gearbox.values[d]),
-                                       float(ds.stage_ratio.values[s]),
+                                       float(ds.ratio.values[s]),
                                        {k: float(ds[k].values[d, s]) for k in ("k_s", "k_p", "theta_eq_deg")},
                                        gait, model.ModelOptions(driver_current=40.0, u_max=60.0))
     assert want["E_elec_J"] == pytest.approx(float(ds.E_elec_J.values[d, s]), rel=1e-12)
@@ -95,7 +122,7 @@ def test_best_per_drive_is_the_brute_force(drive_file, by, cap):
         vals = [(c[by][d, s], s) for s in range(c["feasible"].shape[1]) if ok[d, s]]
         if vals:
             v, s = min(vals)
-            want.append((v, lab, float(c["stage_ratio"][s])))
+            want.append((v, lab, float(c["ratio"][s])))
     want.sort()
     res = aj.best(path, by=by, max_energy=cap, top=20)
     assert [(r["drive"], r["stage_ratio"]) for r in res.rows] == [(w[1], w[2]) for w in want]
@@ -118,7 +145,7 @@ def test_best_per_drive_is_the_brute_force(drive_file, by, cap):
 def test_pareto_is_the_brute_force_front(drive_file, run_cli, tmp_path):
     path = drive_file[0]
     c, labels = _stored(path)
-    pts = [(c["E_elec_J"][d, s], c["actuator_mass_kg"][d, s], labels[d], float(c["stage_ratio"][s]))
+    pts = [(c["E_elec_J"][d, s], c["actuator_mass_kg"][d, s], labels[d], float(c["ratio"][s]))
            for d, s in np.argwhere(c["feasible"].astype(bool))]
     want = {(p[2], p[3]) for p in pts
             if not any(q[0] <= p[0] and q[1] <= p[1] and (q[0] < p[0] or q[1] < p[1]) for q in pts)}
@@ -289,7 +316,7 @@ def test_limit_flags_follow_the_limits_that_apply():
     import xarray as xr
     from ankle_jax.workflows import _best
 
-    ds = xr.Dataset(coords={"stage_ratio": [2.0, 5.0, 9.0], "spring_k_s": ("config", [300.0, np.inf]),
+    ds = xr.Dataset(coords={"ratio": [2.0, 5.0, 9.0], "spring_k_s": ("config", [300.0, np.inf]),
                             "spring_k_p": ("config", [0.0, 200.0]), "spring_theta_eq_deg": ("config", [0.0, 0.0])})
     ratios = {"speed_ratio": 0.5, "rms_torque_ratio": 0.999, "peak_current_ratio": 0.2, "voltage_ratio": 0.997,
               "gearbox_torque_ratio": 0.1, "gearbox_peak_torque_ratio": 0.1, "winding_temperature_ratio": 0.6}

@@ -70,8 +70,8 @@ def test_the_file_reads_with_named_dims_and_holds_the_day(day_file):
     path, _ = day_file
     ds = xr.open_dataset(path, engine="h5netcdf")
     assert not any(d.startswith("phony_dim") for d in ds.dims)
-    assert ds["E_elec_J"].dims == ("condition", "drive", "stage_ratio", "front")
-    assert ds["E_elec_weighted_J"].dims == ("drive", "stage_ratio", "front")
+    assert ds["E_elec_J"].dims == ("condition", "drive", "ratio", "front")
+    assert ds["E_elec_weighted_J"].dims == ("drive", "ratio", "front")
     assert list(ds["condition"].values) == ["natural", "slow"] and list(ds["weight"].values) == [1000.0, 150.0]
     ds.close()
     gs = store.gait_set(path)
@@ -86,7 +86,7 @@ def test_each_cells_front_and_the_days_front_are_the_brute_forces(day_file, run_
     for d, s, ok, e, ms in cells:  # every (drive, stage) front, exactly
         assert {int(i) for i in fc[d, s] if i >= 0} == front(ok, e, ms), (d, s)
     # the day's energy-mass front over the whole file = the front of every spring design of every drive
-    pts = [(e[i], ms[i], str(ds.drive.values[d]), float(ds.stage_ratio.values[s]))
+    pts = [(e[i], ms[i], str(ds.drive.values[d]), float(ds.ratio.values[s]))
            for d, s, ok, e, ms in cells for i in np.flatnonzero(ok)]
     E, M = np.array([p[0] for p in pts]), np.array([p[1] for p in pts])
     want = {(pts[i][2], pts[i][3], round(pts[i][0], 6)) for i in front(np.ones(len(pts), bool), E, M)}

@@ -77,8 +77,8 @@ def test_each_motor_and_n_keeps_the_exact_front_of_the_full_grid(files, kind):
     spec = aj.SweepSpec.load(d / f"{kind}.toml")
     ds = aj.open_dataset(out[kind])
     many = kind == "set"
-    assert ds["E_elec_J"].dims == (("condition",) if many else ()) + ("drive", "stage_ratio", "front")
-    np.testing.assert_array_equal(ds.stage_ratio.values, spec.grid.axes["n"])  # the ratio axis is n itself
+    assert ds["E_elec_J"].dims == (("condition",) if many else ()) + ("drive", "ratio", "front")
+    np.testing.assert_array_equal(ds.ratio.values, spec.grid.axes["n"])  # the ratio axis is n itself
     assert list(ds.gearbox.values) == ["", ""] and list(ds.drive.values) == list(spec.grid.motors)
     configs = {k: ds[f"spring_{k}"].values for k in ("k_s", "k_p", "theta_eq_deg")}
     assert sorted(zip(*configs.values())) == sorted(
@@ -89,7 +89,7 @@ def test_each_motor_and_n_keeps_the_exact_front_of_the_full_grid(files, kind):
     fc = ds.front_config.values
     multi = 0
     for i, name in enumerate(ds.drive.values):
-        for s, n in enumerate(ds.stage_ratio.values):
+        for s, n in enumerate(ds.ratio.values):
             ok, e, ms = _oracle(spec, cat[str(name)], float(n), configs, MOTOR_MASS if name == "RE50kg" else 0.0)
             want = front(ok, e, ms)
             on = fc[i, s] >= 0

@@ -57,7 +57,7 @@ def _stored_day_energy(path, row) -> float:
     """The file's own E_elec_weighted_J at the refined row's start cell."""
     ds = store.open_dataset(path, variables=["E_elec_weighted_J"])
     d = list(ds.drive.values).index(row["drive"])
-    s = list(ds.stage_ratio.values).index(row["start"]["stage_ratio"])
+    s = list(ds.ratio.values).index(row["start"]["stage_ratio"])
     at = (d, s) + ((row["start"]["front_point"],) if "front_point" in row["start"] else ())
     return float(ds["E_elec_weighted_J"].values[at])
 
@@ -74,7 +74,7 @@ def _check_rows(path, rows):
         x = {k: float(v) if k in ("k_s", "k_p", "theta_eq_deg") else v for k, v in r["refined"].items()}  # JSON: "inf"
         assert r["start_value"] == _stored_day_energy(path, r)
         assert r["value"] <= r["start_value"] and r["improvement"] == pytest.approx(1 - r["value"] / r["start_value"])
-        assert ds.stage_ratio.values.min() <= x["stage_ratio"] <= ds.stage_ratio.values.max()
+        assert ds.ratio.values.min() <= x["stage_ratio"] <= ds.ratio.values.max()
         for k, (lo, hi) in span.items():
             assert lo <= x[k] <= hi, k
         if math.isinf(float(r["start"]["k_s"])):  # a spring the design does not have stays absent
@@ -196,7 +196,7 @@ def test_refine_a_one_gait_file_that_keeps_fronts(day_files, run_cli, tmp_path):
     assert len(rows) == 2
     for row in rows:
         x, start = row["refined"], row["start"]
-        d, s = list(ds.drive.values).index(row["drive"]), list(ds.stage_ratio.values).index(start["stage_ratio"])
+        d, s = list(ds.drive.values).index(row["drive"]), list(ds.ratio.values).index(start["stage_ratio"])
         # over one gait the start is the stored cell re-evaluated (to the last digits)
         assert row["start_value"] == pytest.approx(float(ds.E_elec_J.values[d, s, start["front_point"]]), rel=1e-12)
         assert row["value"] <= row["start_value"]
