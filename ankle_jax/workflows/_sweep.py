@@ -566,6 +566,13 @@ class SetSweepResult(NamedTuple):
     complete: bool
 
 
+def conditions_coords(gait_set: GaitSet) -> dict:
+    """The ``condition`` (names) and ``weight`` (strides per day, UDUNITS "day-1") coordinates of every
+    file swept over a set."""
+    return {"condition": (("condition",), np.asarray(gait_set.names), {"units": "", "comment": "condition name"}),
+            "weight": (("condition",), gait_set.weights, {"units": "day-1", "comment": "strides per day"})}
+
+
 def set_identity(spec: space.GridSpec, gait_set: GaitSet, catalog, plan, kernel: str) -> dict:
     """What must match for a set cube to be resumed, each part hashed (named when it differs):
     each condition's samples (angle, torque, dt, mass) and weight, the motors' catalog rows, the
@@ -636,8 +643,7 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
     axes = tuple(a for a in plan.grid if a not in spec.reduce)
     coords = {a: ((a,), np.asarray(plan.grid[a]), {"units": "" if a == "motor" else quantities.get(a).storage_unit})
               for a in axes}
-    coords |= {"condition": (("condition",), np.asarray(gait_set.names), {"units": ""}),
-               "weight": (("condition",), gait_set.weights, {"units": "strides/day"})}
+    coords |= conditions_coords(gait_set)
     coords |= {f"grid_{a}": ((f"grid_{a}",), np.asarray(plan.grid[a]), {"units": quantities.get(a).storage_unit})
                for a in spec.reduce}
     variables = {m.name: (("condition", *axes), np.uint8 if m.name == "feasible" else np.float32,
@@ -836,8 +842,7 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
                                {"units": units(k), "comment": "spring axis of the configurations swept"})
                for k in SPRING_AXES}
     if many:
-        coords["condition"] = (("condition",), np.asarray(gait.names), {"units": "", "comment": "condition name"})
-        coords["weight"] = (("condition",), gait.weights, {"units": "day-1", "comment": "strides per day"})
+        coords |= conditions_coords(gait)
     if F:
         coords["front"] = (("front",), np.arange(F, dtype=np.int64), {"units": "1", "comment": "point of the front, "
                                                                                               "lowest energy first"})

@@ -484,6 +484,10 @@ def test_xarray_opens_every_kind_with_named_dims(files, kind):
         assert dims["argmin_k_p"] == dims["argmin_theta_eq_deg"] == want
     if kind in ("set", "drive_set"):
         assert dims["E_elec_weighted_J"] == want[1:]
+        with xr.open_dataset(ref[kind], engine="h5netcdf") as ds:  # the same coordinates on every kind over a set
+            assert {k: ds[k].attrs for k in ("condition", "weight")} == {
+                "condition": {"units": "", "comment": "condition name"},
+                "weight": {"units": "day-1", "comment": "strides per day"}}
     with h5py.File(ref[kind], "r") as f:
         for a in want:
             assert "units" in f[a].attrs, a
