@@ -15,9 +15,12 @@ outputs are compared:
                                 every group, dataset (dtype, shape, values with NaN equal to NaN,
                                 chunking and filters) and attribute equal; the root 'meta' JSON
                                 equal except its 'created' and 'version' keys; a cube of format
-                                "1.1" against one of format "1" differs exactly as documented
+                                "1.1" or "1.2" against one of format "1" differs exactly as documented
                                 (docs/cube.md): its format, the /chunk scale of /done, /done's
-                                Fletcher-32, and the sha256 of each root JSON attribute, all checked
+                                Fletcher-32, and the sha256 of each root JSON attribute; "1.2"
+                                against "1" or "1.1" besides: the dims /motor, /n named /drive,
+                                /ratio (a comment each), and the drives' coordinates /motor,
+                                /gearbox, /gearbox_ratio, /n(drive, ratio), all checked
   best CUBES --json             identical except the cube paths
   pareto CUBE --json --no-store identical except the cube path (2 and 3 objectives)
   refine CUBE --top 4           on a copy of the pea cube: the 'refined' group's datasets identical,
@@ -114,6 +117,12 @@ DONE_NEW_ATTRS = {"DIMENSION_LIST": ["object", [1], [["object", [1], ["<ref /chu
 CHUNK_ATTRS = {"CLASS": "DIMENSION_SCALE", "NAME": "chunk", "units": "1", "comment": "work chunk id",
                "REFERENCE_LIST": ["{'names': ['dataset', 'dimension'], 'formats': ['O', '<u4'], 'offsets': [0, 8], "
                                   "'itemsize': 16}", [1], [["<ref /done>", ["uint32", 0]]]]}
+
+#: plain cubes, format "1.1" -> "1.2" (docs/cube.md): the one layout's names (a paper motor is a drive,
+#: n its ratio) for the old dims and an argmin of them, and the drives' coordinates added
+ONE_LAYOUT = {"motor": "drive", "n": "ratio", "argmin_motor": "argmin_drive", "argmin_n": "argmin_ratio"}
+DRIVE_COORDS = ("motor", "gearbox", "gearbox_ratio", "n")
+DIM_COMMENTS = {"drive": "motor name (an ideal gearbox)", "ratio": "the gear ratio n (an ideal gearbox: r_g = 1, n = ratio)"}
 
 
 class Failed(Exception):
@@ -268,14 +277,33 @@ def _attr(v, f: h5py.File | None = None):
     return v
 
 
-def diff_attrs(oa, ob, where: str, *, skip=(), json_keys=()) -> str | None:
-    """First difference of the attributes of two HDF5 objects."""
+def _as_old_layout(v):
+    """A rendered attribute of a format "1.2" cube in format "1.1"'s names: references to the drives'
+    coordinates (dimension scales list them) dropped, the one layout's dims named as before."""
+    if isinstance(v, tuple) and len(v) == 3 and isinstance(v[2], list):
+        items = [x for x in v[2] if not (isinstance(x, tuple) and x and isinstance(x[0], str)
+                                         and x[0] in {f"<ref /{c}>" for c in DRIVE_COORDS})]
+        return (v[0], (len(items),) + tuple(v[1][1:]) if v[1] else v[1], [_as_old_layout(x) for x in items])
+    if isinstance(v, (tuple, list)):
+        return type(v)(_as_old_layout(x) for x in v)
+    if isinstance(v, str):
+        for old, new in ONE_LAYOUT.items():
+            if v in (f"<ref /{new}>", new):
+                return f"<ref /{old}>" if v.startswith("<ref") else old
+    return v
+
+
+def diff_attrs(oa, ob, where: str, *, skip=(), json_keys=(), one_layout: bool = False) -> str | None:
+    """First difference of the attributes of two HDF5 objects (``one_layout``: ``ob`` of a format "1.2"
+    cube, its attributes read in format "1.1"'s names)."""
     a, b = oa.attrs, ob.attrs
     ka, kb = set(a.keys()) - set(skip), set(b.keys()) - set(skip)
     if ka != kb:
         return f"{where}: attributes only in old {sorted(ka - kb)}, only in new {sorted(kb - ka)}"
     for k in sorted(ka):
         va, vb = _attr(a[k], oa.file), _attr(b[k], ob.file)
+        if one_layout:
+            vb = _as_old_layout(vb)
         if k in json_keys:
             d = diff_json(json.loads(va), json.loads(vb), f"{where}@{k}")
         else:
@@ -351,6 +379,33 @@ def format_1_1(fa: h5py.File, fb: h5py.File) -> str | None:
     return None
 
 
+def format_1_2(fb: h5py.File) -> str | None:
+    """Where a new plain cube of format "1.2" holds the drives' coordinates otherwise than documented,
+    or None. Documented: /motor, /gearbox (""), /gearbox_ratio (1.0) along /drive, the motors' names
+    as /drive holds them; /n along (/drive, /ratio), each row the ratio axis, where it is stored; a
+    ``comment`` on /drive and /ratio (``DIM_COMMENTS``)."""
+    drives = fb["drive"][()]
+    want = {"motor": drives, "gearbox": np.asarray([b""] * len(drives), dtype=object),
+            "gearbox_ratio": np.ones(len(drives))}
+    if "ratio" in fb:
+        want["n"] = np.broadcast_to(fb["ratio"][()], (len(drives), fb["ratio"].shape[0]))
+    for name in DRIVE_COORDS:
+        if (name in want) != (name in fb):
+            return f"/{name}: {'missing in' if name in want else 'unexpected in'} new"
+        if name not in fb:
+            continue
+        got, dims = fb[name][()], ["drive", "ratio"][:fb[name].ndim]
+        if not np.array_equal(np.asarray(got, dtype=object if got.dtype.kind in "OS" else None), want[name]):
+            return f"/{name}: {got!r}, not {want[name]!r}"
+        refs = [d[0].name if len(d) else None for d in fb[name].dims]
+        if refs != [f"/{d}" for d in dims]:
+            return f"/{name}: along {refs}, not {dims}"
+    for name, comment in DIM_COMMENTS.items():
+        if name in fb and _attr(fb[name].attrs.get("comment")) != comment:
+            return f"/{name}@comment: {_attr(fb[name].attrs.get('comment'))!r}, not {comment!r}"
+    return None
+
+
 def _members(f: h5py.File, under: str | None) -> dict[str, str]:
     """name -> 'group' / 'dataset' of everything in the file (or below group ``under``)."""
     out = {}
@@ -366,13 +421,17 @@ def diff_cube(pa: Path, pb: Path, *, group: str | None = None, skip_attrs=()) ->
     found: list[str] = []
     with h5py.File(pa, "r", locking=False) as fa, h5py.File(pb, "r", locking=False) as fb:
         # a plain cube of format "1.1" against "1": the documented differences checked, then left out
-        new_format = group is None and _attr(fa.attrs.get("ankle_jax_cube")) == "1" and \
-            _attr(fb.attrs.get("ankle_jax_cube")) == "1.1"
+        old_fmt, new_fmt = (_attr(f.attrs.get("ankle_jax_cube")) for f in (fa, fb))
+        new_format = group is None and old_fmt == "1" and new_fmt in ("1.1", "1.2")
+        one_layout = group is None and old_fmt in ("1", "1.1") and new_fmt == "1.2"
         skip_root, skip_done, done_layout = ("meta",), (), LAYOUT
         if new_format:
             found.append(format_1_1(fa, fb))
             skip_root = ("meta", "ankle_jax_cube", *(f"{k}_sha256" for k in JSON_CHECKED))
             skip_done, done_layout = tuple(DONE_NEW_ATTRS), tuple(p for p in LAYOUT if p != "fletcher32")
+        if one_layout:
+            found.append(format_1_2(fb))
+            skip_root = tuple(dict.fromkeys((*skip_root, "ankle_jax_cube")))
         if group is not None:
             missing = [label for f, label in ((fa, "old"), (fb, "new")) if group not in f]
             if missing:
@@ -384,6 +443,11 @@ def diff_cube(pa: Path, pb: Path, *, group: str | None = None, skip_attrs=()) ->
         mema, memb = _members(fa, group), _members(fb, group)
         if new_format and memb.get("chunk") == "dataset":
             del memb["chunk"]  # checked by format_1_1
+        new_name = {}  # an old dataset's name in the new cube (format "1.2": the one layout's)
+        if one_layout:  # the drives' coordinates checked by format_1_2, the renamed dims compared as before
+            old_name = {v: k for k, v in ONE_LAYOUT.items()}
+            memb = {old_name.get(k, k): v for k, v in memb.items() if k not in DRIVE_COORDS}
+            new_name = ONE_LAYOUT
         if mema != memb:
             only_a = sorted(set(mema) - set(memb))
             only_b = sorted(set(memb) - set(mema))
@@ -392,11 +456,13 @@ def diff_cube(pa: Path, pb: Path, *, group: str | None = None, skip_attrs=()) ->
         common = sorted(k for k in set(mema) & set(memb) if mema[k] == memb[k])
         for name in common:  # the values first
             if mema[name] == "dataset":
-                found.append(diff_dataset(ra[name], rb[name], prefix + name,
+                found.append(diff_dataset(ra[name], rb[new_name.get(name, name)], prefix + name,
                                           layout=done_layout if prefix + name == "/done" else LAYOUT))
         for name in common:
-            found.append(diff_attrs(ra[name], rb[name], prefix + name,
-                                    skip=skip_done if prefix + name == "/done" else ()))
+            renamed = new_name.get(name, name)
+            found.append(diff_attrs(ra[name], rb[renamed], prefix + name,
+                                    skip=(skip_done if prefix + name == "/done" else ())
+                                    + (("comment",) if renamed in DIM_COMMENTS else ()), one_layout=one_layout))
         if group is not None:
             found.append(diff_attrs(ra, rb, f"/{group}", skip=skip_attrs,
                                     json_keys=set(json.loads(_attr(ra.attrs.get("_json_attrs", "[]"))))))

@@ -11,6 +11,7 @@ import numpy as np
 
 import ankle_jax as aj
 from ankle_jax.physics import gaitset as gs_mod
+from ankle_jax.store.cube import axis_of
 from ankle_jax.workflows import sweep_set
 
 GRIDS = {
@@ -37,10 +38,10 @@ def best_row(ds, energy, feasible):
     idx = np.unravel_index(int(np.argmin(e)), e.shape)
     dims = ds["E_elec_weighted_J"].dims
     row = {}
-    for a, i in zip(dims, idx):
-        row[a] = str(ds[a].values[i]) if a == "motor" else float(ds[a].values[i])
+    for a, i in zip(dims, idx):  # the one layout's dims (drive, ratio, ...) as a design's names (motor, n, ...)
+        row[axis_of(a)] = str(ds[a].values[i]) if a == "drive" else float(ds[a].values[i])
     for a in ds.attrs["reduced_over"]:
-        row[a] = float(ds[f"grid_{a}"].values[int(ds[f"argmin_{a}"].values[idx])])
+        row[axis_of(a)] = float(ds[f"grid_{a}"].values[int(ds[f"argmin_{a}"].values[idx])])
     return row
 
 

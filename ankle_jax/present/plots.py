@@ -52,6 +52,7 @@ from ankle_jax.errors import InputError, quote
 from ankle_jax.physics.gaitset import GaitSet
 from ankle_jax.physics.gait import Gait
 from ankle_jax.physics.motor import Motor
+from ankle_jax.store.cube import axis_of, dim
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -521,11 +522,13 @@ def binding_map(ds, x: str = "n", y: str | None = None, *, fix: dict | None = No
     condition; where none is, the least overloaded). Cells feasible in every condition are outlined
     and show the day's energy as a contour; the best is marked.
     """
-    dims = list(ds["E_elec_weighted_J"].dims)
-    y = y or next((d for d in dims if d not in ("motor", x)), None)
+    dims = list(ds["E_elec_weighted_J"].dims)  # the one layout's: drive, ratio, the springs
+    x = dim(x)  # the axes and ``fix`` by their design names (motor, n) or dims (drive, ratio)
+    y = dim(y) if y else next((d for d in dims if d not in ("drive", x)), None)
     for name, d in (("x", x), ("y", y)):
-        if d not in dims or d == "motor":
-            raise InputError(name, f"{quote(d)} is not a stored design axis of this set sweep ({', '.join(dims[1:])})")
+        if d not in dims or d == "drive":
+            raise InputError(name, f"{quote(axis_of(d or ''))} is not a stored design axis of this set sweep "
+                                   f"({', '.join(axis_of(a) for a in dims[1:])})")
     if x == y:
         raise InputError("y", f"the two axes must differ (both {x})")
     feas = ds["feasible_all"].values
@@ -534,12 +537,13 @@ def binding_map(ds, x: str = "n", y: str | None = None, *, fix: dict | None = No
     score = np.where(feas, e, np.inf) if feas.any() else np.nan_to_num(worst, nan=np.inf)
     best = np.unravel_index(int(np.argmin(score)), score.shape)
     sel = {d: int(i) for d, i in zip(dims, best)}
-    for d, v in (fix or {}).items():
+    for a, v in (fix or {}).items():
+        d = dim(a)
         if d not in dims:
-            raise InputError("fix", f"{quote(d)} is not a stored dimension ({', '.join(dims)})")
+            raise InputError("fix", f"{quote(a)} is not a stored dimension ({', '.join(map(axis_of, dims))})")
         if d in (x, y):
-            raise InputError("fix", f"{d} is a plotted axis")
-        sel[d] = workflows.axis_index(d, ds[d].values, v)
+            raise InputError("fix", f"{a} is a plotted axis")
+        sel[d] = workflows.axis_index(axis_of(d), ds[d].values, v)
     index = tuple(slice(None) if d in (x, y) else sel[d] for d in dims)
     order = [d for d in dims if d in (x, y)]
     bind = ds["binding_condition"].values[index]
@@ -562,9 +566,9 @@ def binding_map(ds, x: str = "n", y: str | None = None, *, fix: dict | None = No
     for ax_set, vals, lab in ((ax.set_xticks, xs, x), (ax.set_yticks, ys, y)):
         idx = np.unique(np.linspace(0, len(vals) - 1, min(len(vals), 6)).round().astype(int))
         ax_set(idx, [f"{vals[i]:.3g}" for i in idx])
-    ax.set_xlabel(AXIS_LABELS.get(x, x))
-    ax.set_ylabel(AXIS_LABELS.get(y, y))
-    fixed = ", ".join(f"{d} = {ds[d].values[i]}" if d == "motor" else f"{d} = {ds[d].values[i]:.4g}"
+    ax.set_xlabel(AXIS_LABELS.get(axis_of(x), x))
+    ax.set_ylabel(AXIS_LABELS.get(axis_of(y), y))
+    fixed = ", ".join(f"motor = {ds[d].values[i]}" if d == "drive" else f"{axis_of(d)} = {ds[d].values[i]:.4g}"
                       for d, i in sel.items() if d not in (x, y))
     star = "the day's best" if feas.any() else "least overloaded (none feasible all day)"
     ax.set_title(title or f"binding condition ({fixed}); outlined: feasible all day; ★ {star}")

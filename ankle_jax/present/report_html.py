@@ -374,7 +374,7 @@ def _set_report(path, out: Path, condition: str | None, top: int) -> ReportFiles
                                       title=title(shown))
         figs.append(saved.add(fig, "conditions", "The design in every condition: electrical power and "
                                                  "torque-angle"))
-    axes = [d for d in ds["E_elec_weighted_J"].dims if d != "motor"]
+    axes = [d for d in ds["E_elec_weighted_J"].dims if d != "drive"]
     if len(axes) >= 2:
         figs.append(saved.add(plots.binding_map(ds, axes[0], axes[1]), "binding", "Binding condition over the grid"))
     conds = [{"condition": c.name, "weight": c.weight, "stride_time": c.gait.stride_time, "source": c.gait.source,

@@ -1,16 +1,20 @@
 """Sweep cubes: one HDF5 file per sweep (one topology, one gait, one or more motors).
 
-Layout (format "1.1"):
-  /                 attrs: ankle_jax_cube = "1.1", topology, fingerprint, and the JSON attributes meta,
-                    tile, grid_axes, reduced_over (JSON list), each with its sha256 beside it
-                    (``meta_sha256``, ...; ``_put_json``), checked on every read
-  /motor, /n, /k_s, /k_p, /theta_eq_deg   the stored axes (those of the topology, less the
-                    reduced ones), HDF5 dimension scales with a ``units`` attribute
+Layout (format "1.2", the one layout's names: a paper motor is a drive with an ideal gearbox and
+its gear ratio n the drive's ratio, ``DIMS``):
+  /                 attrs: ankle_jax_cube = "1.2", topology, fingerprint, and the JSON attributes meta,
+                    tile, grid_axes, reduced_over (JSON lists of the spec's axis names: motor, n,
+                    k_s, k_p, theta_eq_deg), each with its sha256 beside it (``meta_sha256``, ...;
+                    ``_put_json``), checked on every read
+  /drive, /ratio, /k_s, /k_p, /theta_eq_deg   the stored dims (the motors, n and the topology's
+                    spring axes, less the reduced ones), HDF5 dimension scales with a ``units`` attribute
+  /motor, /gearbox, /gearbox_ratio   along drive: the motor's name, "" and 1 (an ideal gearbox)
+  /n                (drive, ratio) where ratio is stored: n = gearbox_ratio x ratio
   /<metric>         one dataset per metric (``quantities.METRICS``), float32, NaN where
                     not computed yet; ``feasible`` is uint8 (0/1); chunked, compressed and
                     Fletcher-32 checksummed (a damaged chunk reads as a StorageError)
-  /argmin_<axis>    reduced cubes only: index into /grid/<axis> of the best design over the
-                    reduced axes (-1 where not computed)
+  /argmin_<dim>     reduced cubes only: index into /grid/<axis> of the best design over the
+                    reduced axes (-1 where not computed); argmin_ratio for a reduced n
   /grid/<axis>      the full values of every grid axis (reduced ones included)
   /chunk            the work chunk ids (0..N-1), the dimension scale of /done
   /done             uint8 per work chunk (tile), written after the chunk's data and flushed;
@@ -27,8 +31,10 @@ as h5clear would. Before HDF5 writes a chunk, the writer reserves its disk space
 stops the sweep cleanly between chunks (HDF5 does not survive a failed write of its own). The
 file opens with h5py and with xarray (engine="h5netcdf"), every dataset along named dims.
 
-Format "1" (earlier releases) is the same less /chunk, the checksum of /done and the JSON
-attributes' sha256: such cubes are read (their JSON unchecked) and resumed in their own layout.
+Format "1.1" (earlier releases) names the dims by the spec's axes (/motor, /n; argmin_n) and
+has no /gearbox, /gearbox_ratio or 2-D /n; format "1" is "1.1" less /chunk, the checksum of /done
+and the JSON attributes' sha256. Both are read (format "1"'s JSON unchecked) and resumed in their
+own layout; ``store.open_dataset`` shows every one in the one layout.
 """
 
 from __future__ import annotations
@@ -54,17 +60,57 @@ from ankle_jax._json import dumps
 from ankle_jax.errors import InputError, StorageError
 from ankle_jax.engine.grid._tiles import storage_slices, tile_grid
 
-#: plain cubes: format "1" with /done along a ``chunk`` dimension scale (Fletcher-32) and the JSON
-#: attributes checksummed as format "2"'s
-FORMAT = "1.1"
-#: plain cubes of earlier releases: read (their JSON unchecked) and resumed in their own layout
+#: plain cubes: format "1.1" in the one layout's dim names (drive, ratio) with the drives' coordinates
+FORMAT = "1.2"
+#: plain cubes of earlier releases, read and resumed in their own layout: "1.1" (dims named by the
+#: spec's axes, motor and n) and "1" (besides, no /chunk scale and no sha256 of the JSON attributes)
+FORMAT11 = "1.1"
 FORMAT1 = "1"
-PLAIN_FORMATS = (FORMAT, FORMAT1)
+PLAIN_FORMATS = (FORMAT, FORMAT11, FORMAT1)
 #: set and drive sweeps (``CubeWriter.create_dataset``): named dims, JSON attributes checksummed
 FORMAT2 = "2"
 #: The groups ``write_group`` may add to any ankle-jax file: a front (``pareto``), refined designs (``refined``).
 EXTRA_GROUPS = ("pareto", "refined")
 AXES = ("motor", *(q.name for q in quantities.AXES))
+#: The one layout's dim of each design axis the spec names otherwise: a paper motor is a drive (an
+#: ideal gearbox, r_g = 1) and its gear ratio n the drive's ratio; the spring axes keep their names.
+DIMS = {"motor": "drive", "n": "ratio"}
+#: The design axis of each such dim (the columns of a design row: motor, n).
+AXIS_OF = {d: a for a, d in DIMS.items()}
+
+
+def dim(name: str) -> str:
+    """The one layout's name of a design axis or of a variable named after one (``argmin_n`` ->
+    ``argmin_ratio``, ``grid_n`` -> ``grid_ratio``); other names unchanged."""
+    for prefix in ("argmin_", "grid_"):
+        if name.startswith(prefix):
+            return prefix + DIMS.get(name[len(prefix):], name[len(prefix):])
+    return DIMS.get(name, name)
+
+
+def axis_of(name: str) -> str:
+    """The design axis (a design row's column: motor, n, or a spring's) of a dim of the one layout."""
+    return AXIS_OF.get(name, name)
+
+
+def paper_drive_coords(motors, ratio=None) -> dict:
+    """The coordinates of paper motors as drives: name -> (dims, values, attrs) for ``motor``,
+    ``gearbox`` and ``gearbox_ratio`` along ``drive`` and, with the ratio axis (n), ``n`` along
+    (drive, ratio). The drive files of paper motors store the same."""
+    motors = [str(m) for m in motors]
+    out = {"motor": (("drive",), np.asarray(motors, dtype=np.str_), {"units": "", "comment": "motor name in the motor TOML"}),
+           "gearbox": (("drive",), np.asarray(["" for _ in motors], dtype=np.str_),
+                       {"units": "", "comment": "none: an ideal gearbox (r_g = 1, no limits)"}),
+           "gearbox_ratio": (("drive",), np.ones(len(motors)), {"units": "1", "comment": "r_g: n = gearbox_ratio x ratio"})}
+    if ratio is not None:
+        out["n"] = (("drive", "ratio"), np.broadcast_to(np.asarray(ratio, np.float64), (len(motors), len(ratio))).copy(),
+                    {"units": "1", "comment": "the gear ratio: gearbox_ratio x ratio"})
+    return out
+
+
+#: What a paper drive's dims say (their ``comment``).
+DIM_COMMENTS = {"drive": "motor name (an ideal gearbox)", "ratio": "the gear ratio n (an ideal gearbox: r_g = 1, n = ratio)",
+                "k_s": "inf = rigid (no series spring)"}
 METRICS = quantities.METRIC_NAMES
 writer_lock = _hdf5.writer_lock
 _STR = h5py.string_dtype("utf-8")
@@ -109,8 +155,11 @@ class Cube:
                 raise InputError("cube", f"{path}: not an ankle-jax cube (no ankle_jax_cube={FORMAT!r} attribute)")
             if "meta" not in f.attrs:
                 raise InputError("cube", f"{path}: incomplete cube (no 'meta' attribute); remake it with the sweep")
-            #: "1.1", or "1" for a cube of an earlier release (its JSON attributes carry no sha256)
+            #: "1.2", or "1.1" / "1" for a cube of an earlier release (format "1": its JSON attributes
+            #: carry no sha256)
             self.format = str(fmt)
+            #: each design axis's dataset: the one layout's dim (format "1.2"), else the axis's name
+            self._stored = dim if self.format == FORMAT else (lambda name: name)
             self.topology = str(f.attrs["topology"])
             self.meta, grid_axes, tile, reduced_over = _plain_json(f, path)
             self.fingerprint = str(f.attrs["fingerprint"])
@@ -118,9 +167,9 @@ class Cube:
             self.grid = {a: _read_axis(f["grid"][a]) for a in self.grid_axes}
             self.axes = {a: self.grid[a] for a in self.grid_axes if a not in self.reduced_over}
             for a, v in self.axes.items():  # two copies of each stored axis (their datasets carry no checksum)
-                if not np.array_equal(_read_axis(f[a]), v):
-                    raise StorageError("cube", f"{path}: dataset {a!r} is damaged (differs from /grid/{a}); "
-                                               "rerun the sweep with --overwrite")
+                if not np.array_equal(_read_axis(f[self._stored(a)]), v):
+                    raise StorageError("cube", f"{path}: dataset {self._stored(a)!r} is damaged (differs from "
+                                               f"/grid/{a}); rerun the sweep with --overwrite")
             self.metric_names = tuple(m for m in METRICS if m in f)
             self._done = self._read_done()
             self.grid_shape = tuple(len(self.grid[a]) for a in self.grid_axes)
@@ -209,7 +258,9 @@ class Cube:
         self.close()
 
     def __getitem__(self, name) -> h5py.Dataset:
-        return self._f[name]
+        """The dataset of a metric, ``argmin_<axis>`` or a stored axis, by the spec's axis names
+        (``argmin_n``, ``n``), whatever the format names it."""
+        return self._f[self._stored(name)]
 
     # -- rebuilding the model inputs
     def gait(self) -> gait_mod.Gait:
@@ -251,7 +302,7 @@ class Cube:
         """
         names = tuple(names)
         for n in names:
-            if n not in self._f:
+            if self._stored(n) not in self._f:
                 raise InputError("cube", f"no dataset {n!r} in {self.path}")
         idx_parts, val_parts, count = [], {n: [] for n in names}, 0
         for cid in np.flatnonzero(self._done):
@@ -271,7 +322,7 @@ class Cube:
     def _read(self, name: str, sl) -> np.ndarray:
         """``self[name][sl]``; a chunk failing its checksum (or unreadable) is a one-line StorageError."""
         try:
-            return np.asarray(self._f[name][sl])
+            return np.asarray(self[name][sl])
         except OSError:
             where = ", ".join(f"{a}[{s.start}:{s.stop}]" for a, s in zip(self.axes, sl)) if isinstance(sl, tuple) else ""
             raise StorageError("cube", f"{self.path}: dataset {name!r} is damaged (checksum mismatch or unreadable "
@@ -297,8 +348,8 @@ class Cube:
 
 
 def _plain_json(f: h5py.File, path) -> tuple:
-    """(meta, grid_axes, tile, reduced_over) of a plain cube, checked against their sha256 (format
-    "1.1"; format "1" stored none)."""
+    """(meta, grid_axes, tile, reduced_over) of a plain cube, checked against their sha256 (formats
+    "1.2" and "1.1"; format "1" stored none)."""
     checked = f.attrs.get("ankle_jax_cube") != FORMAT1
     return tuple(_get_json(f, k, path, checked=checked) for k in ("meta", "grid_axes", "tile", "reduced_over"))
 
@@ -344,6 +395,9 @@ class CubeWriter:
         self._layout: dict[str, tuple] = {}  # per dataset: (chunks, shape, dtype, fill value), read once
         self._raw: dict[str, bool] = {}  # per lzf dataset: store its chunks raw (lzf measured not to pay)
         self._written = 0  # chunks written by this writer
+        #: the file's name of each chunk array named by the spec's axes (argmin_n: argmin_ratio in the
+        #: one layout; a file of an earlier layout keeps its names)
+        self._names = {n: dim(n) for n in (f"argmin_{a}" for a in DIMS) if n not in f and dim(n) in f}
 
     @classmethod
     def create(cls, path: str | os.PathLike, *, topology: str, grid: dict[str, np.ndarray], tile: Sequence[int],
@@ -375,13 +429,19 @@ class CubeWriter:
                 g.create_dataset(a, data=_axis_data(v))
             scales = []
             for a in axes:
-                ds = f.create_dataset(a, data=_axis_data(grid[a]))
+                ds = f.create_dataset(dim(a), data=_axis_data(grid[a]))
                 ds.attrs["units"] = "" if a == "motor" else quantities.get(a).storage_unit
-                if a == "k_s":
-                    ds.attrs["comment"] = "inf = rigid (no series spring)"
-                ds.make_scale(a)
+                if dim(a) in DIM_COMMENTS:
+                    ds.attrs["comment"] = DIM_COMMENTS[dim(a)]
+                ds.make_scale(dim(a))
                 scales.append(ds)
-            names = list(metrics) + [f"argmin_{a}" for a in reduced_over]
+            by_dim = {s.name[1:]: s for s in scales}
+            for name, (dims, v, attrs) in paper_drive_coords(grid["motor"], grid["n"] if "n" in axes else None).items():
+                ds = f.create_dataset(name, data=_axis_data(v))
+                ds.attrs.update(attrs)
+                for i, d in enumerate(dims):
+                    ds.dims[i].attach_scale(by_dim[d])
+            names = list(metrics) + [f"argmin_{a}" for a in reduced_over]  # as the chunks (and shards) name them
             for name in names:
                 if name == "feasible":
                     dt, fill = np.uint8, 0
@@ -390,7 +450,7 @@ class CubeWriter:
                 else:
                     dt, fill = np.float32, np.nan
                 if shards is None:
-                    ds = f.create_dataset(name, shape=shape, dtype=dt, chunks=chunks if shape else None,
+                    ds = f.create_dataset(dim(name), shape=shape, dtype=dt, chunks=chunks if shape else None,
                                           fillvalue=fill, **(comp | _CHECKSUM if shape else {}))
                 else:
                     ds = _virtual(f, name, shape, dt, fill, shards, grid_shape, tile, grid_axes, reduced_over)
@@ -503,7 +563,8 @@ class CubeWriter:
 
     def _chunked_names(self) -> list[str]:
         if self._layout2 is None:
-            return [n for n in (*METRICS, *(f"argmin_{a}" for a in self.reduced_over)) if n in self._f]
+            return [n for n in (*METRICS, *(self._names.get(f"argmin_{a}", f"argmin_{a}") for a in self.reduced_over))
+                    if n in self._f]
         return list(self._layout2[3])
 
     def write_chunk(self, cid: int, arrays: dict[str, np.ndarray] | None) -> None:
@@ -522,6 +583,7 @@ class CubeWriter:
         try:
             probes, filtered = [], []
             for name, v in (arrays or {}).items():
+                name = self._names.get(name, name)
                 ds = self._datasets.get(name)
                 if ds is None:
                     ds = self._datasets[name] = self._f[name]
@@ -566,12 +628,13 @@ class CubeWriter:
         # a sharded cube's chunks are their shard files, read there (HDF5 cannot read virtual sources
         # through a file open for SWMR writing)
         sharded = [n for n, ds in datasets.items() if ds.is_virtual]
+        source = {v: k for k, v in self._names.items()}  # a shard names its arrays as the chunks do
         shards = _shard_files(datasets[sharded[0]], self.path) if sharded else {}
         datasets = {n: ds for n, ds in datasets.items() if not ds.is_virtual}
         stored = {n: self._checksummed_last(ds) for n, ds in datasets.items()}
         bad = []
         for cid in np.flatnonzero(self.done):
-            if sharded and not _shard_readable(shards.get(int(cid)), sharded):
+            if sharded and not _shard_readable(shards.get(int(cid)), [source.get(n, n) for n in sharded]):
                 bad.append(int(cid))
                 continue
             for n, ds in datasets.items():
@@ -870,7 +933,7 @@ def _virtual(f, name, shape, dt, fill, shards, grid_shape, tile, grid_axes, redu
         sl = storage_slices(cid, grid_shape, tile, grid_axes, reduced_over)
         slab = tuple(x.stop - x.start for x in sl)
         layout[sl] = h5py.VirtualSource(str(Path(shards) / shard_name(cid)), name, shape=slab)
-    return f.create_virtual_dataset(name, layout, fillvalue=fill)
+    return f.create_virtual_dataset(dim(name), layout, fillvalue=fill)
 
 
 #: a whole array written at once above this size is deflated (gzip 4): the coordinates of many drives

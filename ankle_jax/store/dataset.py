@@ -1,4 +1,4 @@
-"""The one reader: any ankle-jax file (plain cube "1.1" or an earlier release's "1", set or drive
+"""The one reader: any ankle-jax file (plain cube "1.2" or an earlier release's "1.1" or "1", set or drive
 file "2") as an ``xarray.Dataset``.
 
 ``open_dataset(path)`` checks what it reads: the JSON attributes against their sha256 (all but
@@ -23,7 +23,7 @@ from ankle_jax.errors import InputError, StorageError
 from ankle_jax.physics import catalog as catalog_mod, gait as gait_mod, gaitset as gaitset_mod, model
 from ankle_jax.physics.mgdb import MgdbCatalog, drive_name as mgdb_drive_name
 from ankle_jax.store import _hdf5
-from ankle_jax.store.cube import FORMAT2, PLAIN_FORMATS, Cube, _get_json
+from ankle_jax.store.cube import DIM_COMMENTS, FORMAT2, PLAIN_FORMATS, Cube, _get_json, dim, paper_drive_coords
 
 #: Retired layouts: their root attribute, and the command that writes the current one.
 LEGACY = {"ankle_jax_set_cube": ("set-1", "ankle-jax sweep SPEC --gait-set SET -o FILE --overwrite"),
@@ -31,8 +31,27 @@ LEGACY = {"ankle_jax_set_cube": ("set-1", "ankle-jax sweep SPEC --gait-set SET -
 
 
 #: Dims an earlier layout named otherwise, as the one reader names them: a drive file's ratio axis
-#: (the final stage's, or n itself for paper motors) was ``stage_ratio``.
+#: (the final stage's, or n itself for paper motors) was ``stage_ratio``; a set cube's (and a plain
+#: cube's) motor and n dims were named by the spec's axes (``cube.dim`` names them now).
 RENAMED = {"stage_ratio": "ratio"}
+
+
+def _renamed(f, spec: dict) -> dict:
+    """Old name -> the one layout's, for the variables and dims of the format "2" file ``f``
+    (``spec``: its ``variables`` JSON): a set cube written before the one layout had dims ``motor``
+    and ``n`` (and ``argmin_n``, ``grid_n``)."""
+    if spec.get("motor", {}).get("dims") == ["motor"]:
+        return {n: dim(n) for n in spec if dim(n) != n}
+    return RENAMED
+
+
+def _drive_coords(coords: dict) -> dict:
+    """The paper drives' coordinates a set cube of an earlier layout lacks (motor, gearbox,
+    gearbox_ratio along drive, n along (drive, ratio)), from its drive and ratio dims."""
+    if "drive" not in coords or "gearbox" in coords:
+        return {}
+    ratio = coords["ratio"][1] if "ratio" in coords else None
+    return paper_drive_coords(coords["drive"][1], ratio)
 
 
 def kind(path) -> str | None:
@@ -111,11 +130,14 @@ def open_dataset(path, variables=None):
     for files too large to hold whole in memory (a day's drive fronts hold every metric in every
     condition).
 
-    A plain cube: its stored axes, metrics and ``argmin_<axis>`` (``grid_<axis>`` coordinates), as
-    ``sweep(spec)`` returns them in memory; a set cube: (condition, motor, <axes>) metrics and the day's
-    aggregates over (motor, <axes>), as ``sweep_set``; a drive file: (drive, ratio) optima (``ratio``
-    the final stage's, ``n`` = ``gearbox_ratio`` x ``ratio``; a file of an earlier release named that dim
-    ``stage_ratio``), the spring configurations along ``config``. Attributes: topology, objective, reduced_over and
+    Every kind in the one layout (dims ``[condition,] drive, ratio`` and the stored spring axes;
+    ``motor``, ``gearbox``, ``gearbox_ratio`` along ``drive``): a plain cube, its metrics and
+    ``argmin_<dim>`` (``grid_<dim>`` coordinates) over (drive, ratio, <springs>), a paper motor a
+    drive with an ideal gearbox and ``n(drive, ratio)`` its gear ratio; a set cube, (condition,
+    drive, ratio, <springs>) metrics and the day's aggregates without ``condition``; a drive file,
+    (drive, ratio) optima (``ratio`` the final stage's, a stored design's ``n`` = ``gearbox_ratio`` x
+    ``ratio``), the spring configurations along ``config``. Files of earlier releases (dims
+    ``motor``, ``n`` or ``stage_ratio``) are named so too. Attributes: topology, objective, reduced_over and
     ``meta`` (the sweep's metadata, JSON text).
     """
     import xarray as xr
@@ -128,28 +150,33 @@ def open_dataset(path, variables=None):
         meta = _get_json(f, "meta", path)
         coords, data = {}, {}
         want = None if variables is None else set(variables)
-        for name, v in _get_json(f, "variables", path).items():
-            if name in ("done", "chunk") or (want is not None and v["data"] and name not in want):
+        spec = _get_json(f, "variables", path)
+        renamed = _renamed(f, spec)
+        for name, v in spec.items():
+            if name in ("done", "chunk") or (want is not None and v["data"] and renamed.get(name, name) not in want):
                 continue
             values = _read(f, name, path)
             if v["bool"]:
                 values = values.astype(bool)
             attrs = {a: (x.decode() if isinstance(x, bytes) else x) for a, x in f[name].attrs.items()
                      if a in ("units", "comment")}
-            (data if v["data"] else coords)[RENAMED.get(name, name)] = (
-                [RENAMED.get(d, d) for d in v["dims"]], values, attrs)
+            (data if v["data"] else coords)[renamed.get(name, name)] = (
+                [renamed.get(d, d) for d in v["dims"]], values, attrs)
+        coords |= _drive_coords(coords)
         attrs = {"kind": str(f.attrs["kind"]), "meta": json.dumps(meta)}
         for a in ("topology", "objective", "gait_set"):
             if a in meta:
                 attrs[a] = meta[a]
-        attrs["reduced_over"] = list(meta.get("reduced_over", []))
+        attrs["reduced_over"] = [dim(a) for a in meta.get("reduced_over", [])]
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
 def variables(path) -> dict[str, tuple[str, ...]]:
     """The data variables of a finished format "2" file and their dims (no values read)."""
     with _open2(path) as f:
-        return {n: tuple(RENAMED.get(d, d) for d in v["dims"]) for n, v in _get_json(f, "variables", path).items()
+        spec = _get_json(f, "variables", path)
+        renamed = _renamed(f, spec)
+        return {renamed.get(n, n): tuple(renamed.get(d, d) for d in v["dims"]) for n, v in spec.items()
                 if v["data"] and n not in ("done", "chunk")}
 
 
@@ -209,16 +236,19 @@ def _plain(path):
             raise InputError("cube", f"{path} is being written ({n}); read it once the sweep has finished"
                              if _hdf5.being_written(path) else
                              f"{path} is an unfinished sweep ({n}); rerun the same command to resume it")
-        coords = {a: (a, v, {"units": c["/" + a].attrs.get("units", "")}) for a, v in c.axes.items()}
-        coords.update({f"grid_{a}": (f"grid_{a}", c.grid[a]) for a in c.reduced_over})
+        coords = {dim(a): (dim(a), v, {"units": c[a].attrs.get("units", "")}
+                           | ({"comment": DIM_COMMENTS[dim(a)]} if dim(a) in DIM_COMMENTS else {}))
+                  for a, v in c.axes.items()}
+        coords |= paper_drive_coords(c.axes["motor"], c.axes.get("n"))
+        coords.update({dim(f"grid_{a}"): (dim(f"grid_{a}"), c.grid[a]) for a in c.reduced_over})
         data = {}
         for name in (*c.metric_names, *(f"argmin_{a}" for a in c.reduced_over)):
             v = c._read(name, ())
             attrs = {"units": quantities.get(name).storage_unit} if name in quantities.REGISTRY else {}
-            data[name] = (tuple(c.axes), v.astype(bool) if name == "feasible" else v, attrs)
+            data[dim(name)] = (tuple(map(dim, c.axes)), v.astype(bool) if name == "feasible" else v, attrs)
         return xr.Dataset(data, coords=coords, attrs={"kind": "plain", "topology": c.topology,
                                                       "objective": c.meta.get("objective", ""),
-                                                      "reduced_over": list(c.reduced_over),
+                                                      "reduced_over": [dim(a) for a in c.reduced_over],
                                                       "gait": c.meta.get("gait", {}).get("source", ""),
                                                       "meta": json.dumps(c.meta)})
 

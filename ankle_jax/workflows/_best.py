@@ -439,9 +439,9 @@ def set_row(ds, flat: int, condition: str) -> dict:
     out = {}
     for a, i in zip(axes, idx):
         v = ds[a].values[i]
-        out[a] = str(v) if a == "motor" else float(v)
+        out[cube.axis_of(a)] = str(v) if a == "drive" else float(v)
     for a in ds.attrs["reduced_over"]:
-        out[a] = float(ds[f"grid_{a}"].values[int(ds[f"argmin_{a}"].values[idx])])
+        out[cube.axis_of(a)] = float(ds[f"grid_{a}"].values[int(ds[f"argmin_{a}"].values[idx])])
     sel = dict(zip(axes, idx))
     e = float(ds["E_elec_weighted_J"].values[idx])
     names = list(ds["condition"].values)
@@ -463,7 +463,7 @@ def energy_names(ds) -> tuple[str, str]:
 
 def stored_worst(ds) -> np.ndarray:
     """Each cell's largest stored constraint ratio over every constraint and condition, on a set cube's
-    day grid (motor, <axes>): how far a design is from feasible all day (float64; NaN where a ratio is NaN)."""
+    day grid (drive, <axes>): how far a design is from feasible all day (float64; NaN where a ratio is NaN)."""
     return np.max(gaitset_mod.worst_ratio({k: ds[k].values for k in quantities.CONSTRAINTS}), axis=0)
 
 
@@ -495,18 +495,18 @@ def best_for_set(ds, condition: str | None = None) -> SetBest:
 
 def _cell_designs(ds, flat: np.ndarray) -> tuple[dict, np.ndarray]:
     """The design of each flat cell of a set cube's day grid (motor, n, k_s, k_p, theta_eq_deg, the
-    reduced axes' from their argmin) and its index on every axis but the motor (``_best.distinct``)."""
+    reduced axes' from their argmin) and its index on every axis but the drive (``_best.distinct``)."""
     dims = list(ds["E_elec_weighted_J"].dims)
     at = np.unravel_index(np.asarray(flat, np.int64), ds["E_elec_weighted_J"].shape)
     out, index = {}, []
     for a, i in zip(dims, at):
         v = ds[a].values[i]
-        out[a] = v.astype(str) if a == "motor" else np.asarray(v, np.float64)
-        if a != "motor":
+        out[cube.axis_of(a)] = v.astype(str) if a == "drive" else np.asarray(v, np.float64)
+        if a != "drive":
             index.append(i)
     for a in ds.attrs["reduced_over"]:
         j = ds[f"argmin_{a}"].values[at].astype(np.int64)
-        out[a] = np.asarray(ds[f"grid_{a}"].values[j], np.float64)
+        out[cube.axis_of(a)] = np.asarray(ds[f"grid_{a}"].values[j], np.float64)
         index.append(j)
     return {**{k: np.full(len(flat), v) for k, v in model.ABSENT.items()}, **out}, np.stack(index, axis=1)
 
@@ -537,8 +537,9 @@ def set_designs(ds, gait_set: GaitSet, catalog, options, top: int) -> dict[str, 
     if overloaded:  # nothing feasible all day: rank by the largest stored constraint ratio instead
         worst = stored_worst(ds)
         key = np.where(np.isnan(worst), np.inf, worst).reshape(M, -1)
-    axes = [a for a in ds["E_elec_weighted_J"].dims if a != "motor"]
-    grid_axes = {**{a: ds[a].values for a in axes}, **{a: ds[f"grid_{a}"].values for a in ds.attrs["reduced_over"]}}
+    axes = [a for a in ds["E_elec_weighted_J"].dims if a != "drive"]
+    grid_axes = {**{cube.axis_of(a): ds[a].values for a in axes},
+                 **{cube.axis_of(a): ds[f"grid_{a}"].values for a in ds.attrs["reduced_over"]}}
     near = 3 ** sum(1 for v in grid_axes.values() if len(v) > 1)  # a cell and its neighbours
     want = min(max(4 * top, top + 8) * near, max(MAX_CANDIDATES, 4 * top))
     per = key.shape[1]

@@ -33,6 +33,7 @@ import numpy as np
 from ankle_jax import quantities
 from ankle_jax.errors import InputError
 from ankle_jax.physics import model
+from ankle_jax.store import cube
 from ankle_jax.workflows._best import TOPOLOGY_NAMES
 
 #: at most this many points drawn (the front, the recommendation and the included designs first)
@@ -310,11 +311,10 @@ def _command(words) -> str:
 def _plain(path, objectives, include, max_points) -> ExplorationTable:
     """A plain sweep cube ("1"), read chunk by chunk."""
     from ankle_jax.engine import pareto
-    from ankle_jax.store import cube as cube_mod
     from ankle_jax.workflows._best import LeastOverloaded, best_designs
     from ankle_jax.workflows._pareto import default_objectives
 
-    with cube_mod.open(path) as c:
+    with cube.open(path) as c:
         metrics = tuple(m for m in c.metric_names if m != "feasible")
         front = _check_front(objectives or default_objectives(path), metrics, path)
         cells = int(np.prod(c.shape))
@@ -493,18 +493,18 @@ def _set(path, objectives, include, max_points) -> ExplorationTable:
     kept = np.unique(np.concatenate([kept_ids, include, [] if rec_index is None else [rec_index]])).astype(np.int64)
     sampler, ids = _sample(pool, kept, max_points, feasible)
     topology = ds.attrs["topology"]
-    axes_all = [d for d in dims if d != "motor"]
     columns = {}
     for a in ("n", "k_s", "k_p", "theta_eq_deg"):
+        d = cube.dim(a)  # the dim of the one layout (n: ratio)
         if a not in model.free_axes(topology):
             continue
-        if a in axes_all:
-            columns[a] = ds[a].values.astype(np.float64)[grid[dims.index(a)][ids]]
-        elif a in ds.attrs["reduced_over"]:
-            arg = ds[f"argmin_{a}"].values.reshape(-1)[ids]
-            columns[a] = np.where(arg >= 0, ds[f"grid_{a}"].values[np.clip(arg, 0, None)], np.nan).astype(np.float64)
+        if d in dims:
+            columns[a] = ds[d].values.astype(np.float64)[grid[dims.index(d)][ids]]
+        elif d in ds.attrs["reduced_over"]:
+            arg = ds[f"argmin_{d}"].values.reshape(-1)[ids]
+            columns[a] = np.where(arg >= 0, ds[f"grid_{d}"].values[np.clip(arg, 0, None)], np.nan).astype(np.float64)
     axes = tuple(columns)
-    columns["motor"] = ds["motor"].values.astype(str)[grid[dims.index("motor")][ids]]
+    columns["motor"] = ds["motor"].values.astype(str)[grid[dims.index("drive")][ids]]
     columns["binding_condition"] = binding[ids]
     for n in metrics:
         columns[n] = flat_cols[n][ids]
@@ -538,9 +538,9 @@ def _set(path, objectives, include, max_points) -> ExplorationTable:
 def _flat_of(ds, row, dims) -> int:
     idx = []
     for d in dims:
-        vals = ds[d].values
-        idx.append(int(np.flatnonzero(vals.astype(str) == row[d])[0]) if d == "motor"
-                   else int(np.argmin(np.abs(vals.astype(np.float64) - row[d]))))
+        vals, v = ds[d].values, row[cube.axis_of(d)]
+        idx.append(int(np.flatnonzero(vals.astype(str) == v)[0]) if d == "drive"
+                   else int(np.argmin(np.abs(vals.astype(np.float64) - v))))
     return int(np.ravel_multi_index(idx, ds["E_elec_weighted_J"].shape))
 
 

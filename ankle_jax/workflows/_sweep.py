@@ -640,12 +640,15 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
                  "kernel": kernel, "identity": ident}
     est = set_estimate(spec, len(gait_set))
     grid.check_estimate(est, path, force=force)
-    axes = tuple(a for a in plan.grid if a not in spec.reduce)
-    coords = {a: ((a,), np.asarray(plan.grid[a]), {"units": "" if a == "motor" else quantities.get(a).storage_unit})
-              for a in axes}
+    axes = tuple(cube.dim(a) for a in plan.grid if a not in spec.reduce)  # the one layout's dims
+    coords = {cube.dim(a): ((cube.dim(a),), np.asarray(plan.grid[a]),
+                            {"units": "" if a == "motor" else quantities.get(a).storage_unit}
+                            | ({"comment": cube.DIM_COMMENTS[cube.dim(a)]} if cube.dim(a) in cube.DIM_COMMENTS else {}))
+              for a in plan.grid if a not in spec.reduce}
+    coords |= cube.paper_drive_coords(plan.grid["motor"], None if "n" in spec.reduce else plan.grid["n"])
     coords |= conditions_coords(gait_set)
-    coords |= {f"grid_{a}": ((f"grid_{a}",), np.asarray(plan.grid[a]), {"units": quantities.get(a).storage_unit})
-               for a in spec.reduce}
+    coords |= {cube.dim(f"grid_{a}"): ((cube.dim(f"grid_{a}"),), np.asarray(plan.grid[a]),
+                                       {"units": quantities.get(a).storage_unit}) for a in spec.reduce}
     variables = {m.name: (("condition", *axes), np.uint8 if m.name == "feasible" else np.float32,
                           0 if m.name == "feasible" else np.nan,
                           {"units": m.storage_unit} | ({"bool": True} if m.name == "feasible" else {}))
@@ -653,11 +656,12 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
     variables |= {n: (axes, np.uint8 if n == "feasible_all" else np.int32 if n == "binding_condition" else np.float32,
                       0 if n == "feasible_all" else -1 if n == "binding_condition" else np.nan, _AGG_ATTRS[n])
                   for n in grid.AGGREGATES}
-    variables |= {f"argmin_{a}": (axes, np.int32, -1, {"units": "1", "comment": f"index into grid_{a}"})
+    variables |= {cube.dim(f"argmin_{a}"): (axes, np.int32, -1, {"units": "1",
+                                                                 "comment": f"index into {cube.dim(f'grid_{a}')}"})
                   for a in spec.reduce}
     grid_shape = [len(v) for v in plan.grid.values()]
     chunking = {"tile": {"grid_shape": grid_shape, "tile": list(map(int, plan.cube_tile)),
-                         "grid_axes": list(plan.grid), "reduced_over": list(spec.reduce)}}
+                         "grid_axes": [cube.dim(a) for a in plan.grid], "reduced_over": [cube.dim(a) for a in spec.reduce]}}
 
     def create(tmp):
         return cube.CubeWriter.create_dataset(
@@ -822,19 +826,19 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
                 ("binding_condition", np.int64, -1, "1", "index into condition of the largest constraint ratio")):
             variables[k] = (cell, dt, fill, {"units": unit, "comment": comment} | ({"bool": True} if dt == np.uint8
                                                                                    else {}))
-    if paper:  # a paper motor is its own drive: no gearbox to name, its ratio axis is n itself
-        labels = {"drive": ([m for m, _ in pairs], "motor name (an ideal gearbox)"),
-                  "motor": ([m for m, _ in pairs], "motor name in the motor TOML"),
-                  "gearbox": (["" for _ in pairs], "none: an ideal gearbox (r_g = 1, no limits)")}
-        ratio = "the gear ratio n (an ideal gearbox: r_g = 1, n = ratio)"
+    if paper:  # a paper motor is its own drive: no gearbox to name, its ratio axis is n itself (as a grid's)
+        motors = [m for m, _ in pairs]
+        coords = {"drive": (("drive",), np.asarray(motors), {"units": "", "comment": cube.DIM_COMMENTS["drive"]}),
+                  **cube.paper_drive_coords(motors)}
+        ratio = cube.DIM_COMMENTS["ratio"]
     else:
         labels = {"drive": ([f"{m}+{g}" for m, g in pairs], "motor key + gearbox key"),
                   "motor": ([m for m, _ in pairs], "catalog motor key"),
                   "gearbox": ([str(g) for _, g in pairs], "catalog gearbox key")}
         ratio = "final stage ratio r_s"
-    coords = {k: (("drive",), np.asarray(v), {"units": "", "comment": c}) for k, (v, c) in labels.items()}
-    coords["gearbox_ratio"] = (("drive",), np.asarray(catalog.drives(pairs)[1].gearbox_ratio, np.float64),
-                               {"units": "1", "comment": "r_g: n = gearbox_ratio x ratio"})
+        coords = {k: (("drive",), np.asarray(v), {"units": "", "comment": c}) for k, (v, c) in labels.items()}
+        coords["gearbox_ratio"] = (("drive",), np.asarray(catalog.drives(pairs)[1].gearbox_ratio, np.float64),
+                                   {"units": "1", "comment": "r_g: n = gearbox_ratio x ratio"})
     coords |= {"ratio": (("ratio",), stage, {"units": "1", "comment": ratio}),
               "config": (("config",), np.arange(C, dtype=np.int64), {"units": "1",
                                                                      "comment": "spring configuration index"})}

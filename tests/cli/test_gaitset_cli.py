@@ -117,7 +117,7 @@ def test_sweep_and_best_on_a_gait_set(run_cli, tmp_path):
     assert r.exit_code == 0, r.output
     assert f"{out}: estimate " in r.output and "on 2 CPU cores" in r.output  # printed before the work
     ds = store.open_dataset(out)
-    assert ds["E_elec_J"].dims[:2] == ("condition", "motor") and list(ds["condition"].values) == ["nat", "medium"]
+    assert ds["E_elec_J"].dims[:2] == ("condition", "drive") and list(ds["condition"].values) == ["nat", "medium"]
     assert store.gait_set(out).names == ("nat", "medium")
     r = run_cli("best", out, "--json", js)
     assert r.exit_code == 0, r.output

@@ -32,13 +32,14 @@ def _fake_set_dataset():
     ratios = {k: rng.uniform(0.2, 1.4, shape).astype(np.float32) for k in aj.quantities.CONSTRAINTS}
     feas = np.all(np.stack(list(ratios.values())) <= 1, axis=0)
     worst = np.max(np.stack(list(ratios.values())), axis=0)
-    dims = ["condition", "motor", "n", "k_p"]
+    dims = ["condition", "drive", "ratio", "k_p"]  # the one layout: a paper motor is a drive, n its ratio
     return xr.Dataset({**{k: (dims, v) for k, v in ratios.items()},
                        "feasible": (dims, feas),
                        "E_elec_weighted_J": (dims[1:], rng.uniform(1e5, 2e5, shape[1:])),
                        "feasible_all": (dims[1:], feas.all(axis=0)),
                        "binding_condition": (dims[1:], np.argmax(worst, axis=0).astype(np.int32))},
-                      coords={"condition": ["nat", "down"], "motor": ["RE40"], "n": n, "k_p": kp})
+                      coords={"condition": ["nat", "down"], "drive": ["RE40"], "motor": ("drive", ["RE40"]),
+                              "ratio": n, "k_p": kp})
 
 
 def test_binding_map_shades_by_condition():

@@ -54,14 +54,15 @@ def test_roundtrip_h5py_and_xarray(tmp_path):
         d = c.designs([0, full.size - 1])
         assert list(d["motor"]) == ["RE40", "RE50"] and d["k_s"][1] == np.inf and d["theta_eq_deg"][1] == 10
     with h5py.File(p, "r") as f:
-        assert f["E_elec_J"].dims[1][0].name == "/n" and f["k_s"].attrs["units"] == "N*m/rad"
+        assert f["E_elec_J"].dims[1][0].name == "/ratio" and f["k_s"].attrs["units"] == "N*m/rad"
+        assert f["n"].dims[0][0].name == "/drive" and f["n"].dims[1][0].name == "/ratio"
         assert f["E_elec_J"].compression is not None and f["E_elec_J"].chunks is not None
     xr = pytest.importorskip("xarray")
     with xr.open_dataset(p, engine="h5netcdf") as ds:
-        assert ds["E_elec_J"].dims == cube.AXES
+        assert ds["E_elec_J"].dims == tuple(map(cube.dim, cube.AXES)) == ("drive", "ratio", "k_s", "k_p", "theta_eq_deg")
         np.testing.assert_array_equal(ds["E_elec_J"].values, full)
-        assert list(ds["motor"].values) == ["RE40", "RE50"]
-        assert float(ds["E_elec_J"].sel(motor="RE50", k_s=np.inf, theta_eq_deg=10.0, k_p=1500.0).isel(n=2)) == full[-1, -1, -1, -1, -1]
+        assert list(ds["drive"].values) == list(ds["motor"].values) == ["RE40", "RE50"]
+        assert float(ds["E_elec_J"].sel(drive="RE50", k_s=np.inf, theta_eq_deg=10.0, k_p=1500.0).isel(ratio=2)) == full[-1, -1, -1, -1, -1]
 
 
 def test_partial_cube_reads_nan_and_skips_unfinished(tmp_path):

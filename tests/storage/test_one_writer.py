@@ -293,7 +293,7 @@ def test_a_damaged_json_attribute_is_one_line_naming_it(files, tmp_path, run_cli
 
 @pytest.mark.parametrize("key", ["meta", "tile", "grid_axes", "reduced_over"])
 def test_a_plain_cubes_json_is_checked_against_its_sha256(files, tmp_path, key):
-    """Each JSON attribute of a plain cube (format "1.1") is refused by name when its text no longer
+    """Each JSON attribute of a plain cube (format "1.2") is refused by name when its text no longer
     matches its sha256, or when the sha256 is gone."""
     _, ref = files
     path = tmp_path / "c.h5"
@@ -336,10 +336,35 @@ def test_a_plain_cubes_damaged_done_flags_are_one_line(files, run_cli, tmp_path,
     assert path.read_bytes() == before
 
 
+def _delete(f, name) -> None:
+    """Delete a dataset along dimension scales, detached first (their lists keep no reference to it)."""
+    for i, d in enumerate(f[name].dims):
+        for scale in list(d.values()):
+            f[name].dims[i].detach_scale(scale)
+    del f[name]
+
+
+def as_format11(path) -> None:
+    """Turn a plain cube of this release (format "1.2") into what the release before it wrote
+    (format "1.1"): the dims named by the spec's axes (/motor, /n, argmin_n), no drives' coordinates."""
+    with h5py.File(path, "r+") as f:
+        for name in ("motor", "gearbox", "gearbox_ratio", "n"):
+            if name in f:
+                _delete(f, name)
+        for new, old in (("drive", "motor"), ("ratio", "n"), ("argmin_drive", "argmin_motor"),
+                         ("argmin_ratio", "argmin_n")):
+            if new in f:
+                f.move(new, old)
+                if old in ("motor", "n"):
+                    f[old].make_scale(old)
+        f.attrs["ankle_jax_cube"] = "1.1"
+
+
 def as_format1(path) -> None:
-    """Turn a plain cube of this release (format "1.1") into what earlier releases wrote (format "1",
-    tested equal by ``scripts/compare_release.py`` to a cube of the previous release): /done without
-    its checksum nor the ``chunk`` scale, the JSON attributes without their sha256."""
+    """Turn a plain cube of this release (format "1.2") into what earlier releases wrote (format "1",
+    tested equal by ``scripts/compare_release.py`` to a cube of the previous release): format "1.1"'s
+    names, /done without its checksum nor the ``chunk`` scale, the JSON attributes without their sha256."""
+    as_format11(path)
     with h5py.File(path, "r+") as f:
         done = f["done"][...]
         del f["done"], f["chunk"]
@@ -350,15 +375,17 @@ def as_format1(path) -> None:
         f.attrs["ankle_jax_cube"] = "1"
 
 
-@pytest.mark.parametrize("kind", ["plain", "reduced"])
-def test_a_format1_cube_of_earlier_releases_reads_and_resumes_in_its_layout(files, run_cli, tmp_path, kind):
+@pytest.mark.parametrize("kind, fmt", [("plain", "1"), ("reduced", "1"), ("reduced", "1.1")])
+def test_a_cube_of_earlier_releases_reads_in_the_one_layout_and_resumes_in_its_own(files, run_cli, tmp_path, kind,
+                                                                                   fmt):
     inp, ref = files
     path = tmp_path / "old.h5"
     shutil.copy(ref[kind], path)
-    as_format1(path)
-    assert _equal(aj.open_dataset(path), aj.open_dataset(ref[kind]))
+    (as_format1 if fmt == "1" else as_format11)(path)
+    assert _equal(aj.open_dataset(path), aj.open_dataset(ref[kind]))  # dims drive, ratio; motor(drive), n(drive, ratio)
+    assert aj.open_dataset(path)["E_elec_J"].dims[:2] == ("drive", "ratio")
     with aj.open_cube(path) as c:
-        assert c.format == "1" and c.complete
+        assert c.format == fmt and c.complete
     if kind == "plain":  # the commands read it through the same readers (report and refine: seconds of
         # compilation more, for no other read of the file)
         for args in (["best", path, "--json", tmp_path / "best.json"], ["pareto", path],
@@ -374,8 +401,52 @@ def test_a_format1_cube_of_earlier_releases_reads_and_resumes_in_its_layout(file
     assert r.exit_code == 0, r.output
     assert _equal(aj.open_dataset(path), aj.open_dataset(ref[kind]))
     with h5py.File(path, "r") as f:
-        assert f.attrs["ankle_jax_cube"] == "1" and "chunk" not in f and "meta_sha256" not in f.attrs
-        assert f["done"][...].all() and not f["done"].fletcher32
+        assert f.attrs["ankle_jax_cube"] == fmt and "drive" not in f and f["n"].ndim == 1
+        assert ("argmin_k_p" in f) == (kind == "reduced") and "argmin_ratio" not in f
+        if fmt == "1":
+            assert "chunk" not in f and "meta_sha256" not in f.attrs
+            assert f["done"][...].all() and not f["done"].fletcher32
+
+
+def as_earlier_set(path) -> None:
+    """Turn a set cube of this release into what the release before it wrote: dims ``motor`` and ``n``
+    (named by the spec's axes), no drives' coordinates (``motor``, ``gearbox``, ``gearbox_ratio``, ``n``)."""
+    old = {"drive": "motor", "ratio": "n", "argmin_ratio": "argmin_n", "grid_ratio": "grid_n"}
+    with h5py.File(path, "r+") as f:
+        spec = json.loads(f.attrs["variables"])
+        for name in ("motor", "gearbox", "gearbox_ratio", "n"):
+            _delete(f, name)
+            del spec[name]
+        for new, was in old.items():
+            if new in f:
+                f.move(new, was)
+                if was in ("motor", "n"):
+                    f[was].make_scale(was)
+        spec = {old.get(k, k): {**v, "dims": [old.get(d, d) for d in v["dims"]]} for k, v in spec.items()}
+        chunking = json.loads(f.attrs["chunking"])
+        for key in ("grid_axes", "reduced_over"):
+            chunking["tile"][key] = [old.get(a, a) for a in chunking["tile"][key]]
+        cube._put_json(f, "variables", spec)
+        cube._put_json(f, "chunking", chunking)
+
+
+def test_a_set_cube_of_the_earlier_layout_reads_in_the_one_layout_and_resumes_in_its_own(files, run_cli, tmp_path):
+    inp, ref = files
+    path = tmp_path / "old.h5"
+    shutil.copy(ref["set"], path)
+    as_earlier_set(path)
+    was, new = aj.open_dataset(path), aj.open_dataset(ref["set"])
+    assert was["E_elec_J"].dims == new["E_elec_J"].dims == ("condition", "drive", "ratio", "k_p", "theta_eq_deg")
+    assert _equal(was, new)
+    a, b = aj.best(path), aj.best(ref["set"])
+    assert a.table() == b.table() and a.recommendation == b.recommendation
+    with h5py.File(path, "r+") as f:
+        f["done"][1:] = 0
+    r = run_cli(*command("set", inp, path))
+    assert r.exit_code == 0, r.output
+    assert _equal(aj.open_dataset(path), new)
+    with h5py.File(path, "r") as f:
+        assert "drive" not in f and "gearbox" not in f and f["n"].ndim == 1
 
 
 @pytest.mark.parametrize("kind, change, names", [
@@ -476,10 +547,17 @@ def test_xarray_opens_every_kind_with_named_dims(files, kind):
     # the work chunks' flags lie along their own dim (not one of an axis of the same length: the plain
     # cube's 10 chunks and 10 k_p values)
     assert dims["done"] == ("chunk",) and dims["chunk"] == ("chunk",)
-    want = {"plain": ("motor", "n", "k_p", "theta_eq_deg"), "set": ("condition", "motor", "n", "k_p", "theta_eq_deg"),
+    want = {"plain": ("drive", "ratio", "k_p", "theta_eq_deg"),
+            "set": ("condition", "drive", "ratio", "k_p", "theta_eq_deg"),
             "drive": ("drive", "ratio"), "drive_set": ("condition", "drive", "ratio", "front"),
-            "reduced": ("motor", "n")}[kind]
-    assert dims["E_elec_J"] == want
+            "reduced": ("drive", "ratio")}[kind]
+    assert dims["E_elec_J"] == want  # the one layout on every kind
+    if kind in ("plain", "set", "reduced"):  # a paper motor is a drive with an ideal gearbox, n its ratio
+        assert dims["motor"] == dims["gearbox"] == dims["gearbox_ratio"] == ("drive",)
+        assert dims["n"] == ("drive", "ratio")
+        with xr.open_dataset(ref[kind], engine="h5netcdf") as ds:
+            assert (ds["n"].values == ds["ratio"].values[None, :]).all() and (ds["gearbox_ratio"] == 1).all()
+            assert list(ds["motor"].values) == list(ds["drive"].values)
     if kind == "reduced":
         assert dims["argmin_k_p"] == dims["argmin_theta_eq_deg"] == want
     if kind in ("set", "drive_set"):

@@ -50,7 +50,7 @@ def _oracle(ds, day, reduced=(), options=model.ModelOptions()):
     cat = aj.load_catalog()
     dims = list(ds["E_elec_weighted_J"].dims)
     at = np.unravel_index(np.arange(ds["E_elec_weighted_J"].size), ds["E_elec_weighted_J"].shape)
-    d = {a: ds[a].values[i] for a, i in zip(dims, at)}
+    d = {{"drive": "motor", "ratio": "n"}.get(a, a): ds[a].values[i] for a, i in zip(dims, at)}  # design names
     for a in reduced:
         d[a] = ds[f"grid_{a}"].values[ds[f"argmin_{a}"].values[at].astype(int)]
     weights = dict(zip(day.names, day.weights))
@@ -75,6 +75,7 @@ def test_each_motors_best_designs_for_the_day_are_the_float64_oracles(day):
     oracle = _oracle(ds, day, reduce)
     assert set(got) == {"RE40", "RE50"}
     def index(a, v):  # the value's position on its grid axis (a reduced one: its grid_ coordinate)
+        a = {"n": "ratio"}.get(a, a)  # the one layout's dim of n
         return int(np.flatnonzero(np.asarray(ds[a].values if a in ds.dims else ds[f"grid_{a}"].values) == v)[0])
 
     for motor, rows in got.items():

@@ -98,15 +98,15 @@ def test_cube_opens_as_labelled_arrays(small_cube):
 
     path, _ = small_cube
     with h5py.File(path, "r") as f:
-        assert [dim[0].name for dim in f["E_elec_J"].dims] == ["/motor", "/n", "/k_s", "/k_p", "/theta_eq_deg"]
+        assert [dim[0].name for dim in f["E_elec_J"].dims] == ["/drive", "/ratio", "/k_s", "/k_p", "/theta_eq_deg"]
         assert f["theta_eq_deg"].attrs["units"] == "degree" and f["E_elec_J"].attrs["units"] == "J"
         meta = json.loads(f.attrs["meta"])
         assert {"gait", "options", "motors", "grid_spec", "version", "created"} <= set(meta)
     with xr.open_dataset(path, engine="h5netcdf") as ds:
         e = ds["E_elec_J"]
-        assert e.dims == ("motor", "n", "k_s", "k_p", "theta_eq_deg")
+        assert e.dims == ("drive", "ratio", "k_s", "k_p", "theta_eq_deg")
         assert np.isinf(ds["k_s"].values[-1]) and list(ds["motor"].values) == ["RE40", "RE50"]
-        v = e.sel(motor="RE40", theta_eq_deg=-2.0).isel(n=3, k_s=0, k_p=2)
+        v = e.sel(drive="RE40", theta_eq_deg=-2.0).isel(ratio=3, k_s=0, k_p=2)
         assert np.isfinite(float(v))
 
 
@@ -312,9 +312,10 @@ def test_sweep_dataset_equals_the_cube(small_cube):
     """The in-memory sweep gives the cube's values, labelled, with units."""
     path, cfg = small_cube
     ds = aj.sweep(space.GridSpec.load(cfg))
-    assert ds["E_elec_J"].dims == ("motor", "n", "k_s", "k_p", "theta_eq_deg")
+    assert ds["E_elec_J"].dims == ("drive", "ratio", "k_s", "k_p", "theta_eq_deg")
     assert ds["E_elec_J"].attrs["units"] == "J" and ds["k_s"].attrs["units"] == "N*m/rad"
     assert ds["feasible"].dtype == bool and list(ds["motor"].values) == ["RE40", "RE50"]
+    assert ds["motor"].dims == ("drive",) and ds["n"].dims == ("drive", "ratio")
     with cube.open(path) as c:
         for k in METRICS:
             want = c[k][...]
