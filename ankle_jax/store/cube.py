@@ -103,9 +103,17 @@ def paper_drive_coords(motors, ratio=None) -> dict:
                        {"units": "", "comment": "none: an ideal gearbox (r_g = 1, no limits)"}),
            "gearbox_ratio": (("drive",), np.ones(len(motors)), {"units": "1", "comment": "r_g: n = gearbox_ratio x ratio"})}
     if ratio is not None:
-        out["n"] = (("drive", "ratio"), np.broadcast_to(np.asarray(ratio, np.float64), (len(motors), len(ratio))).copy(),
-                    {"units": "1", "comment": "the gear ratio: gearbox_ratio x ratio"})
+        out["n"] = (("drive", "ratio"), gear_ratios(np.ones(len(motors)), ratio), N_ATTRS)
     return out
+
+
+#: The attributes of the ``n(drive, ratio)`` coordinate.
+N_ATTRS = {"units": "1", "comment": "the gear ratio: gearbox_ratio x ratio"}
+
+
+def gear_ratios(gearbox_ratio, ratio) -> np.ndarray:
+    """n(drive, ratio) = r_g(drive) · ratio (float64), as the float64 re-evaluation forms each design's n."""
+    return np.asarray(gearbox_ratio, np.float64)[:, None] * np.asarray(ratio, np.float64)[None, :]
 
 
 #: What a paper drive's dims say (their ``comment``).
@@ -584,6 +592,8 @@ class CubeWriter:
             probes, filtered = [], []
             for name, v in (arrays or {}).items():
                 name = self._names.get(name, name)
+                if self._layout2 is not None and name in self._f and name not in self._layout2[3]:
+                    continue  # a coordinate (a drive file's n): written whole when the file was made
                 ds = self._datasets.get(name)
                 if ds is None:
                     ds = self._datasets[name] = self._f[name]

@@ -23,7 +23,8 @@ from ankle_jax.errors import InputError, StorageError
 from ankle_jax.physics import catalog as catalog_mod, gait as gait_mod, gaitset as gaitset_mod, model
 from ankle_jax.physics.mgdb import MgdbCatalog, drive_name as mgdb_drive_name
 from ankle_jax.store import _hdf5
-from ankle_jax.store.cube import DIM_COMMENTS, FORMAT2, PLAIN_FORMATS, Cube, _get_json, dim, paper_drive_coords
+from ankle_jax.store.cube import (DIM_COMMENTS, FORMAT2, N_ATTRS, PLAIN_FORMATS, Cube, _get_json, dim, gear_ratios,
+                                  paper_drive_coords)
 
 #: Retired layouts: their root attribute, and the command that writes the current one.
 LEGACY = {"ankle_jax_set_cube": ("set-1", "ankle-jax sweep SPEC --gait-set SET -o FILE --overwrite"),
@@ -163,6 +164,8 @@ def open_dataset(path, variables=None):
             (data if v["data"] else coords)[renamed.get(name, name)] = (
                 [renamed.get(d, d) for d in v["dims"]], values, attrs)
         coords |= _drive_coords(coords)
+        if f.attrs["kind"] in ("drive", b"drive"):
+            _n_coordinate(path, meta, coords, data)
         attrs = {"kind": str(f.attrs["kind"]), "meta": json.dumps(meta)}
         for a in ("topology", "objective", "gait_set"):
             if a in meta:
@@ -171,13 +174,31 @@ def open_dataset(path, variables=None):
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
+def _n_coordinate(path, meta: dict, coords: dict, data: dict) -> None:
+    """A drive file's ``n(drive, ratio)`` coordinate (r_g · ratio). Files of earlier releases stored each
+    stored design's n instead (nan where none, along the cell dims): it is replaced by the coordinate,
+    and a file without ``gearbox_ratio`` (it named its ratio dim ``stage_ratio``) gets its drives' r_g
+    from the catalog rows it stores."""
+    data.pop("n", None)
+    if "n" in coords:
+        return
+    if "gearbox_ratio" not in coords:
+        pairs = [(str(m), None if str(g) in ("", "None") else str(g))
+                 for m, g in zip(coords["motor"][1], coords["gearbox"][1])]
+        r_g = np.ones(len(pairs)) if meta.get("drives") == "paper" else \
+            np.asarray(drive_catalog(path).drives(pairs)[1].gearbox_ratio, np.float64)
+        coords["gearbox_ratio"] = (("drive",), r_g, {"units": "1", "comment": "r_g: n = gearbox_ratio x ratio"})
+    coords["n"] = (("drive", "ratio"), gear_ratios(coords["gearbox_ratio"][1], coords["ratio"][1]), dict(N_ATTRS))
+
+
 def variables(path) -> dict[str, tuple[str, ...]]:
     """The data variables of a finished format "2" file and their dims (no values read)."""
     with _open2(path) as f:
         spec = _get_json(f, "variables", path)
         renamed = _renamed(f, spec)
+        drive = f.attrs["kind"] in ("drive", b"drive")  # a drive file's n is a coordinate in the one layout
         return {renamed.get(n, n): tuple(renamed.get(d, d) for d in v["dims"]) for n, v in spec.items()
-                if v["data"] and n not in ("done", "chunk")}
+                if v["data"] and n not in ("done", "chunk") and not (drive and n == "n")}
 
 
 def read_cells(path, names, index) -> dict[str, np.ndarray]:
@@ -195,6 +216,9 @@ def read_cells(path, names, index) -> dict[str, np.ndarray]:
     with _open2(path) as f:
         spec = _get_json(f, "variables", path)
         for name in names:
+            if spec.get(name, {}).get("dims") == ["drive", "ratio"] and not spec[name]["data"]:
+                out[name] = _cells_of_coordinate(f, spec, name, names, index)  # a drive file's n
+                continue
             if name not in spec or not spec[name]["data"]:
                 raise InputError("cube", f"{path}: dataset {name!r} is missing")
             dims, d = list(spec[name]["dims"]), f[name]
@@ -223,6 +247,16 @@ def read_cells(path, names, index) -> dict[str, np.ndarray]:
                     vals[rows] = slab[(at[0][rows] - lo, *(a[rows] for a in at[1:]))]
             out[name] = vals.astype(bool) if spec[name]["bool"] else vals
     return out
+
+
+def _cells_of_coordinate(f, spec: dict, name: str, names, index: np.ndarray) -> np.ndarray:
+    """A (drive, ratio) coordinate's value at each flat cell of the cell dims the other ``names`` (or the
+    file's feasibility) lie along: a drive file's n at its stored designs."""
+    ref = next(n for n in (*names, "feasible_all", "feasible") if spec.get(n, {}).get("data"))
+    dims = [d for d in spec[ref]["dims"] if d != "condition"]
+    shape = tuple(f[ref].shape[i] for i, d in enumerate(spec[ref]["dims"]) if d != "condition")
+    at = np.unravel_index(index, shape) if len(index) else (np.zeros(0, np.int64),) * len(shape)
+    return np.asarray(_read(f, name, f.filename))[at[dims.index("drive")], at[dims.index("ratio")]]
 
 
 def _plain(path):

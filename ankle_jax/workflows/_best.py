@@ -926,6 +926,22 @@ def cell_view(ds) -> dict:
     return out
 
 
+#: A drive file's values along (drive, ratio) that answers take as per-cell ones (objectives, columns).
+RATIO_VALUES = ("stage_ratio", "n")
+
+
+def cell_values(ds, view: dict, name: str) -> np.ndarray:
+    """A drive file's ``name`` at every stored cell, flat as ``cell_view``'s: a stored variable, the
+    system mass, or the stage ratio or ``n(drive, ratio)`` repeated over the front points."""
+    shape = view["shape"]
+    if name == "system_mass_kg":
+        return view[name]
+    if name in RATIO_VALUES:
+        v = np.asarray(ds.ratio.values[None, :] if name == "stage_ratio" else ds["n"].values, np.float64)
+        return np.broadcast_to(v.reshape(v.shape + (1,) * (len(shape) - 2)), shape).reshape(-1)
+    return np.asarray(ds[name].values, np.float64).reshape(-1)
+
+
 def _drive_row(path, ds, meta, at, context) -> dict:
     """One stored cell re-evaluated in float64 (over every condition of a set), with what was stored
     and its limit and edge flags (``_drive_limits_edges``)."""

@@ -21,7 +21,7 @@ from ankle_jax.errors import InputError
 from ankle_jax.store import cube as cube_mod
 from ankle_jax.store import dataset
 from ankle_jax.engine import pareto
-from ankle_jax.workflows._best import cell_view, set_row, stored_cells
+from ankle_jax.workflows._best import RATIO_VALUES, cell_values, cell_view, set_row, stored_cells
 
 AXES = tuple(q.name for q in quantities.AXES)
 DEFAULT_OBJECTIVES = ("E_elec_J", "P_elec_peak_W")
@@ -193,7 +193,7 @@ _AXES = ("stage_ratio", "n", "k_s", "k_p", "theta_eq_deg")
 def parse_drive_objectives(spec: str, ds) -> tuple[tuple[str, ...], tuple[str, ...]]:
     cell = ds["feasible_all" if "condition" in ds.dims else "feasible"].dims
     allowed = [k for k, v in ds.data_vars.items() if v.dims == cell and v.dtype.kind == "f"
-               and k != "objective_value"] + ["stage_ratio"] + (["system_mass_kg"] if "condition" in ds.dims else [])
+               and k != "objective_value"] + list(RATIO_VALUES) + (["system_mass_kg"] if "condition" in ds.dims else [])
     names, senses = [], []
     for i, item in enumerate(s.strip() for s in spec.split(",") if s.strip()):
         name, _, sense = item.partition(":")
@@ -267,15 +267,7 @@ def drive_pareto(path, objectives: str | None = None, *, duplicates: str = "firs
     names, senses = parse_drive_objectives(spec, ds)
     v = cell_view(ds)
     feas = v["feasible"]
-    shape = ds["feasible_all" if v["many"] else "feasible"].shape
-    cols = []
-    for n in names:
-        if n == "stage_ratio":
-            cols.append(np.broadcast_to(ds.ratio.values.reshape((1, -1) + (1,) * (len(shape) - 2)),
-                                        shape).reshape(-1))
-        else:
-            cols.append(v[n] if n == "system_mass_kg" else ds[n].values.reshape(-1))
-    values = np.stack(cols, axis=1)
+    values = np.stack([cell_values(ds, v, n) for n in names], axis=1)
     idx = np.flatnonzero(feas)
     f = pareto.front(values[idx], senses, index=idx, duplicates=duplicates)
     rows = []

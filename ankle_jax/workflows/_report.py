@@ -25,8 +25,8 @@ from ankle_jax.engine import pareto
 from ankle_jax.physics.catalog import Catalog
 from ankle_jax.physics.gait import Gait
 from ankle_jax.physics.model import ModelOptions
-from ankle_jax.workflows._best import (BestDesigns, DriveBest, best_designs, cell_view, drive_best, gearbox_key,
-                                      stored_cells)
+from ankle_jax.workflows._best import (RATIO_VALUES, BestDesigns, DriveBest, best_designs, cell_values, cell_view,
+                                      drive_best, gearbox_key, stored_cells)
 from ankle_jax.workflows._explore import design_curves
 from ankle_jax.workflows._feasibility import default_y, feasibility_slice
 from ankle_jax.workflows._pareto import (check_objectives_in_cube, default_objectives, drive_pareto, objective_blocks,
@@ -148,17 +148,9 @@ def _drive_background(path, ds, v, names) -> np.ndarray:
     """The feasible stored cells' values on the objectives, an even sample of at most BACKGROUND_POINTS."""
     idx = np.flatnonzero(v["feasible"])
     idx = idx[::max(1, math.ceil(len(idx) / BACKGROUND_POINTS))]
-    read = [n for n in names if n not in ("stage_ratio", "system_mass_kg") and n not in ds.data_vars]
+    read = [n for n in names if n not in (*RATIO_VALUES, "system_mass_kg") and n not in ds.data_vars]
     extra = store.open_dataset(path, variables=read) if read else None
-    cols = []
-    for n in names:
-        if n == "stage_ratio":
-            at = np.unravel_index(idx, v["shape"])[1]
-            cols.append(np.asarray(ds.ratio.values, np.float64)[at])
-        elif n == "system_mass_kg":
-            cols.append(v[n][idx])
-        else:
-            cols.append(np.asarray((ds if n in ds.data_vars else extra)[n].values, np.float64).reshape(-1)[idx])
+    cols = [cell_values(extra if n in read else ds, v, n)[idx] for n in names]
     return np.stack(cols, axis=1) if cols else np.empty((0, len(names)))
 
 

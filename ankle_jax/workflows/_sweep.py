@@ -793,7 +793,7 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
                       "weights": dict(zip(gait.names, gait.weights.tolist()))}
     cell = ("drive", "ratio", *(("front",) if F else ()))
     per = (("condition",) if many else ()) + cell
-    names = ("n", *SPRING_AXES, *model.Metrics._fields, *model.DriveMetrics._fields)
+    names = (*SPRING_AXES, *model.Metrics._fields, *model.DriveMetrics._fields)  # n: a coordinate
     what = "each front point" if F else "the optimum"
     variables = {"best_config": (("drive", "ratio"), np.int64, -1,
                                  {"units": "1", "comment": "index into config (-1: none feasible)"}),
@@ -809,10 +809,10 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
                                                                                "(the lowest-energy ones kept)"})
     for k in names:
         flag = k in ("feasible", "valid")
-        variables[k] = (cell if k in ("n", *SPRING_AXES) else per, np.uint8 if flag else np.float64,
+        variables[k] = (cell if k in SPRING_AXES else per, np.uint8 if flag else np.float64,
                         0 if flag else np.nan,
                         {"units": units(k), "comment": f"{what} re-evaluated in float64 (evaluate_drive)"
-                         + (" in each condition" if many and k not in ("n", *SPRING_AXES) else "")
+                         + (" in each condition" if many and k not in SPRING_AXES else "")
                          + (f"; {_massless(massless)}" if massless and k == "actuator_mass_kg" else "")}
                         | ({"bool": True} if flag else {}))
     if many:
@@ -829,7 +829,7 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
     if paper:  # a paper motor is its own drive: no gearbox to name, its ratio axis is n itself (as a grid's)
         motors = [m for m, _ in pairs]
         coords = {"drive": (("drive",), np.asarray(motors), {"units": "", "comment": cube.DIM_COMMENTS["drive"]}),
-                  **cube.paper_drive_coords(motors)}
+                  **cube.paper_drive_coords(motors, stage)}
         ratio = cube.DIM_COMMENTS["ratio"]
     else:
         labels = {"drive": ([f"{m}+{g}" for m, g in pairs], "motor key + gearbox key"),
@@ -837,8 +837,9 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
                   "gearbox": ([str(g) for _, g in pairs], "catalog gearbox key")}
         ratio = "final stage ratio r_s"
         coords = {k: (("drive",), np.asarray(v), {"units": "", "comment": c}) for k, (v, c) in labels.items()}
-        coords["gearbox_ratio"] = (("drive",), np.asarray(catalog.drives(pairs)[1].gearbox_ratio, np.float64),
-                                   {"units": "1", "comment": "r_g: n = gearbox_ratio x ratio"})
+        r_g = np.asarray(catalog.drives(pairs)[1].gearbox_ratio, np.float64)
+        coords["gearbox_ratio"] = (("drive",), r_g, {"units": "1", "comment": "r_g: n = gearbox_ratio x ratio"})
+        coords["n"] = (("drive", "ratio"), cube.gear_ratios(r_g, stage), cube.N_ATTRS)
     coords |= {"ratio": (("ratio",), stage, {"units": "1", "comment": ratio}),
               "config": (("config",), np.arange(C, dtype=np.int64), {"units": "1",
                                                                      "comment": "spring configuration index"})}

@@ -37,24 +37,37 @@ def drive_file(tmp_path_factory, run_cli):
 
 
 def test_a_drive_file_of_the_earlier_layout_reads_in_the_one_layout(drive_file, tmp_path):
-    """An earlier release named the ratio dim ``stage_ratio``: the one reader names it ``ratio``."""
+    """An earlier release named the ratio dim ``stage_ratio`` and stored each design's n (nan where none): the one
+    reader names the dim ``ratio`` and gives n(drive, ratio), as it is written now."""
     from ankle_jax.store import cube
 
     path, _, _ = drive_file
     old = tmp_path / "old.h5"
     old.write_bytes(path.read_bytes())
-    with h5py.File(old, "r+") as f:
+    new = aj.open_dataset(path)
+    with h5py.File(old, "r+") as f:  # the ratio dim named stage_ratio; no gearbox_ratio; each design's n
+        ok = f["best_config"][...] >= 0
+        for name in ("n", "gearbox_ratio"):
+            for i, d in enumerate(f[name].dims):
+                for scale in list(d.values()):
+                    f[name].dims[i].detach_scale(scale)
+            del f[name]
         f.move("ratio", "stage_ratio")
+        f.create_dataset("n", data=np.where(ok, new.n.values, np.nan))
         spec = json.loads(f.attrs["variables"])
+        spec["n"] = {"dims": ["drive", "ratio"], "data": True, "bool": False}
         spec = {("stage_ratio" if k == "ratio" else k): {**v, "dims": ["stage_ratio" if d == "ratio" else d
                                                                        for d in v["dims"]]}
                 for k, v in spec.items() if k != "gearbox_ratio"}
-        del f["gearbox_ratio"]
         cube._put_json(f, "variables", spec)
-    new, was = aj.open_dataset(path), aj.open_dataset(old)
+    was = aj.open_dataset(old)
     assert was.E_elec_J.dims == new.E_elec_J.dims == ("drive", "ratio") and "stage_ratio" not in was.variables
     np.testing.assert_array_equal(was.ratio.values, new.ratio.values)
     np.testing.assert_array_equal(was.E_elec_J.values, new.E_elec_J.values)
+    # the one layout's coordinates: r_g from the stored catalog rows, n(drive, ratio) = r_g x ratio
+    assert "n" in was.coords and was.n.dims == ("drive", "ratio") and "n" not in aj.store.dataset.variables(old)
+    np.testing.assert_array_equal(was.gearbox_ratio.values, new.gearbox_ratio.values)
+    np.testing.assert_array_equal(was.n.values, new.n.values)
     a, b = aj.best(old), aj.best(path)
     assert a.table() == b.table() and a.recommendation == b.recommendation
 
@@ -77,10 +90,11 @@ def test_drive_file_round_trip(drive_file, run_cli):
     np.testing.assert_allclose(ds.E_elec_J.values[ok], ds.objective_value.values[ok], rtol=1e-5)  # float32 sweep
     with h5py.File(path, "r") as f:  # plain h5py: dimension scales and units
         assert f["E_elec_J"].dims[1][0].name == "/ratio" and f["k_s"].dims[0][0].name == "/drive"
-    # each stored design's n = gearbox ratio x ratio, the gearbox ratio a coordinate along drive
-    n = ds.gearbox_ratio.values[:, None] * ds.ratio.values[None, :]
-    np.testing.assert_allclose(ds.n.values[ok], n[ok], rtol=1e-12)
-    assert np.isnan(ds.n.values[~ok]).all()
+    # n(drive, ratio) = gearbox ratio x ratio, a coordinate as on every kind (the gearbox ratio along drive)
+    assert ds.n.dims == ("drive", "ratio") and "n" in ds.coords
+    np.testing.assert_array_equal(ds.n.values, ds.gearbox_ratio.values[:, None] * ds.ratio.values[None, :])
+    with h5py.File(path, "r") as f:
+        assert [d[0].name for d in f["n"].dims] == ["/drive", "/ratio"]
     # what it was swept with, rebuilt from the file alone
     cat = mgdb.load(cat_dir)
     stored = store.drive_catalog(path)
