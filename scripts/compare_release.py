@@ -19,8 +19,10 @@ outputs are compared:
                                 (docs/cube.md): its format, the /chunk scale of /done, /done's
                                 Fletcher-32, and the sha256 of each root JSON attribute; "1.2"
                                 against "1" or "1.1" besides: the dims /motor, /n named /drive,
-                                /ratio (a comment each), and the drives' coordinates /motor,
-                                /gearbox, /gearbox_ratio, /n(drive, ratio), all checked
+                                /ratio (a comment each), the drives' coordinates /motor,
+                                /gearbox, /gearbox_ratio, /n(drive, ratio), and a CF
+                                'coordinates' attribute naming them on every dataset along
+                                /drive, all checked
   best CUBES --json             identical except the cube paths
   pareto CUBE --json --no-store identical except the cube path (2 and 3 objectives)
   refine CUBE --top 4           on a copy of the pea cube: the 'refined' group's datasets identical,
@@ -383,7 +385,8 @@ def format_1_2(fb: h5py.File) -> str | None:
     """Where a new plain cube of format "1.2" holds the drives' coordinates otherwise than documented,
     or None. Documented: /motor, /gearbox (""), /gearbox_ratio (1.0) along /drive, the motors' names
     as /drive holds them; /n along (/drive, /ratio), each row the ratio axis, where it is stored; a
-    ``comment`` on /drive and /ratio (``DIM_COMMENTS``)."""
+    ``comment`` on /drive and /ratio (``DIM_COMMENTS``); a CF ``coordinates`` attribute naming those
+    on every dataset along /drive (and on no other)."""
     drives = fb["drive"][()]
     want = {"motor": drives, "gearbox": np.asarray([b""] * len(drives), dtype=object),
             "gearbox_ratio": np.ones(len(drives))}
@@ -403,6 +406,14 @@ def format_1_2(fb: h5py.File) -> str | None:
     for name, comment in DIM_COMMENTS.items():
         if name in fb and _attr(fb[name].attrs.get("comment")) != comment:
             return f"/{name}@comment: {_attr(fb[name].attrs.get('comment'))!r}, not {comment!r}"
+    coordinates = " ".join(name for name in DRIVE_COORDS if name in want)
+    for name, obj in fb.items():  # each dataset along the drives names their coordinates (CF)
+        if not isinstance(obj, h5py.Dataset) or name in DRIVE_COORDS or name in ("drive", "ratio"):
+            continue
+        along = obj.ndim and len(obj.dims[0]) and obj.dims[0][0].name == "/drive"
+        got = _attr(obj.attrs.get("coordinates"))
+        if got != (coordinates if along else None):
+            return f"/{name}@coordinates: {got!r}, not {coordinates if along else None!r}"
     return None
 
 
@@ -462,7 +473,8 @@ def diff_cube(pa: Path, pb: Path, *, group: str | None = None, skip_attrs=()) ->
             renamed = new_name.get(name, name)
             found.append(diff_attrs(ra[name], rb[renamed], prefix + name,
                                     skip=(skip_done if prefix + name == "/done" else ())
-                                    + (("comment",) if renamed in DIM_COMMENTS else ()), one_layout=one_layout))
+                                    + (("comment",) if renamed in DIM_COMMENTS else ())
+                                    + (("coordinates",) if one_layout else ()), one_layout=one_layout))
         if group is not None:
             found.append(diff_attrs(ra, rb, f"/{group}", skip=skip_attrs,
                                     json_keys=set(json.loads(_attr(ra.attrs.get("_json_attrs", "[]"))))))

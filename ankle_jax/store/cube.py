@@ -444,7 +444,8 @@ class CubeWriter:
                 ds.make_scale(dim(a))
                 scales.append(ds)
             by_dim = {s.name[1:]: s for s in scales}
-            for name, (dims, v, attrs) in paper_drive_coords(grid["motor"], grid["n"] if "n" in axes else None).items():
+            drive_coords = paper_drive_coords(grid["motor"], grid["n"] if "n" in axes else None)
+            for name, (dims, v, attrs) in drive_coords.items():
                 ds = f.create_dataset(name, data=_axis_data(v))
                 ds.attrs.update(attrs)
                 for i, d in enumerate(dims):
@@ -465,6 +466,7 @@ class CubeWriter:
                 ds.attrs["units"] = quantities.get(name).storage_unit if name in METRICS else "1"
                 if name.startswith("argmin_"):
                     ds.attrs["comment"] = f"index into /grid/{name[7:]} of the best design over the reduced axes"
+                ds.attrs["coordinates"] = " ".join(drive_coords)  # CF: xarray reads them as coordinates
                 for i, s in enumerate(scales):
                     ds.dims[i].attach_scale(s)
             if gait is not None:
@@ -511,6 +513,9 @@ class CubeWriter:
                 ds = f.create_dataset(name, shape=shape, dtype=dt, chunks=chunks, fillvalue=fill,
                                       **comp, **_CHECKSUM)
                 ds.attrs.update(a)
+                aux = [c for c, (cd, *_) in coords.items() if tuple(cd) != (c,) and set(cd) <= set(dims)]
+                if aux:  # CF: xarray reads them as coordinates of this variable (the drives' along drive, n)
+                    ds.attrs["coordinates"] = " ".join(aux)
                 all_dims[name] = list(dims)
             _put_done(f, chunk, "1 where the work chunk is written (after its data, flushed)")
             for name, dims in all_dims.items():
