@@ -93,14 +93,34 @@ def styled(f: F) -> F:
     return wrapper
 
 
+def axis_text(name: str, value=None) -> str:
+    """A design axis in words for a title, by its symbol and unit from the quantity registry:
+    ``n``, ``θ_eq``; with a value ``n = 246``, ``k_s = rigid``, ``k_p = 590 N·m/rad``,
+    ``θ_eq = -1°``, ``motor RE40`` (a value that is no number is shown as given)."""
+    if name == "motor":
+        return "motor" if value is None else f"motor {value}"
+    q = quantities.get(name)
+    sym = q.symbol or name
+    if value is None:
+        return sym
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return f"{sym} = {value}"
+    if name == "k_s" and math.isinf(v):
+        return f"{sym} = rigid"
+    if q.unit == "°":
+        return f"{sym} = {v:+.3g}°"
+    return f"{sym} = {v:.4g}" + (f" {q.unit}" if q.unit else "")
+
+
 def design_title(topology: str, motor_name: str, design_params: dict) -> str:
     p = design_params
-    ks = p.get("k_s", math.inf)
-    parts = [f"{topology.upper().replace('_', '+')}, {motor_name}, n = {p['n']:.4g}"]
+    parts = [f"{topology.upper().replace('_', '+')}, {motor_name}, {axis_text('n', p['n'])}"]
     if "compliance" in model.FREE[topology]:
-        parts.append("k_s = rigid" if math.isinf(ks) else f"k_s = {ks:.4g} N·m/rad")
+        parts.append(axis_text("k_s", p.get("k_s", math.inf)))
     if "k_p" in model.FREE[topology]:
-        parts.append(f"k_p = {p.get('k_p', 0.0):.4g} N·m/rad, θ_eq = {p.get('theta_eq_deg', 0.0):+.3g}°")
+        parts.append(f"{axis_text('k_p', p.get('k_p', 0.0))}, {axis_text('theta_eq_deg', p.get('theta_eq_deg', 0.0))}")
     return ", ".join(parts)
 
 
@@ -356,6 +376,12 @@ def _tick_formatter(values):
 
 
 @styled
+def _optimum_text(name: str, value: float) -> str:
+    """'optimum: electrical energy per stride 33.13 J' (the registry's words and unit)."""
+    q = quantities.REGISTRY.get(name)
+    return f"optimum: {q.label} {value:.4g}{' ' + q.unit if q.unit else ''}" if q else f"optimum: {name} {value:.4g}"
+
+
 def feasibility(sl: dict, *, title: str = "") -> Figure:
     """Plot a ``feasibility_slice``: objective colours where feasible, binding-constraint shades elsewhere."""
     best, binding = sl["best"], sl["binding"]
@@ -376,7 +402,7 @@ def feasibility(sl: dict, *, title: str = "") -> Figure:
         cb.set_label(quantities.axis_label(sl["objective"]) + " (feasible)")
         i, j = np.unravel_index(np.nanargmin(feas), feas.shape)
         ax.plot(i, j, marker="*", ms=14, color="tab:red", mec="w", mew=1.0, ls="none",
-                label=f"optimum {sl['objective']} = {best[i, j]:.4g}")
+                label=_optimum_text(sl["objective"], best[i, j]))
     present = sorted(set(int(b) for b in np.unique(shade[np.isfinite(shade)])))
     handles = [Patch(color=CONSTRAINT_COLORS[cons[b]], label=f"infeasible: {CONSTRAINT_LABELS[cons[b]]}")
                for b in present]
@@ -390,9 +416,9 @@ def feasibility(sl: dict, *, title: str = "") -> Figure:
     ax.grid(False)
     sub = []
     if sl["fix"]:
-        sub.append("fixed " + ", ".join(f"{k}={v}" for k, v in sl["fix"].items()))
+        sub.append("fixed " + ", ".join(axis_text(k, v) for k, v in sl["fix"].items()))
     if sl["minimized_over"]:
-        sub.append("minimized over " + ", ".join(sl["minimized_over"]))
+        sub.append("minimized over " + ", ".join(map(axis_text, sl["minimized_over"])))
     ax.set_title((title or "feasible region") + (" — " + "; ".join(sub) if sub else "")
                  + ("" if any_feasible else "\nnothing feasible: the binding limit of each cell's least overloaded design"))
     return fig
@@ -568,8 +594,7 @@ def binding_map(ds, x: str = "n", y: str | None = None, *, fix: dict | None = No
         ax_set(idx, [f"{vals[i]:.3g}" for i in idx])
     ax.set_xlabel(AXIS_LABELS.get(axis_of(x), x))
     ax.set_ylabel(AXIS_LABELS.get(axis_of(y), y))
-    fixed = ", ".join(f"motor = {ds[d].values[i]}" if d == "drive" else f"{axis_of(d)} = {ds[d].values[i]:.4g}"
-                      for d, i in sel.items() if d not in (x, y))
+    fixed = ", ".join(axis_text(axis_of(d), ds[d].values[i]) for d, i in sel.items() if d not in (x, y))
     star = "the day's best" if feas.any() else "least overloaded (none feasible all day)"
     ax.set_title(title or f"binding condition ({fixed}); outlined: feasible all day; ★ {star}")
     ax.legend(handles=[Patch(color=_color(i), alpha=0.55, label=n) for i, n in enumerate(names)],

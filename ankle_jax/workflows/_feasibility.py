@@ -8,6 +8,7 @@ import numpy as np
 
 from ankle_jax import quantities
 from ankle_jax.errors import InputError, quote
+from ankle_jax.store.cube import axis_of
 
 
 def default_y(c, x) -> str:
@@ -59,9 +60,12 @@ def feasibility_slice(cube, x: str, y: str | None = None, objective: str = "E_el
     all inf), which is what a designer needs to see then.
 
     ``cube`` is an open cube; ``y`` defaults to ``default_y``; ``fix`` maps axes to values
-    (strings as on a command line, or numbers).
+    (strings as on a command line, or numbers); an axis by its design name (motor, n) or its dim
+    in the file (drive, ratio).
     """
-    fix = dict(fix or {})
+    # the axes by their design names (motor, n) or the one layout's dims (drive, ratio)
+    x, y = axis_of(x), y and axis_of(y)
+    fix = {axis_of(a): v for a, v in (fix or {}).items()}
     y = y or default_y(cube, x)
     names = list(cube.axes)
     for a in (x, y):

@@ -92,7 +92,15 @@ def test_feasibility_slice_and_figure(pea_cube, tmp_path):
     infeasible = ~np.isfinite(want)
     assert infeasible.any() and (~infeasible).any()
     np.testing.assert_array_equal(sl["binding"][infeasible], bind[infeasible])
-    check(plots.feasibility(sl, title="PEA"), tmp_path, "feas")
+    fig = plots.feasibility(sl, title="PEA")
+    assert fig.axes[0].get_title() == "PEA — fixed motor RE40; minimized over θ_eq"  # symbols, not raw names
+    assert [t.get_text() for t in fig.axes[0].get_legend().get_texts() if t.get_text().startswith("optimum")] == [
+        f"optimum: electrical energy per stride {np.nanmin(np.where(np.isfinite(want), want, np.nan)):.4g} J"]
+    check(fig, tmp_path, "feas")
+    with cube_mod.open(pea_cube) as c:  # the file's dims name the same axes (drive: the motor, ratio: n)
+        by_dim = aj.feasibility_slice(c, "ratio", "k_p", "E_elec_J", {"drive": "RE40"})
+    assert by_dim["x"] == "n" and by_dim["fix"] == {"motor": "RE40"}
+    np.testing.assert_array_equal(by_dim["best"], sl["best"])
 
 
 def test_feasibility_with_nothing_feasible_shows_every_cells_binding_limit(infeasible_cube, tmp_path, run_cli):

@@ -46,6 +46,8 @@ def test_binding_map_shades_by_condition():
     fig = plots.binding_map(_fake_set_dataset(), "n", "k_p")
     ax = fig.axes[0]
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["nat", "down"]
+    assert ax.get_title().startswith("binding condition (motor RE40);")  # the registry's words, no dim names
+    assert ax.get_xlabel() == "gear ratio n" and ax.get_ylabel() == "parallel stiffness k_p [N·m/rad]"
     with pytest.raises(InputError, match="x"):
         plots.binding_map(_fake_set_dataset(), "k_s", "k_p")
 

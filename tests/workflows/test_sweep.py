@@ -137,6 +137,29 @@ def test_reduced_sweep_is_min_over_feasible(small_cube, tmp_path):
         np.testing.assert_array_equal(d["theta_eq_deg"], full.axes["theta_eq_deg"][th])
 
 
+def test_a_sweep_reduced_over_n_names_it_by_the_one_layouts_ratio(small_cube, tmp_path):
+    """Reduced over n: the file's argmin and grid are argmin_ratio and grid_ratio (no n coordinate: no
+    ratio dim), the Cube API and the designs name n as the spec does, and every argmin is the brute force's."""
+    path, _ = small_cube
+    red = write_toml(tmp_path / "red.toml", SMALL.replace('motors = ["RE40", "RE50"]',
+                                                          'motors = ["RE40", "RE50"]\nreduce = ["n"]'))
+    aj.sweep(space.GridSpec.load(red), tmp_path / "red.h5")
+    with h5py.File(tmp_path / "red.h5", "r") as f:
+        assert "argmin_ratio" in f and "argmin_n" not in f and "n" not in f and "ratio" not in f
+        assert [d[0].name for d in f["argmin_ratio"].dims] == ["/drive", "/k_s", "/k_p", "/theta_eq_deg"]
+    ds = aj.open_dataset(tmp_path / "red.h5")
+    assert ds["E_elec_J"].dims == ("drive", "k_s", "k_p", "theta_eq_deg") and ds.attrs["reduced_over"] == ["ratio"]
+    with cube.open(path) as full, cube.open(tmp_path / "red.h5") as c:
+        assert c.reduced_over == ("n",)
+        e = np.asarray(full["E_elec_J"][...], np.float64)
+        score = np.where(full["feasible"][...].astype(bool), e, np.inf)
+        j = np.argmin(np.where(np.isfinite(score).any(1, keepdims=True), score, e), axis=1)
+        np.testing.assert_array_equal(ds["argmin_ratio"].values, j)
+        d = c.designs(np.arange(int(np.prod(c.shape))))
+        np.testing.assert_array_equal(d["n"], full.axes["n"][j.reshape(-1)])
+        np.testing.assert_array_equal(ds["grid_ratio"].values, full.axes["n"])
+
+
 RESUME = """
 topology = "pea"
 motors = ["RE40", "RE50"]
