@@ -20,9 +20,10 @@ outputs are compared:
                                 Fletcher-32, and the sha256 of each root JSON attribute; "1.2"
                                 against "1" or "1.1" besides: the dims /motor, /n named /drive,
                                 /ratio (a comment each), the drives' coordinates /motor,
-                                /gearbox, /gearbox_ratio, /n(drive, ratio), and a CF
+                                /gearbox, /gearbox_ratio, /n(drive, ratio), a CF
                                 'coordinates' attribute naming them on every dataset along
-                                /drive, all checked
+                                /drive, and a reduced axis's values at the root (/grid_<dim>),
+                                all checked
   best CUBES --json             identical except the cube paths
   pareto CUBE --json --no-store identical except the cube path (2 and 3 objectives)
   refine CUBE --top 4           on a copy of the pea cube: the 'refined' group's datasets identical,
@@ -386,7 +387,8 @@ def format_1_2(fb: h5py.File) -> str | None:
     or None. Documented: /motor, /gearbox (""), /gearbox_ratio (1.0) along /drive, the motors' names
     as /drive holds them; /n along (/drive, /ratio), each row the ratio axis, where it is stored; a
     ``comment`` on /drive and /ratio (``DIM_COMMENTS``); a CF ``coordinates`` attribute naming those
-    on every dataset along /drive (and on no other)."""
+    on every dataset along /drive (and on no other); each reduced axis's values at the root as
+    /grid_<dim> (a dimension scale, /grid/<axis>'s values)."""
     drives = fb["drive"][()]
     want = {"motor": drives, "gearbox": np.asarray([b""] * len(drives), dtype=object),
             "gearbox_ratio": np.ones(len(drives))}
@@ -406,9 +408,21 @@ def format_1_2(fb: h5py.File) -> str | None:
     for name, comment in DIM_COMMENTS.items():
         if name in fb and _attr(fb[name].attrs.get("comment")) != comment:
             return f"/{name}@comment: {_attr(fb[name].attrs.get('comment'))!r}, not {comment!r}"
+    reduced = json.loads(_attr(fb.attrs["reduced_over"]))
+    for axis in reduced:  # a reduced axis's values at the root, as /grid holds them
+        name = "grid_" + ONE_LAYOUT.get(axis, axis)
+        if name not in fb or not np.array_equal(fb[name][()], fb["grid"][axis][()]):
+            return f"/{name}: missing in new or not /grid/{axis}"
+        if _attr(fb[name].attrs.get("CLASS")) != "DIMENSION_SCALE":
+            return f"/{name}: not a dimension scale"
+    extra = sorted(k for k in fb if k.startswith("grid_") and k[5:] not in
+                   {ONE_LAYOUT.get(a, a) for a in reduced})
+    if extra:
+        return f"/{extra[0]}: unexpected in new"
     coordinates = " ".join(name for name in DRIVE_COORDS if name in want)
     for name, obj in fb.items():  # each dataset along the drives names their coordinates (CF)
-        if not isinstance(obj, h5py.Dataset) or name in DRIVE_COORDS or name in ("drive", "ratio"):
+        if not isinstance(obj, h5py.Dataset) or name in DRIVE_COORDS or name in ("drive", "ratio") \
+                or name.startswith("grid_"):
             continue
         along = obj.ndim and len(obj.dims[0]) and obj.dims[0][0].name == "/drive"
         got = _attr(obj.attrs.get("coordinates"))
@@ -457,7 +471,7 @@ def diff_cube(pa: Path, pb: Path, *, group: str | None = None, skip_attrs=()) ->
         new_name = {}  # an old dataset's name in the new cube (format "1.2": the one layout's)
         if one_layout:  # the drives' coordinates checked by format_1_2, the renamed dims compared as before
             old_name = {v: k for k, v in ONE_LAYOUT.items()}
-            memb = {old_name.get(k, k): v for k, v in memb.items() if k not in DRIVE_COORDS}
+            memb = {old_name.get(k, k): v for k, v in memb.items() if k not in DRIVE_COORDS and not k.startswith("grid_")}
             new_name = ONE_LAYOUT
         if mema != memb:
             only_a = sorted(set(mema) - set(memb))

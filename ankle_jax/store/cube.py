@@ -16,6 +16,7 @@ its gear ratio n the drive's ratio, ``DIMS``):
   /argmin_<dim>     reduced cubes only: index into /grid/<axis> of the best design over the
                     reduced axes (-1 where not computed); argmin_ratio for a reduced n
   /grid/<axis>      the full values of every grid axis (reduced ones included)
+  /grid_<dim>       a reduced axis's values at the root (a dimension scale, as a set file has them)
   /chunk            the work chunk ids (0..N-1), the dimension scale of /done
   /done             uint8 per work chunk (tile), written after the chunk's data and flushed;
                     Fletcher-32 checksummed
@@ -177,6 +178,10 @@ class Cube:
             for a, v in self.axes.items():  # two copies of each stored axis (their datasets carry no checksum)
                 if not np.array_equal(_read_axis(f[self._stored(a)]), v):
                     raise StorageError("cube", f"{path}: dataset {self._stored(a)!r} is damaged (differs from "
+                                               f"/grid/{a}); rerun the sweep with --overwrite")
+            for a in self.reduced_over if self.format == FORMAT else ():  # the root copy of a reduced axis
+                if not np.array_equal(_read_axis(f[dim(f"grid_{a}")]), self.grid[a]):
+                    raise StorageError("cube", f"{path}: dataset {dim(f'grid_{a}')!r} is damaged (differs from "
                                                f"/grid/{a}); rerun the sweep with --overwrite")
             self.metric_names = tuple(m for m in METRICS if m in f)
             self._done = self._read_done()
@@ -443,6 +448,10 @@ class CubeWriter:
                     ds.attrs["comment"] = DIM_COMMENTS[dim(a)]
                 ds.make_scale(dim(a))
                 scales.append(ds)
+            for a in reduced_over:  # a reduced axis's values at the root too, as a set file has them
+                ds = f.create_dataset(dim(f"grid_{a}"), data=_axis_data(grid[a]))
+                ds.attrs.update(units=quantities.get(a).storage_unit, comment=f"the values argmin_{dim(a)} indexes")
+                ds.make_scale(dim(f"grid_{a}"))
             by_dim = {s.name[1:]: s for s in scales}
             drive_coords = paper_drive_coords(grid["motor"], grid["n"] if "n" in axes else None)
             for name, (dims, v, attrs) in drive_coords.items():

@@ -560,6 +560,7 @@ def test_xarray_opens_every_kind_with_named_dims(files, kind):
             assert list(ds["motor"].values) == list(ds["drive"].values)
     if kind == "reduced":
         assert dims["argmin_k_p"] == dims["argmin_theta_eq_deg"] == want
+        assert dims["grid_k_p"] == ("grid_k_p",) and dims["grid_theta_eq_deg"] == ("grid_theta_eq_deg",)
     if kind in ("set", "drive_set"):
         assert dims["E_elec_weighted_J"] == want[1:]
         with xr.open_dataset(ref[kind], engine="h5netcdf") as ds:  # the same coordinates on every kind over a set
