@@ -220,7 +220,8 @@ def _plain_report(cube_path, out: Path, *, objectives: str | None, top: int) -> 
 
     x, y = sl["x"], sl["y"]
     add(plots.feasibility(sl, title=f"{label} feasible region"), "feasibility",
-        f"Feasible region over {x} × {y} ({', '.join(sl['minimized_over']) or 'no other axes'} minimized over); "
+        f"Feasible region over {plots.axis_text(x)} × {plots.axis_text(y)} "
+        f"({', '.join(map(plots.axis_text, sl['minimized_over'])) or 'no other axes'} minimized over); "
         "infeasible cells shaded by the binding constraint"
         + ("; ★ the optimum." if np.isfinite(sl["best"]).any() else " of their least overloaded design: "
                                                                      "nothing is feasible."))

@@ -180,7 +180,7 @@ class Cube:
                     raise StorageError("cube", f"{path}: dataset {self._stored(a)!r} is damaged (differs from "
                                                f"/grid/{a}); rerun the sweep with --overwrite")
             for a in self.reduced_over if self.format == FORMAT else ():  # the root copy of a reduced axis
-                if not np.array_equal(_read_axis(f[dim(f"grid_{a}")]), self.grid[a]):
+                if dim(f"grid_{a}") in f and not np.array_equal(_read_axis(f[dim(f"grid_{a}")]), self.grid[a]):
                     raise StorageError("cube", f"{path}: dataset {dim(f'grid_{a}')!r} is damaged (differs from "
                                                f"/grid/{a}); rerun the sweep with --overwrite")
             self.metric_names = tuple(m for m in METRICS if m in f)

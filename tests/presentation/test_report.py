@@ -41,6 +41,7 @@ def test_report_writes_figures_and_self_contained_html(pea_cube, tmp_path):
     assert f"Pareto front ({len(f)} designs; min electrical energy per stride [J], min peak electrical power [W])" \
         in page  # the registry's words, as on every kind's page, not raw names
     assert "smallest motor with a feasible design" in page
+    assert "Feasible region over n × k_p (motor, θ_eq minimized over)" in page  # symbols, not raw names
     best = f"{np.min(f.table['E_elec_J']):.4g}"
     assert best in page
 
