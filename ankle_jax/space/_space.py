@@ -234,6 +234,10 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
                          f"drives (one of {', '.join(allowed)})")
 
     red, keep, front_size = doc.get("reduce", []), "argmin", FRONT_SIZE
+    # reduce.axes given (even empty), or left out: a kind that reduces over every spring axis takes
+    # those or nothing, and an empty list (reduce nothing) is refused there, not ignored
+    red_field = ("reduce.axes" if "axes" in red else None) if isinstance(red, dict) else "reduce" if "reduce" in doc \
+        else None
     if isinstance(red, dict):
         _table(doc, "reduce", _REDUCE_KEYS)
         keep = red.get("keep", "argmin")
@@ -260,9 +264,11 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
     if catalog:
         if "n" in axes:
             raise InputError("axes.n", "catalog drives take stage_ratio (n = gearbox ratio x stage ratio)")
-        if red:
-            raise InputError("reduce", "a sweep over catalog drives reduces over the springs always (one optimum "
-                                       "per drive and stage ratio); give no reduce")
+        springs_ = [a for a in _spec.SPRING_AXES if a in axes]
+        if red_field and (not isinstance(red, list) or sorted(map(str, red)) != sorted(springs_)):
+            raise InputError(red_field, "a sweep over catalog drives reduces over every spring axis it sweeps (one "
+                                        f"optimum or front per drive and stage ratio): give "
+                                        f"[{', '.join(repr(a) for a in springs_)}] or leave it out, got {red!r}")
         if "max_energy_J" in obj and set_src is not None:
             raise InputError(seen["max_energy_J"], "a cap per stride does not apply to a gait set")
         ddoc = dict(drives)
@@ -307,11 +313,11 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
         raise InputError(seen.get(e.field.removeprefix("gait."), e.field), e.message) from None
     grid = dataclasses.replace(grid, source=doc)
     if keep == "front":
-        _paper_front(grid, red)
+        _paper_front(grid, red, red_field is not None)
     return SweepSpec("paper", conditions, grid=grid, keep=keep, front_size=front_size, source=doc)
 
 
-def _paper_front(grid: _spec.GridSpec, red) -> None:
+def _paper_front(grid: _spec.GridSpec, red, given: bool) -> None:
     """A front over paper drives runs on the drive engine (each motor a drive with an ideal gearbox,
     its ratio axis n): it reduces over every spring axis, as a sweep over catalog drives does."""
     from ankle_jax.space._drives import MAX_CONFIGS
@@ -319,7 +325,7 @@ def _paper_front(grid: _spec.GridSpec, red) -> None:
     springs_ = [a for a in grid.axes if a != "n"]
     if not isinstance(red, list) or not all(isinstance(a, str) for a in red):
         raise InputError("reduce.axes", "must be a list of axis names")
-    if red and sorted(red) != sorted(springs_):
+    if given and sorted(red) != sorted(springs_):
         raise InputError("reduce.axes", f"a front is kept over every spring axis of topology {grid.topology}: "
                                         f"give [{', '.join(repr(a) for a in springs_)}] or leave axes out, "
                                         f"got {red!r}")

@@ -111,6 +111,10 @@ def test_a_set_file_that_gives_another_mass_is_refused(tmp_path):
     ({**DRIVES, "axes": {**DRIVES["axes"], "n": [50, 100]}}, {}, "axes.n"),
     ({**DRIVES, "motors": ["RE40"]}, {}, "motors"),
     ({**DRIVES, "reduce": ["k_p"]}, {}, "reduce"),
+    ({**DRIVES, "reduce": []}, {}, "reduce"),  # reduce nothing: not what a drive sweep does, refused
+    ({**DRIVES, "reduce": {"axes": []}}, {}, "reduce.axes"),
+    ({**GRID, "regen": None, "reduce": {"axes": [], "keep": ["front", "E_elec_J", "actuator_mass_kg"]}}, {},
+     "reduce.axes"),
     ({**DRIVES, "max_energy_J": 30}, {"gait_set": "day"}, "max_energy_J"),
     ({**DRIVES, "motor_filter": "  "}, {}, "motor_filter"),
     ({**DRIVES, "motor_filter": None, "pairs": [["A", "B"]], "gearbox_filter": "ratio > 3"}, {}, "pairs"),
@@ -180,6 +184,17 @@ def test_catalog_drives_over_a_day_keep_their_front_under_a_cap_per_day():
     assert s.kind == "drives_set" and s.keep == "front" and s.front_size == 32
     assert s.drive.max_energy_J == 30 * 3600.0  # J per day, the engine's objective over a set
     assert {c.gait.mass for c in s.conditions.load_set().conditions} == {80.0}
+
+
+@pytest.mark.parametrize("reduce", [["theta_eq_deg", "k_s", "k_p"], {"axes": ["k_s", "k_p", "theta_eq_deg"]}])
+def test_a_drive_spec_may_name_the_spring_axes_it_reduces_over(reduce):
+    """What a sweep over catalog drives reduces over, spelled out, is the same spec as left out."""
+    a, b = space.SweepSpec.from_dict({**DRIVES, "reduce": reduce}), space.SweepSpec.from_dict(DRIVES)
+    assert (a.kind, a.keep, a.drive.objective, a.drive.options) == (b.kind, b.keep, b.drive.objective, b.drive.options)
+    np.testing.assert_array_equal(a.drive.stage_ratio, b.drive.stage_ratio)
+    assert a.drive.configs.keys() == b.drive.configs.keys()
+    for k in b.drive.configs:
+        np.testing.assert_array_equal(a.drive.configs[k], b.drive.configs[k])
 
 
 @pytest.mark.parametrize("axes", [None, ["theta_eq_deg", "k_s", "k_p"]])
