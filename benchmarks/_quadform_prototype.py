@@ -82,7 +82,6 @@ def _main_fn(options, k):
     """jit: a block of series springs (Gk,) -> per (Gk, M, S): the k best candidates (config index,
     -1 past the last), whether each passes the peaks exactly, the number of candidates, the energy
     of every design (Gk, M, S, C) and the candidate mask."""
-    constant = options.constant_efficiency
 
     def one(comp, kp, th, angle, torque, dt, d, n):
         s, ds, w1 = _signals(comp, kp, th, angle, torque, options)
@@ -94,7 +93,7 @@ def _main_fn(options, k):
         rv = jnp.take_along_axis(samples, jnp.broadcast_to(reps[None], (7,) + reps.shape), axis=1)  # (7, R, C)
         M, S = d["k_t"].shape[0], n.shape[0]
         nn = jnp.broadcast_to(n[None, :], (M, S))
-        c = _coeffs(d, nn, constant)  # (M, S, 4)
+        c = _coeffs(d, nn, options)  # (M, S, 4)
         prods = jnp.stack([c[..., i] * c[..., j] * (1.0 if i == j else 2.0) for i, j in _PAIRS], axis=-1)
         kt2 = (d["k_t"] * d["k_t"])[:, None, None]
         quad = jnp.einsum("dsp,cp->dsc", prods, gram)
@@ -124,7 +123,6 @@ def _main_fn(options, k):
 def _dense_fn(options):
     """jit: one series spring, GROUPS groups (motor index, gear-ratio index) -> the peak limits of every
     configuration of each group, exactly (GROUPS, C): the deeper check where the K best all failed."""
-    constant = options.constant_efficiency
 
     def run(comp, mi, si, kp, th, angle, torque, d, n):
         s, ds, w1 = _signals(comp, kp, th, angle, torque, options)  # (4, N, C), (N, C)
@@ -133,7 +131,7 @@ def _dense_fn(options):
         def group(m_s):
             m, j = m_s
             dm = {kk: v[m][None] for kk, v in d.items()}  # (1,) each
-            c = _coeffs(dm, n[j][None, None], constant)[0, 0]  # (4,)
+            c = _coeffs(dm, n[j][None, None], options)[0, 0]  # (4,)
             return _exact_ok(jnp.broadcast_to(c, (s.shape[0], 4)), n[j], dm, s, ds, w1, options)
 
         return jax.lax.map(group, (mi, si))
