@@ -136,7 +136,7 @@ def open_dataset(path, variables=None):
     ``argmin_<dim>`` (``grid_<dim>`` coordinates) over (drive, ratio, <springs>), a paper motor a
     drive with an ideal gearbox and ``n(drive, ratio)`` its gear ratio; a set cube, (condition,
     drive, ratio, <springs>) metrics and the day's aggregates without ``condition``; a drive file,
-    (drive, ratio) optima (``ratio`` the final stage's, a stored design's ``n`` = ``gearbox_ratio`` x
+    (drive, ratio) optima (``ratio`` the final stage's, ``n(drive, ratio)`` = ``gearbox_ratio`` x
     ``ratio``), the spring configurations along ``config``. Files of earlier releases (dims
     ``motor``, ``n`` or ``stage_ratio``) are named so too. Attributes: topology, objective, reduced_over and
     ``meta`` (the sweep's metadata, JSON text).
