@@ -155,11 +155,18 @@
     M.pc_pick.data = pcLine(p);
   }
 
+  // a design axis by the registry's symbol and unit: "θ_eq = -5°", "k_p = 200 N·m/rad", "n = 111.6"
+  function axisText(n, v) {
+    const q = META.quantities[n] || {}, sym = q.symbol || n;
+    if (n === "k_s" && !isFinite(v)) return `${sym} = rigid`;
+    return `${sym} = ${fmt(v)}${q.unit === "°" ? "°" : q.unit ? " " + q.unit : ""}`;
+  }
+
   function describe(i) {
     const parts = [`id ${D._id[i]}`];
     for (const n of META.labels.slice(0, 1)) parts.push(D[n][i]);
     if (META.labels.includes("drive_name")) parts.push(D.drive_name[i]);  // a catalog drive in words
-    for (const n of META.axes) parts.push(`${n}=${fmt(D[n][i])}`);
+    for (const n of META.axes) parts.push(axisText(n, D[n][i]));
     return parts.join(", ");
   }
 
@@ -328,7 +335,7 @@
     const lab = { x: [], y: [], text: [] };
     pcAxes.forEach((n, a) => {
       const s = pcNorm[n], q = META.quantities[n];
-      lab.x.push(a); lab.y.push(a % 2 ? 1.09 : 1.14); lab.text.push(n);
+      lab.x.push(a); lab.y.push(a % 2 ? 1.09 : 1.14); lab.text.push((q && q.symbol) || n);  // design axes: symbols
       if (s.cats) for (const [p, c] of s.ticks.slice(0, 12)) { lab.x.push(a + 0.02); lab.y.push(p); lab.text.push(c); }
       else { lab.x.push(a); lab.y.push(-0.05); lab.text.push(fmt(s.lo)); lab.x.push(a); lab.y.push(1.04); lab.text.push(fmt(s.hi)); }
     });

@@ -92,11 +92,11 @@ class ExplorationTable:
 # --- quantities ----------------------------------------------------------------------------------
 
 def quantity_info(name: str) -> dict:
-    """{"label", "unit", "sense"} of a column, from the registry (``<metric>_worst``: the metric's
-    worst condition of a gait set)."""
+    """{"label", "unit", "sense"} of a column, from the registry, and "symbol" where it has one (a
+    design axis: n, k_s, k_p, θ_eq, r_s) (``<metric>_worst``: the metric's worst condition of a gait set)."""
     if name in quantities.REGISTRY:
         q = quantities.get(name)
-        return {"label": q.label, "unit": q.unit, "sense": q.sense}
+        return {"label": q.label, "unit": q.unit, "sense": q.sense, **({"symbol": q.symbol} if q.symbol else {})}
     if name.endswith("_worst") and name[:-6] in quantities.REGISTRY:
         q = quantities.get(name[:-6])
         return {"label": f"{q.label}, worst condition", "unit": q.unit, "sense": q.sense}
