@@ -120,6 +120,13 @@ def gear_ratios(gearbox_ratio, ratio) -> np.ndarray:
 #: What a paper drive's dims say (their ``comment``).
 DIM_COMMENTS = {"drive": "motor name (an ideal gearbox)", "ratio": "the gear ratio n (an ideal gearbox: r_g = 1, n = ratio)",
                 "k_s": "inf = rigid (no series spring)"}
+
+
+def dim_attrs(axis: str) -> dict:
+    """The ``units`` (and ``comment``) of the one layout's dim of a grid axis (motor, n, a spring's),
+    as every writer of a grid's dims stores them."""
+    units = "" if axis == "motor" else quantities.get(axis).storage_unit
+    return {"units": units} | ({"comment": DIM_COMMENTS[dim(axis)]} if dim(axis) in DIM_COMMENTS else {})
 METRICS = quantities.METRIC_NAMES
 writer_lock = _hdf5.writer_lock
 _STR = h5py.string_dtype("utf-8")
@@ -443,9 +450,7 @@ class CubeWriter:
             scales = []
             for a in axes:
                 ds = f.create_dataset(dim(a), data=_axis_data(grid[a]))
-                ds.attrs["units"] = "" if a == "motor" else quantities.get(a).storage_unit
-                if dim(a) in DIM_COMMENTS:
-                    ds.attrs["comment"] = DIM_COMMENTS[dim(a)]
+                ds.attrs.update(dim_attrs(a))
                 ds.make_scale(dim(a))
                 scales.append(ds)
             for a in reduced_over:  # a reduced axis's values at the root too, as a set file has them

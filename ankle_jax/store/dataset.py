@@ -23,7 +23,7 @@ from ankle_jax.errors import InputError, StorageError
 from ankle_jax.physics import catalog as catalog_mod, gait as gait_mod, gaitset as gaitset_mod, model
 from ankle_jax.physics.mgdb import MgdbCatalog, drive_name as mgdb_drive_name
 from ankle_jax.store import _hdf5
-from ankle_jax.store.cube import (DIM_COMMENTS, FORMAT2, N_ATTRS, PLAIN_FORMATS, Cube, _get_json, dim, gear_ratios,
+from ankle_jax.store.cube import (FORMAT2, N_ATTRS, PLAIN_FORMATS, Cube, _get_json, dim, dim_attrs, gear_ratios,
                                   paper_drive_coords)
 
 #: Retired layouts: their root attribute, and the command that writes the current one.
@@ -270,8 +270,7 @@ def _plain(path):
             raise InputError("cube", f"{path} is being written ({n}); read it once the sweep has finished"
                              if _hdf5.being_written(path) else
                              f"{path} is an unfinished sweep ({n}); rerun the same command to resume it")
-        coords = {dim(a): (dim(a), v, {"units": c[a].attrs.get("units", "")}
-                           | ({"comment": DIM_COMMENTS[dim(a)]} if dim(a) in DIM_COMMENTS else {}))
+        coords = {dim(a): (dim(a), v, {**dim_attrs(a), "units": c[a].attrs.get("units", "")})  # the file's units
                   for a, v in c.axes.items()}
         coords |= paper_drive_coords(c.axes["motor"], c.axes.get("n"))
         coords.update({dim(f"grid_{a}"): (dim(f"grid_{a}"), c.grid[a]) for a in c.reduced_over})

@@ -641,9 +641,7 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
     est = set_estimate(spec, len(gait_set))
     grid.check_estimate(est, path, force=force)
     axes = tuple(cube.dim(a) for a in plan.grid if a not in spec.reduce)  # the one layout's dims
-    coords = {cube.dim(a): ((cube.dim(a),), np.asarray(plan.grid[a]),
-                            {"units": "" if a == "motor" else quantities.get(a).storage_unit}
-                            | ({"comment": cube.DIM_COMMENTS[cube.dim(a)]} if cube.dim(a) in cube.DIM_COMMENTS else {}))
+    coords = {cube.dim(a): ((cube.dim(a),), np.asarray(plan.grid[a]), cube.dim_attrs(a))
               for a in plan.grid if a not in spec.reduce}
     coords |= cube.paper_drive_coords(plan.grid["motor"], None if "n" in spec.reduce else plan.grid["n"])
     coords |= conditions_coords(gait_set)
@@ -828,7 +826,7 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
                                                                                    else {}))
     if paper:  # a paper motor is its own drive: no gearbox to name, its ratio axis is n itself (as a grid's)
         motors = [m for m, _ in pairs]
-        coords = {"drive": (("drive",), np.asarray(motors), {"units": "", "comment": cube.DIM_COMMENTS["drive"]}),
+        coords = {"drive": (("drive",), np.asarray(motors), cube.dim_attrs("motor")),
                   **cube.paper_drive_coords(motors, stage)}
         ratio = cube.DIM_COMMENTS["ratio"]
     else:
