@@ -20,3 +20,13 @@ MOTORS3 = ("CU_A,Me,A,BLDC,48,0.05,0.15,1e-4,0.3,3e-5,900,0.2,6,1.0,inf,2,5\n"
 GEARS3 = ("CU_G10,Me,G10,planetary,1,10,0.1,1e-7,0.9,1,40,25\nCU_G35,Me,G35,planetary,2,35,0.2,2e-7,0.8,1,60,45\n"
          "CU_G80,Me,G80,planetary,3,80,0.3,3e-7,0.7,1,80,50\n")
 COMPAT3 = "CU_A,CU_G*\nCU_B,CU_G35,CU_G80\nCU_C,CU_G*\n"
+#: A drive spec's axes and model for MOTORS3 x GEARS3: 4 stage ratios x 27 SEA+UPS spring configurations.
+AXES3 = """[axes]
+stage_ratio = [1.0, 2.5, 6.0, 15.0]
+k_s = [250.0, 600.0, "inf"]
+k_p = [0.0, 150.0, 350.0]
+theta_eq_deg = [-4.0, 0.0, 4.0]
+[model]
+driver_current = 40.0
+u_max = 60.0
+"""

@@ -212,9 +212,10 @@ def _best_drives(paths, given, json_path) -> None:
         day = res.answers.get("least_system_mass", 0) != 0  # a file over a gait set
         cap = "" if max_energy is None else (f" under {max_energy:g} J per day ({max_energy / 3600:.4g} Wh)" if day
                                              else f" under {max_energy:g} J per stride")
+        stored = ("stored designs (every design swept)" if res.kept == "all" else
+                  f"stored optima ({res.stored} by {res.objective})")
         click.echo(f"{p}: {res.drives} {res.axes[0]} × {res.stage_ratios} {res.axes[1]}, {res.feasible_cells} feasible "
-                   f"stored optima (of the sweep's {res.objective} pass); best {len(res.rows)} {res.axes[0]} by {by}{cap} "
-                   f"(float64 re-evaluated):")
+                   f"{stored}; best {len(res.rows)} {res.axes[0]} by {by}{cap} (float64 re-evaluated):")
         for i, r in enumerate(res.rows, 1):
             click.echo(f"  {i:<2d} {drive_design_text(r)}  {drive_metrics_text(r)}")
         for k, r in res.answers.items():

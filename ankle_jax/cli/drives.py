@@ -71,6 +71,13 @@ def drives_cmd(spec_path, top, objective, max_energy, json_path, quiet, out_path
     if whole.drives != "catalog":
         raise InputError("spec", f"{spec_path} sweeps the paper's motors (n an axis): run it with `ankle-jax sweep`")
     spec, many, keep = whole.drive, whole.kind == "drives_set", whole.keep
+    if keep == "all":  # nothing reduced: every design goes to the file, none is held here
+        if not out_path:
+            raise InputError("--output", f"{spec_path} reduces over no axis ([reduce] axes = []), so every design "
+                                         "is stored: give -o FILE.h5")
+        if max_energy is not None:
+            raise InputError("--max-energy", "a cap picks each reduction's optimum; with [reduce] axes = [] every "
+                                             "design is stored (give the cap to `ankle-jax best --max-energy`)")
     g = spec.gait  # validated by DriveSpec as a grid spec's [gait]
     if many:
         gait = whole.conditions.load_set(force=force)
@@ -103,6 +110,7 @@ def drives_cmd(spec_path, top, objective, max_energy, json_path, quiet, out_path
             with dask as source, ctx:
                 result = sweep_drives_to(out_path, cat, pairs, spec.stage_ratio, spec.configs, gait, spec.options,
                                          meta=meta, overwrite=overwrite, force=force, progress=cb, source=source,
+                                         spring_axes=spec.spring_axes, kept=spec.kept,
                                          on_estimate=lambda est: click.echo(f"{out_path}: estimate {est.summary()}",
                                                                             err=True), **kw)
         except InputError as e:
@@ -114,7 +122,8 @@ def drives_cmd(spec_path, top, objective, max_energy, json_path, quiet, out_path
         ctx, cb = progress_bar(f"drives ({len(pairs)} pairs)", total, quiet)
         with ctx:
             result = drive_sweep.sweep_drives(cat, pairs, spec.stage_ratio, spec.configs, gait, spec.options,
-                                              progress=cb, force=force, **kw)
+                                              progress=cb, force=force,
+                                              groups=drive_sweep.config_groups(spec.spring_axes, spec.kept), **kw)
     per = "day" if many else "stride"
     best = drive_sweep.best_drives(result, top)
     if not len(best):
@@ -131,7 +140,8 @@ def drives_cmd(spec_path, top, objective, max_energy, json_path, quiet, out_path
     with phase("float64 re-evaluation"):
         rows = drive_sweep.evaluate_winners(cat, result, gait, spec.options, best,
                                             stage_efficiency=spec.stage_efficiency)
-    kept = (f"; kept the (energy, mass) front of each drive and stage ratio ({int((result.front >= 0).sum())} points)"
+    cell = f"drive, stage ratio and {', '.join(spec.kept)} value" if spec.kept else "drive and stage ratio"
+    kept = (f"; kept the (energy, mass) front of each {cell} ({int((result.front >= 0).sum())} points)"
             if result.front is not None else "")
     if result.front is not None and result.front_truncated.any():
         click.echo(f"warning: {int(result.front_truncated.sum())} fronts had more than {whole.front_size} points; "

@@ -163,21 +163,26 @@ def _bounds_ok(c, n, d, reps, options, cand=False):
         (jnp.max(jnp.abs(volt), axis=-1) <= options.u_max)
 
 
-def _chunk_fn(terms, stage, conds, options, objective, energy_cap, K, *, dense=False, Kp=64):
-    """jit: a chunk of drives -> (objective, candidate config indices) of the K best per (drive, stage),
-    and how many candidates are left beyond them (the deeper check's trigger).
+def _chunk_fn(terms, stage, conds, options, objective, energy_cap, K, *, dense=False, Kp=64, group_size=None):
+    """jit: (a chunk of drives, a group of configurations) -> (objective, candidate config indices) of
+    the K best per (drive, stage), and how many candidates are left beyond them (the deeper check's
+    trigger).
 
     ``terms``: per condition (leading axis) and configuration; ``conds``: the conditions' (dt,
     samples, weight). Limits hold in every condition; the energy is Σ w_c·E_c (one condition: E
-    itself) and the spring mass the largest over conditions.
+    itself) and the spring mass the largest over conditions. The group (``group_size`` config
+    indices, an argument; None: every configuration) is what one reduction runs over: the
+    indices returned are into every configuration, the front's cells into the group's.
     """
     constant, smooth = options.constant_efficiency, _smooth(options)
-    C = terms["gram"].shape[1]
+    C = terms["gram"].shape[1] if group_size is None else group_size
     Kp = max(K, min(Kp, C))
-    per = [{k: v[c] for k, v in terms.items()} for c in range(len(conds))]
-    cfgs = [{k: v[None, None, :] for k, v in t.items() if v.ndim == 1} for t in per]  # (1, 1, C) each
 
-    def phase1(d):
+    def phase1(d, group=None):
+        take = (lambda v: v) if group is None else (lambda v: jnp.take(v, group, axis=0))  # noqa: E731
+        glob = (lambda i: i) if group is None else (lambda i: group[i])  # noqa: E731
+        per = [{k: take(v[c]) for k, v in terms.items()} for c in range(len(conds))]
+        cfgs = [{k: v[None, None, :] for k, v in t.items() if v.ndim == 1} for t in per]  # (1, 1, C) each
         n = d["r_g"][:, None] * stage[None, :]  # (Dc, S)
         c = _coeffs(d, n, options)
         prods = jnp.stack([c[..., i] * c[..., j] * (1.0 if i == j else 2.0) for i, j in _PAIRS], axis=-1)
@@ -222,7 +227,7 @@ def _chunk_fn(terms, stage, conds, options, objective, energy_cap, K, *, dense=F
             for t in per:
                 ok = ok & _bounds_ok(c, n, d, t["reps"], options)  # reps (C, 7, R)
             neg, idx = jax.lax.top_k(-jnp.where(ok, obj, jnp.inf), K)
-            return -neg, idx, jnp.sum(ok, axis=-1)
+            return -neg, glob(idx), jnp.sum(ok, axis=-1)
         # the Kp best by the objective, then the peaks' lower bounds on those, then the K best left
         neg1, idx1 = jax.lax.top_k(-jnp.where(ok, obj, jnp.inf), Kp)
         alive = jnp.isfinite(neg1)
@@ -231,7 +236,7 @@ def _chunk_fn(terms, stage, conds, options, objective, energy_cap, K, *, dense=F
         neg2, pos = jax.lax.top_k(jnp.where(alive, neg1, -jnp.inf), K)
         n_ok = jnp.sum(ok, axis=-1)
         more = jnp.where(n_ok > Kp, C, jnp.sum(alive, axis=-1))  # candidates beyond the K returned
-        return -neg2, jnp.take_along_axis(idx1, pos, axis=-1), more
+        return -neg2, glob(jnp.take_along_axis(idx1, pos, axis=-1)), more
 
     return jax.jit(phase1)
 
@@ -273,8 +278,8 @@ class DriveSweep:
     stage_ratios: np.ndarray
     configs: dict[str, np.ndarray]
     objective: str
-    best_config: np.ndarray  # (D, S) int
-    best_value: np.ndarray  # (D, S), inf where none is feasible
+    best_config: np.ndarray  # (D, S) int; (D, S, G) where the sweep kept spring axes (``config_groups``)
+    best_value: np.ndarray  # as best_config, inf where none is feasible
     seconds: float
     cells: int
     timing: dict = dataclasses.field(default_factory=dict)  # main pass, deeper checks (seconds, cells)
@@ -288,10 +293,13 @@ class DriveSweep:
         return tuple(f"{m}+{g}" for m, g in self.pairs)
 
     def per_drive(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(best stage index, config index, value) per drive (D,): the best over the stage ratios."""
-        s = np.argmin(self.best_value, axis=1)
-        rows = np.arange(len(self.pairs))
-        return s, self.best_config[rows, s], self.best_value[rows, s]
+        """(best stage index, config index, value) per drive (D,): the best over the stage ratios (and
+        the kept spring axes' groups, where the sweep kept some)."""
+        D = len(self.pairs)
+        v, c = self.best_value.reshape(D, -1), self.best_config.reshape(D, -1)
+        j = np.argmin(v, axis=1)
+        rows = np.arange(D)
+        return j // (v.shape[1] // len(self.stage_ratios)), c[rows, j], v[rows, j]
 
 
 @in_float64
@@ -326,7 +334,7 @@ BYTES_PER_CONFIG_SAMPLE = 320
 
 
 def estimate(n_drives: int, n_stage: int, n_configs: int, samples: int, chunk: int = 64, *, conditions: int = 1,
-             front: int = 0):
+             front: int = 0, every: bool = False):
     """``grid.estimate``'s ``Estimate`` of a drive sweep: the drive file's bytes (about 45 float64 values
     per (drive, stage ratio) and condition, each of ``front`` points where fronts are kept), the peak
     memory of one chunk and the time (``sweep_seconds``), from the sizes alone (``samples``: summed
@@ -335,8 +343,17 @@ def estimate(n_drives: int, n_stage: int, n_configs: int, samples: int, chunk: i
     The computation is per (drive, stage ratio) whatever is kept: the conditions and front points
     count in the bytes stored, not in the passes' memory. A front's slots without a point are not
     stored (chunks of nothing but the fill value), so the file is expected at one point per (drive,
-    stage ratio); every slot filled is the bound (``bound_bytes``, which the summary states)."""
+    stage ratio); every slot filled is the bound (``bound_bytes``, which the summary states).
+    ``every``: no reduction, every design stored and evaluated in float64, a chunk's designs held
+    at once."""
     from ankle_jax.engine.grid._estimate import BASE_MEMORY, Estimate
+
+    if every:
+        designs = n_drives * n_stage * n_configs
+        raw = designs * 45 * 8 * conditions
+        memory = int(BASE_MEMORY + 2 * min(chunk, n_drives) * n_stage * n_configs * 45 * 8 * conditions)
+        seconds = sweep_seconds(n_drives, n_stage, n_configs, samples, conditions, chunk, "all")
+        return Estimate(designs * conditions, designs, -(-n_drives // chunk), raw, raw, memory, seconds, 0)
 
     cells = n_drives * n_stage * n_configs * conditions
     per_cell = 45 * 8 * conditions
@@ -360,6 +377,9 @@ def estimate(n_drives: int, n_stage: int, n_configs: int, samples: int, chunk: i
 COMPILE_SECONDS = 4.0
 SECONDS_PER_CONFIG_SAMPLE = 3.8e-6
 SECONDS_PER_DESIGN = {"argmin": 5e-8, "front": 1e-7}
+#: Seconds per design and stride sample of the float64 evaluation that stores every design (4.9e4
+#: designs/s at 1,000 samples on 2 cores)
+SECONDS_PER_DESIGN_SAMPLE_F64 = 2.1e-8
 SECONDS_PER_CHUNK = 0.015
 SECONDS_PER_CHUNK_STAGE = 0.0045
 
@@ -367,6 +387,8 @@ SECONDS_PER_CHUNK_STAGE = 0.0045
 def sweep_seconds(n_drives: int, n_stage: int, n_configs: int, samples: int, conditions: int = 1, chunk: int = 64,
                   keep: str = "argmin") -> float:
     """The estimated seconds of a drive sweep on 2 CPU cores (``samples``: summed over the conditions)."""
+    if keep == "all":  # no configuration terms: every design through the float64 model
+        return COMPILE_SECONDS + n_drives * n_stage * n_configs * samples * SECONDS_PER_DESIGN_SAMPLE_F64
     designs = n_drives * n_stage * n_configs * conditions * SECONDS_PER_DESIGN[keep]
     chunks = -(-n_drives // chunk) * (SECONDS_PER_CHUNK + SECONDS_PER_CHUNK_STAGE * n_stage)
     return COMPILE_SECONDS + n_configs * samples * SECONDS_PER_CONFIG_SAMPLE + max(designs, chunks)
@@ -395,18 +417,41 @@ class DrivePlan:
     keep: str
     front_size: int
     timing: dict  # main pass, deeper checks (seconds, cells), summed over the blocks computed here
+    groups: np.ndarray | None = None  # (G, Cr) config indices reduced over together; None: all of them
 
     @property
     def n_blocks(self) -> int:
         return -(-self.n_drives // self.chunk)
 
 
+def config_groups(spring_axes: dict, kept) -> np.ndarray | None:
+    """The configurations one reduction runs over, (G, Cr) indices into the product of the spring axes
+    swept (``spring_axes``: name -> values; the product in k_s, k_p, theta_eq_deg order, an axis not
+    swept one value, as ``space.spring_configs`` lists them): one row per value of the ``kept`` axes
+    (G = their product, in the product's order), the reduced axes' values along it. None where
+    nothing is kept (every configuration one group)."""
+    if not kept:
+        return None
+    sizes = {a: len(spring_axes.get(a, [0])) for a in ("k_s", "k_p", "theta_eq_deg")}
+    names = list(sizes)
+    idx = np.arange(math.prod(sizes.values())).reshape(tuple(sizes.values()))
+    kept_at = [names.index(k) for k in names if k in kept]
+    moved = np.moveaxis(idx, kept_at, list(range(len(kept_at))))
+    G = math.prod(sizes[names[i]] for i in kept_at)
+    return moved.reshape(G, -1)
+
+
+#: What a drive sweep keeps per drive and stage ratio: the optimum over the springs, the (energy,
+#: mass) front over them, or every design (no reduction: each evaluated in float64).
+KEEP = ("argmin", "front", "all")
+
+
 def check_drive_sweep(stage_ratios, *, objective: str = "E_elec_J", keep: str = "argmin") -> np.ndarray:
     """The arguments of a drive sweep that are checked before any work; the stage ratios as an array."""
     if objective not in OBJECTIVES:
         raise InputError("objective", f"one of {', '.join(OBJECTIVES)}, got {objective!r}")
-    if keep not in ("argmin", "front"):
-        raise InputError("keep", f"argmin or front, got {keep!r}")
+    if keep not in KEEP:
+        raise InputError("keep", f"one of {', '.join(KEEP)}, got {keep!r}")
     stage = np.asarray(stage_ratios, float)
     if stage.ndim != 1 or not len(stage) or not np.all(np.isfinite(stage) & (stage > 0)):
         raise InputError("stage_ratio", "must be a non-empty list of finite ratios > 0")
@@ -417,16 +462,20 @@ def drive_plan(catalog: MgdbCatalog, pairs, stage_ratios, configs: dict, gait: G
                options: model.ModelOptions = model.ModelOptions(), *, objective: str = "E_elec_J",
                energy_cap: float = math.inf, stage_efficiency: float = 1.0, chunk: int = 64, K: int = 8,
                dtype=jnp.float32, force: bool = False, timing: dict | None = None, keep: str = "argmin",
-               front_size: int = 32) -> DrivePlan:
+               front_size: int = 32, groups=None) -> DrivePlan:
     """The ``DrivePlan`` of a drive sweep (arguments as ``drive_blocks``). Sizes whose chunk would not
     fit the available memory are refused before any work (one line; ``force`` skips the check)."""
     from ankle_jax.engine.grid._estimate import _size, available_memory
 
     stage = check_drive_sweep(stage_ratios, objective=objective, keep=keep)
+    if keep == "all":  # no reduction to plan: each design is evaluated in float64 as it is stored
+        raise InputError("keep", "'all' stores every design: sweep to a drive file (workflows.sweep_drives_to)")
     pairs = tuple(pairs)
     gaits, _, weights = _conditions(gait)
     C, S, D = len(configs["k_s"]), len(stage), len(pairs)
-    est = estimate(D, S, C, int(gaits[0].samples) * len(gaits), chunk)
+    groups = None if groups is None else np.asarray(groups, np.int64)
+    G = 1 if groups is None else len(groups)
+    est = estimate(D, S * G, C // G, int(gaits[0].samples) * len(gaits), chunk)
     mem = available_memory()
     if not force and mem is not None and est.memory_bytes > mem:
         raise InputError("drives", f"{S} stage ratios x {C} spring configurations x {chunk} drives per chunk "
@@ -439,33 +488,45 @@ def drive_plan(catalog: MgdbCatalog, pairs, stage_ratios, configs: dict, gait: G
     terms = {k: jnp.asarray(v, dtype) for k, v in _terms(configs, gaits, options, stage_efficiency).items()}
     samples = terms.pop("samples")
     conds = [(jnp.asarray(g.dt, dtype), float(g.samples), w) for g, w in zip(gaits, weights or (1.0,))]
-    K = min(K, C)
+    K = min(K, C // G)
     st = jnp.asarray(stage, dtype)
-    p1 = _chunk_fn(terms, st, conds, options, "front" if keep == "front" else objective, energy_cap, K)
+    p1 = _chunk_fn(terms, st, conds, options, "front" if keep == "front" else objective, energy_cap, K,
+                   group_size=None if groups is None else groups.shape[1])
     p2 = _peaks_fn(samples, st, options)
     timing["main_s"] += time.perf_counter() - t0
     return DrivePlan(drives, terms, samples, conds, stage, p1, p2, D, chunk, K, dtype, options, objective,
-                     energy_cap, keep, front_size, timing)
+                     energy_cap, keep, front_size, timing, groups)
 
 
 def drive_block(plan: DrivePlan, b: int) -> dict:
     """One block of ``plan.chunk`` drives, final (its deeper checks done): ``best_config`` (d, S)
     int64 and ``best_value`` (d, S); with ``keep="front"`` also ``front`` (d, S, front_size) and
-    ``front_truncated`` (d, S) (``_front_block``)."""
-    timing, chunk, D, S = plan.timing, plan.chunk, plan.n_drives, len(plan.stage)
-    drives, p1, p2, K, dtype = plan.drives, plan.p1, plan.p2, plan.K, plan.dtype
-    t1 = time.perf_counter()
+    ``front_truncated`` (d, S) (``_front_block``). Where the plan has ``groups``, each array has a
+    group axis after S: one reduction per group of configurations."""
+    chunk, D = plan.chunk, plan.n_drives
     start = int(b) * chunk
     m = min(chunk, D - start)
     idx = np.minimum(np.arange(start, start + chunk), D - 1)
-    dc = {f.name: jnp.asarray(getattr(drives, f.name)[idx], dtype) for f in dataclasses.fields(drives)}
+    dc = {f.name: jnp.asarray(getattr(plan.drives, f.name)[idx], plan.dtype) for f in dataclasses.fields(plan.drives)}
+    if plan.groups is None:
+        return _reduce_block(plan, dc, start, m, None)
+    outs = [_reduce_block(plan, dc, start, m, jnp.asarray(g)) for g in plan.groups]
+    return {k: np.stack([o[k] for o in outs], axis=2) for k in outs[0]}
+
+
+def _reduce_block(plan: DrivePlan, dc: dict, start: int, m: int, group) -> dict:
+    """``drive_block``'s arrays for the block's drives ``dc`` over one group of configurations (None:
+    every configuration)."""
+    timing, chunk, S = plan.timing, plan.chunk, len(plan.stage)
+    drives, p1, p2, K, dtype = plan.drives, plan.p1, plan.p2, plan.K, plan.dtype
+    t1 = time.perf_counter()
     if plan.keep == "front":
-        out = _front_block(p1, p2, dc, m, plan.front_size)
+        out = _front_block(p1, p2, dc, m, plan.front_size, group)
         timing["main_s"] += time.perf_counter() - t1
         return out
     best_c = np.full((m, S), -1, dtype=np.int64)
     best_v = np.full((m, S), np.inf)
-    vals, cand, n_ok = p1(dc)
+    vals, cand, n_ok = p1(dc, group)
     passed = np.asarray(p2(dc, cand))
     vals, cand, n_ok = np.asarray(vals), np.asarray(cand), np.asarray(n_ok)
     finite = np.isfinite(vals) & passed
@@ -480,7 +541,8 @@ def drive_block(plan: DrivePlan, b: int) -> dict:
     timing["main_s"] += t2 - t1
     if unresolved:
         _resolve(unresolved, drives.take(np.arange(start, start + m)), plan.terms, plan.samples, plan.stage,
-                 plan.conds, plan.options, plan.objective, plan.energy_cap, dtype, K, min(chunk, 16), best_c, best_v)
+                 plan.conds, plan.options, plan.objective, plan.energy_cap, dtype, K, min(chunk, 16), best_c, best_v,
+                 group)
         timing["deeper_cells"] += len(unresolved)
     timing["deeper_s"] += time.perf_counter() - t2
     return {"best_config": best_c, "best_value": best_v}
@@ -490,7 +552,7 @@ def drive_blocks(catalog: MgdbCatalog, pairs, stage_ratios, configs: dict, gait:
                  options: model.ModelOptions = model.ModelOptions(), *, objective: str = "E_elec_J",
                  energy_cap: float = math.inf, stage_efficiency: float = 1.0, chunk: int = 64, K: int = 8,
                  dtype=jnp.float32, blocks=None, force: bool = False, timing: dict | None = None,
-                 keep: str = "argmin", front_size: int = 32):
+                 keep: str = "argmin", front_size: int = 32, groups=None):
     """The reduced sweep of the module note, one block of ``chunk`` drives at a time: yields
     (block id, arrays) for each block of ``blocks`` (default all), each final (``drive_block`` of
     ``drive_plan``). Sizes whose chunk would not fit the available memory are refused before any
@@ -502,7 +564,7 @@ def drive_blocks(catalog: MgdbCatalog, pairs, stage_ratios, configs: dict, gait:
     """
     plan = drive_plan(catalog, pairs, stage_ratios, configs, gait, options, objective=objective,
                       energy_cap=energy_cap, stage_efficiency=stage_efficiency, chunk=chunk, K=K, dtype=dtype,
-                      force=force, timing=timing, keep=keep, front_size=front_size)
+                      force=force, timing=timing, keep=keep, front_size=front_size, groups=groups)
     for b in (range(plan.n_blocks) if blocks is None else blocks):
         yield int(b), drive_block(plan, b)
 
@@ -511,7 +573,7 @@ def sweep_drives(catalog: MgdbCatalog, pairs, stage_ratios, configs: dict, gait:
                  options: model.ModelOptions = model.ModelOptions(), *, objective: str = "E_elec_J",
                  energy_cap: float = math.inf, stage_efficiency: float = 1.0, chunk: int = 64, K: int = 8,
                  dtype=jnp.float32, progress: Callable[[int, int], None] | None = None,
-                 force: bool = False, keep: str = "argmin", front_size: int = 32) -> DriveSweep:
+                 force: bool = False, keep: str = "argmin", front_size: int = 32, groups=None) -> DriveSweep:
     """The reduced sweep of the module note, in memory (``drive_blocks`` assembled);
     ``progress(done_cells, total_cells)`` after each chunk.
 
@@ -524,13 +586,15 @@ def sweep_drives(catalog: MgdbCatalog, pairs, stage_ratios, configs: dict, gait:
     _, names, weights = _conditions(gait)
     t0 = time.perf_counter()
     D, S, C = len(pairs), len(stage), len(configs["k_s"])
-    out = {"best_config": np.full((D, S), -1, dtype=np.int64), "best_value": np.full((D, S), np.inf)}
+    cell = (D, S) if groups is None else (D, S, len(groups))
+    out = {"best_config": np.full(cell, -1, dtype=np.int64), "best_value": np.full(cell, np.inf)}
     if keep == "front":
-        out |= {"front": np.full((D, S, front_size), -1, dtype=np.int64), "front_truncated": np.zeros((D, S), bool)}
+        out |= {"front": np.full(cell + (front_size,), -1, dtype=np.int64), "front_truncated": np.zeros(cell, bool)}
     timing: dict = {}
     for b, arrays in drive_blocks(catalog, pairs, stage, configs, gait, options, objective=objective,
                                   energy_cap=energy_cap, stage_efficiency=stage_efficiency, chunk=chunk, K=K,
-                                  dtype=dtype, force=force, timing=timing, keep=keep, front_size=front_size):
+                                  dtype=dtype, force=force, timing=timing, keep=keep, front_size=front_size,
+                                  groups=groups):
         for k, v in arrays.items():
             out[k][b * chunk:b * chunk + len(v)] = v
         if progress is not None:
@@ -540,7 +604,7 @@ def sweep_drives(catalog: MgdbCatalog, pairs, stage_ratios, configs: dict, gait:
                       out.get("front_truncated"))
 
 
-def _front_block(p1, p2, dc, m: int, F: int) -> dict:
+def _front_block(p1, p2, dc, m: int, F: int, group=None) -> dict:
     """One block's (energy, actuator mass) front per (drive, stage), exactly (``keep="front"``).
 
     In order of energy (then mass, then index), a feasible design is on the front iff its mass is
@@ -550,7 +614,8 @@ def _front_block(p1, p2, dc, m: int, F: int) -> dict:
     the peaks' lower bounds are infeasible without a check.
     """
     B = 4  # candidates checked per cell and wave
-    energy, mass, ok = (np.asarray(x) for x in p1(dc))  # (Dc, S, C)
+    energy, mass, ok = (np.asarray(x) for x in p1(dc, group))  # (Dc, S, C): C the group's
+    glob = (lambda i: i) if group is None else (lambda i: np.asarray(group)[i])  # noqa: E731
     C = energy.shape[-1]
     order = np.lexsort((np.broadcast_to(np.arange(C), energy.shape), mass, energy), axis=-1)
     m_o, ok_o = (np.take_along_axis(a, order, -1) for a in (mass, ok))
@@ -570,7 +635,7 @@ def _front_block(p1, p2, dc, m: int, F: int) -> dict:
         pick = todo & (np.cumsum(todo, axis=-1) <= B)  # the next B unknown candidates of each cell, in order
         slots = np.argsort(~pick, axis=-1, kind="stable")[..., :B]  # their positions (padded)
         valid = np.take_along_axis(pick, slots, -1)
-        passed = np.asarray(p2(dc, jnp.asarray(np.take_along_axis(order, slots, -1))))
+        passed = np.asarray(p2(dc, jnp.asarray(glob(np.take_along_axis(order, slots, -1)))))
         np.put_along_axis(state, slots, np.where(valid, np.where(passed, 1, -1),
                                                  np.take_along_axis(state, slots, -1)), -1)
     on = (state == 1) & lighter_than_before()
@@ -578,30 +643,33 @@ def _front_block(p1, p2, dc, m: int, F: int) -> dict:
     slots = np.argsort(~on, axis=-1, kind="stable")[:m, :, :F]
     kept = np.where(np.take_along_axis(on[:m], slots, -1), np.take_along_axis(order[:m], slots, -1), -1)
     front = np.full(kept.shape[:2] + (F,), -1, dtype=np.int64)
-    front[..., :kept.shape[-1]] = kept
+    front[..., :kept.shape[-1]] = kept  # into the group's configurations here
     first = front[..., 0]
     best_v = np.where(first >= 0, np.take_along_axis(energy[:m], np.maximum(first, 0)[..., None], -1)[..., 0], np.inf)
-    return {"best_config": first.copy(), "best_value": best_v, "front": front, "front_truncated": count > F}
+    front = np.where(front >= 0, glob(np.maximum(front, 0)), -1)
+    return {"best_config": front[..., 0].copy(), "best_value": best_v, "front": front, "front_truncated": count > F}
 
 
 def _resolve(cells, drives, terms, samples, stage, conds, options, objective, energy_cap, dtype, K, chunk,
-             best_c, best_v):
-    """The (drive, stage) cells whose K best candidates all failed the peaks: 256, 2048, ... up to every candidate, in order."""
-    C = samples.shape[1]
+             best_c, best_v, group=None):
+    """The (drive, stage) cells whose K best candidates all failed the peaks: 256, 2048, ... up to every
+    candidate (of the group, where one is given), in order."""
+    C = samples.shape[1] if group is None else len(group)
     st = jnp.asarray(stage, dtype)
     p2 = _peaks_fn(samples, st, options)
     todo = set(cells)
     k = K
     while todo and k < C:
         k = min(max(256, 8 * k), C)  # deeper, up to every candidate, in order
-        p1 = _chunk_fn(terms, st, conds, options, objective, energy_cap, k, dense=True)
+        p1 = _chunk_fn(terms, st, conds, options, objective, energy_cap, k, dense=True,
+                       group_size=None if group is None else C)
         ds_ = sorted({d for d, _ in todo})
         left = set()
         for start in range(0, len(ds_), chunk):
             part = ds_[start:start + chunk]
             idx = np.asarray(part + [part[-1]] * (chunk - len(part)))
             dc = {f.name: jnp.asarray(getattr(drives, f.name)[idx], dtype) for f in dataclasses.fields(drives)}
-            vals, cand, n_ok = (np.asarray(x) for x in p1(dc))
+            vals, cand, n_ok = (np.asarray(x) for x in p1(dc, group))
             finite = np.isfinite(vals) & np.asarray(p2(dc, cand))
             for j, d in enumerate(part):
                 for s in range(len(stage)):

@@ -441,8 +441,8 @@ def _swept_html(rc) -> str:
     s = rc.swept
     o = s["options"]
     cap = "none" if math.isinf(s["max_energy_J"]) else f"{s['max_energy_J']:g} {s['energy_unit']}"
-    kept = (f"each (drive, stage ratio)'s exact (energy, actuator mass) front, up to {s['front_size']} points"
-            if s["keep"] == "front" else "each (drive, stage ratio)'s optimum by the pass's objective")
+    kept = {"front": f"{s['stored']}, exact, up to {s['front_size']} points",
+            "all": "every design (nothing reduced)"}.get(s["keep"], f"{s['stored']} by its objective")
     mass = ", ".join(f"{m:g}" for m in s["body_mass_kg"])
     facts = [
         ("catalog", f"{s['catalog']}: {s['drives']} drives from {s['motors']} motors and {s['gearboxes']} gearboxes "
@@ -497,9 +497,9 @@ def _front_html(rc, figure: tuple | None) -> str:
         cols += ["kg_more", price]
     return (f"<h2>Pareto front ({quantities.count(count, 'design')}; {html.escape(what)})</h2>"
             f"<p>The exact front of the {f['feasible_cells']} feasible stored cells"
-            + (" (every point of each (drive, stage ratio)'s energy–mass front: on those two objectives the exact "
-               "front of every spring design)" if f["kept"] == "front" else
-               " (each (drive, stage ratio)'s optimum of the pass, not every spring design)")
+            + (f" ({f['stored']}: on those two objectives the exact front of every spring design)"
+               if f["kept"] == "front" else f" ({f['stored']})" if f["kept"] == "all" else
+               f" ({f['stored']}, not every spring design)")
             + ", as <code>ankle-jax pareto</code>."
             + (" What each kg buys: every point's mass above the next lighter point, and the energy that saves per "
                "kg added." if priced else "") + f"</p>{_figures_html([figure]) if figure else ''}"
@@ -527,8 +527,9 @@ def _closest_html(rc) -> str:
     cols = [*_DESIGN, "worst_ratio", "binding_constraint", *(["binding_condition"] if rc.many else []),
             *(["E_elec_weighted_J", "actuator_mass_day_kg"] if rc.many else ["E_elec_J", "actuator_mass_kg"])]
     rows = [{**r, "actuator_mass_day_kg": r["actuator_mass_kg"]} for r in rc.closest]
+    stores = "stores every design, none of them feasible" if rc.swept["keep"] == "all" else "keeps only feasible optima"
     return (f"<h2>Nothing is feasible</h2><p class=\"notice\">No stored design is feasible ({where}): a drive file "
-            "keeps only feasible optima, so there are no answers and no Pareto front. The least overloaded designs "
+            f"{stores}, so there are no answers and no Pareto front. The least overloaded designs "
             f"(the smallest largest limit ratio; 1 is at the limit), of {html.escape(rc.closest_note)}, re-evaluated "
             "in float64:</p>" + (_table_html(rows, _named(rows, cols), "closest") if rows
                                  else "<p>None of them has a finite ratio.</p>"))

@@ -75,6 +75,11 @@ class DriveSpec:
     options: model.ModelOptions
     pairs: tuple[tuple[str, str], ...] = ()  # explicit (motor key, gearbox key) pairs; () = by the filters
     chunk_drives: int = 64  # drives per chunk (each chunk is written to a drive file when done)
+    #: the spring axes [axes] gives, name -> values (``configs`` is their product, the others at
+    #: ``model.ABSENT``): the dims of a file that stores every design
+    spring_axes: dict = dataclasses.field(default_factory=dict)
+    #: spring axes not reduced over ([reduce] axes names the others): one optimum (or front) per value
+    kept: tuple[str, ...] = ()
 
     def select(self, catalog: MgdbCatalog) -> list[tuple[str, str]]:
         """The (motor, gearbox) pairs swept: the explicit ``pairs`` (each checked against the catalog's
@@ -152,6 +157,7 @@ class DriveSpec:
         gait = parse_spec_gait(doc.get("gait", {}), base, default_samples=DEFAULT_SAMPLES)
         return cls(src, filters[0], filters[1], float(eff), objective, float(cap), stage,
                    spring_configs(springs_["k_s"], springs_["k_p"], springs_["theta_eq_deg"]), gait, options,
-                   tuple(tuple(p) for p in pairs), chunk)
+                   tuple(tuple(p) for p in pairs), chunk, {a: springs_[a] for a in ("k_s", "k_p", "theta_eq_deg")
+                                                           if a in axes})
 
 

@@ -101,6 +101,7 @@ class SweepSpec:
     drive: DriveSpec | None = None  # catalog drives: pairs or filters, stage ratios, springs, objective
     # "argmin" | "front": the (E_elec_J, actuator_mass_kg) front per drive and ratio (catalog drives and
     # stage ratio, or a paper motor and n: the paper's motors as ideal-gearbox drives of the drive engine)
+    # | "all": catalog drives reduced over no axis (``[reduce] axes = []``), every design stored
     keep: str = "argmin"
     front_size: int = FRONT_SIZE  # points kept per front (a longer one keeps its lowest-energy points, flagged)
     source: dict = dataclasses.field(default_factory=dict)
@@ -265,10 +266,22 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
         if "n" in axes:
             raise InputError("axes.n", "catalog drives take stage_ratio (n = gearbox ratio x stage ratio)")
         springs_ = [a for a in _spec.SPRING_AXES if a in axes]
-        if red_field and (not isinstance(red, list) or sorted(map(str, red)) != sorted(springs_)):
-            raise InputError(red_field, "a sweep over catalog drives reduces over every spring axis it sweeps (one "
-                                        f"optimum or front per drive and stage ratio): give "
-                                        f"[{', '.join(repr(a) for a in springs_)}] or leave it out, got {red!r}")
+        if red_field and isinstance(red, list) and not red and springs_:  # reduce nothing: every design stored
+            if keep == "front":
+                raise InputError("reduce.keep", "a front is kept over the axes reduced; with reduce.axes = [] "
+                                                "every design is stored (leave keep out)")
+            for k in ("max_energy_J", "max_energy_Wh_per_day"):
+                if k in obj:
+                    raise InputError(seen[k], "a cap picks each reduction's optimum; with reduce.axes = [] every "
+                                              "design is stored (give the cap to `ankle-jax best --max-energy`)")
+            keep = "all"
+        elif red_field and (not isinstance(red, list) or not red or len(set(map(str, red))) != len(red)
+                            or not set(map(str, red)) <= set(springs_)):
+            raise InputError(red_field, "a sweep over catalog drives reduces over spring axes it sweeps (one "
+                                        "optimum or front per drive, stage ratio and value of the others) or over "
+                                        f"none (every design stored): give some of "
+                                        f"[{', '.join(repr(a) for a in springs_)}], [] or leave it out, got {red!r}")
+        kept = tuple(a for a in springs_ if red_field and keep != "all" and a not in red)
         if "max_energy_J" in obj and set_src is not None:
             raise InputError(seen["max_energy_J"], "a cap per stride does not apply to a gait set")
         ddoc = dict(drives)
@@ -284,7 +297,7 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
         for k in ("topology", "run"):
             if k in doc:
                 raise InputError(k, "does not apply to a sweep over catalog drives")
-        drive = DriveSpec.from_dict(ddoc, base)
+        drive = dataclasses.replace(DriveSpec.from_dict(ddoc, base), kept=kept)
         return SweepSpec("catalog", conditions, drive=drive, keep=keep, front_size=front_size, source=doc)
     if "stage_ratio" in axes:
         raise InputError("axes.stage_ratio", "paper drives take n (the gear ratio); stage_ratio is for catalog "

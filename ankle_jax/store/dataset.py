@@ -22,6 +22,7 @@ import numpy as np
 from ankle_jax.errors import InputError, StorageError
 from ankle_jax.physics import catalog as catalog_mod, gait as gait_mod, gaitset as gaitset_mod, model
 from ankle_jax.physics.mgdb import MgdbCatalog, drive_name as mgdb_drive_name
+from ankle_jax import space
 from ankle_jax.store import _hdf5
 from ankle_jax.store.cube import (FORMAT2, N_ATTRS, PLAIN_FORMATS, Cube, _get_json, dim, dim_attrs, gear_ratios,
                                   paper_drive_coords)
@@ -137,7 +138,8 @@ def open_dataset(path, variables=None):
     drive with an ideal gearbox and ``n(drive, ratio)`` its gear ratio; a set cube, (condition,
     drive, ratio, <springs>) metrics and the day's aggregates without ``condition``; a drive file,
     (drive, ratio) optima (``ratio`` the final stage's, ``n(drive, ratio)`` = ``gearbox_ratio`` x
-    ``ratio``), the spring configurations along ``config``. Files of earlier releases (dims
+    ``ratio``), the spring configurations along ``config`` (or, where it stores every design, metrics
+    over (drive, ratio, <springs>) as a grid's). Files of earlier releases (dims
     ``motor``, ``n`` or ``stage_ratio``) are named so too. Attributes: topology, objective, reduced_over and
     ``meta`` (the sweep's metadata, JSON text).
     """
@@ -216,8 +218,12 @@ def read_cells(path, names, index) -> dict[str, np.ndarray]:
     with _open2(path) as f:
         spec = _get_json(f, "variables", path)
         for name in names:
-            if spec.get(name, {}).get("dims") == ["drive", "ratio"] and not spec[name]["data"]:
-                out[name] = _cells_of_coordinate(f, spec, name, names, index)  # a drive file's n
+            if name in spec and not spec[name]["data"] and "drive" in spec[name]["dims"] or \
+                    name in spec and spec[name]["dims"] == [name] and name in model.ABSENT:
+                out[name] = _cells_of_coordinate(f, spec, name, names, index)  # n, a spring dim's value
+                continue
+            if name in model.ABSENT and name not in spec:  # an axis not swept: at its absent (rigid) value
+                out[name] = np.full(len(index), model.ABSENT[name], np.float64)
                 continue
             if name not in spec or not spec[name]["data"]:
                 raise InputError("cube", f"{path}: dataset {name!r} is missing")
@@ -250,13 +256,22 @@ def read_cells(path, names, index) -> dict[str, np.ndarray]:
 
 
 def _cells_of_coordinate(f, spec: dict, name: str, names, index: np.ndarray) -> np.ndarray:
-    """A (drive, ratio) coordinate's value at each flat cell of the cell dims the other ``names`` (or the
-    file's feasibility) lie along: a drive file's n at its stored designs."""
+    """A coordinate's value at each flat cell of the cell dims the other ``names`` (or the file's
+    feasibility) lie along: a drive file's n(drive, ratio), or a spring dim's value, at its stored designs."""
     ref = next(n for n in (*names, "feasible_all", "feasible") if spec.get(n, {}).get("data"))
     dims = [d for d in spec[ref]["dims"] if d != "condition"]
     shape = tuple(f[ref].shape[i] for i, d in enumerate(spec[ref]["dims"]) if d != "condition")
     at = np.unravel_index(index, shape) if len(index) else (np.zeros(0, np.int64),) * len(shape)
-    return np.asarray(_read(f, name, f.filename))[at[dims.index("drive")], at[dims.index("ratio")]]
+    return np.asarray(_read(f, name, f.filename))[tuple(at[dims.index(d)] for d in spec[name]["dims"])]
+
+
+def spring_configs(ds) -> dict[str, np.ndarray]:
+    """A drive file's spring configurations, flat, (C,) each (k_s, k_p, theta_eq_deg): its ``config``
+    coordinates, or where it stores every design the product of its spring dims (an axis not swept at
+    its ``model.ABSENT`` value), in the order of the designs along those dims."""
+    if "config" in ds.dims:
+        return {k: np.asarray(ds[f"spring_{k}"].values, np.float64) for k in space.SPRING_AXES}
+    return space.spring_configs(*(ds[k].values if k in ds.dims else [model.ABSENT[k]] for k in space.SPRING_AXES))
 
 
 def _plain(path):

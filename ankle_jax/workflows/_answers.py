@@ -118,6 +118,7 @@ def pareto(path, objectives=None, *, duplicates: str = "first", store: bool = Tr
     else:
         f = drive_pareto(path, objectives, duplicates=duplicates)
         names, senses, rows, cells = tuple(f["objectives"]), tuple(f["senses"]), f["designs"], f["cells"]
+        stored = f["stored"]
         what = "no feasible design stored"
     if not rows:
         raise InputError("cube", f"{path}: {what}, so no front")
@@ -125,7 +126,7 @@ def pareto(path, objectives=None, *, duplicates: str = "first", store: bool = Tr
     if store:
         cube_mod.write_group(path, "pareto", table,
                              {"objectives": list(names), "senses": list(senses), "duplicates": duplicates})
-    return ParetoFront(names, senses, table, cells, True, k)
+    return ParetoFront(names, senses, table, cells, True, k, stored if k == "drive" else "")
 
 
 def front_values(path, objectives=None) -> tuple[tuple[str, ...], tuple[str, ...], np.ndarray]:

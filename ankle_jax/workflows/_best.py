@@ -778,6 +778,8 @@ class DriveBest(Answer):
     refined: list = dataclasses.field(default_factory=list)  # the file's 'refined' group (``refine``), as rows
     axes: tuple[str, str] = ("drives", "stage ratios")  # what the file's two axes hold, in words
     mass_note: str = ""  # paper motors without mass_kg: their actuator mass is the springs' alone
+    kept: str = "argmin"  # what the file stores per (drive, stage ratio): "argmin", "front" or "all" (every design)
+    stored: str = ""  # each stored cell in words (``stored_what``)
 
     kind: ClassVar[str] = "drive"
 
@@ -926,6 +928,19 @@ def cell_view(ds) -> dict:
     return out
 
 
+def stored_what(meta: dict, dims) -> str:
+    """What each stored cell of a drive file is, in words, from what its sweep kept (``meta["keep"]``)
+    and its dims: 'each (drive, stage ratio, k_s)'s optimum of the pass', 'every point of each (drive,
+    stage ratio)'s energy–mass front' or 'every design swept' (paper motors: (motor, n))."""
+    kept = meta.get("keep", "argmin")
+    if kept == "all":
+        return "every design swept"
+    cell = ", ".join([*(("motor", "n") if meta.get("drives") == "paper" else ("drive", "stage ratio")),
+                      *(quantities.get(a).symbol or a for a in SPRING_AXES if a in dims)])
+    return (f"every point of each ({cell})'s energy–mass front" if kept == "front" else
+            f"each ({cell})'s optimum of the pass")
+
+
 #: A drive file's values along (drive, ratio) that answers take as per-cell ones (objectives, columns).
 RATIO_VALUES = ("stage_ratio", "n")
 
@@ -955,7 +970,7 @@ def _drive_row(path, ds, meta, at, context) -> dict:
                        springs, gait, options, stage_efficiency=meta.get("stage_efficiency", 1.0))
     names = ("E_elec_weighted_J", "actuator_mass_day_kg") if "condition" in ds.dims else ("E_elec_J",
                                                                                            "actuator_mass_kg")
-    return {"drive": str(ds.drive.values[d]), **({"front_point": at[2]} if len(at) > 2 else {}), **row,
+    return {"drive": str(ds.drive.values[d]), **({"front_point": at[-1]} if "front" in ds.dims else {}), **row,
             "stored": {k: float(ds[k].values[at]) for k in names}, **_drive_limits_edges(ds, row, options)}
 
 
@@ -978,7 +993,7 @@ def _drive_limits_edges(ds, row: dict, options: model.ModelOptions) -> dict:
         c = max(vals, key=lambda c: -math.inf if math.isnan(vals[c]) else vals[c])
         if vals[c] >= LIMIT_RATIO:
             limits.append(f"{k} ({c})" if c else k)
-    axes = {"stage_ratio": ds.ratio.values, **{k: ds[f"spring_{k}"].values for k in SPRING_AXES}}
+    axes = {"stage_ratio": ds.ratio.values, **store.spring_configs(ds)}
     edges = axis_edges(axes, row)
     return {"at_limit": limits, "at_edge": edges}
 
@@ -1013,7 +1028,8 @@ def answer_cells(view: dict, ok=None) -> dict:
 def _drive_least_overloaded(ds, meta, cat, gait, options) -> tuple[list, str]:
     """The CLOSEST_ROWS designs with the smallest largest limit ratio (over the conditions of a set)
     among every swept design, or an even sample of OVERLOADED_BUDGET of them, float64."""
-    D, S, C = ds.sizes["drive"], ds.sizes["ratio"], ds.sizes["config"]
+    configs = store.spring_configs(ds)
+    D, S, C = ds.sizes["drive"], ds.sizes["ratio"], len(configs["k_s"])
     total = D * S * C
     step = max(1, math.ceil(total / OVERLOADED_BUDGET))
     flat = np.arange(0, total, step)
@@ -1024,7 +1040,6 @@ def _drive_least_overloaded(ds, meta, cat, gait, options) -> tuple[list, str]:
     which = np.full((D, S, int(j.max()) + 1), -1, np.int64)
     which[d, s, j] = c
     pairs = [(str(m), gearbox_key(str(g))) for m, g in zip(ds.motor.values, ds.gearbox.values)]
-    configs = {k: np.asarray(ds[f"spring_{k}"].values, np.float64) for k in ("k_s", "k_p", "theta_eq_deg")}
     stage = np.asarray(ds.ratio.values, np.float64)
     eff = float(meta.get("stage_efficiency", 1.0))
     cells = drive_sweep.block_cells(cat, pairs, stage, configs, which, gait, options, stage_efficiency=eff)
@@ -1104,14 +1119,16 @@ def drive_best(path, *, by: str = "E_elec_J", max_energy: float | None = None, t
         cat, gait, options = drive_context(path)
         closest, note = _drive_least_overloaded(ds, meta, cat, gait, options)
         return DriveBest(str(path), meta["objective"], by, max_energy, ds.sizes["drive"], ds.sizes["ratio"], 0,
-                         [], {}, None, closest, note, **_drive_words(meta))
+                         [], {}, None, closest, note, **_drive_words(meta), kept=meta.get("keep", "argmin"),
+                         stored=stored_what(meta, ds.dims))
     ok = feas & (energy <= max_energy) if max_energy is not None else feas
     if not ok.any():
         raise InputError("max_energy", f"no feasible stored design under {max_energy:g} {unit} in {path} "
                                        f"(lowest {np.nanmin(np.where(feas, energy, np.nan)):.4g})")
     K = v["per_drive"]
     vals = np.where(ok, v["energy" if by == "E_elec_J" else by], np.inf).reshape(-1, K)
-    arg = np.argmin(vals, axis=1)
+    # each drive's least value; of equal ones the lowest energy (as answer_cells), then the first stored
+    arg = np.lexsort((np.broadcast_to(np.arange(K), vals.shape), energy.reshape(-1, K), vals), axis=1)[:, 0]
     per = vals[np.arange(len(vals)), arg]
     order = np.argsort(per, kind="stable")
     order = order[np.isfinite(per[order])][:top]
@@ -1128,7 +1145,8 @@ def drive_best(path, *, by: str = "E_elec_J", max_energy: float | None = None, t
         if alone["best"] is not None:
             alone["against"] = {name: against_alone(r, alone["best"]) for name, r in answers.items() if r is not None}
     return DriveBest(str(path), meta["objective"], by, max_energy, ds.sizes["drive"], ds.sizes["ratio"],
-                     int(feas.sum()), rows, answers, alone, **_drive_words(meta))
+                     int(feas.sum()), rows, answers, alone, **_drive_words(meta), kept=meta.get("keep", "argmin"),
+                     stored=stored_what(meta, ds.dims))
 
 
 def against_alone(r: dict, alone: dict) -> dict:
@@ -1171,8 +1189,8 @@ def best_for_condition(path, condition: str, context=None, *, progress=None) -> 
     """
     cat, gait_set, options = context or drive_context(path)
     meta = store.meta(path)
-    ds = store.open_dataset(path, variables=["best_config"])
-    configs = {k: ds[f"spring_{k}"].values for k in SPRING_AXES}
+    ds = store.open_dataset(path, variables=[])
+    configs = store.spring_configs(ds)
     pairs = tuple((str(m), gearbox_key(str(g))) for m, g in zip(ds.motor.values, ds.gearbox.values))
     stage, eff = ds.ratio.values, meta.get("stage_efficiency", 1.0)
     one = gait_set.conditions[list(gait_set.names).index(condition)].gait

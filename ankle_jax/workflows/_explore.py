@@ -632,8 +632,9 @@ def _drive_grid(ds, pairs, stage, gait, cat, options, eff, include, ratios):
     and stage of each, values, springs, the grid's size, k, the row of the least overloaded and its
     largest constraint ratio)."""
     from ankle_jax.engine import drive_sweep
+    from ankle_jax.store import dataset as store
 
-    configs = {k: ds[f"spring_{k}"].values.astype(np.float64) for k in ("k_s", "k_p", "theta_eq_deg")}
+    configs = store.spring_configs(ds)
     D, S, C = len(pairs), len(stage), len(configs["k_s"])
     total = D * S * C
     k = 1 << max(0, int(math.ceil(math.log2(max(total / GRID_EVAL, 1.0)))))
@@ -722,7 +723,10 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
     ratios = _drive_ratios(options)
     feasible = bool(feas.any())
     D, S = len(pairs), len(stage)
-    cell_what = "points of the (drive, stage ratio) fronts" if fronts else "(drive, stage ratio) optima"
+    kept_dims = [a for a in ("k_s", "k_p", "theta_eq_deg") if a in ds.dims]  # spring axes along the file's dims
+    cell = ", ".join(["drive", "stage ratio", *(quantities.get(a).symbol for a in kept_dims)])
+    every = meta.get("keep") == "all"  # every design stored, nothing reduced
+    cell_what = "designs" if every else f"points of the ({cell}) fronts" if fronts else f"({cell}) optima"
     day = " all day" if many else ""
     if feasible:
         cells = feas.size
@@ -744,7 +748,7 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
         rule = sampler.rule(len(kept), max_points, f"feasible {cell_what}{day}", len(ids))
         feasible_count, rec_row = int(feas.sum()), int(np.searchsorted(ids, rec_index))
     else:
-        include = _check_include(include, D * S * ds.sizes["config"])
+        include = _check_include(include, D * S * len(store.spring_configs(ds)["k_s"]))
         ids, dd, ss, vals, springs, cells, k, rec_row, least = _drive_grid(ds, pairs, stage, gait, cat, options,
                                                                            eff, include, ratios)
         f_ids, feasible_count = None, 0
@@ -797,10 +801,11 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
                                   *ratio, *base]))
     over = (f"gait set {gait.source} ({quantities.count(len(conditions), 'condition')}: {', '.join(conditions)})"
             if many else f"gait {gait.source} ({gait.mass:g} kg)")
-    kept_text = ("each cell a point of the (energy, actuator mass) front of its drive and stage ratio over the "
-                 "swept springs" if fronts else f"each cell the best spring design of the sweep pass by "
-                 f"{meta['objective']}")
-    points = f" × up to {v['shape'][2]} front points" if fronts else ""
+    kept_text = ("every design swept, nothing reduced" if every else
+                 f"each cell a point of the (energy, actuator mass) front of its ({cell}) over the reduced springs"
+                 if fronts else f"each cell the best spring design of the sweep pass by {meta['objective']}")
+    points = "".join(f" × {ds.sizes[a]} {quantities.get(a).symbol}" for a in kept_dims) + (
+        f" × up to {ds.sizes['front']} front points" if fronts else "")
     what = (f"Drive file of paper motors (an ideal gearbox each): {D:,} motors × {S} gear ratios n" if paper else
             f"Drive file over the {meta.get('catalog', '')} catalog: {D:,} drives × {S} stage ratios")
     summary = f"{what}{points}, {feasible_count:,} feasible{day} ({kept_text}); {over}.{note}"

@@ -21,7 +21,7 @@ from ankle_jax.errors import InputError
 from ankle_jax.store import cube as cube_mod
 from ankle_jax.store import dataset
 from ankle_jax.engine import pareto
-from ankle_jax.workflows._best import RATIO_VALUES, cell_values, cell_view, set_row, stored_cells
+from ankle_jax.workflows._best import RATIO_VALUES, cell_values, cell_view, set_row, stored_cells, stored_what
 
 AXES = tuple(q.name for q in quantities.AXES)
 DEFAULT_OBJECTIVES = ("E_elec_J", "P_elec_peak_W")
@@ -36,6 +36,7 @@ class ParetoFront(NamedTuple):
     cells: int  # of the cube (stored cells: a reduced cube's, a drive file's optima or front points)
     complete: bool  # False while a sweep is unfinished: finished cells only
     kind: str = "plain"  # of the file: "plain" (every feasible cell), "set" (feasible in every condition), "drive"
+    stored: str = ""  # a drive file's stored cells in words (``_best.stored_what``)
 
     def __len__(self) -> int:
         return len(self.table["flat_index"])
@@ -287,4 +288,4 @@ def drive_pareto(path, objectives: str | None = None, *, duplicates: str = "firs
     kg_prices(rows, names, senses)
     return {"cube": str(path), "pass_objective": meta["objective"], "objectives": list(names),
             "senses": list(senses), "cells": int(feas.size), "feasible_cells": int(feas.sum()), "kept": meta.get("keep", "argmin"),
-            "designs": rows}
+            "stored": stored_what(meta, ds.dims), "designs": rows}

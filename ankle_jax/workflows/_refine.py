@@ -29,6 +29,7 @@ from ankle_jax.physics import model
 from ankle_jax.physics.gaitset import GaitSet
 from ankle_jax.space import SPRING_AXES
 from ankle_jax.store import cube
+from ankle_jax.store import dataset as store
 from ankle_jax.engine import refinement as rf
 from ankle_jax.engine.drive_sweep import evaluate_row
 from ankle_jax.workflows._best import (check_by, drive_best, drive_context, energy_names, gearbox_key, set_row,
@@ -395,7 +396,8 @@ def _day_box(ds, start: dict, r_g: float):
         return float(v.min()), float(v.max())
 
     stage = span(ds.ratio.values)
-    ks, kp, th = (span(ds[f"spring_{k}"].values) for k in SPRING_AXES)
+    configs = store.spring_configs(ds)
+    ks, kp, th = (span(configs[k]) for k in SPRING_AXES)
     free = np.array([stage[1] > stage[0], math.isfinite(start["k_s"]) and ks[1] > ks[0],
                      start["k_p"] > 0 and kp[1] > kp[0], start["k_p"] > 0 and th[1] > th[0]])
     dflt = rf.Bounds()  # a fixed coordinate keeps its start value: its (valid) range is never read

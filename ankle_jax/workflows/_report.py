@@ -26,7 +26,7 @@ from ankle_jax.physics.catalog import Catalog
 from ankle_jax.physics.gait import Gait
 from ankle_jax.physics.model import ModelOptions
 from ankle_jax.workflows._best import (RATIO_VALUES, BestDesigns, DriveBest, best_designs, cell_values, cell_view,
-                                      drive_best, gearbox_key, stored_cells)
+                                      drive_best, gearbox_key, stored_cells, stored_what)
 from ankle_jax.workflows._explore import design_curves
 from ankle_jax.workflows._feasibility import default_y, feasibility_slice
 from ankle_jax.workflows._pareto import (check_objectives_in_cube, default_objectives, drive_pareto, objective_blocks,
@@ -127,7 +127,8 @@ def _drive_swept(ds, meta, gait) -> dict:
     else:
         f = [f"{k.split('_')[0]} filter {meta[k]!r}" for k in ("motor_filter", "gearbox_filter") if meta.get(k)]
         selection = "every compatible pair passing the " + " and ".join(f) if f else "every compatible pair"
-    springs = {k: np.unique(ds[f"spring_{k}"].values) for k in ("k_s", "k_p", "theta_eq_deg")}
+    configs = store.spring_configs(ds)
+    springs = {k: np.unique(v) for k, v in configs.items()}
     many = "weights" in meta
     mass = sorted({c.gait.mass for c in gait.conditions}) if many else [gait.mass]
     cap = float(meta.get("max_energy_J", math.inf))
@@ -135,9 +136,10 @@ def _drive_swept(ds, meta, gait) -> dict:
             "drives": ds.sizes["drive"], "motors": len(rows.get("motors", {})),
             "gearboxes": len(rows.get("gearboxes", {})), "selection": selection,
             "stage_ratio": np.asarray(ds.ratio.values, np.float64), "springs": springs,
-            "configs": ds.sizes["config"], "options": dict(meta.get("options", {})),
+            "configs": len(configs["k_s"]), "options": dict(meta.get("options", {})),
             "objective": meta.get("objective", ""), "max_energy_J": cap,
             "stage_efficiency": float(meta.get("stage_efficiency", 1.0)), "keep": meta.get("keep", "argmin"),
+            "stored": stored_what(meta, ds.dims),
             "front_size": ds.sizes.get("front", 0), "body_mass_kg": mass,
             "energy_unit": "J per day" if many else "J per stride", "gait": None if many else str(gait.source),
             "gait_set": str(meta.get("gait_set", "")) if many else None,

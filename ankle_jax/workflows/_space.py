@@ -10,6 +10,7 @@ temporary folder and read back as an in-memory ``xarray.Dataset`` (small spaces 
 
 from __future__ import annotations
 
+import math
 import tempfile
 from pathlib import Path
 
@@ -72,7 +73,9 @@ def _stored_cells(spec: space_mod.SweepSpec, force: bool) -> int:
             return len(spec.grid.motors) * len(spec.grid.axes["n"]) * spec.front_size
         return int(spec.grid.cells)
     _, pairs, _ = _drive_inputs(spec, force)
-    return len(pairs) * len(spec.drive.stage_ratio) * (spec.front_size if spec.keep == "front" else 1)
+    per = {"front": spec.front_size, "all": len(spec.drive.configs["k_s"])}.get(spec.keep, 1)
+    kept = math.prod(len(spec.drive.spring_axes[a]) for a in spec.drive.kept)
+    return len(pairs) * len(spec.drive.stage_ratio) * per * (1 if spec.keep == "all" else kept)
 
 
 def sweep(space, path=None, *, overwrite: bool = False, progress=None, force: bool = False,
@@ -84,7 +87,8 @@ def sweep(space, path=None, *, overwrite: bool = False, progress=None, force: bo
     ``space``: a ``SweepSpec``, the path of a spec file (``gait_set``/``mass`` as ``--gait-set`` and
     ``--mass``), or a ``GridSpec`` over one gait. Kinds: ``plain`` and ``set`` sweep the paper's
     motors (n an axis) over one gait or every condition of a set; ``drives`` and ``drives_set``
-    sweep catalog drives (n = r_g·r_s) reduced over the springs. ``path=None``: the file goes to a
+    sweep catalog drives (n = r_g·r_s) reduced over the springs (or, with ``[reduce] axes = []``,
+    every design stored along the spring dims). ``path=None``: the file goes to a
     temporary folder and comes back as an ``xarray.Dataset`` (refused above ``max_in_memory``
     stored cells × conditions). With a path: returns ``SweepResult`` (plain), ``SetSweepResult``
     (set) or ``DriveSweep`` (catalog drives). ``progress(done, total)`` after each chunk;
@@ -135,4 +139,5 @@ def sweep(space, path=None, *, overwrite: bool = False, progress=None, force: bo
     return _sweep.sweep_drives_to(path, catalog, pairs, d.stage_ratio, d.configs, conditions, d.options,
                                   objective=d.objective, energy_cap=d.max_energy_J,
                                   stage_efficiency=d.stage_efficiency, chunk=d.chunk_drives, meta=full,
-                                  keep=spec.keep, front_size=spec.front_size, **common)
+                                  keep=spec.keep, front_size=spec.front_size, spring_axes=d.spring_axes, kept=d.kept,
+                                  **common)

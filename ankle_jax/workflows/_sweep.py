@@ -694,17 +694,41 @@ def units(name: str) -> str:
 
 def _file_state(catalog, pairs, stage, configs, gait, options, sweep: dict, timing: dict):
     """What each block of a drive file needs: the sweep's plan (its blocks' ``timing`` summed into
-    the dict given: the caller's where the blocks run in its process) and the float64
-    re-evaluation's inputs."""
-    plan = drive_sweep.drive_plan(catalog, pairs, stage, configs, gait, options, timing=timing, **sweep)
+    the dict given: the caller's where the blocks run in its process; none where every design is
+    stored) and the float64 re-evaluation's inputs."""
+    plan = None if sweep["keep"] == "all" else drive_sweep.drive_plan(
+        catalog, pairs, stage, configs, gait, options, timing=timing,
+        **{k: v for k, v in sweep.items() if k not in ("dims", "kept")})
     return plan, (catalog, pairs, stage, configs, gait, options, sweep)
+
+
+def _every_design(state, b: int):
+    """One block of a file that stores every design: each (drive, stage ratio, spring configuration)
+    evaluated in float64, the configurations unravelled onto the spring dims."""
+    _, (catalog, pairs, stage, configs, gait, options, sweep) = state
+    chunk, sizes = sweep["chunk"], sweep["dims"]
+    part = pairs[b * chunk:(b + 1) * chunk]
+    which = np.broadcast_to(np.arange(len(configs["k_s"])), (len(part), len(stage), len(configs["k_s"])))
+    cells = drive_sweep.block_cells(catalog, part, stage, configs, np.ascontiguousarray(which), gait, options,
+                                    stage_efficiency=sweep["stage_efficiency"])
+    out = {}
+    for k, x in cells.items():
+        if k in ("n", *SPRING_AXES):  # coordinates of the file
+            continue
+        x = x.reshape(x.shape[:-1] + tuple(sizes.values()))
+        out[k] = x.astype(np.uint8) if x.dtype == bool else x
+    return b, out
 
 
 def _file_chunk(state, b: int):
     """One block of a drive file: its optima (or fronts) and every stored cell re-evaluated in float64."""
     plan, (catalog, pairs, stage, configs, gait, options, sweep) = state
+    if sweep["keep"] == "all":
+        return _every_design(state, b)
     arrays = drive_sweep.drive_block(plan, b)
-    chunk, front = sweep["chunk"], sweep["keep"] == "front"
+    chunk, front, kept = sweep["chunk"], sweep["keep"] == "front", sweep["kept"]
+    if kept:  # each group's reduction on the kept spring dims
+        arrays = {k: v.reshape(v.shape[:2] + tuple(kept.values()) + v.shape[3:]) for k, v in arrays.items()}
     c = arrays["best_config"]
     cells = drive_sweep.block_cells(catalog, pairs[b * chunk:b * chunk + len(c)], stage, configs,
                                     arrays["front"] if front else c, gait, options,
@@ -712,7 +736,8 @@ def _file_chunk(state, b: int):
     out = {"best_config": c, "objective_value": arrays["best_value"]}
     if front:
         out |= {"front_config": arrays["front"], "front_truncated": arrays["front_truncated"]}
-    return b, {k: x.astype(np.uint8) if x.dtype == bool else x for k, x in (out | cells).items()}
+    return b, {k: x.astype(np.uint8) if x.dtype == bool else x for k, x in (out | cells).items()
+               if k not in kept}  # a kept axis's values: the file's coordinates
 
 
 #: The ``catalog`` a drive file of paper motors records (its rows: the motors' TOML tables).
@@ -728,13 +753,18 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
                     objective: str = "E_elec_J", energy_cap: float = math.inf, stage_efficiency: float = 1.0,
                     chunk: int = 64, meta: dict | None = None, overwrite: bool = False, force: bool = False,
                     progress=None, keep: str = "argmin", front_size: int = 32, on_estimate=None,
-                    source=None) -> DriveSweep:
+                    source=None, spring_axes: dict | None = None, kept=()) -> DriveSweep:
     """``drive_sweep.drive_blocks`` into the drive file at ``path``, each chunk of drives (× every stage
     ratio) re-evaluated in float64 (``block_cells``) and written by the one cube writer when done.
 
     ``gait``: one gait, or a gait set (the limits in every condition, the day's energy; each
     condition's metrics along ``condition``, the day's aggregates beside them). ``keep="front"``:
     every point of each (drive, stage ratio)'s (energy, actuator mass) front along ``front``.
+    ``keep="all"``: no reduction, every design evaluated in float64 and stored along the dims of
+    ``spring_axes`` (the spring axes swept, name -> values, in ``SPRING_AXES`` order; ``configs``
+    is their product), as a grid's cube stores them. ``kept`` (with ``spring_axes``): spring axes
+    not reduced over, each a dim of the file after ``ratio``: one optimum (or front) per drive,
+    stage ratio and value of the kept axes.
     The writer's lock is taken before anything is computed or opened (a second writer is refused
     at once); the same call resumes an unfinished file (identity: the strides' samples and weights,
     the catalog rows, drives, stage ratios, springs, model, objective, cap, stage efficiency, what
@@ -752,11 +782,21 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
     pairs, stage = tuple(tuple(p) for p in pairs), np.asarray(stage_ratios, np.float64)
     drive_sweep.check_drive_sweep(stage, objective=objective, keep=keep)  # before any file is touched
     D, S, C = len(pairs), len(stage), len(configs["k_s"])
+    every = keep == "all"
+    kept = tuple(a for a in SPRING_AXES if a in kept)
+    if kept and every:
+        raise InputError("kept", "keep='all' keeps every spring axis already")
+    axes = _spring_dims(configs, spring_axes) if every or kept else {}
+    if set(kept) - set(axes):
+        raise InputError("kept", f"{sorted(set(kept) - set(axes))} are not spring axes of this sweep")
+    dims = axes if every else {k: axes[k] for k in kept}
+    groups = drive_sweep.config_groups(axes, kept)
+    G = 1 if groups is None else len(groups)
     many = isinstance(gait, GaitSet)
     gaits = {c.name: c.gait for c in gait.conditions} if many else {"gait": gait}
     F = front_size if keep == "front" else 0
     n_samples = sum(int(g.samples) for g in gaits.values())
-    est = drive_sweep.estimate(D, S, C, n_samples, chunk, conditions=len(gaits), front=F)
+    est = drive_sweep.estimate(D, S * G, C // G, n_samples, chunk, conditions=len(gaits), front=F, every=every)
     grid.check_estimate(est, path, force=force)
     paper = isinstance(catalog, catalog_mod.Catalog)
     if paper:  # the motors' TOML tables: the file rebuilds each ideal-gearbox drive from them
@@ -776,33 +816,40 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
         parts["weights"] = gait.weights
     if F:
         parts["keep"] = ["front", F]
+    if every:
+        parts["keep"] = ["all", list(dims)]
+    if kept:
+        parts["reduce"] = [a for a in SPRING_AXES if a not in kept]
     ident = hash_parts(parts)
     full_meta = {**(meta or {}), "objective": objective, "max_energy_J": energy_cap,
                  "stage_efficiency": stage_efficiency, "options": opts,
                  "catalog": PAPER if paper else catalog.source, "catalog_rows": rows, "pairs": pairs,
-                 "cells": D * S * C, "identity": ident, "keep": "front" if F else "argmin"}
+                 "cells": D * S * C, "identity": ident, "keep": keep}
     massless = [m for m in rows["motors"] if paper and "mass_kg" not in rows["motors"][m]]
     if paper:
         full_meta |= {"drives": "paper", "ratio": "n (an ideal gearbox: r_g = 1, ratio holds n)"}
     if massless:
         full_meta["actuator_mass"] = _massless(massless)
+    if kept:
+        full_meta["reduced_over"] = [a for a in SPRING_AXES if a not in kept]
     if many:
         full_meta |= {"gait_set": gait.source, "gait_set_sha256": gait.sha256,
                       "weights": dict(zip(gait.names, gait.weights.tolist()))}
-    cell = ("drive", "ratio", *(("front",) if F else ()))
+    cell = ("drive", "ratio", *dims, *(("front",) if F else ()))
+    optimum = ("drive", "ratio", *dims)  # one optimum (or front) per drive, stage ratio and kept value
     per = (("condition",) if many else ()) + cell
-    names = (*SPRING_AXES, *model.Metrics._fields, *model.DriveMetrics._fields)  # n: a coordinate
-    what = "each front point" if F else "the optimum"
-    variables = {"best_config": (("drive", "ratio"), np.int64, -1,
-                                 {"units": "1", "comment": "index into config (-1: none feasible)"}),
-                 "objective_value": (("drive", "ratio"), np.float64, np.inf,
-                                     {"units": units(objective),
-                                      "comment": f"the sweep's {objective}{' per day' if many else ''} at its "
-                                                 "optimum (inf: none feasible)"})}
+    # n, and the springs stored or kept along a dim: coordinates
+    names = (*(a for a in SPRING_AXES if a not in dims), *model.Metrics._fields, *model.DriveMetrics._fields)
+    what = "each front point" if F else "each design" if every else "the optimum"
+    variables = {} if every else {
+        "best_config": (optimum, np.int64, -1, {"units": "1", "comment": "index into config (-1: none feasible)"}),
+        "objective_value": (optimum, np.float64, np.inf,
+                            {"units": units(objective), "comment": f"the sweep's {objective}{' per day' if many else ''}"
+                                                                   " at its optimum (inf: none feasible)"})}
     if F:
         variables["front_config"] = (cell, np.int64, -1, {"units": "1", "comment": "index into config of each point "
                                                           "of the (energy, actuator mass) front, by energy (-1: none)"})
-        variables["front_truncated"] = (("drive", "ratio"), np.uint8, 0,
+        variables["front_truncated"] = (optimum, np.uint8, 0,
                                         {"units": "", "bool": True, "comment": f"the front had more than {F} points "
                                                                                "(the lowest-energy ones kept)"})
     for k in names:
@@ -838,12 +885,15 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
         r_g = np.asarray(catalog.drives(pairs)[1].gearbox_ratio, np.float64)
         coords["gearbox_ratio"] = (("drive",), r_g, {"units": "1", "comment": "r_g: n = gearbox_ratio x ratio"})
         coords["n"] = (("drive", "ratio"), cube.gear_ratios(r_g, stage), cube.N_ATTRS)
-    coords |= {"ratio": (("ratio",), stage, {"units": "1", "comment": ratio}),
-              "config": (("config",), np.arange(C, dtype=np.int64), {"units": "1",
-                                                                     "comment": "spring configuration index"})}
-    coords |= {f"spring_{k}": (("config",), np.asarray(configs[k], np.float64),
-                               {"units": units(k), "comment": "spring axis of the configurations swept"})
-               for k in SPRING_AXES}
+    coords["ratio"] = (("ratio",), stage, {"units": "1", "comment": ratio})
+    # the spring axes kept (every one where every design is stored) are dims, as a grid's
+    coords |= {k: ((k,), np.asarray(v, np.float64), cube.dim_attrs(k)) for k, v in dims.items()}
+    if not every:
+        coords["config"] = (("config",), np.arange(C, dtype=np.int64), {"units": "1",
+                                                                        "comment": "spring configuration index"})
+        coords |= {f"spring_{k}": (("config",), np.asarray(configs[k], np.float64),
+                                   {"units": units(k), "comment": "spring axis of the configurations swept"})
+                   for k in SPRING_AXES}
     if many:
         coords |= conditions_coords(gait)
     if F:
@@ -857,6 +907,11 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
 
     sweep = dict(objective=objective, energy_cap=energy_cap, stage_efficiency=stage_efficiency, chunk=chunk,
                  force=force, keep=keep, front_size=max(F, 1))
+    if every:
+        sweep["dims"] = {k: len(v) for k, v in dims.items()}
+    sweep["kept"] = {k: len(v) for k, v in dims.items()} if kept else {}
+    if kept:
+        sweep["groups"] = groups
     timing: dict = {}  # of the blocks computed in this process
     task = chunk_task(identity_fingerprint(ident), _file_state,
                       (catalog, pairs, stage, configs, gait, options, sweep, timing), _file_chunk)
@@ -864,8 +919,38 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
     write_sweep(path, ident, create, task, overwrite=overwrite, source=source,
                 on_start=None if on_estimate is None else lambda: on_estimate(est),
                 cells_of=lambda cid: chunk, progress=None if progress is None else lambda n: progress(min(n, D), D))
-    ds = store.open_dataset(path, variables=["best_config", "objective_value", "front_config", "front_truncated"])
-    return DriveSweep(pairs, stage, configs, objective, ds.best_config.values, ds.objective_value.values,
+    if every:
+        best_c, best_v = _stored_optima(path, objective, many, (D, S, C))
+    else:
+        ds = store.open_dataset(path, variables=["best_config", "objective_value", "front_config", "front_truncated"])
+        best_c, best_v = ds.best_config.values, ds.objective_value.values
+    return DriveSweep(pairs, stage, configs, objective, best_c, best_v,
                       time.perf_counter() - t0, D * S * C, timing, tuple(gait.names) if many else (),
                       tuple(gait.weights.tolist()) if many else (), ds.front_config.values if F else None,
                       ds.front_truncated.values.astype(bool) if F else None)
+
+
+def _spring_dims(configs: dict, spring_axes: dict | None) -> dict[str, np.ndarray]:
+    """The spring dims of a file that stores every design: ``spring_axes`` (name -> values), checked
+    to be the axes whose product ``configs`` is (the others at ``model.ABSENT``)."""
+    if spring_axes is None:
+        raise InputError("spring_axes", "keep='all' stores every design along the spring axes swept: give them")
+    axes = {k: np.asarray(spring_axes[k], np.float64) for k in SPRING_AXES if k in spring_axes}
+    want = space.spring_configs(*(axes.get(k, [model.ABSENT[k]]) for k in SPRING_AXES))
+    if set(spring_axes) - set(axes) or any(not np.array_equal(want[k], np.asarray(configs[k], np.float64))
+                                           for k in SPRING_AXES):
+        raise InputError("spring_axes", "must be the spring axes whose product the configurations are")
+    return axes
+
+
+def _stored_optima(path, objective: str, many: bool, shape) -> tuple[np.ndarray, np.ndarray]:
+    """Per (drive, stage ratio) of a file that stores every design: the configuration of the least
+    ``objective`` (over a day, the day's) among the feasible designs (-1: none) and its value (inf)."""
+    name = {"E_elec_J": "E_elec_weighted_J", "actuator_mass_kg": "actuator_mass_day_kg"}[objective] if many \
+        else objective
+    ok_name = "feasible_all" if many else "feasible"
+    ds = store.open_dataset(path, variables=[name, ok_name])
+    v = np.where(ds[ok_name].values.astype(bool), ds[name].values, np.inf).reshape(shape)
+    best = np.argmin(v, axis=-1)
+    val = np.take_along_axis(v, best[..., None], -1)[..., 0]
+    return np.where(np.isfinite(val), best, -1), val

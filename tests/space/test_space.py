@@ -110,9 +110,11 @@ def test_a_set_file_that_gives_another_mass_is_refused(tmp_path):
     ({**GRID, "axes": {**GRID["axes"], "stage_ratio": [1, 2]}}, {}, "axes.stage_ratio"),
     ({**DRIVES, "axes": {**DRIVES["axes"], "n": [50, 100]}}, {}, "axes.n"),
     ({**DRIVES, "motors": ["RE40"]}, {}, "motors"),
-    ({**DRIVES, "reduce": ["k_p"]}, {}, "reduce"),
-    ({**DRIVES, "reduce": []}, {}, "reduce"),  # reduce nothing: not what a drive sweep does, refused
-    ({**DRIVES, "reduce": {"axes": []}}, {}, "reduce.axes"),
+    ({**DRIVES, "reduce": ["n"]}, {}, "reduce"),
+    ({**DRIVES, "reduce": ["k_p", "stage_ratio"]}, {}, "reduce"),  # only spring axes are reduced over
+    ({**DRIVES, "reduce": {"axes": ["k_p", "k_p"]}}, {}, "reduce.axes"),
+    ({**DRIVES, "reduce": {"axes": [], "keep": ["front", "E_elec_J", "actuator_mass_kg"]}}, {}, "reduce.keep"),
+    ({**DRIVES, "max_energy_J": 30, "reduce": {"axes": []}}, {}, "max_energy_J"),  # no optimum to cap
     ({**GRID, "regen": None, "reduce": {"axes": [], "keep": ["front", "E_elec_J", "actuator_mass_kg"]}}, {},
      "reduce.axes"),
     ({**DRIVES, "max_energy_J": 30}, {"gait_set": "day"}, "max_energy_J"),
@@ -143,6 +145,17 @@ def test_contradictions_and_axes_that_do_not_apply_are_one_line(doc, kw, field):
         space.SweepSpec.from_dict(doc, **kw)
     assert e.value.field == field, e.value
     assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("reduce", [[], {"axes": []}])
+def test_catalog_drives_reduced_over_no_axis_keep_every_design(reduce):
+    """``[reduce] axes = []`` (or the top-level ``reduce = []``): every design stored along the spring axes given."""
+    s = space.SweepSpec.from_dict({**DRIVES, "reduce": reduce})
+    assert s.keep == "all" and list(s.drive.spring_axes) == ["k_s", "k_p", "theta_eq_deg"]
+    np.testing.assert_array_equal(space.spring_configs(*s.drive.spring_axes.values())["k_p"], s.drive.configs["k_p"])
+    assert space.SweepSpec.from_dict(DRIVES).keep == "argmin" and space.SweepSpec.from_dict(DRIVES).drive.kept == ()
+    some = space.SweepSpec.from_dict({**DRIVES, "reduce": {"axes": ["theta_eq_deg", "k_p"]}})
+    assert some.keep == "argmin" and some.drive.kept == ("k_s",)  # one optimum per drive, stage ratio and k_s
 
 
 def _catalog():

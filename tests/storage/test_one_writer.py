@@ -31,6 +31,8 @@ KINDS = ("plain", "set", "drive", "drive_set")
 #: Killed twice here over one gait (the set's on the Dask cluster, tests/workflows/test_dask_sweep.py):
 #: both are the drive file's writer and resume, as drive and drive_set are.
 FRONT_KINDS = ("plain_front",)
+#: Catalog drives reduced over no axis ([reduce] axes = []): every design stored, the same writer.
+ALL_KINDS = ("drive_all",)
 WINTER = ROOT / "data" / "winter1991_natural_cadence_ankle.csv"
 
 GRID = """topology = "pea"
@@ -80,6 +82,7 @@ def _inputs(d: Path) -> dict:
     (d / "cat").mkdir(exist_ok=True)
     folder(d / "cat", MOTORS3, GEARS3, COMPAT3)
     (d / "drives.toml").write_text(DRIVES.format(cat=d / "cat", csv=csv))
+    (d / "drivesall.toml").write_text(DRIVES.format(cat=d / "cat", csv=csv) + "[reduce]\naxes = []\n")
     # catalog drives over the set, each (drive, stage ratio)'s (energy, mass) front kept (a drive per chunk:
     # a full disk then stops it between chunks as for the other kinds)
     (d / "drivesset.toml").write_text(DRIVES.format(cat=d / "cat", csv=csv).replace("chunk_drives = 2", "chunk_drives = 1").replace(
@@ -87,7 +90,7 @@ def _inputs(d: Path) -> dict:
         f'[conditions]\ngait_set = "{d / "set.toml"}"\n[reduce]\nkeep = ["front", "E_elec_J", "actuator_mass_kg"]\n'))
     return {"csv": csv, "grid": d / "grid.toml", "redgrid": d / "redgrid.toml", "setgrid": d / "setgrid.toml",
             "set": d / "set.toml", "drives": d / "drives.toml", "drivesset": d / "drivesset.toml", "cat": d / "cat",
-            "front": d / "front.toml", "setfront": d / "setfront.toml"}
+            "front": d / "front.toml", "setfront": d / "setfront.toml", "drivesall": d / "drivesall.toml"}
 
 
 def command(kind: str, inp: dict, out) -> list[str]:
@@ -100,7 +103,8 @@ def command(kind: str, inp: dict, out) -> list[str]:
         return ["sweep", str(inp["front"]), "-o", str(out), "--quiet"]
     if kind == "set_front":
         return ["sweep", str(inp["setfront"]), "--gait-set", str(inp["set"]), "-o", str(out), "--quiet"]
-    return ["drives", str(inp["drivesset" if kind == "drive_set" else "drives"]), "-o", str(out), "--quiet",
+    spec = {"drive_set": "drivesset", "drive_all": "drivesall"}.get(kind, "drives")
+    return ["drives", str(inp[spec]), "-o", str(out), "--quiet",
             "--top", "3"]
 
 
@@ -128,7 +132,7 @@ def files(tmp_path_factory, run_cli):
     d = tmp_path_factory.mktemp("one_writer")
     inp = _inputs(d / "in")
     ref = {}
-    for kind in (*KINDS, *FRONT_KINDS, "reduced"):
+    for kind in (*KINDS, *FRONT_KINDS, *ALL_KINDS, "reduced"):
         ref[kind] = d / f"ref_{kind}.h5"
         r = run_cli(*command(kind, inp, ref[kind]))
         assert r.exit_code == 0, r.output
@@ -160,7 +164,7 @@ def test_sigkill_then_the_same_command_gives_the_uninterrupted_file(files, run_c
     assert aj.open_dataset(out).sizes == aj.open_dataset(ref[kind]).sizes
 
 
-@pytest.mark.parametrize("kind", KINDS + FRONT_KINDS)
+@pytest.mark.parametrize("kind", KINDS + FRONT_KINDS + ALL_KINDS)
 def test_killed_twice_then_the_same_command_gives_the_uninterrupted_file(files, run_cli, tmp_path, kind):
     """SIGKILL mid-chunk, then SIGKILL again in the resumed run after its first chunk: the third run
     completes the file byte for byte as one uninterrupted run."""
@@ -536,7 +540,7 @@ def test_output_equal_to_an_input_file_is_refused(files, run_cli):
         assert target.read_bytes() == before
 
 
-@pytest.mark.parametrize("kind", (*KINDS, "reduced"))
+@pytest.mark.parametrize("kind", (*KINDS, *ALL_KINDS, "reduced"))
 def test_xarray_opens_every_kind_with_named_dims(files, kind):
     xr = pytest.importorskip("xarray")
     _, ref = files
@@ -550,7 +554,7 @@ def test_xarray_opens_every_kind_with_named_dims(files, kind):
     want = {"plain": ("drive", "ratio", "k_p", "theta_eq_deg"),
             "set": ("condition", "drive", "ratio", "k_p", "theta_eq_deg"),
             "drive": ("drive", "ratio"), "drive_set": ("condition", "drive", "ratio", "front"),
-            "reduced": ("drive", "ratio")}[kind]
+            "reduced": ("drive", "ratio"), "drive_all": ("drive", "ratio", "k_s", "k_p")}[kind]
     assert dims["E_elec_J"] == want  # the one layout on every kind
     if kind in ("plain", "set", "reduced"):  # a paper motor is a drive with an ideal gearbox, n its ratio
         assert dims["motor"] == dims["gearbox"] == dims["gearbox_ratio"] == ("drive",)

@@ -151,7 +151,7 @@ def kinds(tmp_path_factory, run_cli):
     d = tmp_path_factory.mktemp("kinds")
     inp = _inputs(d / "in")
     ref = {}
-    for kind in ("set", "drive", "drive_set", "set_front"):
+    for kind in ("set", "drive", "drive_set", "set_front", "drive_all"):
         ref[kind] = d / f"ref_{kind}.h5"
         r = run_cli(*command(kind, inp, ref[kind]))
         assert r.exit_code == 0, r.output
@@ -162,10 +162,10 @@ def _never_here(*a, **k):
     raise AssertionError("a chunk was computed in the writing process")
 
 
-@pytest.mark.parametrize("kind", ["set", "drive", "set_front"])
+@pytest.mark.parametrize("kind", ["set", "drive", "set_front", "drive_all"])
 def test_every_kind_on_the_cluster_is_the_in_process_file(kinds, client, run_cli, tmp_path, monkeypatch, kind):
-    """``--scheduler ADDRESS`` (the shared LocalCluster) for a set sweep, a drive file over one gait and the
-    paper motors' fronts over a set (a grid spec keeping the front):
+    """``--scheduler ADDRESS`` (the shared LocalCluster) for a set sweep, a drive file over one gait (its
+    optima, and every design), and the paper motors' fronts over a set (a grid spec keeping the front):
     every dataset byte-identical to the in-process file (a drive file over a set with fronts kept:
     the last test, through a lost worker)."""
     from storage.test_one_writer import _same_as, command

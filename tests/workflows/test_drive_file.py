@@ -133,9 +133,10 @@ def test_best_per_drive_is_the_brute_force(drive_file, by, cap):
     ok = feas & (c["E_elec_J"] <= cap) if cap is not None else feas
     want = []
     for d, lab in enumerate(labels):
-        vals = [(c[by][d, s], s) for s in range(c["feasible"].shape[1]) if ok[d, s]]
+        # the least value; of equal ones (a mass is the same at every stage ratio) the lowest energy
+        vals = [(c[by][d, s], c["E_elec_J"][d, s], s) for s in range(c["feasible"].shape[1]) if ok[d, s]]
         if vals:
-            v, s = min(vals)
+            v, _, s = min(vals)
             want.append((v, lab, float(c["ratio"][s])))
     want.sort()
     res = aj.best(path, by=by, max_energy=cap, top=20)

@@ -11,7 +11,7 @@ from ankle_jax import space
 from ankle_jax.physics import gaitset, mgdb
 from ankle_jax.store import dataset as store
 
-from catalogs import COMPAT3, GEARS3, MOTORS3, folder
+from catalogs import AXES3, COMPAT3, GEARS3, MOTORS3, folder
 from drives_oracle import day, front
 
 SET = """
@@ -32,15 +32,7 @@ gait_set = "day.toml"
 mass = 80
 [reduce]
 keep = ["front", "E_elec_J", "actuator_mass_kg"]
-[axes]
-stage_ratio = [1.0, 2.5, 6.0, 15.0]
-k_s = [250.0, 600.0, "inf"]
-k_p = [0.0, 150.0, 350.0]
-theta_eq_deg = [-4.0, 0.0, 4.0]
-[model]
-driver_current = 40.0
-u_max = 60.0
-"""
+""" + AXES3
 
 
 @pytest.fixture(scope="module")

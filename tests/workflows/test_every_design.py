@@ -1,0 +1,202 @@
+"""Catalog drives reduced over no axis (``[reduce] axes = []``): every design stored along the spring
+dims, as a grid's cube stores them, each the float64 model's; the reduced files (the argmin, the
+kept fronts) are filters of it, and every answer reads it."""
+
+import json
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import ankle_jax as aj
+from ankle_jax.engine import drive_sweep
+from ankle_jax.store import cube
+from ankle_jax.store import dataset as store
+
+from catalogs import AXES3, COMPAT3, GEARS3, MOTORS3, folder
+from drives_oracle import front
+from gaitsets import set_toml
+
+SET = set_toml(("natural", "winter1991", 1000), ("slow", "bovi2011/level_slow", 150), samples=100)
+CONDITIONS = {"gait": "[gait]\nsamples = 100\n", "day": '[conditions]\ngait_set = "day.toml"\nmass = 80\n'}
+FRONT = 'keep = ["front", "E_elec_J", "actuator_mass_kg"]\n'
+#: each reduction's [reduce] table: none, every spring axis (argmin or fronts), some of them (the others kept)
+KEEP = {"all": "[reduce]\naxes = []\n", "argmin": "", "front": "[reduce]\n" + FRONT,
+        "ks": '[reduce]\naxes = ["k_p", "theta_eq_deg"]\n', "kpth_front": '[reduce]\naxes = ["k_s"]\n' + FRONT}
+#: the spring axes each reduction keeps as dims
+KEPT = {"argmin": (), "front": (), "ks": ("k_s",), "kpth_front": ("k_p", "theta_eq_deg")}
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory, run_cli):
+    """Per conditions (one gait, a day): the spec and file of each reduction (all, argmin, front)."""
+    tmp = tmp_path_factory.mktemp("every")
+    (tmp / "cat").mkdir()
+    cat_dir = folder(tmp / "cat", MOTORS3, GEARS3, COMPAT3)
+    (tmp / "day.toml").write_text(SET)
+    out = {}
+    for cond, ctext in CONDITIONS.items():
+        for keep, ktext in KEEP.items():
+            spec = tmp / f"{cond}_{keep}.toml"
+            spec.write_text(f'catalog = "{cat_dir}"\nmotor_filter = "mass_kg <= 1"\nchunk_drives = 3\n'
+                            + ctext + ktext + AXES3)
+            path = tmp / f"{cond}_{keep}.h5"
+            r = run_cli("drives", spec, "-o", path, "--quiet", "--top", "3")
+            assert r.exit_code == 0, r.output
+            out[cond, keep] = spec, path
+    return out
+
+
+def _per_cell(path):
+    """(feasible, energy, actuator mass) of every design, (drive, ratio, configuration) each (the day's
+    over a set), in the order of ``store.spring_configs``."""
+    ds = aj.open_dataset(path)
+    many = "condition" in ds.dims
+    names = ("feasible_all", "E_elec_weighted_J", "actuator_mass_day_kg") if many else \
+        ("feasible", "E_elec_J", "actuator_mass_kg")
+    D, S = ds.sizes["drive"], ds.sizes["ratio"]
+    return ds, [np.asarray(ds[n].values).reshape(D, S, -1) for n in names]
+
+
+@pytest.mark.parametrize("cond", CONDITIONS)
+def test_every_design_lies_along_the_spring_dims_as_the_float64_model_gives_it(files, cond):
+    spec, path = files[cond, "all"]
+    with xr.open_dataset(path, engine="h5netcdf") as ds:
+        dims = {k: v.dims for k, v in ds.variables.items()}
+        assert not any(d.startswith("phony_dim") for v in dims.values() for d in v)
+        cell = ("drive", "ratio", "k_s", "k_p", "theta_eq_deg")
+        assert dims["E_elec_J"] == (("condition",) if cond == "day" else ()) + cell
+        assert "config" not in ds.dims and not {f"spring_{a}" for a in ("k_s", "k_p", "theta_eq_deg")} & set(ds.variables)
+        assert list(ds.k_s.values) == [250.0, 600.0, np.inf]
+        assert {a: ds[a].attrs["units"] for a in ("k_s", "theta_eq_deg")} == {  # as a grid's dims
+            a: cube.dim_attrs(a)["units"] for a in ("k_s", "theta_eq_deg")}
+        assert dims["n"] == ("drive", "ratio")
+        if cond == "day":
+            assert dims["E_elec_weighted_J"] == dims["feasible_all"] == dims["binding_condition"] == cell
+    ds = aj.open_dataset(path)
+    s = aj.space.SweepSpec.load(spec)
+    assert s.keep == "all"
+    cat, gait = store.drive_catalog(path), store.gait(path)
+    rng = np.random.default_rng(0)
+    name = "E_elec_weighted_J" if cond == "day" else "E_elec_J"
+    for flat in rng.choice(ds[name].size, 12, replace=False):  # the float64 model's values, design by design
+        d, r, i, j, k = np.unravel_index(flat, ds[name].shape)
+        springs = {"k_s": ds.k_s.values[i], "k_p": ds.k_p.values[j], "theta_eq_deg": ds.theta_eq_deg.values[k]}
+        row = drive_sweep.evaluate_row(cat, str(ds.motor.values[d]), str(ds.gearbox.values[d]),
+                                       float(ds.ratio.values[r]), springs, gait, s.options)
+        assert float(ds[name].values[d, r, i, j, k]) == pytest.approx(row[name], rel=1e-12, nan_ok=True)
+        ok = ds["feasible_all" if cond == "day" else "feasible"].values[d, r, i, j, k]
+        assert bool(ok) == (row["feasible"] == 1.0)
+        got = store.read_cells(path, ["n", "k_s", "k_p", "theta_eq_deg"], [flat])
+        assert {a: float(v[0]) for a, v in got.items()} == {"n": row["n"], **{a: float(v) for a, v in springs.items()}}
+
+
+@pytest.mark.parametrize("cond", CONDITIONS)
+@pytest.mark.parametrize("keep", KEPT)
+def test_the_argmin_and_the_fronts_are_filters_of_every_design(files, cond, keep):
+    """Each stored optimum (per drive, stage ratio and value of the kept spring axes) is the least energy of
+    its feasible designs, and each kept front their non-dominated filter, exactly: the reduced files are
+    the full file's filters, over every spring axis or some."""
+    ds, (ok, e, m) = _per_cell(files[cond, "all"][1])
+    red = aj.open_dataset(files[cond, keep][1])
+    assert ok.any() and not ok.all()
+    kept = KEPT[keep]
+    cell = ("drive", "ratio", *kept)
+    assert red.best_config.dims == cell
+    assert red.E_elec_J.dims == (("condition",) if cond == "day" else ()) + cell + (("front",) if "front" in keep else ())
+    assert red.attrs["reduced_over"] == ([a for a in ("k_s", "k_p", "theta_eq_deg") if a not in kept] if kept else [])
+    for a in kept:  # a kept axis is a dim (its values the full file's), not a stored variable
+        np.testing.assert_array_equal(red[a].values, ds[a].values)
+        assert a not in store.variables(files[cond, keep][1])
+    configs = store.spring_configs(ds)
+    for a, v in store.spring_configs(red).items():  # one order of the designs in every file
+        np.testing.assert_array_equal(configs[a], v)
+    axes = {a: ds[a].values for a in ("k_s", "k_p", "theta_eq_deg")}
+    groups = drive_sweep.config_groups(axes, kept)
+    groups = np.arange(len(configs["k_s"]))[None, :] if groups is None else groups
+    D, S = ds.sizes["drive"], ds.sizes["ratio"]
+    best = red.best_config.values.reshape(D, S, len(groups))
+    fronts = red.front_config.values.reshape(D, S, len(groups), -1) if "front" in red.dims else None
+    for d in range(D):
+        for s in range(S):
+            for g, grp in enumerate(groups):
+                least = np.where(ok[d, s, grp], e[d, s, grp], np.inf)
+                if fronts is None:
+                    want = int(grp[np.argmin(least)]) if np.isfinite(least).any() else -1
+                    assert int(best[d, s, g]) == want, (d, s, g)
+                else:
+                    got = {int(i) for i in fronts[d, s, g] if i >= 0}
+                    assert got == {int(grp[i]) for i in front(ok[d, s, grp], e[d, s, grp], m[d, s, grp])}, (d, s, g)
+
+
+@pytest.mark.parametrize("cond", CONDITIONS)
+def test_the_answers_read_every_design(files, run_cli, tmp_path, cond):
+    spec, path = files[cond, "all"]
+    ds, (ok, e, m) = _per_cell(path)
+    res = aj.best(path)
+    low = res.answers["lowest_energy"]
+    energy = "E_elec_weighted_J" if cond == "day" else "E_elec_J"
+    assert low[energy] == pytest.approx(np.min(np.where(ok, e, np.inf)), rel=1e-12)
+    assert res.kept == "all" and len(res.rows) == len({r["drive"] for r in res.rows})
+    r = run_cli("best", path, "--top", "2")
+    assert r.exit_code == 0 and f"{int(ok.sum())} feasible stored designs (every design swept)" in r.output, r.output
+    # the front of every stored design on (energy, mass): the brute force over every drive and design
+    out = tmp_path / "p.json"
+    r = run_cli("pareto", path, "--json", out, "--no-store")
+    assert r.exit_code == 0 and "stored designs (every design swept)" in r.output, r.output
+    flat = np.flatnonzero(ok.reshape(-1))
+    want = {int(flat[i]) for i in front(np.ones(len(flat), bool), e.reshape(-1)[flat], m.reshape(-1)[flat])}
+    assert {x["flat_index"] for x in json.loads(out.read_text())["designs"]} == want
+    r = run_cli("report", path, "-o", tmp_path / "r")
+    assert r.exit_code == 0, r.output
+    page = (tmp_path / "r" / "index.html").read_text()
+    assert "every design (nothing reduced)" in page and "(every design swept)" in page
+
+
+@pytest.mark.parametrize("keep", ["ks", "kpth_front"])
+def test_the_answers_read_a_file_that_keeps_spring_axes(files, run_cli, tmp_path, keep):
+    """``best``, ``pareto`` and ``report`` on a file with kept spring dims: the same best drives as the
+    file reduced over every spring axis (the best of a drive's optima over the kept values is its best)."""
+    _, path = files["gait", keep]
+    _, whole = files["gait", "argmin" if keep == "ks" else "front"]
+    a, b = aj.best(path, top=4), aj.best(whole, top=4)
+    design = lambda r: (r["drive"], r["stage_ratio"], r["k_s"], r["k_p"], r["theta_eq_deg"])  # noqa: E731
+    assert [design(r) for r in a.rows] == [design(r) for r in b.rows] and a.recommendation == b.recommendation
+    assert "(drive, stage ratio, k_" in a.stored
+    r = run_cli("pareto", path, "--no-store")
+    assert r.exit_code == 0 and "(drive, stage ratio, k_" in r.output, r.output
+    r = run_cli("report", path, "-o", tmp_path / "r")
+    assert r.exit_code == 0, r.output
+    # in memory (drives without -o): the same best drives as the file's
+    spec, _ = files["gait", keep]
+    r = run_cli("drives", spec, "--top", "3", "--quiet")
+    assert r.exit_code == 0, r.output
+    lines = [x.split()[0] for x in r.output.splitlines() if x.startswith("  CU_")]
+    assert lines == [x["drive"] for x in b.rows[:3]]
+
+
+def test_a_file_of_every_design_resumes_only_as_one(files, run_cli, tmp_path):
+    """The reduction is part of the file's identity: an argmin spec does not resume it."""
+    spec, path = files["gait", "all"]
+    argmin_spec, _ = files["gait", "argmin"]
+    out = tmp_path / "f.h5"
+    out.write_bytes(path.read_bytes())
+    r = run_cli("drives", argmin_spec, "-o", out, "--quiet")
+    assert r.exit_code == 2 and "keep" in r.output, r.output
+    assert out.read_bytes() == path.read_bytes()
+
+
+@pytest.mark.parametrize("top, table, args, field", [
+    ("", '[reduce]\naxes = []\nkeep = ["front", "E_elec_J", "actuator_mass_kg"]\n', ["-o", "x.h5"], "reduce.keep"),
+    ("max_energy_J = 30\n", "[reduce]\naxes = []\n", ["-o", "x.h5"], "max_energy_J"),
+    ("", "[reduce]\naxes = []\n", [], "--output"),
+    ("", "[reduce]\naxes = []\n", ["-o", "x.h5", "--max-energy", "30"], "--max-energy"),
+    ("", '[reduce]\naxes = ["k_p", "stage_ratio"]\n', ["-o", "x.h5"], "reduce.axes"),
+])
+def test_what_does_not_apply_to_every_design_is_one_line(files, run_cli, tmp_path, top, table, args, field):
+    spec, _ = files["gait", "argmin"]
+    bad = tmp_path / "bad.toml"
+    bad.write_text(top + spec.read_text() + table)
+    r = run_cli("drives", bad, *[str(tmp_path / a) if a.endswith(".h5") else a for a in args], "--quiet")
+    assert r.exit_code == 2 and r.output.startswith(f"error: {field}:") and r.output.count("\n") == 1, r.output
+    assert not (tmp_path / "x.h5").exists()
