@@ -94,6 +94,7 @@ DRIVE_METRIC_NAMES = tuple(q.name for q in DRIVE_METRICS)
 SET_METRICS = (
     _Q("E_elec_weighted_J", "J/day", "J/day", "min", "electrical energy per day"),
     _Q("E_elec_noregen_weighted_J", "J/day", "J/day", "min", "electrical energy per day, no regeneration"),
+    _Q("binding_ratio", "", "1", "min", "largest constraint ratio of the day"),
 )
 #: What a day's catalog drive is judged by (a drive file over a gait set): the day's energy in Wh
 #: (``E_elec_weighted_J`` / 3600), the actuator's mass for the day (the largest over conditions,

@@ -747,9 +747,10 @@ def cell_metrics(catalog: MgdbCatalog, result: DriveSweep, gait: Gait | GaitSet,
     design; ``feasible`` and ``valid`` False there). Over a gait set the metrics are
     (conditions, D, S), and the day's aggregates (D, S) join them: ``E_elec_weighted_J`` and
     ``E_elec_noregen_weighted_J`` (J/day), ``feasible_all``, ``actuator_mass_day_kg`` (the
-    largest over conditions) and ``binding_condition`` (index of the condition with the largest
-    constraint ratio; -1 where no design was found). With ``front`` every point of the sweep's
-    fronts (``DriveSweep.front``) instead: (D, S, F) arrays, nan past each front's end.
+    largest over conditions), ``binding_condition`` (index of the condition with the largest
+    constraint ratio; -1 where no design was found) and ``binding_ratio`` (that ratio). With
+    ``front`` every point of the sweep's fronts (``DriveSweep.front``) instead: (D, S, F) arrays,
+    nan past each front's end.
     """
     return block_cells(catalog, result.pairs, result.stage_ratios, result.configs,
                        result.front if front else result.best_config, gait, options, stage_efficiency=stage_efficiency)
@@ -777,6 +778,7 @@ def block_cells(catalog: MgdbCatalog, pairs, stage_ratios, configs, which, gait:
         heat = out["winding_temperature_ratio"]
         ratios["rms_torque_ratio"] = np.where(np.isnan(heat), ratios["rms_torque_ratio"], heat)
     out["binding_condition"] = np.where(which >= 0, gaitset_mod.binding_index(ratios), -1)
+    out["binding_ratio"] = np.max(gaitset_mod.worst_ratio(ratios), axis=0)  # NaN where no design (or unknown)
     return out
 
 

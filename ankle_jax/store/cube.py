@@ -613,6 +613,8 @@ class CubeWriter:
                 name = self._names.get(name, name)
                 if self._layout2 is not None and name in self._f and name not in self._layout2[3]:
                     continue  # a coordinate (a drive file's n): written whole when the file was made
+                if self._layout2 is not None and name not in self._f:
+                    continue  # a variable added since the file was made (resumed in its own layout)
                 ds = self._datasets.get(name)
                 if ds is None:
                     ds = self._datasets[name] = self._f[name]

@@ -78,8 +78,10 @@ def best(path, *, top: int | None = None, condition: str | None = None, by: str 
         res = drive_best(path, by=by or "E_elec_J", max_energy=max_energy, top=5 if top is None else top,
                          condition=condition, progress=progress)
         return dataclasses.replace(res, refined=refined_rows(path)[0])
-    _refuse(path, k, f"it holds no drive masses to rank by ({' or '.join(DRIVE_BY)}); a sweep with "
-                     "[reduce] keep = [\"front\", \"E_elec_J\", \"actuator_mass_kg\"] writes them",
+    _refuse(path, k, "its best is by the day's energy; its actuator mass for the day goes on a front with "
+                     "`pareto --objectives E_elec_weighted_J,actuator_mass_day_kg` (or system_mass_kg)" if k == "set"
+            else f"it holds no drive masses to rank by ({' or '.join(DRIVE_BY)}); a sweep with "
+                 "[reduce] keep = [\"front\", \"E_elec_J\", \"actuator_mass_kg\"] writes them",
             by=by, max_energy=max_energy)
     if k == "set":
         return dataclasses.replace(set_answers(path, condition, 5 if top is None else top),

@@ -451,6 +451,11 @@ def set_row(ds, flat: int, condition: str) -> dict:
                binding_condition=names[int(ds["binding_condition"].values[idx])],
                E_elec_J=float(ds["E_elec_J"].values[(c,) + tuple(sel.values())]),
                feasible=bool(ds["feasible"].values[(c,) + tuple(sel.values())]))
+    for k in ("binding_ratio", "actuator_mass_day_kg"):  # cubes of earlier releases hold neither
+        if k in ds.data_vars:
+            out[k] = float(ds[k].values[idx])
+    if "actuator_mass_day_kg" in out:  # and the day's battery: the system's mass
+        out["system_mass_kg"] = out["actuator_mass_day_kg"] + float(gaitset_mod.battery_mass_kg(e))
     return out
 
 

@@ -147,15 +147,26 @@ SET_DEFAULT_OBJECTIVES = ("E_elec_weighted_J", "P_elec_peak_W_worst")
 
 def set_objective(ds, name: str) -> tuple[np.ndarray, str]:
     """(values over the stored cells, sense) of a set objective: ``E_elec_weighted_J``,
-    ``E_elec_noregen_weighted_J`` (J/day, min), or ``<metric>_worst``: the metric's worst condition
-    (max over conditions for a 'min' metric, min for a 'max' one)."""
-    if name in ("E_elec_weighted_J", "E_elec_noregen_weighted_J"):
+    ``E_elec_noregen_weighted_J`` (J/day, min), the day's ``actuator_mass_day_kg`` and
+    ``binding_ratio`` and ``system_mass_kg`` (the actuator and the day's battery cells, at
+    ``gaitset.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG``; min; cubes of earlier releases hold none of these),
+    or ``<metric>_worst``: the metric's worst condition (max over conditions for a 'min' metric, min
+    for a 'max' one)."""
+    from ankle_jax.physics import gaitset
+
+    day = [n for n in ("E_elec_weighted_J", "E_elec_noregen_weighted_J", "actuator_mass_day_kg", "binding_ratio")
+           if n in ds.data_vars]
+    if name in day:
         return ds[name].values.astype(np.float64), "min"
+    massed = "actuator_mass_day_kg" in ds.data_vars
+    if name == "system_mass_kg" and massed:
+        return (ds["actuator_mass_day_kg"].values.astype(np.float64)
+                + gaitset.battery_mass_kg(ds["E_elec_weighted_J"].values)), "min"
     if name.endswith("_worst") and name[:-6] in quantities.OBJECTIVE_METRICS:
         q = quantities.get(name[:-6])
         v = ds[q.name].values.astype(np.float64)
         return (np.max(v, axis=0) if q.sense == "min" else np.min(v, axis=0)), q.sense
-    known = ["E_elec_weighted_J", "E_elec_noregen_weighted_J"] + [f"{m}_worst" for m in quantities.OBJECTIVE_METRICS]
+    known = day + (["system_mass_kg"] if massed else []) + [f"{m}_worst" for m in quantities.OBJECTIVE_METRICS]
     raise InputError("objectives", f"unknown set objective {name!r} (known: {', '.join(known)})")
 
 

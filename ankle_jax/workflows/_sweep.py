@@ -530,7 +530,12 @@ def sweep(spec: space.GridSpec, path, *, overwrite: bool = False, progress=None,
 _AGG_ATTRS = {"E_elec_weighted_J": {"units": "J/day"}, "E_elec_noregen_weighted_J": {"units": "J/day"},
               "feasible_all": {"units": "1", "bool": True},
               "binding_condition": {"units": "1", "comment": "index into the condition coordinate: the largest "
-                                                             "constraint ratio's condition"}}
+                                                             "constraint ratio's condition"},
+              "binding_ratio": {"units": "1", "comment": "the largest constraint ratio over every constraint and "
+                                                         "condition, the binding condition's (1: at its limit)"},
+              "actuator_mass_day_kg": {"units": "kg", "comment": "the actuator's mass for the day: the motor's "
+                                                                 "mass_kg and the springs sized for the heaviest "
+                                                                 "condition"}}
 
 
 def sweep_set(spec: space.GridSpec, gait_set: GaitSet, *, kernel: str = "fast", max_cells: int = 20_000_000,
@@ -651,8 +656,11 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
                           0 if m.name == "feasible" else np.nan,
                           {"units": m.storage_unit} | ({"bool": True} if m.name == "feasible" else {}))
                  for m in quantities.METRICS}
+    massless = [m for m in spec.motors if "mass_kg" not in full_meta["motor_tables"][m]]
     variables |= {n: (axes, np.uint8 if n == "feasible_all" else np.int32 if n == "binding_condition" else np.float32,
-                      0 if n == "feasible_all" else -1 if n == "binding_condition" else np.nan, _AGG_ATTRS[n])
+                      0 if n == "feasible_all" else -1 if n == "binding_condition" else np.nan,
+                      _AGG_ATTRS[n] | ({"comment": f"{_AGG_ATTRS[n]['comment']}; {_massless(massless)}"}
+                                       if massless and n == "actuator_mass_day_kg" else {}))
                   for n in grid.AGGREGATES}
     variables |= {cube.dim(f"argmin_{a}"): (axes, np.int32, -1, {"units": "1",
                                                                  "comment": f"index into {cube.dim(f'grid_{a}')}"})
@@ -868,7 +876,9 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
                 ("actuator_mass_day_kg", np.float64, np.nan, "kg", "the actuator's mass for the day: the largest "
                                                                   "over conditions (the springs sized for each)"
                  + (f"; {_massless(massless)}" if massless else "")),
-                ("binding_condition", np.int64, -1, "1", "index into condition of the largest constraint ratio")):
+                ("binding_condition", np.int64, -1, "1", "index into condition of the largest constraint ratio"),
+                ("binding_ratio", np.float64, np.nan, "1", "the largest constraint ratio over every limit and "
+                                                           "condition, the binding condition's (1: at its limit)")):
             variables[k] = (cell, dt, fill, {"units": unit, "comment": comment} | ({"bool": True} if dt == np.uint8
                                                                                    else {}))
     if paper:  # a paper motor is its own drive: no gearbox to name, its ratio axis is n itself (as a grid's)

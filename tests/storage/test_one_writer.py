@@ -414,11 +414,12 @@ def test_a_cube_of_earlier_releases_reads_in_the_one_layout_and_resumes_in_its_o
 
 def as_earlier_set(path) -> None:
     """Turn a set cube of this release into what the release before it wrote: dims ``motor`` and ``n``
-    (named by the spec's axes), no drives' coordinates (``motor``, ``gearbox``, ``gearbox_ratio``, ``n``)."""
+    (named by the spec's axes), no drives' coordinates (``motor``, ``gearbox``, ``gearbox_ratio``, ``n``)
+    and none of the day's aggregates it did not store (``binding_ratio``, ``actuator_mass_day_kg``)."""
     old = {"drive": "motor", "ratio": "n", "argmin_ratio": "argmin_n", "grid_ratio": "grid_n"}
     with h5py.File(path, "r+") as f:
         spec = json.loads(f.attrs["variables"])
-        for name in ("motor", "gearbox", "gearbox_ratio", "n"):
+        for name in ("motor", "gearbox", "gearbox_ratio", "n", *SINCE):
             _delete(f, name)
             del spec[name]
         for new, was in old.items():
@@ -434,12 +435,16 @@ def as_earlier_set(path) -> None:
         cube._put_json(f, "chunking", chunking)
 
 
+#: The day's aggregates a set cube stores since the release before it.
+SINCE = ("binding_ratio", "actuator_mass_day_kg")
+
+
 def test_a_set_cube_of_the_earlier_layout_reads_in_the_one_layout_and_resumes_in_its_own(files, run_cli, tmp_path):
     inp, ref = files
     path = tmp_path / "old.h5"
     shutil.copy(ref["set"], path)
     as_earlier_set(path)
-    was, new = aj.open_dataset(path), aj.open_dataset(ref["set"])
+    was, new = aj.open_dataset(path), aj.open_dataset(ref["set"]).drop_vars(list(SINCE))
     assert was["E_elec_J"].dims == new["E_elec_J"].dims == ("condition", "drive", "ratio", "k_p", "theta_eq_deg")
     assert _equal(was, new)
     a, b = aj.best(path), aj.best(ref["set"])

@@ -76,6 +76,11 @@ def test_every_design_lies_along_the_spring_dims_as_the_float64_model_gives_it(f
     ds = aj.open_dataset(path)
     s = aj.space.SweepSpec.load(spec)
     assert s.keep == "all"
+    if cond == "day":  # the binding condition's ratio: the largest of every limit in every condition
+        limits = (*aj.quantities.CONSTRAINTS, *aj.quantities.DRIVE_CONSTRAINTS)
+        worst = np.max(np.stack([ds[k].values for k in limits if k != "winding_temperature_ratio"]), axis=(0, 1))
+        np.testing.assert_array_equal(ds.binding_ratio.values, worst)
+        assert ds.binding_ratio.dims == ds.feasible_all.dims
     cat, gait = store.drive_catalog(path), store.gait(path)
     rng = np.random.default_rng(0)
     name = "E_elec_weighted_J" if cond == "day" else "E_elec_J"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import jax
 import numpy as np
 import pytest
 
@@ -54,6 +55,32 @@ def test_each_condition_is_its_plain_sweep_and_aggregates_match_the_oracle(day, 
     np.testing.assert_array_equal(full["feasible_all"].values, np.all(full["feasible"].values, axis=0))
     worst = np.max(np.stack([full[k].values for k in aj.quantities.CONSTRAINTS]), axis=0)
     np.testing.assert_array_equal(full["binding_condition"].values, np.argmax(worst, axis=0))
+    np.testing.assert_array_equal(full["binding_ratio"].values, np.max(worst, axis=0))  # the binding condition's
+
+
+def test_the_days_actuator_mass_is_the_heaviest_conditions_springs(day, full):
+    """The actuator's mass for the day: the motor's (no mass_kg in the paper's TOML: 0) and the springs
+    sized for the heaviest condition, as evaluate_drive gives each condition's in float64."""
+    from ankle_jax.physics import catalog as catalog_mod, model
+    from ankle_jax.workflows._best import set_row
+
+    assert full["actuator_mass_day_kg"].dims == full["E_elec_weighted_J"].dims
+    assert "springs' alone" in full["actuator_mass_day_kg"].attrs["comment"]
+    motors, gearing = catalog_mod.load_catalog().drives([("RE40", None), ("RE50", None)])
+    pick = lambda tree, i: jax.tree_util.tree_map(lambda x: x[i], tree)  # noqa: E731
+    rng = np.random.default_rng(3)
+    opts = _spec().options
+    for flat in rng.choice(full["actuator_mass_day_kg"].size, 10, replace=False):
+        row = set_row(full, int(flat), "nat")
+        i = ["RE40", "RE50"].index(row["motor"])
+        design = model.Design.make(row["n"], **{k: row.get(k, v) for k, v in model.ABSENT.items()})
+        with aj.float64():
+            kg = [float(model.evaluate_drive(design, pick(motors, i), pick(gearing, i), c.gait, opts)[1]
+                        .actuator_mass_kg) for c in day.conditions]
+        assert row["actuator_mass_day_kg"] == pytest.approx(max(kg), rel=2e-6)
+        assert row["system_mass_kg"] == pytest.approx(max(kg) + gs_mod.battery_mass_kg(row["E_elec_weighted_J"]),
+                                                      rel=2e-6)
+        assert row["binding_ratio"] >= 0
 
 
 def test_reduced_set_sweep_is_the_argmin_of_the_day(day, full):
@@ -71,6 +98,8 @@ def test_reduced_set_sweep_is_the_argmin_of_the_day(day, full):
     m, g = np.indices(best.shape)
     for k in ("E_elec_J", "P_elec_peak_W", "E_elec_noregen_J", "rms_torque_ratio"):  # the lazy peaks too
         np.testing.assert_allclose(red[k].values, full[k].values[:, m, g, ip, iq], rtol=1e-6, err_msg=k)
+    for k in ("binding_ratio", "actuator_mass_day_kg"):  # the day's aggregates at the argmin
+        np.testing.assert_allclose(red[k].values, full[k].values[m, g, ip, iq], rtol=1e-6, err_msg=k)
 
 
 def test_best_for_the_day_next_to_best_for_natural_only(full):
@@ -140,3 +169,28 @@ def test_set_cube_chunk_by_chunk_resumes_after_a_signal_to_the_in_memory_arrays(
     with pytest.raises(aj.DifferentSweepError, match="different sweep"):
         wg.sweep_set_to(path, _spec(reduce=["k_p"], run={"chunk_cells": 200}), day, meta={})
     assert path.read_bytes() == before
+
+
+@pytest.fixture(scope="module")
+def easy():
+    """A day whose designs are feasible in every condition: natural and slow walking."""
+    return sweep_set(_spec(), gs_mod.from_toml(set_toml(NATURAL, ("slow", "bovi2011/level_slow", 300), samples=160),
+                                               name="easy.toml"))
+
+
+@pytest.mark.parametrize("mass", ["actuator_mass_day_kg", "system_mass_kg"])
+def test_the_days_energy_against_its_mass_is_the_exact_front(easy, mass):
+    """``pareto`` on a set cube: the day's energy against the actuator's mass for the day (or that and
+    the day's battery) over the designs feasible in every condition, the brute force's front."""
+    from drives_oracle import front
+    from ankle_jax.workflows._pareto import set_pareto_front
+
+    full = easy
+
+    e = full["E_elec_weighted_J"].values.astype(np.float64).reshape(-1)
+    m = full["actuator_mass_day_kg"].values.astype(np.float64).reshape(-1)
+    if mass == "system_mass_kg":
+        m = m + gs_mod.battery_mass_kg(e)
+    want = front(full["feasible_all"].values.reshape(-1), e, m)
+    got = set_pareto_front(full, ("E_elec_weighted_J", mass))
+    assert {r["flat_index"] for r in got} == want and len(want) >= 2

@@ -27,6 +27,7 @@ import numpy as np
 from jax.typing import DTypeLike
 
 from ankle_jax import quantities
+from ankle_jax.physics import springs
 from ankle_jax._precision import in_float64
 from ankle_jax.physics.catalog import Catalog
 from ankle_jax.physics.gait import Gait
@@ -165,7 +166,20 @@ def _lazy_reduced(origin, tile, arr: Arrays, options, reduce, reduce_dims, objec
 
 
 #: Aggregate outputs of a set chunk (no condition axis); the per-condition ones are METRIC_NAMES.
-AGGREGATES = ("E_elec_weighted_J", "E_elec_noregen_weighted_J", "feasible_all", "binding_condition")
+AGGREGATES = ("E_elec_weighted_J", "E_elec_noregen_weighted_J", "feasible_all", "binding_condition", "binding_ratio",
+              "actuator_mass_day_kg")
+
+
+def tile_spring_mass(origin, tile, arr: Arrays, options) -> jax.Array:
+    """The springs' mass of a tile's configurations in one condition (``springs.spring_mass``: each
+    spring sized for its peak stored energy), kg, (ts, tp, tq)."""
+    compliance, k_p, theta = _decode(origin, tile, arr)
+
+    def one(c, kp, th):
+        load = springs.load_torque(arr.torque, arr.angle, kp, th, kind=options.parallel, smoothing=options.smoothing)
+        return springs.spring_mass(load[0], arr.torque[0], c, kp)
+
+    return jax.vmap(one)(compliance, k_p, theta).reshape(tile)
 
 
 @in_float64
@@ -214,6 +228,8 @@ def _set_plan(spec: GridSpec, gait_set: GaitSet, catalog: Catalog, kernel: str, 
     per_spec = dataclasses.replace(spec, chunk_cells=max(1, spec.chunk_cells // C))
     base = make_plan(per_spec, gait_set.gaits[0], catalog, kernel=kernel, dtype=dtype)  # layout; its fn unused
     arr0 = Arrays(per_spec, gait_set.gaits[0], catalog, dtype)
+    # motor + gearbox mass per motor (the TOML's mass_kg, 0 where it gives none: the springs' alone)
+    drive_kg = jnp.asarray(catalog.drives([(m, None) for m in spec.motors])[1].mass, dtype)
     strides = (jnp.asarray(stacked.angle, dtype), jnp.asarray(stacked.torque, dtype), jnp.asarray(stacked.dt, dtype))
     weights = jnp.asarray(gait_set.weights, dtype)
     tile, options = base.tile, spec.options
@@ -225,15 +241,20 @@ def _set_plan(spec: GridSpec, gait_set: GaitSet, catalog: Catalog, kernel: str, 
         def one(args):
             arr = copy.copy(arr0)
             arr.angle, arr.torque, arr.dt = args
-            return tile_metrics(origin, tile, arr, options, kernel, lazy)
+            return tile_metrics(origin, tile, arr, options, kernel, lazy), tile_spring_mass(origin, tile, arr, options)
 
-        per, rows = jax.lax.map(one, strides)  # each (C, M, G, ts, tp, tq)
+        (per, rows), spring = jax.lax.map(one, strides)  # each (C, M, G, ts, tp, tq); spring (C, ts, tp, tq)
         worst = jnp.max(jnp.stack([per[k] for k in quantities.CONSTRAINTS]), axis=0)
+        shape = per["E_elec_J"].shape[1:]
         agg = {
             "E_elec_weighted_J": jnp.tensordot(weights, per["E_elec_J"], axes=1),
             "E_elec_noregen_weighted_J": jnp.tensordot(weights, per["E_elec_noregen_J"], axes=1),
             "feasible_all": jnp.all(per["feasible"], axis=0),
             "binding_condition": jnp.argmax(jnp.where(jnp.isnan(worst), jnp.inf, worst), axis=0).astype(jnp.int32),
+            "binding_ratio": jnp.max(worst, axis=0),  # the binding condition's largest ratio (NaN: unknown)
+            # the springs sized for the heaviest condition, and the motor (+ gearbox) each carries
+            "actuator_mass_day_kg": jnp.broadcast_to(
+                drive_kg[:, None, None, None, None] + jnp.max(spring, axis=0)[None, None], shape),
         }
         if not reduce_dims:
             return per, agg
