@@ -275,8 +275,8 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
                     raise InputError(seen[k], "a cap picks each reduction's optimum; with reduce.axes = [] every "
                                               "design is stored (give the cap to `ankle-jax best --max-energy`)")
             keep = "all"
-        elif red_field and (not isinstance(red, list) or not red or len(set(map(str, red))) != len(red)
-                            or not set(map(str, red)) <= set(springs_)):
+        elif red_field and (not isinstance(red, list) or len(set(map(str, red))) != len(red)
+                            or not set(map(str, red)) <= set(springs_)):  # [] without spring axes: nothing to keep
             raise InputError(red_field, "a sweep over catalog drives reduces over spring axes it sweeps (one "
                                         "optimum or front per drive, stage ratio and value of the others) or over "
                                         f"none (every design stored): give some of "

@@ -207,7 +207,9 @@ def read_cells(path, names, index) -> dict[str, np.ndarray]:
     """Some cells of a finished format "2" file, without reading its variables whole.
 
     ``index``: flat cell indices (C order over a variable's dims other than ``condition``, e.g.
-    (drive, ratio[, front]) of a drive file). Returns, per name, the values at those cells:
+    (drive, ratio[, <springs>][, front]) of a drive file). A coordinate along the cells (``n``, a
+    spring dim) gives its value at each, and a spring axis the file does not sweep its
+    ``model.ABSENT`` value. Returns, per name, the values at those cells:
     (len(index),), or (conditions, len(index)) for a variable along ``condition``. Read one stored
     chunk's slab along the first cell dim at a time (only the slabs that hold a wanted cell), so
     memory stays at a slab: a day's drive fronts hold every metric of every condition, too much
@@ -218,9 +220,10 @@ def read_cells(path, names, index) -> dict[str, np.ndarray]:
     with _open2(path) as f:
         spec = _get_json(f, "variables", path)
         for name in names:
-            if name in spec and not spec[name]["data"] and "drive" in spec[name]["dims"] or \
-                    name in spec and spec[name]["dims"] == [name] and name in model.ABSENT:
-                out[name] = _cells_of_coordinate(f, spec, name, names, index)  # n, a spring dim's value
+            coordinate = name in spec and not spec[name]["data"] and (
+                "drive" in spec[name]["dims"] or (spec[name]["dims"] == [name] and name in model.ABSENT))
+            if coordinate:  # n(drive, ratio), a drive's motor or gearbox, a spring dim's value
+                out[name] = _cells_of_coordinate(f, spec, name, names, index)
                 continue
             if name in model.ABSENT and name not in spec:  # an axis not swept: at its absent (rigid) value
                 out[name] = np.full(len(index), model.ABSENT[name], np.float64)

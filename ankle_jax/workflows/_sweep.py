@@ -944,7 +944,8 @@ def _spring_dims(configs: dict, spring_axes: dict | None) -> dict[str, np.ndarra
     """The spring dims of a file that stores every design: ``spring_axes`` (name -> values), checked
     to be the axes whose product ``configs`` is (the others at ``model.ABSENT``)."""
     if spring_axes is None:
-        raise InputError("spring_axes", "keep='all' stores every design along the spring axes swept: give them")
+        raise InputError("spring_axes", "the spring axes swept are the dims of a file that keeps some or stores "
+                                        "every design: give them")
     axes = {k: np.asarray(spring_axes[k], np.float64) for k in SPRING_AXES if k in spring_axes}
     want = space.spring_configs(*(axes.get(k, [model.ABSENT[k]]) for k in SPRING_AXES))
     if set(spring_axes) - set(axes) or any(not np.array_equal(want[k], np.asarray(configs[k], np.float64))

@@ -156,6 +156,8 @@ def test_catalog_drives_reduced_over_no_axis_keep_every_design(reduce):
     assert space.SweepSpec.from_dict(DRIVES).keep == "argmin" and space.SweepSpec.from_dict(DRIVES).drive.kept == ()
     some = space.SweepSpec.from_dict({**DRIVES, "reduce": {"axes": ["theta_eq_deg", "k_p"]}})
     assert some.keep == "argmin" and some.drive.kept == ("k_s",)  # one optimum per drive, stage ratio and k_s
+    rigid = {**DRIVES, "axes": {"stage_ratio": DRIVES["axes"]["stage_ratio"]}, "reduce": reduce}
+    assert space.SweepSpec.from_dict(rigid).keep == "argmin"  # no spring axis: [] reduces what there is, nothing
 
 
 def _catalog():
