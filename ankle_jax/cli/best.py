@@ -146,7 +146,7 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
     out = a.as_dict(battery_wh_per_kg)
     labels = {"day": "best for the day", "only": f"best for {b.condition} only",
               "closest": f"least overloaded on the day (largest ratio {b.closest['worst_ratio']:.3g})"
-              if b.closest is not None else ""}
+              if b.closest is not None else "", **workflows.SET_MASS_LABELS}
     for key, row in a.rows():
         if row is None:
             click.echo(f"  {labels[key]}: no design in the cube is feasible "
@@ -154,8 +154,10 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
             continue
         res = a.results[key]
         e = a.day_J(res)
+        mass = (f"actuator {row['actuator_mass_day_kg']:.4g} kg, system {row['system_mass_kg']:.4g} kg; "
+                if "actuator_mass_day_kg" in row else "")
         click.echo(f"  {labels[key]}: {set_design_text(row)}  ->  {e:.5g} J/day = {e / gaitset_mod.J_PER_WH:.4g} "
-                   f"Wh/day, battery {1000 * res.battery_mass_kg(battery_wh_per_kg, regen=a.regen):.4g} g; "
+                   f"Wh/day, battery {1000 * res.battery_mass_kg(battery_wh_per_kg, regen=a.regen):.4g} g; {mass}"
                    f"feasible in every condition: {'yes' if res.feasible else 'NO'} (binding {res.binding_condition})")
         click.echo(res.format_table(regen=a.regen))
     top = 5 if given["top"] is None else given["top"]

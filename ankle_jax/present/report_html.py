@@ -35,7 +35,7 @@ from ankle_jax.physics import model
 from ankle_jax.present import plots
 from ankle_jax import quantities, workflows
 from ankle_jax.errors import InputError
-from ankle_jax.workflows import flag_text, report_contents
+from ankle_jax.workflows import SET_MASS_LABELS, flag_text, report_contents
 
 
 class ReportFiles(NamedTuple):
@@ -318,7 +318,8 @@ def _set_report(path, out: Path, condition: str | None, top: int) -> ReportFiles
 
     labels = {"day": "Best for the day", "only": f"Best for {b.condition} only",
               "closest": f"None feasible all day: the least overloaded (largest ratio "
-                         f"{b.closest['worst_ratio']:.3g})" if b.closest is not None else ""}
+                         f"{b.closest['worst_ratio']:.3g})" if b.closest is not None else "",
+              **{k: v[0].upper() + v[1:] for k, v in SET_MASS_LABELS.items()}}
     sections = []
     for key, row in a.rows():
         if row is None:
@@ -332,6 +333,8 @@ def _set_report(path, out: Path, condition: str | None, top: int) -> ReportFiles
             f"{a.day_J(res):.5g} J/day = {a.day_J(res) / gaitset_mod.J_PER_WH:.4g} Wh/day{noregen}, battery "
             f"{1000 * res.battery_mass_kg(regen=a.regen):.4g} g ({gaitset_mod.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG:g} "
             "Wh/kg cells); "
+            + (f"actuator {row['actuator_mass_day_kg']:.4g} kg for the day, system {row['system_mass_kg']:.4g} kg "
+               "(stored); " if "actuator_mass_day_kg" in row else "") +
             f"feasible in every condition: <b>{'yes' if res.feasible else 'no'}</b>; binding "
             f"{html.escape(res.binding_condition)} ({html.escape(res.binding_constraint)}). Rechecked in float64.</p>"
             + _robustness_html(res, a.regen))

@@ -423,6 +423,10 @@ class SetBest:
     only: dict | None
     closest: dict | None = None
     energy: str = "E_elec_weighted_J"
+    # where the cube stores the actuator's mass for the day: the lightest design feasible all day and
+    # the one of least system mass (actuator + the day's battery); None where none (or no mass stored)
+    lightest: dict | None = None
+    least_system_mass: dict | None = None
 
     @property
     def extra_J_per_day(self) -> float | None:
@@ -489,13 +493,19 @@ def best_for_set(ds, condition: str | None = None) -> SetBest:
     e_one = np.where(ds["feasible"].values[c], ds[one_key].values[c], np.inf).reshape(-1)
     day = set_row(ds, int(np.argmin(e_day)), condition) if np.isfinite(e_day).any() else None
     only = set_row(ds, int(np.argmin(e_one)), condition) if np.isfinite(e_one).any() else None
-    closest = None
+    closest = lightest = least_system = None
     if day is None:
         worst = stored_worst(ds).reshape(-1)
         worst = np.where(np.isnan(worst), np.inf, worst)
         if np.isfinite(worst).any():
             closest = set_row(ds, int(np.argmin(worst)), condition) | {"worst_ratio": float(np.min(worst))}
-    return SetBest(condition, day, only, closest, day_key)
+    elif "actuator_mass_day_kg" in ds.data_vars:  # of equal masses the lowest energy, as on a drive file
+        kg = ds["actuator_mass_day_kg"].values.astype(np.float64).reshape(-1)
+        ok = np.isfinite(e_day)
+        lightest = set_row(ds, _best_cell(kg, ok, e_day), condition)
+        system = kg + gaitset_mod.battery_mass_kg(ds["E_elec_weighted_J"].values.reshape(-1))
+        least_system = set_row(ds, _best_cell(system, ok, e_day), condition)
+    return SetBest(condition, day, only, closest, day_key, lightest, least_system)
 
 
 def _cell_designs(ds, flat: np.ndarray) -> tuple[dict, np.ndarray]:
@@ -602,6 +612,11 @@ def set_row_design(row: dict):
                              theta_eq_deg=row.get("theta_eq_deg", 0.0))
 
 
+#: How ``best`` names a set cube's answers by mass (``SetAnswers.rows``).
+SET_MASS_LABELS = {"lightest": "lightest feasible all day (the actuator's mass for the day)",
+                   "least_system_mass": "least system mass (actuator + the day's battery)"}
+
+
 @dataclasses.dataclass(frozen=True)
 class SetAnswers(Answer):
     """``best`` of a set cube: ``best_for_set``'s rows, each rechecked in float64 in every condition.
@@ -668,9 +683,12 @@ class SetAnswers(Answer):
 
     def rows(self) -> list[tuple[str, dict | None]]:
         """(key, row) in the order they are shown: the day's best, the least overloaded where nothing
-        is feasible all day, the best for one condition only."""
+        is feasible all day, the lightest feasible all day and the least system mass where the cube
+        stores the day's mass, the best for one condition only."""
         b = self.best
-        return [("day", b.day), *([("closest", b.closest)] if b.closest is not None else []), ("only", b.only)]
+        return [("day", b.day), *([("closest", b.closest)] if b.closest is not None else []),
+                *((k, getattr(b, k)) for k in ("lightest", "least_system_mass") if getattr(b, k) is not None),
+                ("only", b.only)]
 
 
 def set_recommendation(best: SetBest, topology: str) -> str:
@@ -713,7 +731,8 @@ def set_answers(path, condition: str | None = None, top: int = 5) -> SetAnswers:
     b = best_for_set(ds, condition)
     cat, options = store.set_catalog(meta), store.options(meta)
     results = {key: evaluate_set(set_row_design(row), cat[row["motor"]], gs, options)
-               for key, row in (("day", b.day), ("closest", b.closest), ("only", b.only)) if row is not None}
+               for key, row in (("day", b.day), ("closest", b.closest), ("lightest", b.lightest),
+                                ("least_system_mass", b.least_system_mass), ("only", b.only)) if row is not None}
     designs = set_designs(ds, gs, cat, options, top)
     return SetAnswers(str(path), ds.attrs["topology"], ds.attrs["objective"], gs, b, results, options, cat,
                       bool(meta.get("regen", True)), ds, designs=designs)

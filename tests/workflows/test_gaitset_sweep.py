@@ -194,3 +194,18 @@ def test_the_days_energy_against_its_mass_is_the_exact_front(easy, mass):
     want = front(full["feasible_all"].values.reshape(-1), e, m)
     got = set_pareto_front(full, ("E_elec_weighted_J", mass))
     assert {r["flat_index"] for r in got} == want and len(want) >= 2
+
+
+def test_the_lightest_design_and_the_least_system_mass_for_the_day(easy):
+    """``best`` on a set cube that stores the day's mass answers the lightest design feasible all day and
+    the one of least system mass (of equal masses the lowest energy), beside the day's best."""
+    b = best_for_set(easy)
+    ok = easy["feasible_all"].values.reshape(-1)
+    e = easy["E_elec_weighted_J"].values.astype(np.float64).reshape(-1)
+    kg = easy["actuator_mass_day_kg"].values.astype(np.float64).reshape(-1)
+    light = np.flatnonzero(ok & (kg == kg[ok].min()))
+    assert b.lightest["actuator_mass_day_kg"] == pytest.approx(kg[ok].min(), rel=1e-6)
+    assert b.lightest["E_elec_weighted_J"] == pytest.approx(e[light].min(), rel=1e-6)
+    system = kg + gs_mod.battery_mass_kg(e)
+    assert b.least_system_mass["system_mass_kg"] == pytest.approx(system[ok].min(), rel=1e-6)
+    assert b.day["E_elec_weighted_J"] == pytest.approx(e[ok].min(), rel=1e-6)
