@@ -461,7 +461,9 @@ def _set(path, objectives, include, max_points) -> ExplorationTable:
     from ankle_jax.workflows._best import best_for_set, set_recommendation, stored_worst
 
     ds = store.open_dataset(path)
-    metrics = ("E_elec_weighted_J", "E_elec_noregen_weighted_J",
+    day = [n for n in ("actuator_mass_day_kg", "binding_ratio") if n in ds.data_vars]  # cubes of earlier releases: none
+    metrics = ("E_elec_weighted_J", "E_elec_noregen_weighted_J", *day,
+               *(["system_mass_kg"] if "actuator_mass_day_kg" in day else []),
                *(f"{m}_worst" for m in quantities.OBJECTIVE_METRICS))
     front = _check_front(objectives or default_objectives(path), metrics, path)
     shape = ds["E_elec_weighted_J"].shape

@@ -13,6 +13,7 @@ import pytest
 
 import ankle_jax as aj
 from ankle_jax import workflows
+from ankle_jax.physics import gaitset
 from ankle_jax import quantities
 from ankle_jax.workflows import exploration_table, pareto_front
 
@@ -128,6 +129,10 @@ def test_gait_set_cube_and_drive_file(tmp_path, run_cli):
                                                                                 "P_elec_peak_W_worst")
     assert t.quantities["P_elec_peak_W_worst"]["label"] == "peak electrical power, worst condition"
     assert t.quantities["E_elec_weighted_J"] == {"label": "electrical energy per day", "unit": "J/day", "sense": "min"}
+    # the day's stored mass and binding ratio, and the system mass from them, as columns to plot and brush
+    assert {"actuator_mass_day_kg", "system_mass_kg", "binding_ratio"} <= set(t.columns)
+    np.testing.assert_allclose(t.columns["system_mass_kg"], np.asarray(t.columns["actuator_mass_day_kg"], float)
+                               + gaitset.battery_mass_kg(np.asarray(t.columns["E_elec_weighted_J"], float)), rtol=1e-6)
     if t.feasible:
         c = t.curves[t.recommended]
         assert c["conditions"] == ["nat", "medium"] and len(c["I"]) == 2
