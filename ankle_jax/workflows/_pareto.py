@@ -21,7 +21,8 @@ from ankle_jax.errors import InputError
 from ankle_jax.store import cube as cube_mod
 from ankle_jax.store import dataset
 from ankle_jax.engine import pareto
-from ankle_jax.workflows._best import RATIO_VALUES, cell_values, cell_view, set_row, stored_cells, stored_what
+from ankle_jax.workflows._best import (RATIO_VALUES, cell_values, cell_view, energy_names, set_row, stored_cells,
+                                      stored_what)
 
 AXES = tuple(q.name for q in quantities.AXES)
 DEFAULT_OBJECTIVES = ("E_elec_J", "P_elec_peak_W")
@@ -148,8 +149,9 @@ SET_DEFAULT_OBJECTIVES = ("E_elec_weighted_J", "P_elec_peak_W_worst")
 def set_objective(ds, name: str) -> tuple[np.ndarray, str]:
     """(values over the stored cells, sense) of a set objective: ``E_elec_weighted_J``,
     ``E_elec_noregen_weighted_J`` (J/day, min), the day's ``actuator_mass_day_kg`` and
-    ``binding_ratio`` and ``system_mass_kg`` (the actuator and the day's battery cells, at
-    ``gaitset.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG``; min; cubes of earlier releases hold none of these),
+    ``binding_ratio`` and ``system_mass_kg`` (the actuator and the battery cells for the day's
+    energy the cube counts, ``_best.energy_names``, at ``gaitset.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG``;
+    min; cubes of earlier releases hold none of these),
     or ``<metric>_worst``: the metric's worst condition (max over conditions for a 'min' metric, min
     for a 'max' one)."""
     from ankle_jax.physics import gaitset
@@ -161,7 +163,7 @@ def set_objective(ds, name: str) -> tuple[np.ndarray, str]:
     massed = "actuator_mass_day_kg" in ds.data_vars
     if name == "system_mass_kg" and massed:
         return (ds["actuator_mass_day_kg"].values.astype(np.float64)
-                + gaitset.battery_mass_kg(ds["E_elec_weighted_J"].values)), "min"
+                + gaitset.battery_mass_kg(ds[energy_names(ds)[0]].values)), "min"
     if name.endswith("_worst") and name[:-6] in quantities.OBJECTIVE_METRICS:
         q = quantities.get(name[:-6])
         v = ds[q.name].values.astype(np.float64)
