@@ -458,10 +458,16 @@ def set_row(ds, flat: int, condition: str) -> dict:
     for k in ("binding_ratio", "actuator_mass_day_kg"):  # cubes of earlier releases hold neither
         if k in ds.data_vars:
             out[k] = float(ds[k].values[idx])
-    if "actuator_mass_day_kg" in out:  # and the battery for the day's energy the cube counts: the system's mass
-        out["system_mass_kg"] = out["actuator_mass_day_kg"] + float(
-            gaitset_mod.battery_mass_kg(ds[energy_names(ds)[0]].values[idx]))
+    if "actuator_mass_day_kg" in out:
+        out["system_mass_kg"] = float(set_system_mass(ds, idx))
     return out
+
+
+def set_system_mass(ds, at=Ellipsis):
+    """A set cube's system mass at ``at`` (default every cell), kg: its stored actuator mass for the day
+    and the battery cells for the day's energy it counts (``energy_names``)."""
+    kg = np.asarray(ds["actuator_mass_day_kg"].values[at], np.float64)
+    return kg + gaitset_mod.battery_mass_kg(ds[energy_names(ds)[0]].values[at])
 
 
 def energy_names(ds) -> tuple[str, str]:
@@ -503,8 +509,7 @@ def best_for_set(ds, condition: str | None = None) -> SetBest:
     elif "actuator_mass_day_kg" in ds.data_vars:  # of equal masses the lowest energy, as on a drive file
         kg = ds["actuator_mass_day_kg"].values.astype(np.float64).reshape(-1)
         ok = np.isfinite(e_day)
-        system = kg + gaitset_mod.battery_mass_kg(ds[day_key].values.reshape(-1))  # the energy the cube counts
-        cells = (_best_cell(kg, ok, e_day), _best_cell(system, ok, e_day))
+        cells = (_best_cell(kg, ok, e_day), _best_cell(set_system_mass(ds).reshape(-1), ok, e_day))
         lightest, least_system = (None if c is None else set_row(ds, c, condition) for c in cells)
     return SetBest(condition, day, only, closest, day_key, lightest, least_system)
 

@@ -21,7 +21,7 @@ from ankle_jax.errors import InputError
 from ankle_jax.store import cube as cube_mod
 from ankle_jax.store import dataset
 from ankle_jax.engine import pareto
-from ankle_jax.workflows._best import (RATIO_VALUES, cell_values, cell_view, energy_names, set_row, stored_cells,
+from ankle_jax.workflows._best import (RATIO_VALUES, cell_values, cell_view, set_row, set_system_mass, stored_cells,
                                       stored_what)
 
 AXES = tuple(q.name for q in quantities.AXES)
@@ -154,16 +154,13 @@ def set_objective(ds, name: str) -> tuple[np.ndarray, str]:
     min; cubes of earlier releases hold none of these),
     or ``<metric>_worst``: the metric's worst condition (max over conditions for a 'min' metric, min
     for a 'max' one)."""
-    from ankle_jax.physics import gaitset
-
     day = [n for n in ("E_elec_weighted_J", "E_elec_noregen_weighted_J", "actuator_mass_day_kg", "binding_ratio")
            if n in ds.data_vars]
     if name in day:
         return ds[name].values.astype(np.float64), "min"
     massed = "actuator_mass_day_kg" in ds.data_vars
     if name == "system_mass_kg" and massed:
-        return (ds["actuator_mass_day_kg"].values.astype(np.float64)
-                + gaitset.battery_mass_kg(ds[energy_names(ds)[0]].values)), "min"
+        return set_system_mass(ds), "min"
     if name.endswith("_worst") and name[:-6] in quantities.OBJECTIVE_METRICS:
         q = quantities.get(name[:-6])
         v = ds[q.name].values.astype(np.float64)

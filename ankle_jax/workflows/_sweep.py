@@ -706,7 +706,7 @@ def _file_state(catalog, pairs, stage, configs, gait, options, sweep: dict, timi
     stored) and the float64 re-evaluation's inputs."""
     plan = None if sweep["keep"] == "all" else drive_sweep.drive_plan(
         catalog, pairs, stage, configs, gait, options, timing=timing,
-        **{k: v for k, v in sweep.items() if k not in ("dims", "kept")})
+        **{k: v for k, v in sweep.items() if k != "dims"})
     return plan, (catalog, pairs, stage, configs, gait, options, sweep)
 
 
@@ -734,7 +734,7 @@ def _file_chunk(state, b: int):
     if sweep["keep"] == "all":
         return _every_design(state, b)
     arrays = drive_sweep.drive_block(plan, b)
-    chunk, front, kept = sweep["chunk"], sweep["keep"] == "front", sweep["kept"]
+    chunk, front, kept = sweep["chunk"], sweep["keep"] == "front", sweep["dims"]  # the kept spring dims' sizes
     if kept:  # each group's reduction on the kept spring dims
         arrays = {k: v.reshape(v.shape[:2] + tuple(kept.values()) + v.shape[3:]) for k, v in arrays.items()}
     c = arrays["best_config"]
@@ -917,9 +917,7 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
 
     sweep = dict(objective=objective, energy_cap=energy_cap, stage_efficiency=stage_efficiency, chunk=chunk,
                  force=force, keep=keep, front_size=max(F, 1))
-    if every:
-        sweep["dims"] = {k: len(v) for k, v in dims.items()}
-    sweep["kept"] = {k: len(v) for k, v in dims.items()} if kept else {}
+    sweep["dims"] = {k: len(v) for k, v in dims.items()}  # the spring dims' sizes (every one, or the kept)
     if kept:
         sweep["groups"] = groups
     timing: dict = {}  # of the blocks computed in this process
