@@ -138,6 +138,12 @@ class Catalog:
                           gearbox_torque_cont=ones * math.inf, gearbox_torque_int=ones * math.inf, **opt)
         return motor, gearing
 
+    def mass_note(self, names: Iterable[str] | None = None) -> str:
+        """What an answer says of the motors (default every one) whose table gives no ``mass_kg``: their
+        actuator mass is the springs' alone; "" where each gives one."""
+        return massless_note([n for n in (self.names if names is None else names)
+                              if "mass_kg" not in self.entries[self.names.index(n)]])
+
     def drive_name(self, motor_key: str, gearbox_key: str | None = None) -> str:
         """A paper motor's drive in words: the motor's name (its gearbox is ideal, unnamed)."""
         return motor_key
@@ -210,3 +216,12 @@ def load_catalog(*paths: str | Path) -> Catalog:
             for what in implausible(tables[name]):
                 warnings.warn(f"{where}: motor {token(name)}: {what}; check its units", InputWarning, stacklevel=2)
     return catalog
+
+
+def massless_note(names: Iterable[str]) -> str:
+    """The note on paper motors without ``mass_kg`` (``Catalog.mass_note``); "" for none."""
+    names = list(names)
+    if not names:
+        return ""
+    return (f"{', '.join(names)}: no mass_kg in the motor TOML, so the actuator mass is the springs' alone "
+            "(the motor's own, unknown, counts as 0)")

@@ -309,22 +309,47 @@ evaluate_batch = jax.jit(_evaluate_batch, static_argnums=3)
 evaluate_batch.__doc__ = "jit(vmap(evaluate)) over a batch of designs (leading axis) for one motor."
 
 
-@in_float64
-def evaluate_many(design: Design, motor: Motor, gait: Gait, options: ModelOptions = ModelOptions(), *, chunk: int = 4096) -> Metrics:
-    """``evaluate_batch`` over any number of designs (1-D leaves), in fixed-size chunks.
-
-    The last chunk is padded by repeating its final design, so one compilation serves all.
-    Returns NumPy arrays.
-    """
+def _in_chunks(fn, design: Design, args: tuple, chunk: int):
+    """``fn(part, *args)`` over fixed-size chunks of a batch of designs (1-D leaves), concatenated as
+    NumPy arrays; the last chunk is padded by repeating its final design, so one compilation serves all."""
     total = int(jnp.size(design.n))
     out = []
     for start in range(0, total, chunk):
         stop = min(start + chunk, total)
         idx = np.minimum(np.arange(start, start + chunk), stop - 1)
         part = jax.tree_util.tree_map(lambda x: jnp.asarray(x)[idx], design)
-        res = evaluate_batch(part, motor, gait, options)
+        res = fn(part, *args)
         out.append(jax.tree_util.tree_map(lambda x: np.asarray(x)[: stop - start], res))
     return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *out)
+
+
+@in_float64
+def evaluate_many(design: Design, motor: Motor, gait: Gait, options: ModelOptions = ModelOptions(), *,
+                  chunk: int = 4096) -> Metrics:
+    """``evaluate_batch`` over any number of designs (1-D leaves), in fixed-size chunks.
+
+    The last chunk is padded by repeating its final design, so one compilation serves all.
+    Returns NumPy arrays.
+    """
+    return _in_chunks(evaluate_batch, design, (motor, gait, options), chunk)
+
+
+def _spring_mass(design: Design, gait: Gait, options: ModelOptions) -> jax.Array:
+    load = springs.load_torque(gait.torque, gait.angle, design.k_p, design.theta_eq, kind=options.parallel,
+                               smoothing=options.smoothing)
+    return springs.spring_mass(load[0], gait.torque[0], design.compliance, design.k_p)
+
+
+_spring_mass_batch = jax.jit(jax.vmap(_spring_mass, in_axes=(0, None, None)), static_argnums=2)
+
+
+@in_float64
+def spring_mass_many(design: Design, gait: Gait, options: ModelOptions = ModelOptions(), *, chunk: int = 4096
+                     ) -> np.ndarray:
+    """The springs' mass of each design on one stride, kg, float64 (``springs.spring_mass`` of its load
+    torque, eq. 1: each spring sized for its peak stored energy; n plays no part). The
+    ``spring_mass_kg`` of ``evaluate_drive``, without the drive."""
+    return _in_chunks(_spring_mass_batch, design, (gait, options), chunk)
 
 
 DriveMetrics = NamedTuple("DriveMetrics", [(name, jax.Array) for name in quantities.DRIVE_METRIC_NAMES])

@@ -656,11 +656,11 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
                           0 if m.name == "feasible" else np.nan,
                           {"units": m.storage_unit} | ({"bool": True} if m.name == "feasible" else {}))
                  for m in quantities.METRICS}
-    massless = [m for m in spec.motors if "mass_kg" not in full_meta["motor_tables"][m]]
+    note = catalog_mod.massless_note(m for m in spec.motors if "mass_kg" not in full_meta["motor_tables"][m])
     variables |= {n: (axes, np.uint8 if n == "feasible_all" else np.int32 if n == "binding_condition" else np.float32,
                       0 if n == "feasible_all" else -1 if n == "binding_condition" else np.nan,
-                      _AGG_ATTRS[n] | ({"comment": f"{_AGG_ATTRS[n]['comment']}; {_massless(massless)}"}
-                                       if massless and n == "actuator_mass_day_kg" else {}))
+                      _AGG_ATTRS[n] | ({"comment": f"{_AGG_ATTRS[n]['comment']}; {note}"}
+                                       if note and n == "actuator_mass_day_kg" else {}))
                   for n in grid.AGGREGATES}
     variables |= {cube.dim(f"argmin_{a}"): (axes, np.int32, -1, {"units": "1",
                                                                  "comment": f"index into {cube.dim(f'grid_{a}')}"})
@@ -752,11 +752,6 @@ def _file_chunk(state, b: int):
 PAPER = "paper"
 
 
-def _massless(names) -> str:
-    return (f"{', '.join(names)}: no mass_kg in the motor TOML, so the actuator mass is the springs' alone "
-            "(a constant motor mass leaves each (drive, n) front unchanged)")
-
-
 def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, options: model.ModelOptions, *,
                     objective: str = "E_elec_J", energy_cap: float = math.inf, stage_efficiency: float = 1.0,
                     chunk: int = 64, meta: dict | None = None, overwrite: bool = False, force: bool = False,
@@ -837,7 +832,7 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
     if paper:
         full_meta |= {"drives": "paper", "ratio": "n (an ideal gearbox: r_g = 1, ratio holds n)"}
     if massless:
-        full_meta["actuator_mass"] = _massless(massless)
+        full_meta["actuator_mass"] = catalog_mod.massless_note(massless)
     if kept:
         full_meta["reduced_over"] = [a for a in SPRING_AXES if a not in kept]
     if many:
@@ -866,7 +861,7 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
                         0 if flag else np.nan,
                         {"units": units(k), "comment": f"{what} re-evaluated in float64 (evaluate_drive)"
                          + (" in each condition" if many and k not in SPRING_AXES else "")
-                         + (f"; {_massless(massless)}" if massless and k == "actuator_mass_kg" else "")}
+                         + (f"; {catalog_mod.massless_note(massless)}" if massless and k == "actuator_mass_kg" else "")}
                         | ({"bool": True} if flag else {}))
     if many:
         for k, dt, fill, unit, comment in (
@@ -875,7 +870,7 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
                 ("feasible_all", np.uint8, 0, "", "within every limit in every condition"),
                 ("actuator_mass_day_kg", np.float64, np.nan, "kg", "the actuator's mass for the day: the largest "
                                                                   "over conditions (the springs sized for each)"
-                 + (f"; {_massless(massless)}" if massless else "")),
+                 + (f"; {catalog_mod.massless_note(massless)}" if massless else "")),
                 ("binding_condition", np.int64, -1, "1", "index into condition of the largest constraint ratio"),
                 ("binding_ratio", np.float64, np.nan, "1", "the largest constraint ratio over every limit and "
                                                            "condition, the binding condition's (1: at its limit)")):

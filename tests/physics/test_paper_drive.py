@@ -51,6 +51,28 @@ def test_evaluate_drive_of_a_paper_motor_is_evaluate(catalog, gait, options):
     np.testing.assert_array_equal(motors.J_tr, [float(catalog[n].J_tr) for n in catalog.names])
 
 
+@pytest.mark.parametrize("options", [model.ModelOptions(), model.ModelOptions(parallel="bidirectional", smoothing=0.05)])
+def test_spring_mass_many_is_evaluate_drives_spring_mass(gait, options):
+    """``spring_mass_many`` (the springs alone, as best ranks a plain or set cube by mass) equals the
+    ``spring_mass_kg`` of ``evaluate_drive`` to rounding (the compiled sums may differ in order): the
+    designs above and random ones, rigid and no parallel spring among them."""
+    rng = np.random.default_rng(7)
+    n, ks, kp, th = (np.asarray(c, np.float64) for c in zip(*DESIGNS))
+    ks = np.concatenate([ks, rng.uniform(50, 3000, 40), [np.inf] * 3])
+    kp = np.concatenate([kp, rng.uniform(0, 1500, 40), [0.0, 800.0, 1e-9]])
+    th = np.concatenate([th, rng.uniform(-10, 10, 40), [0.0, -10.0, 10.0]])
+    n = np.concatenate([n, rng.uniform(20, 900, 43)])
+    cat = aj.load_catalog()
+    m, g = cat.drive(cat.names[0])
+    got = model.spring_mass_many(model.Design.make(n, k_s=ks, k_p=kp, theta_eq_deg=th), gait, options, chunk=16)
+    assert got.dtype == np.float64 and got.shape == n.shape and (got[:len(DESIGNS)] > 0).any()
+    with aj.float64():
+        design = model.Design.make(n, k_s=ks, k_p=kp, theta_eq_deg=th)
+        want = _DRIVE(design, m, g, gait, options)[1].spring_mass_kg
+    np.testing.assert_allclose(got, np.asarray(want), rtol=1e-13, atol=0)
+    assert got[len(DESIGNS) + 40] == 0.0  # rigid, no parallel spring: nothing stored
+
+
 def _table(**extra):
     t = dict(aj.load_catalog().entries[0])
     return {**t, **extra}
