@@ -24,7 +24,8 @@ outputs are compared:
                                 'coordinates' attribute naming them on every dataset along
                                 /drive, and a reduced axis's values at the root (/grid_<dim>),
                                 all checked
-  best CUBES --json             identical except the cube paths
+  best CUBES --json             identical except the cube paths, and the keys added since
+                                (``BEST_ADDED``: ranking by mass), which old documents lack
   pareto CUBE --json --no-store identical except the cube path (2 and 3 objectives)
   refine CUBE --top 4           on a copy of the pea cube: the 'refined' group's datasets identical,
                                 its attributes identical except 'seconds', 'created', 'version'
@@ -242,6 +243,38 @@ def mask(doc, *paths: tuple):
     for path in paths:
         _mask(doc, list(path))
     return doc
+
+
+def drop_added(old, new, *paths: tuple):
+    """``new`` less the keys at the given paths ('*' = every list item or dict value; the last item a
+    key) that ``old`` lacks there: the keys a release documents as added, every other key compared."""
+    for path in paths:
+        _drop(old, new, list(path))
+    return new
+
+
+def _drop(old, new, path):
+    key, rest = path[0], path[1:]
+    if not rest:
+        if isinstance(new, dict) and isinstance(old, dict) and key in new and key not in old:
+            del new[key]
+        return
+    if key == "*":
+        pairs = (zip(old, new) if isinstance(old, list) and isinstance(new, list) else
+                 ((old[k], new[k]) for k in new if k in old) if isinstance(old, dict) and isinstance(new, dict)
+                 else ())
+    else:
+        pairs = [(old[key], new[key])] if isinstance(old, dict) and isinstance(new, dict) and key in old and key in new \
+            else []
+    for o, n in pairs:
+        _drop(o, n, rest)
+
+
+#: Keys ``best --json`` added since earlier releases (ranking by mass, a cap): each cube's ``by``,
+#: ``max_energy_J`` and ``mass_note``, each design's float64 ``spring_mass_kg`` and ``actuator_mass_kg``.
+BEST_ADDED = [("cubes", "*", k) for k in ("by", "max_energy_J", "mass_note")] + \
+    [("cubes", "*", group, "*", "*", k) for group in ("motors",) for k in ("spring_mass_kg", "actuator_mass_kg")] + \
+    [("cubes", "*", "closest", "*", k) for k in ("spring_mass_kg", "actuator_mass_kg")]
 
 
 def _mask(node, path):
@@ -565,7 +598,7 @@ def comparisons(old: Tree, new: Tree, parallel: bool):
         run("best", *cubes, "--top", "5", "--json", "best.json")
         # the cube paths may differ; nothing else may
         a, b = (mask(load_json(t.out / "best.json"), ("cubes", "*", "path")) for t in (old, new))
-        return diff_json(a, b)
+        return diff_json(a, drop_added(a, b, *BEST_ADDED))
 
     yield f"best {' '.join(cubes)} --top 5 --json", best
 

@@ -19,7 +19,8 @@ from ankle_jax.errors import InputError
 _COLUMNS = (("n", 8, ".4g"), ("k_s", 15, ".4g"), ("k_p", 15, ".4g"), ("theta_eq_deg", 16, "+.3g"),
             (None, 14, ".4g"),  # the cube's objective
             ("E_mech_abs_J", 16, ".4g"), ("P_elec_peak_W", 17, ".4g"), ("rms_torque_ratio", 16, ".3f"),
-            ("peak_current_ratio", 18, ".3f"), ("voltage_ratio", 13, ".3f"), ("speed_ratio", 11, ".3f"))
+            ("peak_current_ratio", 18, ".3f"), ("voltage_ratio", 13, ".3f"), ("speed_ratio", 11, ".3f"),
+            ("actuator_mass_kg", 18, ".4g"))
 
 
 def _cols(objective):
@@ -68,11 +69,12 @@ def _clean(x):
               help="Gait-set cubes: the condition to compare the day's best with (default the heaviest-weighted). "
                    "Drive files over a day: sweep the file's drives again over this condition alone and compare.")
 @click.option("--by", default=None,
-              help=f"Drive files: rank drives by {' or '.join(workflows.DRIVE_BY)} (default E_elec_J), "
-                   "over a day also system_mass_kg.")
+              help=f"Rank the designs (on a drive file the drives) by {' or '.join(workflows.DRIVE_BY)} (the energy "
+                   "the file counts, per stride or for the day; the actuator mass, for the day over a gait set), "
+                   "over a gait set also system_mass_kg (actuator + the day's battery)  [default: E_elec_J].")
 @click.option("--max-energy", type=float, default=None,
-              help="Drive files: only designs with E_elec ≤ this, J per stride, or J per day for a drive file "
-                   "over a gait set ('lightest drive under X J').")
+              help="Only designs with E_elec ≤ this, J per stride, or J per day over a gait set; also answers the "
+                   "lightest feasible design under it ('the lightest drive under X J').")
 @flags({"top": "--top", "by": "--by", "max_energy": "--max-energy", "condition": "--condition"})
 def best_cmd(cubes, top, json_path, condition=None, by=None, max_energy=None):
     """Top distinct feasible designs per topology and motor, re-scored in float64, with a recommendation.
@@ -99,7 +101,9 @@ def best_cmd(cubes, top, json_path, condition=None, by=None, max_energy=None):
         obj = res.objective
         click.echo(f"{res.path}: {res.topology}, {res.cells} cells{'' if res.complete else ' (INCOMPLETE)'}, "
                    f"objective {obj} (float64 re-scored)"
-                   + (f", reduced over {', '.join(res.reduced_over)}" if res.reduced_over else ""))
+                   + (f", reduced over {', '.join(res.reduced_over)}" if res.reduced_over else "")
+                   + (f"; ranked by {res.by}" if res.by != "E_elec_J" else "")
+                   + (f", {obj} ≤ {res.max_energy_J:g} J per stride" if res.max_energy_J is not None else ""))
         top = 5 if top is None else top
         for name, rows in res.motors.items():
             flag = "  <- smallest motor with a feasible design" if name == res.smallest_feasible_motor else ""
@@ -147,6 +151,9 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
     labels = {"day": "best for the day", "only": f"best for {b.condition} only",
               "closest": f"least overloaded on the day (largest ratio {b.closest['worst_ratio']:.3g})"
               if b.closest is not None else "", **workflows.SET_MASS_LABELS}
+    if b.max_energy_J is not None:
+        labels["lightest_under"] = (f"lightest feasible all day under {b.max_energy_J:g} J per day "
+                                    f"({b.max_energy_J / gaitset_mod.J_PER_WH:.4g} Wh)")
     for key, row in a.rows():
         if row is None:
             click.echo(f"  {labels[key]}: no design in the cube is feasible "
@@ -162,11 +169,15 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
         click.echo(res.format_table(regen=a.regen))
     top = 5 if given["top"] is None else given["top"]
     day = a.day_energy
+    by, cap = given["by"] or "E_elec_J", given["max_energy"]
     if b.day is None:
         click.echo(f"  the {top} least overloaded distinct designs per motor (float64; none is feasible in every "
                    "condition):")
     else:
-        click.echo(f"  the {top} best distinct designs for the day per motor (float64, feasible in every condition):")
+        what = "the day's energy" if by == "E_elec_J" else by
+        click.echo(f"  the {top} best distinct designs for the day per motor by {what}"
+                   + ("" if cap is None else f" under {cap:g} J per day ({cap / gaitset_mod.J_PER_WH:.4g} Wh)")
+                   + " (float64, feasible in every condition):")
     for motor, rows in a.designs.items():
         if not rows:
             click.echo(f"    {motor}: no design feasible in every condition")
@@ -174,7 +185,8 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
             marks = workflows.limit_edge_words(r)
             over = f"  largest ratio {r['worst_ratio']:.3g}x" if "worst_ratio" in r else ""
             click.echo(f"    {i:<2d} {set_design_text(r)}  {r[day]:.5g} J/day = {r[day] / gaitset_mod.J_PER_WH:.4g} "
-                       f"Wh/day{over}  binding {r['binding_condition']} ({r['binding_constraint']})"
+                       f"Wh/day, actuator {r['actuator_mass_day_kg']:.4g} kg, system {r['system_mass_kg']:.4g} kg"
+                       f"{over}  binding {r['binding_condition']} ({r['binding_constraint']})"
                        + ("  " + "; ".join(marks) if marks else ""))
     _echo_refined(a.refined, lambda r: f"{set_design_text(r)}  {r['objective']:.6g} J/day")
     if b.only is not None and out["only"]["feasible"] and b.day is not None:

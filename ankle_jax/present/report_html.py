@@ -249,7 +249,7 @@ def _plain_report(cube_path, out: Path, *, objectives: str | None, top: int) -> 
     design_cols = list(model.PARAM_OF)
     metric_cols = ["E_elec_J", "E_elec_noregen_J", "E_mech_abs_J", "P_elec_peak_W", "P_mech_peak_W",
                    "rms_torque_ratio", "speed_ratio", "peak_current_ratio", "voltage_ratio",
-                   "reflected_inertia_kgm2", "mean_motor_efficiency"]
+                   "reflected_inertia_kgm2", "mean_motor_efficiency", "actuator_mass_kg"]
     sections = []
     for m, rows in best.motors.items():
         flag = " (smallest motor with a feasible design)" if m == motor_name else ""
@@ -351,7 +351,7 @@ def _set_report(path, out: Path, condition: str | None, top: int) -> ReportFiles
         day = a.day_energy
         over = b.day is None  # nothing feasible all day: the least overloaded designs
         cols = ["#", *[c for c in model.free_axes(topology) if c in next(iter(listed.values()))[0]], day, "E_day_Wh",
-                *(["worst_ratio"] if over else []), "binding", "flags"]
+                "actuator_mass_day_kg", "system_mass_kg", *(["worst_ratio"] if over else []), "binding", "flags"]
         tables = "".join(
             f"<h3>{html.escape(m)}</h3>" + _table_html(
                 [{**r, "#": i, "E_day_Wh": r[day] / gaitset_mod.J_PER_WH,

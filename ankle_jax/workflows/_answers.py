@@ -34,7 +34,7 @@ from ankle_jax.errors import InputError, check_count
 from ankle_jax.physics import model
 from ankle_jax.store import cube as cube_mod
 from ankle_jax.store import dataset
-from ankle_jax.workflows._best import DRIVE_BY, best_designs, drive_best, refined_rows, set_answers
+from ankle_jax.workflows._best import best_designs, drive_best, refined_rows, set_answers
 from ankle_jax.workflows._pareto import (ParetoFront, default_objectives, drive_pareto, pareto_front, set_objective,
                                         set_pareto_front, stored_front)
 from ankle_jax.workflows._refine import NotStoredError, check_storable, refine_cube, refine_drives, refine_set
@@ -70,24 +70,20 @@ def best(path, *, top: int | None = None, condition: str | None = None, by: str 
     day, the least overloaded one. ``condition``: a set cube's condition to compare the day's
     best with (default ``level_natural``, else the heaviest-weighted); on a drive file over a day,
     its drives are swept again over that condition alone (``progress(done, total)``). ``by``
-    (``DRIVE_BY``, over a day also ``system_mass_kg``) and ``max_energy`` (J per stride, or per
-    day over a set: the lightest under a cap): drive files only.
+    (``DRIVE_BY``: the energy the file counts or the actuator mass; over a day also
+    ``system_mass_kg``) ranks the designs (drives) listed, and ``max_energy`` (J per stride, or per
+    day over a set) keeps those under it and answers the lightest under that cap: on every kind.
     """
     k = kind_of(path)
     if k == "drive":
         res = drive_best(path, by=by or "E_elec_J", max_energy=max_energy, top=5 if top is None else top,
                          condition=condition, progress=progress)
         return dataclasses.replace(res, refined=refined_rows(path)[0])
-    _refuse(path, k, "its best is by the day's energy; its actuator mass for the day goes on a front with "
-                     "`pareto --objectives E_elec_weighted_J,actuator_mass_day_kg` (or system_mass_kg)" if k == "set"
-            else f"it holds no drive masses to rank by ({' or '.join(DRIVE_BY)}); a sweep with "
-                 "[reduce] keep = [\"front\", \"E_elec_J\", \"actuator_mass_kg\"] writes them",
-            by=by, max_energy=max_energy)
     if k == "set":
-        return dataclasses.replace(set_answers(path, condition, 5 if top is None else top),
-                                   refined=refined_rows(path)[0])
+        res = set_answers(path, condition, 5 if top is None else top, by=by or "E_elec_J", max_energy=max_energy)
+        return dataclasses.replace(res, refined=refined_rows(path)[0])
     _refuse(path, k, "it was swept over one gait (sweep a gait set to compare conditions)", condition=condition)
-    return best_designs(path, 5 if top is None else top)
+    return best_designs(path, 5 if top is None else top, by=by or "E_elec_J", max_energy=max_energy)
 
 
 def pareto(path, objectives=None, *, duplicates: str = "first", store: bool = True) -> ParetoFront:

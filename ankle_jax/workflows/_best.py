@@ -96,6 +96,9 @@ class BestDesigns(Answer):
     #: where no design is feasible in a complete cube: the least overloaded (float64 rows with
     #: ``worst_ratio`` and ``binding_constraint``), least first
     closest: list[dict] = dataclasses.field(default_factory=list)
+    by: str = "E_elec_J"  # what the designs are ranked by: the objective, or actuator_mass_kg
+    max_energy_J: float | None = None  # the cap on the objective (J per stride) the designs meet
+    mass_note: str = ""  # motors without mass_kg: their actuator mass is the springs' alone
 
     kind: ClassVar[str] = "plain"
 
@@ -114,64 +117,123 @@ class BestDesigns(Answer):
         return f"none yet ({self.progress})" if self.progress else "no feasible design"
 
 
-def top_candidates(c: cube.Cube, objective: str, per_motor: int, *, block_cells: int = 1 << 22
-                   ) -> dict[int, np.ndarray]:
+#: A cap on the stored (float32) energy lets candidates this far over it through (relative): the cap is
+#: applied exactly to their float64 re-evaluation.
+CAP_SLACK = 1e-3
+
+
+def spring_mass_grid(grid: dict, gait, options) -> np.ndarray:
+    """The springs' mass (kg, float64, ``model.spring_mass_many``) of every spring configuration of a
+    grid (axis name -> values; a spring axis it lacks takes its neutral value), shaped
+    (k_s, k_p, theta_eq_deg)."""
+    vals = [np.asarray(grid.get(a, [model.ABSENT[a]]), np.float64) for a in SPRING_AXES]
+    mesh = [m.reshape(-1) for m in np.meshgrid(*vals, indexing="ij")]
+    design = model.Design.make(np.ones_like(mesh[0]), **dict(zip(SPRING_AXES, mesh)))
+    return model.spring_mass_many(design, gait, options).reshape(tuple(len(v) for v in vals))
+
+
+def _cell_mass(c: cube.Cube):
+    """slab slices -> the actuator mass of each of a plain cube's cells there, kg: its motor's mass (the
+    TOML's mass_kg, 0 where none) and its springs' (``spring_mass_grid``; a reduced axis's value at
+    the cell's argmin)."""
+    drive_kg = np.asarray(c.catalog().drives([(str(m), None) for m in c.grid["motor"]])[1].mass, np.float64)
+    springs_kg = spring_mass_grid(c.grid, c.gait(), c.options())
+    axes = list(c.axes)
+
+    def mass(sl) -> np.ndarray:
+        shape = tuple(s.stop - s.start for s in sl)
+
+        def along(a):
+            p = axes.index(a)
+            return np.arange(sl[p].start, sl[p].stop).reshape([-1 if i == p else 1 for i in range(len(shape))])
+
+        at = []
+        for a in SPRING_AXES:
+            if a in c.axes:
+                at.append(along(a))
+            elif a in c.reduced_over:
+                at.append(np.asarray(c._read(f"argmin_{a}", sl), np.int64))
+            else:
+                at.append(0)
+        kg = springs_kg[tuple(np.clip(i, 0, n - 1) for i, n in zip(at, springs_kg.shape))]
+        bad = np.zeros(shape, bool)
+        for i in at:
+            bad = bad | (np.asarray(i) < 0)  # argmin not computed
+        return np.where(bad, np.nan, np.broadcast_to(drive_kg[along("motor")] + kg, shape))
+
+    return mass
+
+
+def top_candidates(c: cube.Cube, objective: str, per_motor: int, *, by: str = "E_elec_J",
+                   max_energy: float | None = None, block_cells: int = 1 << 22) -> dict[int, np.ndarray]:
     """Flat indices of the ``per_motor`` best feasible cells (float32 objective) for each motor index.
 
     Reads only the objective and the feasible flags, work chunk by work chunk, and merges every
     ~``block_cells`` cells (the blocks of ``Cube.iter_blocks``) into each motor's best so far; a
     motor's candidates of a block are its cells in chunk order, C order within a chunk (so the
     selection, ties included, is that of one pass of ``np.argpartition`` over those scores).
+    ``by="actuator_mass_kg"``: the lightest cells instead (``_cell_mass``), of equal masses the lowest
+    objective. ``max_energy``: only cells whose stored objective is at most it (``CAP_SLACK`` over).
     """
     shape = c.shape
     block = int(np.prod(shape[1:]))
     strides = np.cumprod((1,) + shape[:0:-1])[::-1]  # of the axes after the motor, in cells
     rel: dict[tuple, np.ndarray] = {}  # slab shape -> flat offsets of its cells within one motor
-    best: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-    parts: dict[int, tuple[list, list]] = {}
+    best: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    parts: dict[int, tuple[list, list, list]] = {}
+    mass = _cell_mass(c) if by == "actuator_mass_kg" else None
     count = 0
 
     def merge():
-        for m, (ss, ii) in parts.items():
-            s, i = np.concatenate(ss), np.concatenate(ii)
+        for m, (ss, tt, ii) in parts.items():
+            s, t, i = np.concatenate(ss), np.concatenate(tt), np.concatenate(ii)
             if m in best:
-                s, i = np.concatenate([best[m][0], s]), np.concatenate([best[m][1], i])
+                s, t, i = (np.concatenate([b, x]) for b, x in zip(best[m], (s, t, i)))
             k = min(per_motor, s.size)
-            part = np.argpartition(s, k - 1)[:k]
+            part = np.argpartition(s, k - 1)[:k] if mass is None else np.lexsort((t, s))[:k]
             keep = part[np.isfinite(s[part])]
-            best[m] = (s[keep], i[keep])
+            best[m] = (s[keep], t[keep], i[keep])
         parts.clear()
 
     for cid in np.flatnonzero(c.done):
         sl = c._chunk_storage_slices(cid)
         obj, feas = c._read(objective, sl), c._read("feasible", sl)
-        score = np.where(feas.astype(bool), obj, np.inf)
+        ok = feas.astype(bool) & ~np.isnan(obj)
+        if max_energy is not None:
+            ok &= obj <= max_energy * (1 + CAP_SLACK)
+        tie = np.where(ok, obj, np.inf)
+        score = tie if mass is None else np.where(ok, mass(sl), np.inf)
         score = np.where(np.isnan(score), np.inf, score)
         sub = score.shape[1:]
         if sub not in rel:
             rel[sub] = np.ravel_multi_index(np.indices(sub).reshape(len(sub), -1), shape[1:]).astype(np.int64)
         start = int(np.dot([s.start for s in sl[1:]], strides[1:] if len(shape) > 1 else []))
         for j, m in enumerate(range(sl[0].start, sl[0].stop)):
-            ss, ii = parts.setdefault(m, ([], []))
+            ss, tt, ii = parts.setdefault(m, ([], [], []))
             ss.append(score[j].reshape(-1))
+            tt.append(tie[j].reshape(-1))
             ii.append(rel[sub] + (m * block + start))
         count += score.size
         if count >= block_cells:
             merge()
             count = 0
     merge()
-    return {m: i for m, (s, i) in best.items()}
+    return {m: i for m, (s, t, i) in best.items()}
 
 
 def rescore(c: cube.Cube, flat: np.ndarray, gait, catalog, options):
-    """Full metrics of cube cells in float64 with model.evaluate."""
+    """Full metrics of cube cells in float64 with model.evaluate, and each design's ``spring_mass_kg``
+    and ``actuator_mass_kg`` (the motor's mass_kg, 0 where none, and the springs')."""
     d = c.designs(flat)
     out = []
     for name in np.unique(d["motor"]):
         sel = np.flatnonzero(d["motor"] == name)
         design = model.Design.from_axes({a: d[a][sel] for a in model.PARAM_OF})
-        m = model.evaluate_many(design, catalog[str(name)], gait, options, chunk=max(8, 1 << int(np.ceil(np.log2(len(sel))))))
+        chunk = max(8, 1 << int(np.ceil(np.log2(len(sel)))))
+        m = model.evaluate_many(design, catalog[str(name)], gait, options, chunk=chunk)
         cols = {k: np.asarray(getattr(m, k)) for k in cube.METRICS}
+        cols["spring_mass_kg"] = model.spring_mass_many(design, gait, options, chunk=chunk)
+        cols["actuator_mass_kg"] = catalog.drives([(str(name), None)])[1].mass[0] + cols["spring_mass_kg"]
         for j, i in enumerate(sel):
             row = {"flat_index": int(flat[i]), "motor": str(name), "n": float(d["n"][i]), "k_s": float(d["k_s"][i]),
                    "k_p": float(d["k_p"][i]), "theta_eq_deg": float(d["theta_eq_deg"][i])}
@@ -318,26 +380,42 @@ def recommend(results: list["BestDesigns"]) -> str:
     objs = {res.objective for res, _, _ in cands}
     obj = next(iter(objs)) if len(objs) == 1 else "E_elec_J"
     unit = quantities.get(obj).unit
+    by_mass = all(res.by == "actuator_mass_kg" for res, _, _ in cands)
+    caps = {res.max_energy_J for res, _, _ in cands} - {None}
+    cap = f" under {min(caps):g} {unit} per stride" if caps else ""
 
     def where(res, m, r):
         return f"{TOPOLOGY_NAMES.get(res.topology, res.topology)} with {m} ({design_text(r)})"
 
-    best = min(cands, key=lambda x: x[2][obj])
+    def rank(x):
+        return (x[2]["actuator_mass_kg"], x[2][obj]) if by_mass else x[2][obj]
+
+    best = min(cands, key=rank)
     power = {m: p for res in results for m, p in res.motor_power_W.items()}
     smallest_m = min({m for _, m, _ in cands}, key=lambda m: (power.get(m, np.inf), m))
-    small = min((x for x in cands if x[1] == smallest_m), key=lambda x: x[2][obj])
-    text = [f"Lowest {obj} overall: {where(*best)}, {best[2][obj]:.4g} {unit} per stride."]
+    small = min((x for x in cands if x[1] == smallest_m), key=rank)
+    if by_mass:
+        kg, e = best[2]["actuator_mass_kg"], best[2][obj]
+        text = [f"Lightest feasible design{cap}: {where(*best)}, actuator {kg:.4g} kg, {e:.4g} {unit} per stride."]
+    else:
+        text = [f"Lowest {obj} overall{cap}: {where(*best)}, {best[2][obj]:.4g} {unit} per stride."]
     if small is best or small[2] is best[2]:
         text.append(f"It also uses the smallest motor with a feasible design ({smallest_m}).")
+    elif by_mass:
+        d = small[2]["actuator_mass_kg"] - best[2]["actuator_mass_kg"]
+        text.append(f"The smallest motor with a feasible design, {smallest_m}, weighs "
+                    f"{small[2]['actuator_mass_kg']:.4g} kg at least, as {where(*small)}: {d:+.3g} kg against the "
+                    "lightest.")
     else:
         d = small[2][obj] - best[2][obj]
         text.append(f"The smallest motor with a feasible design, {smallest_m}, needs {small[2][obj]:.4g} {unit} "
                     f"at best, as {where(*small)}: {d:+.3g} {unit} ({100 * d / best[2][obj]:+.1f} %) against the "
                     f"lowest.")
     said = None
-    for label, (res, m, r) in (("The lowest-energy design", best), (f"The best {smallest_m} design", small)):
+    first = "The lightest design" if by_mass else "The lowest-energy design"
+    for label, (res, m, r) in ((first, best), (f"The best {smallest_m} design", small)):
         f = flag_text(r)
-        if not f or (label != "The lowest-energy design" and r is best[2]):
+        if not f or (label != first and r is best[2]):
             continue
         if f == said:
             text.append(f"So is {label[0].lower()}{label[1:]}.")
@@ -347,6 +425,8 @@ def recommend(results: list["BestDesigns"]) -> str:
         said = f
     if len(objs) > 1:
         text.append(f"(The cubes have different objectives, {', '.join(sorted(objs))}: compared on {obj}.)")
+    notes = sorted({res.mass_note for res, _, _ in cands if res.mass_note}) if by_mass else []
+    text += [f"{n[0].upper()}{n[1:]}." for n in notes]
     return " ".join(text)
 
 
@@ -361,31 +441,50 @@ def refined_rows(path) -> tuple[list[dict], dict | None]:
     return [{k: v[i].item() for k, v in arrays.items() if np.ndim(v) == 1} for i in range(count)], attrs
 
 
+def check_cap(max_energy: float | None, unit: str) -> None:
+    """A cap on the energy must be a number > 0 (``unit``: 'J per stride' or 'J per day')."""
+    if max_energy is not None and not (isinstance(max_energy, (int, float)) and max_energy > 0):
+        raise InputError("max_energy", f"must be > 0 {unit}, got {max_energy!r}")
+
+
 @in_float64
-def best_designs(path: str | os.PathLike, top: int = 5) -> BestDesigns:
+def best_designs(path: str | os.PathLike, top: int = 5, *, by: str = "E_elec_J",
+                 max_energy: float | None = None) -> BestDesigns:
     """The ``top`` best feasible designs of each motor of a cube, re-scored in float64.
 
     Candidates are the best cells by the stored (float32) objective; each is re-evaluated with
     ``model.evaluate_many`` on the cube's gait, motors and model, ranked by the exact objective
-    and thinned to distinct designs (see the module). Rows carry the ``at_limit`` and
-    ``at_edge`` flags; ``recommendation`` is ``recommend([result])``. Also returns the cube's
-    refined designs, if any.
+    and thinned to distinct designs (see the module). ``by="actuator_mass_kg"`` ranks by the
+    actuator mass instead (the motor's mass_kg and the springs', of equal masses the lowest
+    objective); ``max_energy`` (J per stride) keeps the designs whose float64 objective is at most
+    it ("the lightest design under X J"). Rows carry the ``at_limit`` and ``at_edge`` flags;
+    ``recommendation`` is ``recommend([result])``. Also returns the cube's refined designs, if any.
     """
     check_count("top", top)
+    check_by(by)
+    check_cap(max_energy, "J per stride")
     with cube.open(path) as c:
         objective = c.meta.get("objective", "E_elec_J")
         gait, catalog, options = c.gait(), c.catalog(), c.options()
         near = 3 ** sum(1 for a in c.grid if a != "motor" and len(c.grid[a]) > 1)  # a cell and its neighbours
-        cand = top_candidates(c, objective, min(max(4 * top, top + 8) * near, max(MAX_CANDIDATES, 4 * top)))
+        want = min(max(4 * top, top + 8) * near, max(MAX_CANDIDATES, 4 * top))
+        cand = top_candidates(c, objective, want, by=by, max_energy=max_energy)
+        key = (lambda r: r[objective]) if by == "E_elec_J" else (lambda r: (r[by], r[objective]))
         motors, examined = {}, {}
         for m_idx, name in enumerate(c.axes["motor"]):
             rows = rescore(c, cand[m_idx], gait, catalog, options) if m_idx in cand and cand[m_idx].size else []
-            rows = sorted((r for r in rows if r["feasible"]), key=lambda r: r[objective])
+            rows = sorted((r for r in rows if r["feasible"] and (max_energy is None or r[objective] <= max_energy)),
+                          key=key)
             examined[str(name)] = len(rows)
             rows = distinct(rows, _grid_index(c, rows), top)
             motors[str(name)] = [{**r, **_flags(c, r)} for r in rows]
         smallest = next((m for m in catalog.names if motors.get(m)), None)
         closest = []
+        if smallest is None and max_energy is not None:
+            low = top_candidates(c, objective, 1)
+            lows = [rescore(c, i, gait, catalog, options)[0][objective] for i in low.values() if i.size]
+            raise InputError("max_energy", f"no feasible design under {max_energy:g} J per stride in {path}"
+                                           + (f" (lowest {min(lows):.4g})" if lows else " (none is feasible)"))
         if smallest is None and c.complete:  # nothing feasible: the least overloaded, as for a gait set
             rows = rescore(c, least_overloaded(c, top), gait, catalog, options)
             for r in rows:
@@ -400,7 +499,8 @@ def best_designs(path: str | os.PathLike, top: int = 5) -> BestDesigns:
                           motors=motors, smallest_feasible_motor=smallest, refined=ref_rows,
                           refined_attrs=ref_attrs,
                           progress="" if c.complete else c.progress, motor_power_W=power, examined=examined,
-                          closest=closest)
+                          closest=closest, by=by, max_energy_J=max_energy,
+                          mass_note=catalog.mass_note([str(m) for m in c.axes["motor"]]))
         return dataclasses.replace(res, recommendation=recommend([res]))
 
 
@@ -427,6 +527,9 @@ class SetBest:
     # the one of least system mass (actuator + the day's battery); None where none (or no mass stored)
     lightest: dict | None = None
     least_system_mass: dict | None = None
+    # with a cap on the day's energy (J/day): the lightest design feasible all day under it
+    lightest_under: dict | None = None
+    max_energy_J: float | None = None
 
     @property
     def extra_J_per_day(self) -> float | None:
@@ -483,12 +586,13 @@ def stored_worst(ds) -> np.ndarray:
     return np.max(gaitset_mod.worst_ratio({k: ds[k].values for k in quantities.CONSTRAINTS}), axis=0)
 
 
-def best_for_set(ds, condition: str | None = None) -> SetBest:
+def best_for_set(ds, condition: str | None = None, max_energy: float | None = None) -> SetBest:
     """Best for the day (min weighted energy among designs feasible in every condition) next to the
     best for ``condition`` only (min of its energy per stride among designs feasible there; default
     the condition named ``level_natural``, else the heaviest-weighted), from a ``sweep_set``
     dataset; the energy is the sweep's own objective's, with or without regeneration
-    (``energy_names``)."""
+    (``energy_names``). Where the cube stores the day's mass, also the lightest design feasible all
+    day, the one of least system mass and, with ``max_energy`` (J/day), the lightest under it."""
     names = [str(x) for x in ds["condition"].values]
     if condition is None:
         condition = "level_natural" if "level_natural" in names else names[int(np.argmax(ds["weight"].values))]
@@ -500,7 +604,17 @@ def best_for_set(ds, condition: str | None = None) -> SetBest:
     e_one = np.where(ds["feasible"].values[c], ds[one_key].values[c], np.inf).reshape(-1)
     day = set_row(ds, int(np.argmin(e_day)), condition) if np.isfinite(e_day).any() else None
     only = set_row(ds, int(np.argmin(e_one)), condition) if np.isfinite(e_one).any() else None
-    closest = lightest = least_system = None
+    closest = lightest = least_system = under = None
+    if max_energy is not None:
+        if day is None:
+            raise InputError("max_energy", "no design is feasible in every condition, so none under a cap")
+        if "actuator_mass_day_kg" not in ds.data_vars:
+            raise InputError("max_energy", "the cube stores no actuator mass for the day (an earlier release wrote "
+                                           "it): sweep it again to rank by mass under a cap")
+        if not (e_day <= max_energy).any():
+            raise InputError("max_energy", f"no design feasible all day under {max_energy:g} J per day "
+                                           f"({max_energy / gaitset_mod.J_PER_WH:.4g} Wh; the lowest is "
+                                           f"{np.min(e_day):.6g} J)")
     if day is None:
         worst = stored_worst(ds).reshape(-1)
         worst = np.where(np.isnan(worst), np.inf, worst)
@@ -509,9 +623,10 @@ def best_for_set(ds, condition: str | None = None) -> SetBest:
     elif "actuator_mass_day_kg" in ds.data_vars:  # of equal masses the lowest energy, as on a drive file
         kg = ds["actuator_mass_day_kg"].values.astype(np.float64).reshape(-1)
         ok = np.isfinite(e_day)
-        cells = (_best_cell(kg, ok, e_day), _best_cell(set_system_mass(ds).reshape(-1), ok, e_day))
-        lightest, least_system = (None if c is None else set_row(ds, c, condition) for c in cells)
-    return SetBest(condition, day, only, closest, day_key, lightest, least_system)
+        cells = (_best_cell(kg, ok, e_day), _best_cell(set_system_mass(ds).reshape(-1), ok, e_day),
+                 _best_cell(kg, ok & (e_day <= max_energy), e_day) if max_energy is not None else None)
+        lightest, least_system, under = (None if c is None else set_row(ds, c, condition) for c in cells)
+    return SetBest(condition, day, only, closest, day_key, lightest, least_system, under, max_energy)
 
 
 def _cell_designs(ds, flat: np.ndarray) -> tuple[dict, np.ndarray]:
@@ -532,7 +647,8 @@ def _cell_designs(ds, flat: np.ndarray) -> tuple[dict, np.ndarray]:
     return {**{k: np.full(len(flat), v) for k, v in model.ABSENT.items()}, **out}, np.stack(index, axis=1)
 
 
-def set_designs(ds, gait_set: GaitSet, catalog, options, top: int) -> dict[str, list[dict]]:
+def set_designs(ds, gait_set: GaitSet, catalog, options, top: int, *, by: str = "E_elec_J",
+                max_energy: float | None = None) -> dict[str, list[dict]]:
     """Each motor's ``top`` best distinct designs for the day, re-evaluated in float64 in every condition;
     where no design of the cube is feasible in every condition, each motor's ``top`` least overloaded.
 
@@ -545,19 +661,33 @@ def set_designs(ds, gait_set: GaitSet, catalog, options, top: int) -> dict[str, 
     every constraint and condition), ranked by their float64 one (``worst_ratio``). A row: the
     design, its day (``E_elec_weighted_J``, ``E_elec_noregen_weighted_J``, J/day, and in Wh),
     ``feasible_all``, the binding condition and constraint, ``at_limit`` (constraint ratios ≥
-    ``LIMIT_RATIO``, with the condition of the largest) and ``at_edge``.
+    ``LIMIT_RATIO``, with the condition of the largest) and ``at_edge``; its float64 actuator mass
+    for the day (``actuator_mass_day_kg``: the motor's and the largest springs' over the conditions)
+    and ``system_mass_kg`` (that and the battery for the day's energy). ``by`` ranks by the day's
+    energy (``E_elec_J``), its actuator mass (``actuator_mass_kg``) or system mass
+    (``system_mass_kg``), of equal masses the lowest energy; ``max_energy`` (J/day) keeps the designs
+    under it.
     """
 
     day_key, _ = energy_names(ds)
     names, w = list(gait_set.names), np.asarray(gait_set.weights, np.float64)
     stacked = gait_set.stacked()
     M = len(ds["motor"])
-    key = np.where(ds["feasible_all"].values, ds[day_key].values.astype(np.float64), np.inf)
-    key = np.where(np.isnan(key), np.inf, key).reshape(M, -1)
+    e_stored = ds[day_key].values.astype(np.float64)
+    ok = ds["feasible_all"].values.astype(bool) & ~np.isnan(e_stored)
+    if max_energy is not None:
+        ok &= e_stored <= max_energy * (1 + CAP_SLACK)
+    tie = np.where(ok, e_stored, np.inf).reshape(M, -1)
+    key = tie
+    if by != "E_elec_J":
+        kg = set_system_mass(ds) if by == "system_mass_kg" else ds["actuator_mass_day_kg"].values
+        key = np.where(ok, np.asarray(kg, np.float64), np.inf).reshape(M, -1)
+        key = np.where(np.isnan(key), np.inf, key)
     overloaded = not np.isfinite(key).any()
     if overloaded:  # nothing feasible all day: rank by the largest stored constraint ratio instead
         worst = stored_worst(ds)
         key = np.where(np.isnan(worst), np.inf, worst).reshape(M, -1)
+    drive_kg = np.asarray(catalog.drives([(str(x), None) for x in ds["motor"].values])[1].mass, np.float64)
     axes = [a for a in ds["E_elec_weighted_J"].dims if a != "drive"]
     grid_axes = {**{cube.axis_of(a): ds[a].values for a in axes},
                  **{cube.axis_of(a): ds[f"grid_{a}"].values for a in ds.attrs["reduced_over"]}}
@@ -567,7 +697,9 @@ def set_designs(ds, gait_set: GaitSet, catalog, options, top: int) -> dict[str, 
     out = {}
     for m, motor in enumerate(ds["motor"].values.astype(str)):
         ok = np.flatnonzero(np.isfinite(key[m]))
-        cand = ok[np.argsort(key[m, ok], kind="stable")[:want]] + m * per
+        order = (np.argsort(key[m, ok], kind="stable") if key is tie or overloaded
+                 else np.lexsort((tie[m, ok], key[m, ok])))
+        cand = ok[order[:want]] + m * per
         if not cand.size:
             out[motor] = []
             continue
@@ -581,6 +713,12 @@ def set_designs(ds, gait_set: GaitSet, catalog, options, top: int) -> dict[str, 
         feas = gaitset_mod.feasible_all(np.asarray(met.feasible)[:, :len(cand)])
         e_day = {"E_elec_weighted_J": gaitset_mod.weighted_sum(cols["E_elec_J"], w),
                  "E_elec_noregen_weighted_J": gaitset_mod.weighted_sum(cols["E_elec_noregen_J"], w)}
+        design = model.Design.make(d["n"], k_s=d["k_s"], k_p=d["k_p"], theta_eq_deg=d["theta_eq_deg"])
+        kg_day = drive_kg[m] + np.max([model.spring_mass_many(design, g, options) for g in gait_set.gaits], axis=0)
+        sys_kg = kg_day + gaitset_mod.battery_mass_kg(e_day[day_key])
+        if max_energy is not None:
+            feas = feas & (e_day[day_key] <= max_energy)
+        rank = {"E_elec_J": e_day[day_key], "actuator_mass_kg": kg_day, "system_mass_kg": sys_kg}[by]
         ratios = {k: cols[k] for k in quantities.CONSTRAINTS}
         per_condition = gaitset_mod.worst_ratio(ratios)  # (C, B)
         largest = np.max(np.where(np.isnan(per_condition), np.inf, per_condition), axis=0)  # (B,)
@@ -590,6 +728,7 @@ def set_designs(ds, gait_set: GaitSet, catalog, options, top: int) -> dict[str, 
             r = {"flat_index": int(cand[j]), "motor": motor, **{a: float(d[a][j]) for a in grid_axes},
                  **{k: float(v[j]) for k, v in e_day.items()},
                  "E_elec_weighted_Wh": float(e_day["E_elec_weighted_J"][j]) / gaitset_mod.J_PER_WH,
+                 "actuator_mass_day_kg": float(kg_day[j]), "system_mass_kg": float(sys_kg[j]),
                  "feasible_all": bool(feas[j]), "binding_condition": names[int(bind[j])]}
             worst = {k: v[int(bind[j]), j] for k, v in ratios.items()}
             r["binding_constraint"] = max(worst, key=lambda k: -np.inf if np.isnan(worst[k]) else worst[k])
@@ -600,7 +739,8 @@ def set_designs(ds, gait_set: GaitSet, catalog, options, top: int) -> dict[str, 
                 c = int(np.argmax(np.where(np.isnan(v[:, j]), -np.inf, v[:, j])))
                 if v[c, j] >= LIMIT_RATIO:
                     limits.append(f"{k} ({names[c]})")
-            rows.append((float(largest[j] if overloaded else e_day[day_key][j]), r, index[j], limits))
+            rows.append(((float(largest[j]),) if overloaded else (float(rank[j]), float(e_day[day_key][j])), r,
+                         index[j], limits))
         rows.sort(key=lambda t: t[0])
         if not rows:  # every candidate fails in float64 (or none has a finite ratio)
             out[motor] = []
@@ -620,6 +760,7 @@ def set_row_design(row: dict):
 
 #: How ``best`` names a set cube's answers by mass (``SetAnswers.rows``).
 SET_MASS_LABELS = {"lightest": "lightest feasible all day (the actuator's mass for the day)",
+                   "lightest_under": "lightest feasible all day under the cap on the day's energy",
                    "least_system_mass": "least system mass (actuator + the day's battery)"}
 
 
@@ -693,7 +834,7 @@ class SetAnswers(Answer):
         stores the day's mass, the best for one condition only."""
         b = self.best
         return [("day", b.day), *([("closest", b.closest)] if b.closest is not None else []),
-                *((k, getattr(b, k)) for k in ("lightest", "least_system_mass") if getattr(b, k) is not None),
+                *((k, getattr(b, k)) for k in SET_MASS_LABELS if getattr(b, k) is not None),
                 ("only", b.only)]
 
 
@@ -713,6 +854,19 @@ def set_recommendation(best: SetBest, topology: str) -> str:
     text = (f"Lowest energy for the day{noregen}: {name} with {day['motor']} ({design_text(row)}), "
             f"{day[best.energy] / gaitset_mod.J_PER_WH:.4g} Wh per day; binding condition "
             f"{day['binding_condition']}.")
+    said = [("lowest-energy design", day)]
+    cap = "" if best.max_energy_J is None else f" under {best.max_energy_J / gaitset_mod.J_PER_WH:.4g} Wh per day"
+    for key, name in (("lightest", "Lightest feasible all day"), ("lightest_under", f"Lightest feasible all day{cap}"),
+                      ("least_system_mass", "Least system mass (actuator + the day's battery)")):
+        r = getattr(best, key)
+        if r is None:
+            continue
+        same = next((who for who, x in said if all(x.get(a) == r.get(a) for a in ("motor", *model.PARAM_OF))), None)
+        text += (f" {name}: the {same}." if same else
+                 f" {name}: {r['motor']} ({design_text({**model.ABSENT, **r})}), actuator "
+                 f"{r['actuator_mass_day_kg']:.4g} kg for the day, {r[best.energy] / gaitset_mod.J_PER_WH:.4g} Wh "
+                 "per day.")
+        said.append((name[0].lower() + name[1:].split(" (")[0], r))
     if best.extra_J_per_day is not None:
         text += f" The best design for {best.condition} only costs {best.extra_J_per_day / 3600:+.3g} Wh per day more."
     elif only is not None:
@@ -720,10 +874,11 @@ def set_recommendation(best: SetBest, topology: str) -> str:
     return text
 
 
-def set_answers(path, condition: str | None = None, top: int = 5) -> SetAnswers:
-    """Open a set cube and answer ``best_for_set(ds, condition)``, every row rechecked in float64
-    (``gaitset.evaluate_set``) in every condition with the stored options and catalog, and each
-    motor's ``top`` best distinct designs for the day (``set_designs``)."""
+def set_answers(path, condition: str | None = None, top: int = 5, *, by: str = "E_elec_J",
+                max_energy: float | None = None) -> SetAnswers:
+    """Open a set cube and answer ``best_for_set(ds, condition, max_energy)``, every row rechecked in
+    float64 (``gaitset.evaluate_set``) in every condition with the stored options and catalog, and
+    each motor's ``top`` best distinct designs for the day by ``by`` (``set_designs``)."""
     import json
 
     from ankle_jax.errors import check_count
@@ -731,15 +886,21 @@ def set_answers(path, condition: str | None = None, top: int = 5) -> SetAnswers:
     from ankle_jax.store import dataset as store
 
     check_count("top", top)
+    if by not in (*DRIVE_BY, "system_mass_kg"):
+        raise InputError("by", f"one of {', '.join((*DRIVE_BY, 'system_mass_kg'))}, got {by!r}")
+    check_cap(max_energy, "J per day")
     ds = store.open_dataset(path)
+    if by != "E_elec_J" and "actuator_mass_day_kg" not in ds.data_vars:
+        raise InputError("by", f"{path} stores no actuator mass for the day (an earlier release wrote it): sweep "
+                               "it again to rank by mass")
     gs = store.gait_set(path)
     meta = json.loads(ds.attrs["meta"])
-    b = best_for_set(ds, condition)
+    b = best_for_set(ds, condition, max_energy)
     cat, options = store.set_catalog(meta), store.options(meta)
     results = {key: evaluate_set(set_row_design(row), cat[row["motor"]], gs, options)
-               for key, row in (("day", b.day), ("closest", b.closest), ("lightest", b.lightest),
-                                ("least_system_mass", b.least_system_mass), ("only", b.only)) if row is not None}
-    designs = set_designs(ds, gs, cat, options, top)
+               for key, row in (("day", b.day), ("closest", b.closest), *((k, getattr(b, k)) for k in SET_MASS_LABELS),
+                                ("only", b.only)) if row is not None}
+    designs = set_designs(ds, gs, cat, options, top, by=by, max_energy=max_energy)
     return SetAnswers(str(path), ds.attrs["topology"], ds.attrs["objective"], gs, b, results, options, cat,
                       bool(meta.get("regen", True)), ds, designs=designs)
 

@@ -177,8 +177,10 @@ def test_sweep_and_best_on_a_gait_set(run_cli, tmp_path):
     for flag in (["--weights", "E_elec_J=1"], ["--objective", "P_elec_peak_W"], ["--integer-n"]):
         r = run_cli("refine", out, *flag)  # what does not apply to a set cube is refused, not ignored
         assert r.one_line_error(flag[0], "does not apply to a gait-set cube"), r.output
-    r = run_cli("best", out, "--by", "actuator_mass_kg")  # best ranks by the day's energy; a front takes the mass
-    assert r.one_line_error("--by", "pareto --objectives E_elec_weighted_J,actuator_mass_day_kg"), r.output
+    r = run_cli("best", out, "--by", "actuator_mass_kg")  # the designs listed by the day's mass
+    assert r.exit_code == 0 and "per motor by actuator_mass_kg" in r.output, r.output
+    r = run_cli("best", out, "--by", "voltage_ratio")  # not a mass or the energy
+    assert r.one_line_error("--by", "one of E_elec_J, actuator_mass_kg, system_mass_kg"), r.output
     r = run_cli("pareto", out, "--objectives", "E_elec_weighted_J,actuator_mass_day_kg", "--no-store")
     assert r.exit_code == 0 or "no feasible design in every condition" in r.output, r.output
     r = run_cli("report", out, "-o", tmp_path / "no" / "such" / "rep")  # only the last folder is created

@@ -96,14 +96,69 @@ def test_nothing_feasible_answers_with_the_least_overloaded(make_cube, run_cli, 
 
 @pytest.mark.parametrize("call, words", [
     (lambda p: aj.best(p, condition="level_fast"), "condition: does not apply to a plain cube"),
-    (lambda p: aj.best(p, by="actuator_mass_kg"), "by: does not apply to a plain cube"),
-    (lambda p: aj.best(p, max_energy=30.0), "max_energy: does not apply to a plain cube"),
+    (lambda p: aj.best(p, by="system_mass_kg"), "by: one of E_elec_J, actuator_mass_kg"),  # no day's battery
+    (lambda p: aj.best(p, max_energy=-1.0), "max_energy: must be > 0 J per stride"),
+    (lambda p: aj.best(p, max_energy=1.0), "max_energy: no feasible design under 1 J per stride"),
     (lambda p: aj.pareto(p, duplicates="some"), "duplicates: must be 'first' or 'all'"),
     (lambda p: aj.refine_cube(p, iterations=10), "iterations: does not apply to a plain cube"),
     (lambda p: aj.refine_cube(p, max_energy=30.0), "max_energy: does not apply to a plain cube"),
 ])
 def test_one_entry_per_answer_refuses_what_does_not_apply(pea_cube, call, words):
-    """aj.best / aj.pareto / aj.refine_cube take every kind of file and name the option that does not apply."""
+    """aj.best / aj.pareto / aj.refine_cube take every kind of file and name the option that does not apply
+    (or the bad value)."""
     with pytest.raises(aj.InputError) as e:
         call(pea_cube)
     assert str(e.value).startswith(words), str(e.value)
+
+
+def _every_cell(path):
+    """Every stored cell of a plain cube in float64 (``model.evaluate_drive``, each motor a drive with an
+    ideal gearbox): {motor: [(actuator kg, E_elec_J, feasible, (n, k_p, theta_eq_deg))]}."""
+    import jax
+
+    from ankle_jax.physics import model
+
+    with aj.open_cube(path) as c:
+        flat = np.arange(int(np.prod(c.shape)))
+        d, cat, gait = c.designs(flat), c.catalog(), c.gait()
+    out = {}
+    for m in np.unique(d["motor"]):
+        sel = np.flatnonzero(d["motor"] == m)
+        _, gearing = cat.drives([(str(m), None)])
+        design = model.Design.make(d["n"][sel], k_p=d["k_p"][sel], theta_eq_deg=d["theta_eq_deg"][sel])
+        one = jax.tree_util.tree_map(lambda v: v[0], gearing)
+        met, dm = jax.vmap(lambda x: model.evaluate_drive(x, cat[str(m)], one, gait))(design)
+        out[str(m)] = [(float(dm.actuator_mass_kg[j]), float(met.E_elec_J[j]), bool(met.feasible[j]),
+                        (float(d["n"][i]), float(d["k_p"][i]), float(d["theta_eq_deg"][i])))
+                       for j, i in enumerate(sel)]
+    return out
+
+
+def test_by_mass_and_under_a_cap_the_lightest_are_the_float64_oracles(pea_cube, run_cli, x64):
+    """best --by actuator_mass_kg lists each motor's lightest feasible designs (of equal masses the lowest
+    energy), --max-energy only those at most that energy: the first of each is the brute force's over
+    every stored cell evaluated as a drive in float64."""
+    oracle = _every_cell(pea_cube)
+    low = aj.best(pea_cube, top=3)
+    cap = 1.1 * min(rows[0]["E_elec_J"] for rows in low.motors.values())
+    for max_energy in (None, cap):
+        res = aj.best(pea_cube, top=3, by="actuator_mass_kg", max_energy=max_energy)
+        assert res.by == "actuator_mass_kg" and res.max_energy_J == max_energy
+        for motor, rows in res.motors.items():
+            ok = sorted((kg, e, d) for kg, e, f, d in oracle[motor]
+                        if f and (max_energy is None or e <= max_energy))
+            if not ok:
+                assert rows == [], motor
+                continue
+            kg, e, d = ok[0]
+            assert rows[0]["actuator_mass_kg"] == pytest.approx(kg, rel=1e-12, abs=1e-15), motor
+            assert rows[0]["E_elec_J"] == pytest.approx(e, rel=1e-12), motor
+            assert (rows[0]["n"], rows[0]["k_p"], rows[0]["theta_eq_deg"]) == d, motor
+            keys = [(r["actuator_mass_kg"], r["E_elec_J"]) for r in rows]
+            assert keys == sorted(keys) and all(r["feasible"] for r in rows)
+            assert max_energy is None or all(r["E_elec_J"] <= max_energy for r in rows)
+    assert res.recommendation.startswith(f"Lightest feasible design under {cap:g} J per stride: ")
+    assert "no mass_kg in the motor TOML" in res.recommendation  # the paper's motors: the springs' mass alone
+    r = run_cli("best", pea_cube, "--by", "actuator_mass_kg", "--max-energy", str(cap))
+    assert r.exit_code == 0 and f"ranked by actuator_mass_kg, E_elec_J ≤ {cap:g} J per stride" in r.output, r.output
+    assert quantities.label("actuator_mass_kg") in r.output

@@ -233,3 +233,49 @@ def test_where_nothing_is_feasible_all_day_each_motors_least_overloaded_designs(
     r = run_cli("refine", cube)  # nothing to start from, as on every kind: one line, nothing stored
     assert r.one_line_error("cube", "no stored design feasible in every condition to start from"), r.output
     assert "refined" not in h5py.File(cube, "r")
+
+
+@pytest.mark.parametrize("by", ["actuator_mass_kg", "system_mass_kg"])
+def test_by_the_days_mass_and_under_a_cap_the_lightest_are_the_float64_oracles(day, by, x64):
+    """best --by the day's actuator mass (the motor's and the largest springs' over the conditions, each
+    a drive evaluated in float64 by ``model.evaluate_drive``) or system mass (that and the battery for
+    the day's energy), under a cap on the day's energy: each motor's first design is the brute force's
+    lightest feasible all day, of equal masses the lowest energy; the answers add the lightest under the cap."""
+    import jax
+
+    cat = aj.load_catalog()
+    ds = sweep_set(_spec(), day)
+    oracle = _oracle(ds, day)
+    cap = 1.15 * float(np.nanmin(np.where(ds["feasible_all"].values, ds["E_elec_weighted_J"].values, np.nan)))
+    got = set_designs(ds, day, cat, model.ModelOptions(), 3, by=by, max_energy=cap)
+    assert any(got.values())
+    for motor, rows in got.items():
+        _, gearing = cat.drives([(motor, None)])
+        gearing = jax.tree_util.tree_map(lambda v: v[0], gearing)
+        want = []
+        for e, d, r in oracle[motor]:
+            if not (r.feasible and e <= cap):
+                continue
+            design = model.Design.make(d["n"], k_p=d["k_p"], theta_eq_deg=d["theta_eq_deg"])
+            kg = max(float(model.evaluate_drive(design, cat[motor], gearing, c.gait)[1].actuator_mass_kg)
+                     for c in day.conditions)
+            key = kg + gs_mod.battery_mass_kg(e) if by == "system_mass_kg" else kg
+            want.append((key, e, d))
+        want.sort(key=lambda t: (t[0], t[1]))
+        if not want:
+            assert rows == [], motor
+            continue
+        key, e, d = want[0]
+        col = "system_mass_kg" if by == "system_mass_kg" else "actuator_mass_day_kg"
+        assert rows[0][col] == pytest.approx(key, rel=1e-12), motor
+        assert rows[0]["E_elec_weighted_J"] == pytest.approx(e, rel=1e-12), motor
+        assert {k: rows[0][k] for k in ("n", "k_p", "theta_eq_deg")} == d, motor
+        keys = [(r[col], r["E_elec_weighted_J"]) for r in rows]
+        assert keys == sorted(keys) and all(r["feasible_all"] and r["E_elec_weighted_J"] <= cap for r in rows)
+    b = workflows.best_for_set(ds, max_energy=cap)
+    kg = ds["actuator_mass_day_kg"].values
+    ok = ds["feasible_all"].values & (ds["E_elec_weighted_J"].values <= cap)
+    assert b.lightest_under["actuator_mass_day_kg"] == pytest.approx(float(np.min(kg[ok])), rel=1e-7)
+    assert b.lightest_under["E_elec_weighted_J"] <= cap
+    with pytest.raises(aj.InputError, match="max_energy: no design feasible all day under"):
+        workflows.best_for_set(ds, max_energy=cap / 10)
