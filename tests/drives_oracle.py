@@ -1,5 +1,6 @@
 """The float64 oracle of sweeps over catalog drives: every spring configuration of every (drive,
-stage ratio) by ``model.evaluate_drive`` in every condition of a set."""
+stage ratio) by ``model.evaluate_drive`` in every condition of a set; and every cell of a plain
+cube as a drive (its motor with an ideal gearbox)."""
 
 import jax
 import numpy as np
@@ -33,3 +34,23 @@ def front(ok, e, ms) -> set[int]:
         if not dom.any() and not np.any(ok[:i] & (e[:i] == e[i]) & (ms[:i] == ms[i])):
             on.add(int(i))
     return on
+
+
+def plain_cells(path) -> dict:
+    """Every stored cell of a plain cube by ``model.evaluate_drive`` in float64, each motor a drive with an
+    ideal gearbox: {motor: [(flat index, actuator kg, spring kg, E_elec_J, feasible, (n, k_p, theta_eq_deg))]}."""
+    with aj.open_cube(path) as c:
+        flat = np.arange(int(np.prod(c.shape)))
+        d, cat, gait, opts = c.designs(flat), c.catalog(), c.gait(), c.options()
+    out = {}
+    with aj.float64():
+        for m in np.unique(d["motor"]):
+            sel = np.flatnonzero(d["motor"] == m)
+            motor, gearing = cat.drive(str(m))
+            design = model.Design.make(d["n"][sel], k_s=d["k_s"][sel], k_p=d["k_p"][sel],
+                                       theta_eq_deg=d["theta_eq_deg"][sel])
+            met, dm = _batch(design, motor, gearing, gait, opts)
+            out[str(m)] = [(int(i), float(dm.actuator_mass_kg[j]), float(dm.spring_mass_kg[j]), float(met.E_elec_J[j]),
+                            bool(met.feasible[j]), (float(d["n"][i]), float(d["k_p"][i]), float(d["theta_eq_deg"][i])))
+                           for j, i in enumerate(sel)]
+    return out

@@ -31,7 +31,9 @@ from ankle_jax._precision import in_float64
 from ankle_jax.errors import InputError
 
 #: Objectives a front can use (stored metrics, derived quantities, design axes): ``quantities``.
-OBJECTIVES = quantities.OBJECTIVES
+#: Masses a plain cube's front can use, formed when it is read (``workflows.cell_mass``), not stored.
+MASSES = ("spring_mass_kg", "actuator_mass_kg")
+OBJECTIVES = (*quantities.OBJECTIVES, *MASSES)
 SENSES = ("min", "max")
 DUPLICATES = ("first", "all")
 

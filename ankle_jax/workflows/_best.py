@@ -132,36 +132,38 @@ def spring_mass_grid(grid: dict, gait, options) -> np.ndarray:
     return model.spring_mass_many(design, gait, options).reshape(tuple(len(v) for v in vals))
 
 
-def _cell_mass(c: cube.Cube):
-    """slab slices -> the actuator mass of each of a plain cube's cells there, kg: its motor's mass (the
-    TOML's mass_kg, 0 where none) and its springs' (``spring_mass_grid``; a reduced axis's value at
-    the cell's argmin)."""
+#: What a plain cube's actuator mass at a cell needs beyond the cell: the argmins of these reduced axes.
+MASS_AXES = ("motor", *SPRING_AXES)
+
+
+def cell_mass(c: cube.Cube):
+    """``mass(coords, argmin)``: the actuator mass (kg) of a plain cube's cells, formed when read: its
+    motor's (the TOML's mass_kg, 0 where none) and its springs' (``spring_mass_grid``). ``coords``:
+    the cells' indices along each of ``c.axes`` (broadcastable arrays); ``argmin``: the stored argmin
+    at those cells of each reduced axis of ``MASS_AXES`` (``mass.reduced``); ``motor=False``: the
+    springs' alone. NaN where an argmin is not computed (-1)."""
     drive_kg = np.asarray(c.catalog().drives([(str(m), None) for m in c.grid["motor"]])[1].mass, np.float64)
     springs_kg = spring_mass_grid(c.grid, c.gait(), c.options())
     axes = list(c.axes)
 
-    def mass(sl) -> np.ndarray:
-        shape = tuple(s.stop - s.start for s in sl)
+    def mass(coords, argmin, *, motor: bool = True) -> np.ndarray:
+        at = {a: np.asarray(coords[axes.index(a)] if a in c.axes else argmin[a] if a in c.reduced_over else 0,
+                            np.int64) for a in MASS_AXES}
+        kg = (drive_kg[np.clip(at["motor"], 0, len(drive_kg) - 1)] if motor else 0.0) + springs_kg[
+            tuple(np.clip(at[a], 0, n - 1) for a, n in zip(SPRING_AXES, springs_kg.shape))]
+        bad = np.any(np.stack(np.broadcast_arrays(*(at[a] < 0 for a in MASS_AXES))), axis=0)
+        return np.where(bad, np.nan, kg)
 
-        def along(a):
-            p = axes.index(a)
-            return np.arange(sl[p].start, sl[p].stop).reshape([-1 if i == p else 1 for i in range(len(shape))])
-
-        at = []
-        for a in SPRING_AXES:
-            if a in c.axes:
-                at.append(along(a))
-            elif a in c.reduced_over:
-                at.append(np.asarray(c._read(f"argmin_{a}", sl), np.int64))
-            else:
-                at.append(0)
-        kg = springs_kg[tuple(np.clip(i, 0, n - 1) for i, n in zip(at, springs_kg.shape))]
-        bad = np.zeros(shape, bool)
-        for i in at:
-            bad = bad | (np.asarray(i) < 0)  # argmin not computed
-        return np.where(bad, np.nan, np.broadcast_to(drive_kg[along("motor")] + kg, shape))
-
+    mass.reduced = tuple(a for a in MASS_AXES if a in c.reduced_over)
     return mass
+
+
+def _slab_mass(c: cube.Cube, mass, sl) -> np.ndarray:
+    """``cell_mass``'s mass of every cell of a storage slab (slices along ``c.axes``)."""
+    shape = tuple(s.stop - s.start for s in sl)
+    coords = [np.arange(s.start, s.stop).reshape([-1 if i == p else 1 for i in range(len(shape))])
+              for p, s in enumerate(sl)]
+    return np.broadcast_to(mass(coords, {a: c._read(f"argmin_{a}", sl) for a in mass.reduced}), shape)
 
 
 def top_candidates(c: cube.Cube, objective: str, per_motor: int, *, by: str = "E_elec_J",
@@ -172,7 +174,7 @@ def top_candidates(c: cube.Cube, objective: str, per_motor: int, *, by: str = "E
     ~``block_cells`` cells (the blocks of ``Cube.iter_blocks``) into each motor's best so far; a
     motor's candidates of a block are its cells in chunk order, C order within a chunk (so the
     selection, ties included, is that of one pass of ``np.argpartition`` over those scores).
-    ``by="actuator_mass_kg"``: the lightest cells instead (``_cell_mass``), of equal masses the lowest
+    ``by="actuator_mass_kg"``: the lightest cells instead (``cell_mass``), of equal masses the lowest
     objective. ``max_energy``: only cells whose stored objective is at most it (``CAP_SLACK`` over).
     """
     shape = c.shape
@@ -181,7 +183,7 @@ def top_candidates(c: cube.Cube, objective: str, per_motor: int, *, by: str = "E
     rel: dict[tuple, np.ndarray] = {}  # slab shape -> flat offsets of its cells within one motor
     best: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
     parts: dict[int, tuple[list, list, list]] = {}
-    mass = _cell_mass(c) if by == "actuator_mass_kg" else None
+    mass = cell_mass(c) if by == "actuator_mass_kg" else None
     count = 0
 
     def merge():
@@ -202,7 +204,7 @@ def top_candidates(c: cube.Cube, objective: str, per_motor: int, *, by: str = "E
         if max_energy is not None:
             ok &= obj <= max_energy * (1 + CAP_SLACK)
         tie = np.where(ok, obj, np.inf)
-        score = tie if mass is None else np.where(ok, mass(sl), np.inf)
+        score = tie if mass is None else np.where(ok, _slab_mass(c, mass, sl), np.inf)
         score = np.where(np.isnan(score), np.inf, score)
         sub = score.shape[1:]
         if sub not in rel:

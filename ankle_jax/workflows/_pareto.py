@@ -21,8 +21,8 @@ from ankle_jax.errors import InputError
 from ankle_jax.store import cube as cube_mod
 from ankle_jax.store import dataset
 from ankle_jax.engine import pareto
-from ankle_jax.workflows._best import (RATIO_VALUES, cell_values, cell_view, set_row, set_system_mass, stored_cells,
-                                      stored_what)
+from ankle_jax.workflows._best import (RATIO_VALUES, cell_mass, cell_values, cell_view, set_row, set_system_mass,
+                                      stored_cells, stored_what)
 
 AXES = tuple(q.name for q in quantities.AXES)
 DEFAULT_OBJECTIVES = ("E_elec_J", "P_elec_peak_W")
@@ -49,7 +49,7 @@ def needed_metrics(objectives) -> tuple[str, ...]:
     for o in objectives:
         if o == "motor_speed_peak_rpm":
             need.append("speed_ratio")
-        elif o not in AXES:
+        elif o not in AXES and o not in pareto.MASSES:
             need.append(o)
     return tuple(dict.fromkeys(need))
 
@@ -57,6 +57,8 @@ def needed_metrics(objectives) -> tuple[str, ...]:
 def check_objectives_in_cube(cube, objectives) -> None:
     """One-line InputError for objectives the cube cannot provide."""
     for i, o in enumerate(objectives):
+        if o in pareto.MASSES:
+            continue  # formed from the cell's motor and springs
         if o in AXES:
             if o not in cube.axes and o not in cube.reduced_over:
                 raise InputError(f"objectives[{i}]", f"axis {o!r} is not in the cube (axes: {', '.join(cube.axes)})")
@@ -67,23 +69,32 @@ def check_objectives_in_cube(cube, objectives) -> None:
 
 
 def objective_blocks(cube, objectives, *, block_cells: int = 1 << 21) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-    """(flat_index, values (b, k)) over the cube's feasible cells, one block at a time."""
+    """(flat_index, values (b, k)) over the cube's feasible cells, one block at a time; a mass
+    (``pareto.MASSES``) formed from each cell's motor and springs (``cell_mass``), its springs' alone
+    less the motor's."""
     check_objectives_in_cube(cube, objectives)
+    mass = cell_mass(cube) if any(o in pareto.MASSES for o in objectives) else None
+    extra = tuple(f"argmin_{a}" for a in mass.reduced) if mass is not None else ()
     need_design = any(o in AXES or o == "motor_speed_peak_rpm" for o in objectives)
     speed_max = None
     if "motor_speed_peak_rpm" in objectives:
         cat = cube.catalog()
         speed_max = {name: float(cat[name].speed_max) * quantities.RAD_S_TO_RPM for name in cat.names}
-    for index, vals in cube.iter_blocks(needed_metrics(objectives), block_cells=block_cells):
+    for index, vals in cube.iter_blocks(needed_metrics(objectives) + extra, block_cells=block_cells):
         feas = np.asarray(vals["feasible"]).astype(bool)
         if not feas.any():
             continue
         index = np.asarray(index)[feas]
+        if mass is not None:
+            at = np.unravel_index(index, cube.shape), {a: vals[f"argmin_{a}"][feas] for a in mass.reduced}
+            kg = {o: mass(*at, motor=o == "actuator_mass_kg") for o in pareto.MASSES if o in objectives}
         des = cube.designs(index) if need_design else None
         cols = []
         for o in objectives:
             if o in AXES:
                 cols.append(np.asarray(des[o], dtype=np.float64))
+            elif o in pareto.MASSES:
+                cols.append(kg[o])
             elif o == "motor_speed_peak_rpm":
                 smax = np.array([speed_max[str(m)] for m in des["motor"]])
                 cols.append(np.asarray(vals["speed_ratio"], dtype=np.float64)[feas] * smax)

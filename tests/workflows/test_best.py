@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import ankle_jax as aj
+import drives_oracle
 from ankle_jax import quantities
 
 #: SEA+UPS whose stiffest finite k_s (2000 N·m/rad) is the best: the optimum lies beyond the grid.
@@ -111,41 +112,18 @@ def test_one_entry_per_answer_refuses_what_does_not_apply(pea_cube, call, words)
     assert str(e.value).startswith(words), str(e.value)
 
 
-def _every_cell(path):
-    """Every stored cell of a plain cube in float64 (``model.evaluate_drive``, each motor a drive with an
-    ideal gearbox): {motor: [(actuator kg, E_elec_J, feasible, (n, k_p, theta_eq_deg))]}."""
-    import jax
-
-    from ankle_jax.physics import model
-
-    with aj.open_cube(path) as c:
-        flat = np.arange(int(np.prod(c.shape)))
-        d, cat, gait = c.designs(flat), c.catalog(), c.gait()
-    out = {}
-    for m in np.unique(d["motor"]):
-        sel = np.flatnonzero(d["motor"] == m)
-        _, gearing = cat.drives([(str(m), None)])
-        design = model.Design.make(d["n"][sel], k_p=d["k_p"][sel], theta_eq_deg=d["theta_eq_deg"][sel])
-        one = jax.tree_util.tree_map(lambda v: v[0], gearing)
-        met, dm = jax.vmap(lambda x: model.evaluate_drive(x, cat[str(m)], one, gait))(design)
-        out[str(m)] = [(float(dm.actuator_mass_kg[j]), float(met.E_elec_J[j]), bool(met.feasible[j]),
-                        (float(d["n"][i]), float(d["k_p"][i]), float(d["theta_eq_deg"][i])))
-                       for j, i in enumerate(sel)]
-    return out
-
-
-def test_by_mass_and_under_a_cap_the_lightest_are_the_float64_oracles(pea_cube, run_cli, x64):
+def test_by_mass_and_under_a_cap_the_lightest_are_the_float64_oracles(pea_cube, run_cli):
     """best --by actuator_mass_kg lists each motor's lightest feasible designs (of equal masses the lowest
     energy), --max-energy only those at most that energy: the first of each is the brute force's over
     every stored cell evaluated as a drive in float64."""
-    oracle = _every_cell(pea_cube)
+    oracle = drives_oracle.plain_cells(pea_cube)
     low = aj.best(pea_cube, top=3)
     cap = 1.1 * min(rows[0]["E_elec_J"] for rows in low.motors.values())
     for max_energy in (None, cap):
         res = aj.best(pea_cube, top=3, by="actuator_mass_kg", max_energy=max_energy)
         assert res.by == "actuator_mass_kg" and res.max_energy_J == max_energy
         for motor, rows in res.motors.items():
-            ok = sorted((kg, e, d) for kg, e, f, d in oracle[motor]
+            ok = sorted((kg, e, d) for _, kg, _, e, f, d in oracle[motor]
                         if f and (max_energy is None or e <= max_energy))
             if not ok:
                 assert rows == [], motor

@@ -6,6 +6,7 @@ import pytest
 import ankle_jax as aj
 from ankle_jax import workflows
 from ankle_jax.store import cube as cube_mod
+import drives_oracle
 from oracle import brute_force, first_per_vector
 
 
@@ -77,3 +78,24 @@ def test_the_default_front_counts_the_energy_the_cube_counts(tmp_path, run_cli):
         assert workflows.default_objectives(day) == f"{e_day},P_elec_peak_W_worst"
         if aj.open_dataset(day)["feasible_all"].values.any():
             assert aj.pareto(day, store=False).objectives == (e_day, "P_elec_peak_W_worst")
+
+
+@pytest.mark.parametrize("reduce", [[], ["k_p"]])
+def test_a_front_on_the_actuator_mass_of_a_plain_cube_is_exact(make_cube, reduce):
+    """A plain cube stores no mass: its front on (E_elec_J, actuator_mass_kg) forms each cell's mass when
+    read (its motor's and its springs', a reduced k_p's at its argmin) and is the brute force's over
+    every feasible cell with the float64 mass of ``model.evaluate_drive``; spring_mass_kg likewise."""
+    path = make_cube("pea", reduce=reduce) if reduce else make_cube()
+    cells = sorted((c for rows in drives_oracle.plain_cells(path).values() for c in rows), key=lambda c: c[0])
+    with cube_mod.open(path) as c:
+        e = np.asarray(c["E_elec_J"][...], np.float64).reshape(-1)
+    for name, col in (("actuator_mass_kg", 1), ("spring_mass_kg", 2)):
+        f = aj.pareto(path, f"E_elec_J,{name}", store=False)
+        feas = np.asarray([c[0] for c in cells if c[4]])
+        F = np.stack([e[feas], np.asarray([c[col] for c in cells if c[4]])], axis=1)
+        ref = first_per_vector(F, brute_force(F, ("min", "min")))
+        assert sorted(f.table["flat_index"].tolist()) == sorted(feas[ref].tolist()), name
+        got = dict(zip(f.table["flat_index"].tolist(), f.table[name].tolist()))
+        for i, c in zip(feas[ref], np.asarray([c[col] for c in cells if c[4]])[ref]):
+            assert got[int(i)] == pytest.approx(float(c), rel=1e-12), name
+        assert len(f) >= 2, name  # a trade-off, not one point
