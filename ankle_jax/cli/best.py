@@ -272,7 +272,9 @@ def _echo_alone(c, answers: dict, cap: str) -> None:
     if r is None:
         click.echo(f"  best for {name} alone: no drive of the file is feasible in {name} ({c['drives']} swept again)")
         return
-    click.echo(f"  best for {name} alone ({c['drives']} drives swept again over {name}, {c['seconds']:.0f} s): "
+    how = (f"read from the file's every design in {name}" if c.get("stored") else
+           f"{c['drives']} drives swept again over {name}, {c['seconds']:.0f} s")
+    click.echo(f"  best for {name} alone ({how}): "
                f"{drive_design_text(r)}  E {r['alone']['E_elec_J']:.4g} J per {name} stride; over the day: "
                f"{drive_metrics_text(r)}")
     if "costs_on_day_J" in c:

@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import time
 from typing import ClassVar
 
 import numpy as np
@@ -1369,10 +1370,12 @@ def _alone_text(c: dict) -> str:
 def best_for_condition(path, condition: str, context=None, *, progress=None) -> dict:
     """The drive best for one condition of a day's drive file alone, and what it costs on the day.
 
-    The day's file keeps each (drive, stage ratio)'s designs for the day, not for one condition;
-    so the file's drives, stage ratios, springs, model and stage efficiency are swept again over
-    that condition's stride alone (``drive_sweep.sweep_drives``, the argmin of its E_elec per
-    stride, no cap: the file's cap is per day). The winner is re-evaluated in float64 over the
+    A day's file reduced over the springs keeps each (drive, stage ratio)'s designs for the day, not
+    for one condition; so the file's drives, stage ratios, springs, model and stage efficiency are
+    swept again over that condition's stride alone (``drive_sweep.sweep_drives``, the argmin of its
+    E_elec per stride, no cap: the file's cap is per day). A file of every design (``[reduce] axes
+    = []``) holds each condition's metrics of each design: the least stored E_elec of the designs
+    feasible in the condition is read instead (``stored`` True). The winner is re-evaluated in float64 over the
     day (``evaluate_row`` over the set: feasible all day or not, the binding condition, Wh/day).
     Returns ``condition``, ``drives`` swept, ``seconds``, ``best`` (that row, with ``E_elec_J``
     and ``feasible`` in the condition alone under ``alone``; None where no drive is feasible in it);
@@ -1382,15 +1385,25 @@ def best_for_condition(path, condition: str, context=None, *, progress=None) -> 
     """
     cat, gait_set, options = context or drive_context(path)
     meta = store.meta(path)
-    ds = store.open_dataset(path, variables=[])
+    t0 = time.perf_counter()
+    stored = meta.get("keep") == "all"  # every design of every condition is in the file: read, not swept
+    ds = store.open_dataset(path, variables=["E_elec_J", "feasible"] if stored else [])
     configs = store.spring_configs(ds)
     pairs = tuple((str(m), gearbox_key(str(g))) for m, g in zip(ds.motor.values, ds.gearbox.values))
     stage, eff = ds.ratio.values, meta.get("stage_efficiency", 1.0)
     one = gait_set.conditions[list(gait_set.names).index(condition)].gait
-    res = drive_sweep.sweep_drives(cat, pairs, stage, configs, one, options, objective="E_elec_J",
-                                   stage_efficiency=eff, progress=progress)
-    s_best, c_best, v_best = res.per_drive()
-    out = {"condition": condition, "drives": len(pairs), "seconds": res.seconds, "best": None}
+    if stored:
+        c = [str(x) for x in ds.condition.values].index(condition)
+        e = np.where(ds["feasible"].values[c].astype(bool), ds["E_elec_J"].values[c].astype(np.float64), np.inf)
+        e = np.where(np.isnan(e), np.inf, e).reshape(len(pairs), len(stage), -1)  # (drive, ratio, config)
+        at = np.argmin(e.reshape(len(pairs), -1), axis=1)  # each drive's least, the first of equal ones
+        s_best, c_best = np.unravel_index(at, e.shape[1:])
+        v_best, seconds = e.reshape(len(pairs), -1)[np.arange(len(pairs)), at], time.perf_counter() - t0
+    else:
+        res = drive_sweep.sweep_drives(cat, pairs, stage, configs, one, options, objective="E_elec_J",
+                                       stage_efficiency=eff, progress=progress)
+        (s_best, c_best, v_best), seconds = res.per_drive(), res.seconds
+    out = {"condition": condition, "drives": len(pairs), "seconds": seconds, "best": None, "stored": stored}
     if not np.isfinite(v_best).any():
         return out
     d = int(np.argmin(v_best))

@@ -688,16 +688,17 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
 # ---------------------------------------------------------------------------------------------
 # drive files
 
-_UNITS = {"n": "1", "k_s": "N m rad-1", "k_p": "N m rad-1", "theta_eq_deg": "degree", "ratio": "1",
-          "best_config": "1", "config": "1"}
+_UNITS = {"ratio": "1", "best_config": "1", "config": "1"}
 
 
 def units(name: str) -> str:
-    """The ``units`` attribute of a stored variable (UDUNITS spelling; "" for labels and flags)."""
-    base = name.removeprefix("spring_")
-    if base in _UNITS:
-        return _UNITS[base]
-    return quantities.REGISTRY[name].storage_unit if name in quantities.REGISTRY else ""
+    """The ``units`` attribute of a stored variable (the registry's UDUNITS spelling, as a grid's cube has
+    it: a spring configuration's ``spring_k_s`` is in N*m/rad as the ``k_s`` dim is; "" for labels and
+    flags)."""
+    if name in _UNITS:
+        return _UNITS[name]
+    q = quantities.REGISTRY.get(name) or quantities.REGISTRY.get(name.removeprefix("spring_"))  # spring_k_s: k_s
+    return q.storage_unit if q is not None else ""
 
 
 def _file_state(catalog, pairs, stage, configs, gait, options, sweep: dict, timing: dict):

@@ -158,6 +158,25 @@ def test_the_answers_read_every_design(files, run_cli, tmp_path, cond):
     assert "every design (nothing reduced)" in page and "(every design swept)" in page
 
 
+def test_the_best_for_one_condition_is_read_from_every_design(files, run_cli):
+    """best --condition on a day's file of every design reads the condition's stored metrics (no sweep):
+    the same drive and design as the drive engine sweeping the argmin file's drives over that condition
+    alone, and the least stored E_elec of the designs feasible there."""
+    _, path = files["day", "all"]
+    _, argmin = files["day", "argmin"]
+    got = aj.best(path, condition="slow").condition
+    swept = aj.best(argmin, condition="slow").condition
+    assert got["stored"] and not swept["stored"]
+    keys = ("drive", "stage_ratio", "k_s", "k_p", "theta_eq_deg")
+    assert {k: got["best"][k] for k in keys} == {k: swept["best"][k] for k in keys}
+    ds = aj.open_dataset(path)
+    c = list(ds.condition.values).index("slow")
+    e = np.where(ds["feasible"].values[c], ds["E_elec_J"].values[c], np.inf)
+    assert got["best"]["alone"]["E_elec_J"] == pytest.approx(float(np.min(e)), rel=1e-5)
+    r = run_cli("best", path, "--condition", "slow")
+    assert r.exit_code == 0 and "(read from the file's every design in slow)" in r.output, r.output
+
+
 @pytest.mark.parametrize("keep", ["ks", "kpth_front"])
 def test_the_answers_read_a_file_that_keeps_spring_axes(files, run_cli, tmp_path, keep):
     """``best``, ``pareto`` and ``report`` on a file with kept spring dims: the same best drives as the
