@@ -29,6 +29,7 @@ from ankle_jax.workflows._best import best_for_set as best_for_set
 from ankle_jax.workflows._best import set_designs as set_designs
 from ankle_jax.workflows._best import stored_worst as stored_worst
 from ankle_jax.workflows._best import set_answers as set_answers
+from ankle_jax.workflows._best import set_recommendation as set_recommendation
 from ankle_jax.workflows._best import SetAnswers as SetAnswers
 from ankle_jax.workflows._best import SET_MASS_LABELS as SET_MASS_LABELS
 from ankle_jax.workflows._best import set_json as set_json

@@ -3,6 +3,7 @@ the uninterrupted file, a full disk stops cleanly and resumes, damaged bytes nev
 answer, changed inputs are refused by name, and the writer's lock comes before anything is touched;
 and whichever kind it wrote, ``best`` answers it through one interface."""
 
+import dataclasses
 import json
 import os
 import random
@@ -19,6 +20,7 @@ import xarray as xr
 import pytest
 
 import ankle_jax as aj
+from ankle_jax import workflows
 from ankle_jax.physics import model
 from ankle_jax.store import cube
 from catalogs import COMPAT3, GEARS3, MOTORS3, folder
@@ -448,7 +450,11 @@ def test_a_set_cube_of_the_earlier_layout_reads_in_the_one_layout_and_resumes_in
     assert was["E_elec_J"].dims == new["E_elec_J"].dims == ("condition", "drive", "ratio", "k_p", "theta_eq_deg")
     assert _equal(was, new)
     a, b = aj.best(path), aj.best(ref["set"])
-    assert a.table() == b.table() and a.recommendation == b.recommendation
+    assert a.table() == b.table()
+    # the same answers, less the lightest and the least system mass that only a stored day's mass gives
+    assert a.best.lightest is None and b.best.lightest is not None
+    assert a.recommendation == workflows.set_recommendation(
+        dataclasses.replace(b.best, lightest=None, least_system_mass=None), b.topology)
     with h5py.File(path, "r+") as f:
         f["done"][1:] = 0
     r = run_cli(*command("set", inp, path))

@@ -255,15 +255,15 @@ def test_drive_file_errors_are_one_line(drive_file, run_cli, tmp_path):
     assert r.one_line_error("--by", "actuator_mass_kg"), r.output
     r = run_cli("best", path, "--max-energy", "1")
     assert r.one_line_error("--max-energy", "no feasible", "1 J per stride"), r.output
-    r = run_cli("best", spec, "--by", "E_elec_J")
-    assert r.one_line_error("--by", "not a gait-set cube or drive file"), r.output
+    r = run_cli("best", spec, "--by", "E_elec_J")  # the spec, not its file: no cube to rank
+    assert r.one_line_error("cube", "not a readable HDF5 file"), r.output
     r = run_cli("refine", path, "--objective", "P_elec_peak_W")
     assert r.one_line_error("--objective"), r.output
     r = run_cli("pareto", path, "--objectives", "E_elec_J,colour")
     assert r.one_line_error("--objectives", "colour"), r.output
     r = run_cli("best", path, "--condition", "natural")  # one gait: no condition to compare with
     assert r.one_line_error("--condition", "one gait"), r.output
-    with pytest.raises(aj.InputError, match="by: does not apply to a file that is not a gait-set cube or drive file"):
+    with pytest.raises(aj.InputError, match="cube: .*not a readable HDF5 file"):
         aj.best(spec, by="E_elec_J")
     bad = tmp_path / "nofolder" / "x.h5"
     r = run_cli("drives", spec, "-o", bad, "--quiet")
