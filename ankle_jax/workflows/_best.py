@@ -686,7 +686,7 @@ def set_designs(ds, gait_set: GaitSet, catalog, options, top: int, *, by: str = 
         kg = set_system_mass(ds) if by == "system_mass_kg" else ds["actuator_mass_day_kg"].values
         key = np.where(ok, np.asarray(kg, np.float64), np.inf).reshape(M, -1)
         key = np.where(np.isnan(key), np.inf, key)
-    overloaded = not np.isfinite(key).any()
+    overloaded = not (ds["feasible_all"].values.astype(bool) & ~np.isnan(e_stored)).any()
     if overloaded:  # nothing feasible all day: rank by the largest stored constraint ratio instead
         worst = stored_worst(ds)
         key = np.where(np.isnan(worst), np.inf, worst).reshape(M, -1)
