@@ -25,7 +25,8 @@ class Quantity:
     attribute (UDUNITS spelling, "1" for ratios); sense: "min" or "max" as an objective;
     label: a short description; limit: for a constraint ratio, the limit it measures (the
     design is feasible when every ratio is ≤ 1); dtype: how a cube stores it (None: not
-    stored, derived when read); symbol: the paper's symbol, for axis labels.
+    stored, derived when read); symbol: the paper's symbol, for axis labels; short: a few
+    characters naming it where many axes share a figure (``compact``).
     """
 
     name: str
@@ -36,6 +37,13 @@ class Quantity:
     limit: str | None = None
     dtype: str | None = "float32"
     symbol: str = ""
+    short: str = ""
+
+    @property
+    def compact(self) -> str:
+        """'short [unit]' (the symbol where no short name is given): an axis of a parallel-coordinates plot."""
+        text = self.short or self.symbol or self.label
+        return f"{text} [{self.unit}]" if self.unit else text
 
     @property
     def axis_label(self) -> str:
@@ -47,18 +55,20 @@ class Quantity:
 _Q = Quantity
 #: Per-design metrics in ``model.Metrics`` order (paper eqs. 8–13), as stored in cubes.
 METRICS = (
-    _Q("P_mech_peak_W", "W", "W", "min", "peak mechanical power"),
-    _Q("E_mech_abs_J", "J", "J", "min", "absolute mechanical energy per stride"),
-    _Q("P_elec_peak_W", "W", "W", "min", "peak electrical power"),
-    _Q("E_elec_J", "J", "J", "min", "electrical energy per stride"),
-    _Q("E_elec_noregen_J", "J", "J", "min", "electrical energy per stride, no regeneration"),
-    _Q("speed_ratio", "", "1", "min", "peak speed / max speed", limit="speed limit"),
-    _Q("rms_torque_ratio", "", "1", "min", "RMS torque / continuous torque", limit="RMS (continuous) torque"),
-    _Q("peak_current_ratio", "", "1", "min", "peak current / max current", limit="peak current"),
-    _Q("voltage_ratio", "", "1", "min", "peak voltage / supply voltage", limit="supply voltage"),
-    _Q("feasible", "", "1", "max", "all constraint ratios ≤ 1", dtype="uint8"),
-    _Q("reflected_inertia_kgm2", "kg·m²", "kg*m^2", "min", "reflected inertia"),
-    _Q("mean_motor_efficiency", "", "1", "max", "mean motor efficiency"),
+    _Q("P_mech_peak_W", "W", "W", "min", "peak mechanical power", short="peak P_mech"),
+    _Q("E_mech_abs_J", "J", "J", "min", "absolute mechanical energy per stride", short="|E_mech|"),
+    _Q("P_elec_peak_W", "W", "W", "min", "peak electrical power", short="peak P_elec"),
+    _Q("E_elec_J", "J", "J", "min", "electrical energy per stride", short="E_elec"),
+    _Q("E_elec_noregen_J", "J", "J", "min", "electrical energy per stride, no regeneration", short="E_elec, no regen"),
+    _Q("speed_ratio", "", "1", "min", "peak speed / max speed", limit="speed limit", short="speed / max"),
+    _Q("rms_torque_ratio", "", "1", "min", "RMS torque / continuous torque", limit="RMS (continuous) torque",
+       short="RMS torque / cont."),
+    _Q("peak_current_ratio", "", "1", "min", "peak current / max current", limit="peak current", short="peak I / max"),
+    _Q("voltage_ratio", "", "1", "min", "peak voltage / supply voltage", limit="supply voltage",
+       short="peak U / supply"),
+    _Q("feasible", "", "1", "max", "all constraint ratios ≤ 1", dtype="uint8", short="feasible"),
+    _Q("reflected_inertia_kgm2", "kg·m²", "kg*m^2", "min", "reflected inertia", short="J_reflected"),
+    _Q("mean_motor_efficiency", "", "1", "max", "mean motor efficiency", short="mean η_motor"),
 )
 #: Design axes of a grid (catalog units: k_s in N·m/rad with inf = rigid, θ_eq in degrees).
 AXES = (
@@ -69,21 +79,21 @@ AXES = (
 )
 #: Objectives derived from stored metrics when a cube is read.
 DERIVED = (
-    _Q("motor_speed_peak_rpm", "rpm", "rpm", "min", "peak motor speed", dtype=None),
+    _Q("motor_speed_peak_rpm", "rpm", "rpm", "min", "peak motor speed", dtype=None, short="peak motor speed"),
 )
 
 #: Metrics of a catalog drive (gearbox limits, heat, mass), beside ``METRICS``, in
 #: ``model.DriveMetrics`` order (docs: the catalog).
 DRIVE_METRICS = (
     _Q("gearbox_torque_ratio", "", "1", "min", "RMS gearbox output torque / continuous torque",
-       limit="gearbox continuous torque"),
+       limit="gearbox continuous torque", short="RMS gearbox T / cont."),
     _Q("gearbox_peak_torque_ratio", "", "1", "min", "peak gearbox output torque / intermittent torque",
-       limit="gearbox intermittent torque"),
-    _Q("winding_temperature_C", "°C", "degC", "min", "steady winding temperature"),
+       limit="gearbox intermittent torque", short="peak gearbox T / int."),
+    _Q("winding_temperature_C", "°C", "degC", "min", "steady winding temperature", short="T_winding"),
     _Q("winding_temperature_ratio", "", "1", "min", "winding temperature rise / allowed rise",
-       limit="winding temperature"),
-    _Q("spring_mass_kg", "kg", "kg", "min", "spring mass estimate"),
-    _Q("actuator_mass_kg", "kg", "kg", "min", "motor + gearbox + spring mass"),
+       limit="winding temperature", short="winding rise / allowed"),
+    _Q("spring_mass_kg", "kg", "kg", "min", "spring mass estimate", short="spring mass"),
+    _Q("actuator_mass_kg", "kg", "kg", "min", "motor + gearbox + spring mass", short="actuator mass"),
 )
 #: Design axes of a catalog-drive sweep beside the spring axes (the drive itself is a label axis).
 DRIVE_AXES = (
@@ -92,19 +102,20 @@ DRIVE_AXES = (
 DRIVE_METRIC_NAMES = tuple(q.name for q in DRIVE_METRICS)
 #: The day's aggregates of a gait-set sweep (Σ over conditions of strides per day × energy per stride).
 SET_METRICS = (
-    _Q("E_elec_weighted_J", "J/day", "J/day", "min", "electrical energy per day"),
-    _Q("E_elec_noregen_weighted_J", "J/day", "J/day", "min", "electrical energy per day, no regeneration"),
-    _Q("binding_ratio", "", "1", "min", "largest constraint ratio of the day"),
+    _Q("E_elec_weighted_J", "J/day", "J/day", "min", "electrical energy per day", short="E_day"),
+    _Q("E_elec_noregen_weighted_J", "J/day", "J/day", "min", "electrical energy per day, no regeneration",
+       short="E_day, no regen"),
+    _Q("binding_ratio", "", "1", "min", "largest constraint ratio of the day", short="largest ratio"),
 )
 #: What a day's catalog drive is judged by (a drive file over a gait set): the day's energy in Wh
 #: (``E_elec_weighted_J`` / 3600), the actuator's mass for the day (the largest over conditions,
 #: the springs sized for each) and that plus the day's battery cells.
 DAY_DRIVE_METRICS = (
-    _Q("E_elec_weighted_Wh", "Wh/day", "W*h/day", "min", "electrical energy per day", dtype=None),
+    _Q("E_elec_weighted_Wh", "Wh/day", "W*h/day", "min", "electrical energy per day", dtype=None, short="E_day"),
     _Q("E_elec_noregen_weighted_Wh", "Wh/day", "W*h/day", "min", "electrical energy per day, no regeneration",
-       dtype=None),
-    _Q("actuator_mass_day_kg", "kg", "kg", "min", "actuator mass for the day"),
-    _Q("system_mass_kg", "kg", "kg", "min", "actuator + the day's battery mass", dtype=None),
+       dtype=None, short="E_day, no regen"),
+    _Q("actuator_mass_day_kg", "kg", "kg", "min", "actuator mass for the day", short="actuator mass, day"),
+    _Q("system_mass_kg", "kg", "kg", "min", "actuator + the day's battery mass", dtype=None, short="system mass"),
 )
 #: A catalog drive's constraint ratios beside ``CONSTRAINTS`` (the winding temperature's only
 #: with ``ModelOptions.thermal_limit``, in place of the RMS one).

@@ -335,7 +335,7 @@
     const lab = { x: [], y: [], text: [] };
     pcAxes.forEach((n, a) => {
       const s = pcNorm[n], q = META.quantities[n];
-      lab.x.push(a); lab.y.push(a % 2 ? 1.09 : 1.14); lab.text.push((q && q.symbol) || n);  // design axes: symbols
+      lab.x.push(a); lab.y.push(a % 2 ? 1.09 : 1.14); lab.text.push(q ? q.compact : n);  // the registry's few words and unit
       if (s.cats) for (const [p, c] of s.ticks.slice(0, 12)) { lab.x.push(a + 0.02); lab.y.push(p); lab.text.push(c); }
       else { lab.x.push(a); lab.y.push(-0.05); lab.text.push(fmt(s.lo)); lab.x.push(a); lab.y.push(1.04); lab.text.push(fmt(s.hi)); }
     });

@@ -92,15 +92,20 @@ class ExplorationTable:
 # --- quantities ----------------------------------------------------------------------------------
 
 def quantity_info(name: str) -> dict:
-    """{"label", "unit", "sense"} of a column, from the registry, and "symbol" where it has one (a
-    design axis: n, k_s, k_p, θ_eq, r_s) (``<metric>_worst``: the metric's worst condition of a gait set)."""
+    """{"label", "unit", "sense", "compact"} of a column, from the registry (``compact``: its few-word
+    axis label with the unit, for the parallel coordinates), and "symbol" where it has one (a design
+    axis: n, k_s, k_p, θ_eq, r_s) (``<metric>_worst``: the metric's worst condition of a gait set)."""
     if name in quantities.REGISTRY:
         q = quantities.get(name)
-        return {"label": q.label, "unit": q.unit, "sense": q.sense, **({"symbol": q.symbol} if q.symbol else {})}
+        return {"label": q.label, "unit": q.unit, "sense": q.sense, "compact": q.compact,
+                **({"symbol": q.symbol} if q.symbol else {})}
     if name.endswith("_worst") and name[:-6] in quantities.REGISTRY:
         q = quantities.get(name[:-6])
-        return {"label": f"{q.label}, worst condition", "unit": q.unit, "sense": q.sense}
-    return {"label": _LABELS.get(name, name), "unit": "", "sense": "min"}
+        short = q.short or q.symbol or q.label
+        return {"label": f"{q.label}, worst condition", "unit": q.unit, "sense": q.sense,
+                "compact": f"{short}, worst" + (f" [{q.unit}]" if q.unit else "")}
+    label = _LABELS.get(name, name)
+    return {"label": label, "unit": "", "sense": "min", "compact": _SHORT.get(name, label)}
 
 
 _LABELS = {"motor": "motor", "drive": "drive (motor + gearbox)", "gearbox": "gearbox",
@@ -108,6 +113,9 @@ _LABELS = {"motor": "motor", "drive": "drive (motor + gearbox)", "gearbox": "gea
            "drive_family": "drive family (motor type + gearbox type)",
            "binding_condition": "condition with the largest constraint ratio",
            "binding_limit": "largest constraint ratio's limit"}
+#: The label columns' few words on a parallel-coordinates axis
+_SHORT = {"drive": "drive", "drive_name": "catalog name", "drive_family": "drive family",
+          "binding_condition": "binding condition", "binding_limit": "binding limit"}
 
 
 def _check_front(objectives, metrics: tuple[str, ...], path) -> tuple[str, str]:

@@ -39,3 +39,12 @@ def test_axis_map_and_inverse_of_make(x64):
     again = model.Design.from_axes(back)
     for field in model.AXIS_OF:
         np.testing.assert_allclose(getattr(again, field), getattr(d, field), rtol=1e-12, atol=0)
+
+
+def test_every_quantity_has_a_compact_axis_label_that_is_not_its_name():
+    """A parallel-coordinates axis reads the registry's few words and unit, never a raw name."""
+    for name, q in quantities.REGISTRY.items():
+        # a name shows only where it is the paper's symbol (k_s) or a word (feasible)
+        assert q.compact and (name not in q.compact or name in (q.symbol, "feasible")), (name, q.compact)
+        assert q.compact.endswith(f"[{q.unit}]") == bool(q.unit), (name, q.compact)
+        assert len(q.compact) <= 26, (name, q.compact)  # fits one axis of a crowded figure

@@ -128,7 +128,8 @@ def test_gait_set_cube_and_drive_file(tmp_path, run_cli):
     assert t.kind == "set" and t.conditions == ("nat", "medium") and t.front == ("E_elec_weighted_J",
                                                                                 "P_elec_peak_W_worst")
     assert t.quantities["P_elec_peak_W_worst"]["label"] == "peak electrical power, worst condition"
-    assert t.quantities["E_elec_weighted_J"] == {"label": "electrical energy per day", "unit": "J/day", "sense": "min"}
+    assert t.quantities["E_elec_weighted_J"] == {"label": "electrical energy per day", "unit": "J/day", "sense": "min",
+                                                 "compact": "E_day [J/day]"}
     # the day's stored mass and binding ratio, and the system mass from them, as columns to plot and brush
     assert {"actuator_mass_day_kg", "system_mass_kg", "binding_ratio"} <= set(t.columns)
     np.testing.assert_allclose(t.columns["system_mass_kg"], np.asarray(t.columns["actuator_mass_day_kg"], float)
@@ -216,7 +217,8 @@ def test_day_drive_file_table_is_its_float64_cells_and_each_command_re_evaluates
 
     assert t.kind == "drives" and t.conditions == ("nat", "medium") and t.feasible
     assert t.front == ("E_elec_weighted_Wh", "actuator_mass_day_kg")
-    assert t.quantities["E_elec_weighted_Wh"] == {"label": "electrical energy per day", "unit": "Wh/day", "sense": "min"}
+    assert t.quantities["E_elec_weighted_Wh"] == {"label": "electrical energy per day", "unit": "Wh/day",
+                                                  "sense": "min", "compact": "E_day [Wh/day]"}
     assert t.quantities["actuator_mass_day_kg"]["unit"] == "kg"
     np.testing.assert_array_equal(t.ids, np.flatnonzero(feas))  # every feasible stored design is a point
     n_ok = int(feas.sum())
