@@ -76,7 +76,7 @@ def pareto_cmd(cube_path, objectives, duplicates, limit, no_store, json_path):
     of = {"plain": f"feasible designs of {f.cells} cells" + ("" if f.complete else
                                                              " (INCOMPLETE cube: finished cells only)"),
           "set": f"designs feasible in every condition, of {f.cells} stored cells",
-          "drive": f"of {f.cells} stored designs (every design swept)" if f.stored == "every design swept" else
+          "drive": f"of {f.cells} stored designs (every design swept)" if f.stored == workflows.EVERY_DESIGN else
                    f"of {f.cells} stored optima ({f.stored}; not every spring design)"}
     click.echo(f"{cube_path}: {count} Pareto-optimal {of[f.kind]}; "
                + ", ".join(f"{s} {o}" for o, s in zip(names, senses)) + " (stored values)")

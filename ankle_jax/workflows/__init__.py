@@ -35,6 +35,7 @@ from ankle_jax.workflows._best import SET_MASS_LABELS as SET_MASS_LABELS
 from ankle_jax.workflows._best import set_json as set_json
 from ankle_jax.workflows._best import set_row_design as set_row_design
 from ankle_jax.workflows._best import DRIVE_BY as DRIVE_BY
+from ankle_jax.workflows._best import EVERY_DESIGN as EVERY_DESIGN
 from ankle_jax.workflows._best import DriveBest as DriveBest
 from ankle_jax.workflows._best import drive_design as drive_design
 from ankle_jax.workflows._best import drive_flags as drive_flags

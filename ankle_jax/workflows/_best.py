@@ -1122,15 +1122,25 @@ def cell_view(ds) -> dict:
     return out
 
 
+#: ``stored_what`` of a drive file that stores every design (``[reduce] axes = []``)
+EVERY_DESIGN = "every design swept"
+
+
+def cell_words(meta: dict, dims) -> str:
+    """A drive file's cell, in words: 'drive, stage ratio' and its kept spring dims by their symbols
+    ('drive, stage ratio, k_s'); paper motors (an ideal gearbox each): 'motor, n'."""
+    return ", ".join([*(("motor", "n") if meta.get("drives") == "paper" else ("drive", "stage ratio")),
+                      *(quantities.get(a).symbol or a for a in SPRING_AXES if a in dims)])
+
+
 def stored_what(meta: dict, dims) -> str:
     """What each stored cell of a drive file is, in words, from what its sweep kept (``meta["keep"]``)
     and its dims: 'each (drive, stage ratio, k_s)'s optimum of the pass', 'every point of each (drive,
-    stage ratio)'s energy–mass front' or 'every design swept' (paper motors: (motor, n))."""
+    stage ratio)'s energy–mass front' or ``EVERY_DESIGN`` (paper motors: (motor, n))."""
     kept = meta.get("keep", "argmin")
     if kept == "all":
-        return "every design swept"
-    cell = ", ".join([*(("motor", "n") if meta.get("drives") == "paper" else ("drive", "stage ratio")),
-                      *(quantities.get(a).symbol or a for a in SPRING_AXES if a in dims)])
+        return EVERY_DESIGN
+    cell = cell_words(meta, dims)
     return (f"every point of each ({cell})'s energy–mass front" if kept == "front" else
             f"each ({cell})'s optimum of the pass")
 

@@ -34,7 +34,7 @@ from ankle_jax import quantities
 from ankle_jax.errors import InputError
 from ankle_jax.physics import model
 from ankle_jax.store import cube
-from ankle_jax.workflows._best import TOPOLOGY_NAMES
+from ankle_jax.workflows._best import TOPOLOGY_NAMES, cell_words
 
 #: at most this many points drawn (the front, the recommendation and the included designs first)
 MAX_POINTS = 20_000
@@ -734,7 +734,7 @@ def _drives(path, objectives, include, max_points) -> ExplorationTable:
     feasible = bool(feas.any())
     D, S = len(pairs), len(stage)
     kept_dims = [a for a in ("k_s", "k_p", "theta_eq_deg") if a in ds.dims]  # spring axes along the file's dims
-    cell = ", ".join(["drive", "stage ratio", *(quantities.get(a).symbol for a in kept_dims)])
+    cell = cell_words(meta, ds.dims)
     every = meta.get("keep") == "all"  # every design stored, nothing reduced
     cell_what = "designs" if every else f"points of the ({cell}) fronts" if fronts else f"({cell}) optima"
     day = " all day" if many else ""
