@@ -319,25 +319,31 @@ def _command(words) -> str:
 def _plain(path, objectives, include, max_points) -> ExplorationTable:
     """A plain sweep cube ("1"), read chunk by chunk."""
     from ankle_jax.engine import pareto
-    from ankle_jax.workflows._best import LeastOverloaded, best_designs
+    from ankle_jax.workflows._best import LeastOverloaded, best_designs, cell_mass
     from ankle_jax.workflows._pareto import default_objectives
 
     with cube.open(path) as c:
-        metrics = tuple(m for m in c.metric_names if m != "feasible")
+        stored = tuple(m for m in c.metric_names if m != "feasible")
+        metrics = (*stored, "actuator_mass_kg")  # the mass formed when read (``cell_mass``), not stored
         front = _check_front(objectives or default_objectives(path), metrics, path)
         cells = int(np.prod(c.shape))
         include = _check_include(include, cells)
         names = c.metric_names
+        mass = cell_mass(c)
+        argmins = tuple(f"argmin_{a}" for a in mass.reduced)
         # pass 1: the exact front of the feasible designs (and the least overloaded, for none)
-        cols_front = [names.index(n) for n in front]
         closest = LeastOverloaded(CLOSEST)
 
+        def kg_at(index, vals, sel):
+            return mass(np.unravel_index(index[sel], c.shape), {a: vals[f"argmin_{a}"][sel] for a in mass.reduced})
+
         def front_blocks():
-            for index, vals in c.iter_blocks(names, block_cells=_BLOCK_CELLS):
+            for index, vals in c.iter_blocks(names + argmins, block_cells=_BLOCK_CELLS):
                 feas = vals["feasible"].astype(bool)
                 closest.add(index, {k: vals[k] for k in quantities.CONSTRAINTS})
                 if feas.any():
-                    yield index[feas], np.stack([vals[names[j]][feas].astype(np.float64) for j in cols_front], 1)
+                    yield index[feas], np.stack([kg_at(index, vals, feas) if n == "actuator_mass_kg" else
+                                                 vals[n][feas].astype(np.float64) for n in front], 1)
 
         f = pareto.front_of_blocks(front_blocks(), _senses(front))
         feasible = len(f.index) > 0
@@ -358,21 +364,23 @@ def _plain(path, objectives, include, max_points) -> ExplorationTable:
                               f"ratio); the least overloaded is marked.")
         # pass 2: every metric of the sample and of the kept designs
         sampler = _Sampler(max_points - len(kept) if feasible else 0)
-        got_i, got_c = [], {n: [] for n in names}
-        for index, vals in c.iter_blocks(names, block_cells=_BLOCK_CELLS):
+        got_i, got_c = [], {n: [] for n in (*names, "actuator_mass_kg")}
+        for index, vals in c.iter_blocks(names + argmins, block_cells=_BLOCK_CELLS):
             feas = vals["feasible"].astype(bool)
             if feasible:
-                sampler.add(index[feas], {n: vals[n][feas] for n in names})
+                sampler.add(index[feas], {**{n: vals[n][feas] for n in names},
+                                          "actuator_mass_kg": kg_at(index, vals, feas)})
             want = np.isin(index, kept)
             if want.any():
                 got_i.append(index[want])
                 for n in names:
                     got_c[n].append(vals[n][want])
+                got_c["actuator_mass_kg"].append(kg_at(index, vals, want))
         missing = np.setdiff1d(include, np.concatenate(got_i) if got_i else np.zeros(0, np.int64))
         if len(missing):
             raise InputError("include", f"design {int(missing[0])} of {path} is not computed yet ({c.progress})")
         ids, cols = _merge(sampler.parts, np.concatenate(got_i), {n: np.concatenate(v) for n, v in got_c.items()},
-                           names)
+                           (*names, "actuator_mass_kg"))
         des = c.designs(ids)
         gait, catalog, options = c.gait(), c.catalog(), c.options()
         topology, meta = c.topology, c.meta

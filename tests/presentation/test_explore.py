@@ -65,6 +65,22 @@ def test_plain_cube_table_front_recommendation_and_commands(pea_cube, pea_table,
     assert set(t.curves) >= set(np.flatnonzero(t.nondominated).tolist())
 
 
+def test_a_plain_cube_is_explored_on_its_actuator_mass_too(pea_cube):
+    """A plain cube stores no mass; the explorer forms each drawn design's (as best and pareto do) and
+    takes it as a front objective: the front is pareto's on (E_elec_J, actuator_mass_kg)."""
+    t = exploration_table(pea_cube, objectives="E_elec_J,actuator_mass_kg")
+    assert "actuator_mass_kg" in t.metrics and t.quantities["actuator_mass_kg"]["compact"] == "actuator mass [kg]"
+    f = aj.pareto(pea_cube, "E_elec_J,actuator_mass_kg", store=False)
+    assert sorted(t.ids[t.nondominated].tolist()) == sorted(f.table["flat_index"].tolist())
+    at = {int(i): k for i, k in zip(f.table["flat_index"], f.table["actuator_mass_kg"])}
+    for i, kg in zip(t.ids, t.columns["actuator_mass_kg"]):
+        if int(i) in at:
+            assert kg == at[int(i)]
+    best = aj.best(pea_cube, top=1, by="actuator_mass_kg")
+    row = best.motors["RE50"][0]
+    assert np.nanmin(t.columns["actuator_mass_kg"]) <= row["actuator_mass_kg"] * (1 + 1e-12)
+
+
 def test_down_sampling_keeps_the_front_and_the_recommendation_and_states_its_rule(pea_cube, pea_table):
     small = exploration_table(pea_cube, max_points=100)
     feasible = _feasible_ids(pea_cube)
@@ -94,8 +110,9 @@ def test_nothing_feasible_shows_the_least_overloaded_and_says_so(infeasible_cube
 
 def test_an_objective_the_cube_lacks_is_one_line_naming_the_ones_it_has(pea_cube, run_cli, tmp_path):
     out = tmp_path / "e.html"
-    r = run_cli("explore", pea_cube, "-o", out, "--objectives", "E_elec_J,actuator_mass_kg")
-    assert r.one_line_error("--objectives", "'actuator_mass_kg' is not in", "it has: P_mech_peak_W", "E_elec_J")
+    r = run_cli("explore", pea_cube, "-o", out, "--objectives", "E_elec_J,winding_temperature_C")  # a drive's
+    assert r.one_line_error("--objectives", "'winding_temperature_C' is not in", "it has: P_mech_peak_W", "E_elec_J",
+                            "actuator_mass_kg")
     assert not out.exists()
     r = run_cli("explore", pea_cube, "-o", out, "--include", "99999999")
     assert r.one_line_error("--include", "outside") and not out.exists()
