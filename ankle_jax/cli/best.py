@@ -93,10 +93,19 @@ def best_cmd(cubes, top, json_path, condition=None, by=None, max_energy=None):
         return _best_drives(cubes, given, json_path)
     if kind == "set":
         return _best_sets(cubes, given, json_path)
-    results = []
+    results, capped = [], []  # capped: (path, why) of cubes with nothing under --max-energy
     for i, p in enumerate(cubes, 1):
-        with phase(f"best: [{i}/{len(cubes)}] {p} re-scored in float64"):
-            results.append(workflows.best(p, **given))
+        try:
+            with phase(f"best: [{i}/{len(cubes)}] {p} re-scored in float64"):
+                results.append(workflows.best(p, **given))
+        except InputError as e:  # over several cubes, a cube with nothing under the cap answers so
+            if e.field != "max_energy" or len(cubes) == 1 or not e.message.startswith("no feasible design"):
+                raise
+            capped.append((p, e))
+    if not results:
+        raise capped[0][1]
+    for _, e in capped:
+        click.echo(e.message[0].upper() + e.message[1:])
     for res in results:
         obj = res.objective
         click.echo(f"{res.path}: {res.topology}, {res.cells} cells{'' if res.complete else ' (INCOMPLETE)'}, "
@@ -128,7 +137,9 @@ def best_cmd(cubes, top, json_path, condition=None, by=None, max_energy=None):
     click.echo("Recommendation: " + workflows.recommend(results))
     if json_path:
         write_json(json_path, {"cubes": _clean([r.as_dict() for r in results]),
-                               "recommendation": workflows.recommend(results)})
+                               "recommendation": workflows.recommend(results),
+                               **({"none_under_cap": [{"path": str(p), "why": e.message} for p, e in capped]}
+                                  if capped else {})})
 
 
 def _best_sets(cubes, given, json_path):

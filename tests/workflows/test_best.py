@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -140,3 +142,20 @@ def test_by_mass_and_under_a_cap_the_lightest_are_the_float64_oracles(pea_cube, 
     r = run_cli("best", pea_cube, "--by", "actuator_mass_kg", "--max-energy", str(cap))
     assert r.exit_code == 0 and f"ranked by actuator_mass_kg, E_elec_J ≤ {cap:g} J per stride" in r.output, r.output
     assert quantities.label("actuator_mass_kg") in r.output
+
+
+def test_a_cap_one_cube_of_several_does_not_meet_is_said_for_that_cube(pea_cube, make_cube, run_cli, tmp_path):
+    """best over several cubes under --max-energy: a cube with nothing under it says so and the others answer;
+    a cap no cube meets is one line naming --max-energy."""
+    other = make_cube("sea_ups", SEA_UPS_AXES)
+    low = {p: min(rows[0]["E_elec_J"] for rows in aj.best(p, top=1).motors.values() if rows) for p in (pea_cube, other)}
+    (hi, lo) = sorted(low, key=low.get, reverse=True)
+    cap = (low[hi] + low[lo]) / 2
+    out = tmp_path / "b.json"
+    r = run_cli("best", pea_cube, other, "--max-energy", f"{cap:.6g}", "--json", out)
+    assert r.exit_code == 0, r.output
+    assert f"No feasible design under {cap:.6g} J per stride in {hi}" in r.output
+    doc = json.loads(out.read_text())
+    assert [c["path"] for c in doc["cubes"]] == [str(lo)] and doc["none_under_cap"][0]["path"] == str(hi)
+    r = run_cli("best", pea_cube, other, "--max-energy", f"{low[lo] / 2:.6g}")
+    assert r.one_line_error("--max-energy", "no feasible design under"), r.output
