@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import click
@@ -95,17 +96,10 @@ def best_cmd(cubes, top, json_path, condition=None, by=None, max_energy=None):
         return _best_sets(cubes, given, json_path)
     results, capped = [], []  # capped: (path, why) of cubes with nothing under --max-energy
     for i, p in enumerate(cubes, 1):
-        try:
+        with _unless_capped(p, len(cubes), capped):
             with phase(f"best: [{i}/{len(cubes)}] {p} re-scored in float64"):
                 results.append(workflows.best(p, **given))
-        except InputError as e:  # over several cubes, a cube with nothing under the cap answers so
-            if e.field != "max_energy" or len(cubes) == 1 or not e.message.startswith("no feasible design"):
-                raise
-            capped.append((p, e))
-    if not results:
-        raise capped[0][1]
-    for _, e in capped:
-        click.echo(e.message[0].upper() + e.message[1:])
+    _say_capped(results, capped)
     for res in results:
         obj = res.objective
         click.echo(f"{res.path}: {res.topology}, {res.cells} cells{'' if res.complete else ' (INCOMPLETE)'}, "
@@ -137,19 +131,43 @@ def best_cmd(cubes, top, json_path, condition=None, by=None, max_energy=None):
     click.echo("Recommendation: " + workflows.recommend(results))
     if json_path:
         write_json(json_path, {"cubes": _clean([r.as_dict() for r in results]),
-                               "recommendation": workflows.recommend(results),
-                               **({"none_under_cap": [{"path": str(p), "why": e.message} for p, e in capped]}
-                                  if capped else {})})
+                               "recommendation": workflows.recommend(results), **_capped_json(capped)})
+
+
+@contextlib.contextmanager
+def _unless_capped(path, count: int, capped: list):
+    """Over several files, one with nothing under ``--max-energy`` is kept in ``capped`` (path, error) and
+    the others answer; a single file's, or any other error, is the call's one line."""
+    try:
+        yield
+    except InputError as e:
+        if e.field != "max_energy" or count == 1 or not e.message.startswith("no "):
+            raise
+        capped.append((path, e))
+
+
+def _say_capped(results: list, capped: list) -> None:
+    """A line per file with nothing under the cap; none of the files meeting it is the first one's error."""
+    if not results:
+        raise capped[0][1]
+    for p, e in capped:
+        click.echo(f"{p}: {e.message}" if str(p) not in e.message else e.message[0].upper() + e.message[1:])
+
+
+def _capped_json(capped: list) -> dict:
+    return {"none_under_cap": [{"path": str(p), "why": e.message} for p, e in capped]} if capped else {}
 
 
 def _best_sets(cubes, given, json_path):
     """Gait-set cubes: the best design for the day next to the best for one condition only."""
-    out = []
+    out, capped = [], []
     for p in cubes:
-        with phase(f"best: {p} rechecked in float64 in every condition"):
-            out.append(_best_set(p, given))
+        with _unless_capped(p, len(cubes), capped):
+            with phase(f"best: {p} rechecked in float64 in every condition"):
+                out.append(_best_set(p, given))
+    _say_capped(out, capped)
     if json_path:
-        write_json(json_path, {"set_cubes": _clean(out)})
+        write_json(json_path, {"set_cubes": _clean(out), **_capped_json(capped)})
 
 
 def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG) -> dict:
@@ -213,11 +231,15 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
 
 def _best_drives(paths, given, json_path) -> None:
     by, max_energy, condition = given["by"] or "E_elec_J", given["max_energy"], given["condition"]
-    out = []
+    out, capped = [], []
     for p in paths:
+        res = None
         if condition is None:
-            with phase(f"best: {p} re-evaluated in float64"):
-                res = workflows.best(p, **given)
+            with _unless_capped(p, len(paths), capped):
+                with phase(f"best: {p} re-evaluated in float64"):
+                    res = workflows.best(p, **given)
+            if res is None:
+                continue
         else:  # a sweep over the condition alone: a progress bar, as a sweep has, once the inputs are accepted
             bar: dict = {}
 
@@ -258,8 +280,9 @@ def _best_drives(paths, given, json_path) -> None:
                            f"{where}  {drive_metrics_text(r)}")
         echo_drive_names((*res.rows, *(a for a in res.answers.values() if a), *res.closest))
         click.echo(f"  Recommendation: {res.recommendation}")
+    _say_capped(out, capped)
     if json_path:
-        write_json(json_path, {"drive_files": _json.jsonable([r.as_dict() for r in out])})
+        write_json(json_path, {"drive_files": _json.jsonable([r.as_dict() for r in out]), **_capped_json(capped)})
 
 
 #: How ``best`` names a drive file's answers (``lightest_under`` followed by its cap).
