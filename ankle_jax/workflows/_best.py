@@ -841,6 +841,20 @@ class SetAnswers(Answer):
                 ("only", b.only)]
 
 
+def answers_text(low: dict, answers, same, describe) -> str:
+    """The answers' sentences of a recommendation, after its lowest-energy design ``low``: ' Name:
+    <describe(row)>.' for each (name, row) of ``answers`` (None rows left out), or ' Name: the <earlier
+    answer>.' where ``same(earlier, row)`` (one design answering twice is named once)."""
+    said, text = [("lowest-energy design", low)], ""
+    for name, r in answers:
+        if r is None:
+            continue
+        who = next((w for w, x in said if same(x, r)), None)
+        text += f" {name}: the {who}." if who else f" {name}: {describe(r)}."
+        said.append((name[0].lower() + name[1:].split(" (")[0], r))
+    return text
+
+
 def set_recommendation(best: SetBest, topology: str) -> str:
     """One paragraph from a set cube's best rows: the lowest energy for the day (Wh per day, binding condition)
     and what designing for ``best.condition`` only costs on the day, or the least overloaded design."""
@@ -857,19 +871,14 @@ def set_recommendation(best: SetBest, topology: str) -> str:
     text = (f"Lowest energy for the day{noregen}: {name} with {day['motor']} ({design_text(row)}), "
             f"{day[best.energy] / gaitset_mod.J_PER_WH:.4g} Wh per day; binding condition "
             f"{day['binding_condition']}.")
-    said = [("lowest-energy design", day)]
     cap = "" if best.max_energy_J is None else f" under {best.max_energy_J / gaitset_mod.J_PER_WH:.4g} Wh per day"
-    for key, name in (("lightest", "Lightest feasible all day"), ("lightest_under", f"Lightest feasible all day{cap}"),
-                      ("least_system_mass", "Least system mass (actuator + the day's battery)")):
-        r = getattr(best, key)
-        if r is None:
-            continue
-        same = next((who for who, x in said if all(x.get(a) == r.get(a) for a in ("motor", *model.PARAM_OF))), None)
-        text += (f" {name}: the {same}." if same else
-                 f" {name}: {r['motor']} ({design_text({**model.ABSENT, **r})}), actuator "
-                 f"{r['actuator_mass_day_kg']:.4g} kg for the day, {r[best.energy] / gaitset_mod.J_PER_WH:.4g} Wh "
-                 "per day.")
-        said.append((name[0].lower() + name[1:].split(" (")[0], r))
+    text += answers_text(day, [("Lightest feasible all day", best.lightest),
+                               (f"Lightest feasible all day{cap}", best.lightest_under),
+                               ("Least system mass (actuator + the day's battery)", best.least_system_mass)],
+                         lambda x, r: all(x.get(a) == r.get(a) for a in ("motor", *model.PARAM_OF)),
+                         lambda r: (f"{r['motor']} ({design_text({**model.ABSENT, **r})}), actuator "
+                                    f"{r['actuator_mass_day_kg']:.4g} kg for the day, "
+                                    f"{r[best.energy] / gaitset_mod.J_PER_WH:.4g} Wh per day"))
     if best.extra_J_per_day is not None:
         text += f" The best design for {best.condition} only costs {best.extra_J_per_day / 3600:+.3g} Wh per day more."
     elif only is not None:
@@ -1001,14 +1010,9 @@ class DriveBest(Answer):
             cap = (f"{self.max_energy_J:g} J per day ({self.max_energy_J / gaitset_mod.J_PER_WH:.4g} Wh)" if day
                    else f"{self.max_energy_J:g} J per stride")
             names.insert(1, ("lightest_under", f"Lightest under {cap}"))
-        said = [("lowest-energy design", low)]
-        for key, name in names:
-            r = self.answers.get(key)
-            if r is None:
-                continue
-            same = next((who for who, x in said if drive_design(r) == drive_design(x)), None)
-            text += f" {name}: the {same}." if same else f" {name}: {drive_text(r)}, {_amounts(r, day)}."
-            said.append((f"{name[0].lower()}{name[1:].split(' (')[0]}", r))
+        text += answers_text(low, [(name, self.answers.get(key)) for key, name in names],
+                             lambda x, r: drive_design(x) == drive_design(r),
+                             lambda r: f"{drive_text(r)}, {_amounts(r, day)}")
         light = self.answers.get("lightest")
         if self.mass_note:  # a motor's unknown mass counts as 0: no price per kg across motors
             text += f" {self.mass_note[0].upper()}{self.mass_note[1:]}."
