@@ -247,9 +247,9 @@ def _plain_report(cube_path, out: Path, *, objectives: str | None, top: int) -> 
         "Fig. 4: torque-angle characteristic with the spring characteristic.")
 
     design_cols = list(model.PARAM_OF)
-    metric_cols = ["E_elec_J", "E_elec_noregen_J", "E_mech_abs_J", "P_elec_peak_W", "P_mech_peak_W",
-                   "rms_torque_ratio", "speed_ratio", "peak_current_ratio", "voltage_ratio",
-                   "reflected_inertia_kgm2", "mean_motor_efficiency", "actuator_mass_kg"]
+    metric_cols = ["E_elec_J", "E_elec_noregen_J", "actuator_mass_kg", "E_mech_abs_J", "P_elec_peak_W",
+                   "P_mech_peak_W", "rms_torque_ratio", "speed_ratio", "peak_current_ratio", "voltage_ratio",
+                   "reflected_inertia_kgm2", "mean_motor_efficiency"]
     sections = []
     for m, rows in best.motors.items():
         flag = " (smallest motor with a feasible design)" if m == motor_name else ""
@@ -283,6 +283,7 @@ def _plain_report(cube_path, out: Path, *, objectives: str | None, top: int) -> 
 {'' if best.complete else '(INCOMPLETE) '}over {html.escape(', '.join(f'{k} ({v})' for k, v in axes.items()))};
 gait {html.escape(str(gait.source))} ({gait.mass:g} kg, {gait.harmonics} harmonics, {gait.samples} samples);
 objective {html.escape(objective)}, regeneration {'on' if best.regen else 'off'}.
+Actuator mass: {html.escape(best.mass_note or "the motor's mass_kg from the motor TOML and the springs'")}.
 Generated {_generated()}.</p>
 <h2>Best feasible designs per motor (float64 re-scored, distinct)</h2>
 <p>Distinct designs: a design within one grid step, on every axis, of a better one is not listed
