@@ -329,7 +329,7 @@
     pcAxes = [...META.labels.filter((n) => n === "motor"), ...META.axes, ...META.metrics];
     for (const n of pcAxes) pcNorm[n] = scaleOf(n);
     const k = pcAxes.length;
-    M.pc.x_range.start = -0.6; M.pc.x_range.end = k - 0.4;
+    M.pc.x_range.start = -0.6; M.pc.x_range.end = k - 0.1;  // room for the last axis's label
     M.pc_axes.data = { x0: pcAxes.map((_, a) => a), x1: pcAxes.map((_, a) => a), y0: pcAxes.map(() => 0),
                        y1: pcAxes.map(() => 1) };
     const lab = { x: [], y: [], text: [] };
