@@ -68,7 +68,8 @@ def _clean(x):
 @click.option("--json", "json_path", type=click.Path(), help="Write the designs as JSON here.")
 @click.option("--condition", default=None,
               help="Gait-set cubes: the condition to compare the day's best with (default the heaviest-weighted). "
-                   "Drive files over a day: sweep the file's drives again over this condition alone and compare.")
+                   "Drive files over a day: the best drive for this condition alone (the file's drives swept again "
+                   "over it; read from a file of every design) and what it costs on the day.")
 @click.option("--by", default=None,
               help=f"Rank the designs (on a drive file the drives) by {' or '.join(workflows.DRIVE_BY)} (the energy "
                    "the file counts, per stride or for the day; the actuator mass, for the day over a gait set), "
@@ -238,8 +239,6 @@ def _best_drives(paths, given, json_path) -> None:
             with _unless_capped(p, len(paths), capped):
                 with phase(f"best: {p} re-evaluated in float64"):
                     res = workflows.best(p, **given)
-            if res is None:
-                continue
         else:  # a sweep over the condition alone: a progress bar, as a sweep has, once the inputs are accepted
             bar: dict = {}
 
@@ -251,10 +250,13 @@ def _best_drives(paths, given, json_path) -> None:
                 bar["cb"](done, total)
 
             try:
-                res = workflows.best(p, **given, progress=progress)
+                with _unless_capped(p, len(paths), capped):
+                    res = workflows.best(p, **given, progress=progress)
             finally:
                 if bar:
                     bar["ctx"].__exit__(None, None, None)
+        if res is None:  # nothing under the cap: said after the others
+            continue
         out.append(res)
         day = res.answers.get("least_system_mass", 0) != 0  # a file over a gait set
         cap = "" if max_energy is None else (f" under {max_energy:g} J per day ({max_energy / 3600:.4g} Wh)" if day
