@@ -138,11 +138,12 @@ def best_cmd(cubes, top, json_path, condition=None, by=None, max_energy=None):
 @contextlib.contextmanager
 def _unless_capped(path, count: int, capped: list):
     """Over several files, one with nothing under ``--max-energy`` is kept in ``capped`` (path, error) and
-    the others answer; a single file's, or any other error, is the call's one line."""
+    the others answer; a single file's, or any other error, is the call's one line (a bad cap, refused by
+    every file, is the first file's line)."""
     try:
         yield
     except InputError as e:
-        if e.field != "max_energy" or count == 1 or not e.message.startswith("no "):
+        if e.field != "max_energy" or count == 1:
             raise
         capped.append((path, e))
 
