@@ -133,6 +133,11 @@ def spring_mass_grid(grid: dict, gait, options) -> np.ndarray:
     return model.spring_mass_many(design, gait, options).reshape(tuple(len(v) for v in vals))
 
 
+def motor_masses(catalog, names) -> np.ndarray:
+    """Each paper motor's mass as a drive, kg, float64: its TOML's mass_kg, 0 where none (``Catalog.drives``)."""
+    return np.asarray(catalog.drives([(str(m), None) for m in names])[1].mass, np.float64)
+
+
 #: What a plain cube's actuator mass at a cell needs beyond the cell: the argmins of these reduced axes.
 MASS_AXES = ("motor", *SPRING_AXES)
 
@@ -143,7 +148,7 @@ def cell_mass(c: cube.Cube):
     the cells' indices along each of ``c.axes`` (broadcastable arrays); ``argmin``: the stored argmin
     at those cells of each reduced axis of ``MASS_AXES`` (``mass.reduced``); ``motor=False``: the
     springs' alone. NaN where an argmin is not computed (-1)."""
-    drive_kg = np.asarray(c.catalog().drives([(str(m), None) for m in c.grid["motor"]])[1].mass, np.float64)
+    drive_kg = motor_masses(c.catalog(), c.grid["motor"])
     springs_kg = spring_mass_grid(c.grid, c.gait(), c.options())
     axes = list(c.axes)
 
@@ -236,7 +241,7 @@ def rescore(c: cube.Cube, flat: np.ndarray, gait, catalog, options):
         m = model.evaluate_many(design, catalog[str(name)], gait, options, chunk=chunk)
         cols = {k: np.asarray(getattr(m, k)) for k in cube.METRICS}
         cols["spring_mass_kg"] = model.spring_mass_many(design, gait, options, chunk=chunk)
-        cols["actuator_mass_kg"] = catalog.drives([(str(name), None)])[1].mass[0] + cols["spring_mass_kg"]
+        cols["actuator_mass_kg"] = motor_masses(catalog, [name])[0] + cols["spring_mass_kg"]
         for j, i in enumerate(sel):
             row = {"flat_index": int(flat[i]), "motor": str(name), "n": float(d["n"][i]), "k_s": float(d["k_s"][i]),
                    "k_p": float(d["k_p"][i]), "theta_eq_deg": float(d["theta_eq_deg"][i])}
@@ -690,7 +695,7 @@ def set_designs(ds, gait_set: GaitSet, catalog, options, top: int, *, by: str = 
     if overloaded:  # nothing feasible all day: rank by the largest stored constraint ratio instead
         worst = stored_worst(ds)
         key = np.where(np.isnan(worst), np.inf, worst).reshape(M, -1)
-    drive_kg = np.asarray(catalog.drives([(str(x), None) for x in ds["motor"].values])[1].mass, np.float64)
+    drive_kg = motor_masses(catalog, ds["motor"].values)
     axes = [a for a in ds["E_elec_weighted_J"].dims if a != "drive"]
     grid_axes = {**{cube.axis_of(a): ds[a].values for a in axes},
                  **{cube.axis_of(a): ds[f"grid_{a}"].values for a in ds.attrs["reduced_over"]}}
