@@ -608,32 +608,29 @@ def best_for_set(ds, condition: str | None = None, max_energy: float | None = No
         raise InputError("condition", f"{condition!r} is not a condition of the set ({', '.join(names)})")
     c = names.index(condition)
     day_key, one_key = energy_names(ds)
-    e_day = np.where(ds["feasible_all"].values, ds[day_key].values, np.inf).reshape(-1)
+    view = cell_view(ds)
+    e_day = np.where(view["feasible"], view["energy"], np.inf)
     e_one = np.where(ds["feasible"].values[c], ds[one_key].values[c], np.inf).reshape(-1)
-    day = set_row(ds, int(np.argmin(e_day)), condition) if np.isfinite(e_day).any() else None
     only = set_row(ds, int(np.argmin(e_one)), condition) if np.isfinite(e_one).any() else None
-    closest = lightest = least_system = under = None
     if max_energy is not None:
-        if day is None:
+        if not np.isfinite(e_day).any():
             raise InputError("max_energy", "no design is feasible in every condition, so none under a cap")
-        if "actuator_mass_day_kg" not in ds.data_vars:
+        if view["actuator_mass_kg"] is None:
             raise InputError("max_energy", "the cube stores no actuator mass for the day (an earlier release wrote "
                                            "it): sweep it again to rank by mass under a cap")
         if not (e_day <= max_energy).any():
             raise InputError("max_energy", f"no design feasible all day under {max_energy:g} J per day "
                                            f"({max_energy / gaitset_mod.J_PER_WH:.4g} Wh; the lowest is "
                                            f"{np.min(e_day):.6g} J)")
+    cells = answer_cells(view, None if max_energy is None else e_day <= max_energy)  # as a drive file's
+    day, lightest, least_system, under = (None if cells.get(k) is None else set_row(ds, cells[k], condition)
+                                          for k in ("lowest_energy", "lightest", "least_system_mass", "lightest_under"))
+    closest = None
     if day is None:
         worst = stored_worst(ds).reshape(-1)
         worst = np.where(np.isnan(worst), np.inf, worst)
         if np.isfinite(worst).any():
             closest = set_row(ds, int(np.argmin(worst)), condition) | {"worst_ratio": float(np.min(worst))}
-    elif "actuator_mass_day_kg" in ds.data_vars:  # of equal masses the lowest energy, as on a drive file
-        kg = ds["actuator_mass_day_kg"].values.astype(np.float64).reshape(-1)
-        ok = np.isfinite(e_day)
-        cells = (_best_cell(kg, ok, e_day), _best_cell(set_system_mass(ds).reshape(-1), ok, e_day),
-                 _best_cell(kg, ok & (e_day <= max_energy), e_day) if max_energy is not None else None)
-        lightest, least_system, under = (None if c is None else set_row(ds, c, condition) for c in cells)
     return SetBest(condition, day, only, closest, day_key, lightest, least_system, under, max_energy)
 
 
@@ -1115,19 +1112,22 @@ def stored_cells(path, extra=()):
 
 
 def cell_view(ds) -> dict:
-    """A drive file's stored cells, flat (drive slowest, then stage ratio, then front point): the
-    energy (J per stride; over a gait set J per day), the actuator mass (over a set, the day's),
-    feasibility (over a set, in every condition), the system mass (actuator + the day's battery,
-    over a set) and the cells' shape (a flat index's (drive, stage, front point): ``np.unravel_index``)."""
+    """The stored cells of a drive file or a set cube, flat (drive slowest, then the ratio, then the
+    kept spring dims or front point): the energy (J per stride; over a gait set J per day, the one
+    the file counts, ``energy_names``), the actuator mass (over a set, the day's; None where a set
+    cube of an earlier release stores none), feasibility (over a set, in every condition), the
+    system mass (actuator + the day's battery, over a set) and the cells' shape (a flat index's
+    cell: ``np.unravel_index``)."""
     many = "condition" in ds.dims
-    e = ds["E_elec_weighted_J" if many else "E_elec_J"].values
-    m = ds["actuator_mass_day_kg" if many else "actuator_mass_kg"].values
+    e = ds[energy_names(ds)[0] if many else "E_elec_J"].values
+    mass = "actuator_mass_day_kg" if many else "actuator_mass_kg"
+    m = np.asarray(ds[mass].values, np.float64).ravel() if mass in ds.data_vars else None
     ok = ds["feasible_all" if many else "feasible"].values.astype(bool)
-    out = {"many": many, "energy": e.ravel(), "actuator_mass_kg": m.ravel(), "feasible": ok.ravel(),
+    out = {"many": many, "energy": np.asarray(e, np.float64).ravel(), "actuator_mass_kg": m, "feasible": ok.ravel(),
            "shape": e.shape, "per_drive": int(np.prod(e.shape[1:]))}
-    if many:
+    if many and m is not None:
         with np.errstate(invalid="ignore"):
-            out["system_mass_kg"] = out["actuator_mass_kg"] + gaitset_mod.battery_mass_kg(np.nan_to_num(out["energy"]))
+            out["system_mass_kg"] = m + gaitset_mod.battery_mass_kg(np.nan_to_num(out["energy"]))
     return out
 
 
@@ -1218,7 +1218,7 @@ def drive_context(path):
 def _best_cell(value, ok, tie) -> int | None:
     """The flat cell of the least ``value`` where ``ok``; among equal values the least ``tie`` (the
     lightest of several equal-mass designs is the one of lowest energy, not the first stored)."""
-    v = np.where(ok, value, np.inf)
+    v = np.where(ok & ~np.isnan(value), value, np.inf)
     if not np.isfinite(v).any():
         return None
     at = np.flatnonzero(v == v.min())
@@ -1226,10 +1226,13 @@ def _best_cell(value, ok, tie) -> int | None:
 
 
 def answer_cells(view: dict, ok=None) -> dict:
-    """The flat cells of the answers a designer asks of a drive file (``view``: its ``cell_view``): the
-    lowest energy, the lightest, with ``ok`` (the feasible cells under a cap) the lightest under it,
-    and over a set the least system mass (actuator + the day's battery); None where nothing is feasible."""
+    """The flat cells of the answers a designer asks of a drive file or a set cube (``view``: its
+    ``cell_view``): the lowest energy, the lightest, with ``ok`` (the feasible cells under a cap) the
+    lightest under it, and over a set the least system mass (actuator + the day's battery); None
+    where nothing is feasible. Without a stored mass, the lowest energy alone."""
     feas, energy, mass = view["feasible"], view["energy"], view["actuator_mass_kg"]
+    if mass is None:
+        return {"lowest_energy": _best_cell(energy, feas, np.arange(len(energy)))}
     cells = {"lowest_energy": _best_cell(energy, feas, mass), "lightest": _best_cell(mass, feas, energy)}
     if ok is not None:
         cells["lightest_under"] = _best_cell(mass, ok, energy)
