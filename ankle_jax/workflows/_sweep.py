@@ -526,16 +526,24 @@ def sweep(spec: space.GridSpec, path, *, overwrite: bool = False, progress=None,
 # ---------------------------------------------------------------------------------------------
 # gait-set cubes
 
-#: units and comments of the day's aggregates (the per-condition metrics carry quantities' units)
-_AGG_ATTRS = {"E_elec_weighted_J": {"units": "J/day"}, "E_elec_noregen_weighted_J": {"units": "J/day"},
-              "feasible_all": {"units": "1", "bool": True},
-              "binding_condition": {"units": "1", "comment": "index into the condition coordinate: the largest "
-                                                             "constraint ratio's condition"},
-              "binding_ratio": {"units": "1", "comment": "the largest constraint ratio over every constraint and "
-                                                         "condition, the binding condition's (1: at its limit)"},
-              "actuator_mass_day_kg": {"units": "kg", "comment": "the actuator's mass for the day: the motor's "
-                                                                 "mass_kg and the springs sized for the heaviest "
-                                                                 "condition"}}
+#: The day's aggregates of every file swept over a gait set (a set cube, a drive file over a day), their
+#: comments; their units are the registry's (``units``). Each kind stores them at its own precision.
+DAY_AGGREGATES = {
+    "E_elec_weighted_J": "the day's energy: the sum over conditions of weight x E_elec_J",
+    "E_elec_noregen_weighted_J": "the day's energy without regeneration",
+    "feasible_all": "within every limit in every condition",
+    "binding_condition": "index into condition of the largest constraint ratio",
+    "binding_ratio": "the largest constraint ratio over every limit and condition, the binding condition's "
+                     "(1: at its limit)",
+    "actuator_mass_day_kg": "the actuator's mass for the day: its drive's and the springs sized for the heaviest "
+                            "condition"}
+
+
+def day_attrs(name: str, note: str = "") -> dict:
+    """The attributes of one of ``DAY_AGGREGATES``: units, comment (and ``note`` after it, e.g. which
+    motors have no mass), and the flag's ``bool``."""
+    comment = DAY_AGGREGATES[name] + (f"; {note}" if note else "")
+    return {"units": units(name), "comment": comment} | ({"bool": True} if name == "feasible_all" else {})
 
 
 def sweep_set(spec: space.GridSpec, gait_set: GaitSet, *, kernel: str = "fast", max_cells: int = 20_000_000,
@@ -659,8 +667,7 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
     note = catalog_mod.massless_note(m for m in spec.motors if "mass_kg" not in full_meta["motor_tables"][m])
     variables |= {n: (axes, np.uint8 if n == "feasible_all" else np.int32 if n == "binding_condition" else np.float32,
                       0 if n == "feasible_all" else -1 if n == "binding_condition" else np.nan,
-                      _AGG_ATTRS[n] | ({"comment": f"{_AGG_ATTRS[n]['comment']}; {note}"}
-                                       if note and n == "actuator_mass_day_kg" else {}))
+                      day_attrs(n, note if n == "actuator_mass_day_kg" else ""))
                   for n in grid.AGGREGATES}
     variables |= {cube.dim(f"argmin_{a}"): (axes, np.int32, -1, {"units": "1",
                                                                  "comment": f"index into {cube.dim(f'grid_{a}')}"})
@@ -688,7 +695,7 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
 # ---------------------------------------------------------------------------------------------
 # drive files
 
-_UNITS = {"ratio": "1", "best_config": "1", "config": "1"}
+_UNITS = {"ratio": "1", "best_config": "1", "config": "1", "binding_condition": "1", "feasible_all": "1"}
 
 
 def units(name: str) -> str:
@@ -865,18 +872,11 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
                          + (f"; {catalog_mod.massless_note(massless)}" if massless and k == "actuator_mass_kg" else "")}
                         | ({"bool": True} if flag else {}))
     if many:
-        for k, dt, fill, unit, comment in (
-                ("E_elec_weighted_J", np.float64, np.nan, "J day-1", "the day's energy, sum of weight x E_elec_J"),
-                ("E_elec_noregen_weighted_J", np.float64, np.nan, "J day-1", "the day's energy without regeneration"),
-                ("feasible_all", np.uint8, 0, "", "within every limit in every condition"),
-                ("actuator_mass_day_kg", np.float64, np.nan, "kg", "the actuator's mass for the day: the largest "
-                                                                  "over conditions (the springs sized for each)"
-                 + (f"; {catalog_mod.massless_note(massless)}" if massless else "")),
-                ("binding_condition", np.int64, -1, "1", "index into condition of the largest constraint ratio"),
-                ("binding_ratio", np.float64, np.nan, "1", "the largest constraint ratio over every limit and "
-                                                           "condition, the binding condition's (1: at its limit)")):
-            variables[k] = (cell, dt, fill, {"units": unit, "comment": comment} | ({"bool": True} if dt == np.uint8
-                                                                                   else {}))
+        note = catalog_mod.massless_note(massless) if massless else ""
+        variables |= {k: (cell, np.uint8 if k == "feasible_all" else np.int64 if k == "binding_condition" else np.float64,
+                          0 if k == "feasible_all" else -1 if k == "binding_condition" else np.nan,
+                          day_attrs(k, note if k == "actuator_mass_day_kg" else ""))
+                      for k in DAY_AGGREGATES}
     if paper:  # a paper motor is its own drive: no gearbox to name, its ratio axis is n itself (as a grid's)
         motors = [m for m, _ in pairs]
         coords = {"drive": (("drive",), np.asarray(motors), cube.dim_attrs("motor")),
