@@ -329,3 +329,30 @@ def test_smoothed_problem_of_a_drive_over_a_set_bounds_every_conditions_limits(t
     assert float(f) == pytest.approx(day, rel=1e-9)  # E_elec is smooth as it stands: the day's energy itself
     grad = jax.jit(jax.grad(lambda u_: problem(u_)[1].sum()))(u)
     assert np.all(np.isfinite(np.asarray(grad)))
+
+
+def test_a_drives_mass_is_an_objective_of_the_drive_alone(tmp_path, g400, catalog):
+    """A catalog drive's actuator and spring mass as objectives: the optimizer's value is evaluate_drive's
+    (the springs' peak energy is exact, not smoothed); without a drive's gearing, or over a set (the day's
+    mass is the largest over conditions, not a weighted sum), one line naming the objective."""
+    from ankle_jax.physics import gait as gait_mod, gaitset, mgdb
+    from catalogs import COMPAT3, GEARS3, MOTORS3, folder
+
+    cat = mgdb.load(folder(tmp_path, MOTORS3, GEARS3, COMPAT3))
+    m, g = cat.drive("CU_C", "CU_G10")
+    gait = gait_mod.load("winter1991", samples=100)
+    options = model.ModelOptions(u_max=60.0, driver_current=40.0, switch_width=0.5)
+    design = model.Design.make(10.0 * 6.0, k_s=600.0, k_p=150.0, theta_eq_deg=-2.0)
+    u, z0, mask, lo, hi = unit_problem(design, np.ones(4, bool))
+    scales = rf.Scales(jnp.asarray(100.0), jnp.asarray(300.0))
+    _, dm = model.evaluate_drive(design, m, g, gait, options)
+    for name in ("actuator_mass_kg", "spring_mass_kg"):
+        f, _, _ = rf.smoothed_problem(u, z0, mask, lo, hi, m, gait, options, rf.Objective.of(name), 1e-3, scales,
+                                      gearing=g)
+        assert float(f) == pytest.approx(float(getattr(dm, name)), rel=1e-9)
+    paper = catalog["RE40"]
+    with pytest.raises(InputError, match="objective: actuator_mass_kg: a mass is an objective of a catalog drive"):
+        rf.refine(model.Design.make(100.0, k_s=600.0), paper, g400, FAST, objective="actuator_mass_kg")
+    gs = gaitset.GaitSet((gaitset.Condition(gait, "a", 1.0), gaitset.Condition(gait, "b", 2.0)))
+    with pytest.raises(InputError, match="the actuator's mass for the day is the largest over the conditions"):
+        rf.refine(design, m, gs, FAST, objective="actuator_mass_kg", gearing=g)

@@ -13,6 +13,7 @@ import numpy as np
 
 from ankle_jax.physics import model
 from ankle_jax.physics import motor as motor_mod
+from ankle_jax.physics import springs
 from ankle_jax.errors import InputError
 from ankle_jax.engine.refinement._problem import Objective, from_unit
 from ankle_jax.engine.refinement._smooth import smooth_max_abs, smooth_metrics
@@ -103,6 +104,8 @@ def _smoothed_one(design, motor, gait, options, objective, tau, scales, gearing)
     g = jnp.stack([sm[c] for c in model.CONSTRAINTS])
     peak = model.constraint_ratios(traj.drive, motor, options)
     if gearing is not None:  # the continuous limit may be the winding temperature; the gearbox's two limits
+        springs_kg = springs.spring_mass(traj.load_torque, traj.torque, design.compliance, design.k_p)
+        sm |= {"spring_mass_kg": springs_kg, "actuator_mass_kg": gearing.mass + springs_kg}  # as drive_metrics_of
         smooth, true = _drive_ratios(traj, design, motor, gearing, options, tau)
         g = jnp.concatenate([g.at[1].set(smooth[0]), smooth[1:]])
         peak = jnp.concatenate([peak.at[1].set(true[0]), true[1:]])

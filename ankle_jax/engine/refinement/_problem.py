@@ -17,6 +17,8 @@ from ankle_jax.errors import InputError
 PARAMS = tuple(model.AXIS_OF)
 #: Metrics that can be objectives.
 OBJECTIVE_METRICS = quantities.OBJECTIVE_METRICS
+#: A drive's masses, objectives too where the drive's gearing (its motor and gearbox mass) is given.
+DRIVE_OBJECTIVES = ("spring_mass_kg", "actuator_mass_kg")
 #: Metrics where larger is better: a single-metric objective on them is maximized.
 MAXIMIZE = tuple(m for m in OBJECTIVE_METRICS if quantities.get(m).sense == "max")
 DEFAULT_OBJECTIVE = "E_elec_J"
@@ -63,13 +65,19 @@ class Objective:
         if not weights:
             raise InputError("objective", "no metric given")
         for name, w in weights.items():
-            if name not in OBJECTIVE_METRICS:
-                raise InputError("objective", f"unknown metric {name!r} (choose from {', '.join(OBJECTIVE_METRICS)})")
+            if name not in (*OBJECTIVE_METRICS, *DRIVE_OBJECTIVES):
+                raise InputError("objective", f"unknown metric {name!r} (choose from "
+                                              f"{', '.join((*OBJECTIVE_METRICS, *DRIVE_OBJECTIVES))})")
             if not math.isfinite(w):
                 raise InputError("weights", f"weight of {name!r} must be finite, got {w}")
         if all(w == 0 for w in weights.values()):
             raise InputError("weights", "all weights are zero")
         return cls(tuple((k, float(v)) for k, v in weights.items()))
+
+    @property
+    def masses(self) -> bool:
+        """Whether a term is a drive's mass (``DRIVE_OBJECTIVES``)."""
+        return any(k in DRIVE_OBJECTIVES for k, _ in self.terms)
 
     @property
     def label(self) -> str:

@@ -304,6 +304,12 @@ def refine(
         gear_ratios = np.asarray(gear_ratios, float)
         if gear_ratios.size == 0 or not np.all(np.isfinite(gear_ratios) & (gear_ratios > 0)):
             raise InputError("gear_ratios", "need a list of finite ratios > 0")
+    if objective.masses and gearing is None:
+        raise InputError("objective", f"{objective.label}: a mass is an objective of a catalog drive (its gearing "
+                                      "holds the motor's and gearbox's mass)")
+    if objective.masses and isinstance(gait, GaitSet):
+        raise InputError("objective", f"{objective.label}: the actuator's mass for the day is the largest over the "
+                                      "conditions, not a weighted sum; refine over a set for an energy")
     if search and (integer_n or gear_ratios is not None):
         raise InputError("search", "the pattern search moves n continuously: not with integer_n or gear_ratios")
     count = int(np.size(starts.n))
