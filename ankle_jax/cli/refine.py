@@ -11,6 +11,7 @@ import numpy as np
 
 from ankle_jax.engine import refinement as rf
 from ankle_jax import _json
+from ankle_jax import quantities
 from ankle_jax.store import dataset as store
 from ankle_jax import workflows
 from ankle_jax.physics import gaitset as gaitset_mod
@@ -20,7 +21,8 @@ from ankle_jax.errors import InputError
 
 FLAGS = {"top": "--top", "slack": "--slack", "gear_ratios": "--gear-ratios", "bounds": "--bounds",
          "objective": "--objective", "weights": "--weights", "refine options": "--rounds/--steps",
-         "integer_n": "--integer-n", "nearly_feasible": "--nearly-feasible"}
+         "integer_n": "--integer-n", "nearly_feasible": "--nearly-feasible", "iterations": "--iterations",
+         "search": "--iterations"}
 
 
 def _ratios(text: str) -> np.ndarray:
@@ -53,24 +55,33 @@ def _fmt(v):
 @click.option("--rounds", type=int, default=rf.RefineOptions.rounds, show_default=True,
               help="Augmented-Lagrangian rounds.")
 @click.option("--steps", type=int, default=rf.RefineOptions.steps, show_default=True, help="Adam steps per round.")
+@click.option("--iterations", type=int, default=None,
+              help="Steps of the exact pattern search after the optimizer (default 0 on a plain cube, 60 on a "
+                   "gait-set cube, 80 on a drive file).")
 @click.option("--no-store", is_flag=True, help="Only print (and --json): leave the cube unchanged.")
 @click.option("--json", "json_path", type=click.Path(), help="Write every start and its refined design as JSON here.")
 @flags(FLAGS)
 def refine_cmd(cube_path, top, objective, weights, nearly_feasible, slack, integer_n, gear_ratios, bounds_spec,
-               rounds, steps, no_store, json_path):
+               rounds, steps, iterations, no_store, json_path):
     """Refine the best designs of CUBE (any kind of file); the feasible results go into its 'refined' group
     (unless --no-store), which ``best`` lists.
+
+    On a plain cube: each motor's best cells, the optimizer (--rounds, --steps) with the exact
+    float64 choice, then with --iterations N the exact pattern search.
 
     On a gait-set cube (``sweep --gait-set``): from the best cells feasible in every condition, the
     optimizer (--rounds, --steps) on the day's energy with every condition's constraints, then the
     exact float64 pattern search, every condition rechecked.
-    On a drive file (``drives SPEC -o``) over one gait: an exact float64 pattern search of the
-    stage ratio and springs of the best --top drives by --objective (E_elec_J or
-    actuator_mass_kg). Over a gait set: the day's energy, the optimizer (--rounds, --steps) then
-    the exact pattern search, within the file's axes, every condition's limits rechecked."""
+    On a drive file (``drives SPEC -o``): the best --top drives, each drive fixed, its stage ratio
+    and springs moving within the file's axes (or --bounds' spring ranges): the optimizer
+    (--rounds, --steps) with the drive's own limits, then the exact float64 pattern search. Over
+    one gait by --objective (E_elec_J or actuator_mass_kg); over a gait set the day's energy,
+    every condition's limits rechecked."""
     for flag, v in (("--top", top), ("--rounds", rounds), ("--steps", steps)):
         if v is not None and v < 1:
             raise InputError(flag, f"must be >= 1, got {v}")
+    if iterations is not None and iterations < 0:
+        raise InputError("--iterations", f"must be >= 0, got {iterations}")
     if json_path is not None:
         _check_json_path(Path(json_path))
     kind = workflows.kind_of(cube_path)
@@ -83,7 +94,7 @@ def refine_cmd(cube_path, top, objective, weights, nearly_feasible, slack, integ
         kw = dict(top=top, objective=objective, nearly_feasible=nearly_feasible,
                   slack=slack if "--slack" in given else None, integer_n=integer_n,
                   gear_ratios=None if gear_ratios is None else _ratios(gear_ratios), bounds=bounds_spec, options=opts,
-                  store=not no_store)
+                  iterations=iterations, store=not no_store)
         return (_refine_drives if kind == "drive" else _refine_set)(cube_path, kw, json_path)
     if objective is not None and weights is not None:
         raise InputError("--weights", "give either --objective or --weights, not both")
@@ -93,12 +104,13 @@ def refine_cmd(cube_path, top, objective, weights, nearly_feasible, slack, integ
         raise InputError("--gear-ratios", "give either --integer-n or --gear-ratios, not both")
     not_stored = None
     try:
-        with phase(f"refine: {cube_path}, {rounds} rounds x {steps} steps"):
+        search = f", then {iterations} steps of the exact pattern search" if iterations else ""
+        with phase(f"refine: {cube_path}, {rounds} rounds x {steps} steps{search}"):
             out = workflows.refine(cube_path, top=top, objective=weights if weights is not None else objective,
                                    nearly_feasible=nearly_feasible, slack=slack, integer_n=integer_n,
                                    gear_ratios=None if gear_ratios is None else _ratios(gear_ratios),
                                    bounds=bounds_spec, options=rf.RefineOptions(rounds=rounds, steps=steps),
-                                   store=not no_store)
+                                   iterations=iterations, store=not no_store)
     except workflows.NotStoredError as e:  # the work is done: show it, then say why it is not in the cube
         out, not_stored = e.result, e
     except InputError as e:
@@ -200,21 +212,19 @@ def _refine_set(path, kw, json_path) -> None:
 def _refine_drives(path, kw, json_path) -> None:
     day = "weights" in store.meta(path)
     objective = kw["objective"] or "E_elec_J"
-    how = "the optimizer, then an exact pattern search" if day else "exact pattern search"
-    with phase(f"refine: {path}, {how} of the {kw['top']} best drives"):
+    with phase(f"refine: {path}, the optimizer then an exact pattern search of the {kw['top']} best drives"):
         rows, not_stored = _refined(path, kw)
-    if day:
-        click.echo(f"{path}: {len(rows)} drives refined for the day's energy (each drive fixed; stage ratio and "
-                   f"springs within the file's axes; rechecked in float64 in every condition):")
-    else:
-        click.echo(f"{path}: {len(rows)} drives polished by {objective} (float64 evaluate_drive, every step feasible):")
+    what = "the day's energy" if day else objective
+    box = "within the file's axes" if kw["bounds"] is None else "within --bounds"
+    click.echo(f"{path}: {len(rows)} drives refined for {what} (each drive fixed; stage ratio and springs "
+               f"{box}; the optimizer, then the "
+               f"exact pattern search; rechecked in float64{' in every condition' if day else ''}):")
     for r in rows:
-        if not day:
-            tail = (f"(stored start {r['start_value']:.5g}, improvement {100 * r['improvement']:.2f} %, "
+        if r["feasible"]:
+            stored = (f"{r['start_value'] / 3600:.5g} Wh/day" if day else
+                      f"{r['start_value']:.5g} {quantities.get(r['objective']).unit}")
+            tail = (f"(stored {stored}, improvement {100 * r['improvement']:.2f} %, from {r['source']}, "
                     f"{r['evaluations']} evaluations)")
-        elif r["feasible"]:
-            tail = (f"(stored {r['start_value'] / 3600:.5g} Wh/day, improvement {100 * r['improvement']:.2f} %, "
-                    f"from {r['source']}, {r['evaluations']} evaluations)")
         else:
             tail = "(not claimed: infeasible in the float64 recheck; the stored design stands)"
         click.echo(f"  {drive_design_text(r['refined'])}  {drive_metrics_text(r['refined'])}  {tail}")

@@ -149,11 +149,13 @@ def refine(path, *, top: int | None = None, objective=None, nearly_feasible: boo
     motor's best cells, optax then the exact check; ``objective`` a metric or weights,
     ``nearly_feasible``/``slack``, ``integer_n``/``gear_ratios``, ``bounds``, ``options``
     (``RefineOptions``). A set cube (``refine_set``): each motor's best cells feasible in every
-    condition, for the day's energy with every condition's limits (optax, then the exact pattern
-    search); ``bounds``, ``options``. A drive file (``refine_drives``): the best drives' stage ratio
-    and springs, each drive fixed; ``objective`` (``DRIVE_BY``), ``bounds``, ``options`` over a day,
-    ``max_energy`` (a cap on E_elec, J per stride; default the sweep's own). ``iterations``: steps of
-    the exact pattern search (set cubes, default 60; drive files, default 80). On every kind the
+    condition, for the day's energy with every condition's limits; ``bounds``, ``options``. A drive
+    file (``refine_drives``): the best drives' stage ratio and springs, each drive fixed, with its
+    own limits; ``objective`` (``DRIVE_BY``; over a day the day's energy), ``bounds`` (the springs'
+    ranges), ``options``, ``max_energy`` (a cap on E_elec, J per stride or per day; default the
+    sweep's own). On every kind the optimizer (optax) and its exact choice, then ``iterations``
+    steps of the exact pattern search (plain cubes, default 0: the release's refinement; set
+    cubes, default 60; drive files, default 80). On every kind the
     feasible refined designs go into the file's ``refined`` group (``best`` lists them) unless
     ``store=False``; the file is checked writable before the work.
     """
@@ -162,14 +164,15 @@ def refine(path, *, top: int | None = None, objective=None, nearly_feasible: boo
     if top is not None:
         check_count("top", top)
     k = kind_of(path)
-    if isinstance(bounds, str):
+    if isinstance(bounds, str) and k == "set":  # a plain cube's and a drive file's on top of their axes' span
         bounds = rf.Bounds.parse(bounds)
     if k in ("plain", None):
-        _refuse(path, k, "its refinement is the optimizer and the exact check", iterations=iterations,
+        _refuse(path, k, "a plain cube's refinement has no energy cap (best --max-energy lists the designs under one)",
                 max_energy=max_energy)
         return refine_cube(path, top=8 if top is None else top, objective=objective, nearly_feasible=nearly_feasible,
                            slack=0.05 if slack is None else slack, integer_n=integer_n, gear_ratios=gear_ratios,
-                           bounds=bounds, options=rf.RefineOptions() if options is None else options, store=store)
+                           bounds=bounds, options=rf.RefineOptions() if options is None else options,
+                           iterations=0 if iterations is None else iterations, store=store)
     grid_only = {"nearly_feasible": nearly_feasible, "slack": slack, "integer_n": integer_n, "gear_ratios": gear_ratios}
     if k == "set":
         _refuse(path, k, "refine minimizes the day's energy with every condition's constraints", objective=objective,

@@ -18,10 +18,9 @@ import time
 from typing import NamedTuple
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
-from ankle_jax._precision import float64, in_float64
+from ankle_jax._precision import in_float64
 from ankle_jax._version import __version__
 from ankle_jax.errors import InputError, check_count
 from ankle_jax.physics import catalog as catalog_mod
@@ -134,12 +133,14 @@ def check_storable(path) -> None:
 @in_float64
 def refine_cube(path, *, top: int = 8, objective=None, nearly_feasible: bool = False, slack: float = 0.05,
                 integer_n: bool = False, gear_ratios=None, bounds: str | rf.Bounds | None = None,
-                options: rf.RefineOptions = rf.RefineOptions(), store: bool = True) -> RefinedCube:
+                options: rf.RefineOptions = rf.RefineOptions(), iterations: int = 0, store: bool = True) -> RefinedCube:
     """Refine the best cells of the cube at ``path``; the feasible results go into its ``refined`` group.
 
     objective: a metric, {metric: weight}, "a=1,b=0.01" or ``Objective`` (default: the cube's
     battery energy). bounds: beyond the cube's grid span (see ``bounds_of``). integer_n /
-    gear_ratios: as ``refinement.refine``. With ``store`` the cube must be writable and free of a
+    gear_ratios: as ``refinement.refine``. iterations: steps of the exact pattern search after the
+    optimizer's exact choice (``refinement.refine``'s ``search``; 0, the default, none, as the
+    release's refinement). With ``store`` the cube must be writable and free of a
     sweep's lock (checked before any work); should storing still fail at the end,
     ``NotStoredError`` carries the computed result.
     """
@@ -149,6 +150,10 @@ def refine_cube(path, *, top: int = 8, objective=None, nearly_feasible: bool = F
     if not (math.isfinite(slack) and slack >= 0):
         raise InputError("slack", f"must be a finite number >= 0, got {slack}")
     ratios = None if gear_ratios is None else np.asarray(gear_ratios, float)
+    if iterations < 0:
+        raise InputError("iterations", f"must be >= 0, got {iterations}")
+    if iterations and (integer_n or gear_ratios is not None):
+        raise InputError("iterations", "the pattern search moves n continuously: not with integer_n or gear_ratios")
     t0 = time.perf_counter()
     with cube.open(path):
         pass
@@ -175,12 +180,12 @@ def refine_cube(path, *, top: int = 8, objective=None, nearly_feasible: bool = F
     starts = model.Design.from_axes(cells)
     mask = rf.free_mask(topology) & np.array([movable[p] for p in rf.PARAMS])
     res = rf.refine(starts, stacked, gait, options, free=mask, objective=obj, bounds=bounds,
-                    model_options=model_options, integer_n=integer_n, gear_ratios=ratios)
+                    model_options=model_options, integer_n=integer_n, gear_ratios=ratios, search=iterations)
     elapsed = time.perf_counter() - t0
     if store:
         arrays, attrs = _refined_group(res, names, flat, metric_names, obj, options, bounds, mask, gait, elapsed,
                                        topology=topology, top=top, nearly_feasible=nearly_feasible, slack=slack,
-                                       integer_n=integer_n, gear_ratios=ratios)
+                                       integer_n=integer_n, gear_ratios=ratios, search=iterations)
         try:
             cube.write_group(path, "refined", arrays, attrs)
         except InputError as e:
@@ -190,7 +195,7 @@ def refine_cube(path, *, top: int = 8, objective=None, nearly_feasible: bool = F
 
 
 def _refined_group(res, names, flat, metric_names, obj, options, bounds, mask, gait, elapsed, *, topology, top,
-                   nearly_feasible, slack, integer_n, gear_ratios):
+                   nearly_feasible, slack, integer_n, gear_ratios, search=0):
     """The 'refined' group's arrays (feasible rows only) and attributes."""
     keep = np.flatnonzero(res.feasible)
     out = res.select(keep)
@@ -216,6 +221,9 @@ def _refined_group(res, names, flat, metric_names, obj, options, bounds, mask, g
         "starts": int(flat.size), "reported": int(keep.size), "seconds": elapsed,
         "version": __version__, "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     }
+    if out.evaluations is not None:  # after the pattern search (a refinement without one stores as before)
+        arrays["evaluations"] = np.asarray(out.evaluations, np.int64)
+        attrs["search_iterations"] = search
     return arrays, attrs
 
 
@@ -300,9 +308,6 @@ def refine_set(ds, gait_set: GaitSet, *, top: int = 4, bounds=None, options=None
     return out
 
 
-_batched = jax.jit(jax.vmap(model.evaluate_drive, in_axes=(0, None, None, None, None)), static_argnums=4)
-
-
 def _drive_starts(path, **kw):
     """``drive_best``'s rows, the refinement's starts; a file with none feasible is refused in one line."""
     best = drive_best(path, **kw)
@@ -312,84 +317,12 @@ def _drive_starts(path, **kw):
     return best
 
 
-def refine_drives(path, *, top: int = 3, objective: str = "E_elec_J", max_energy: float | None = None,
-                  bounds=None, iterations: int = 80, options=None) -> list[dict]:
-    """Polish the best ``top`` drives' stage ratio and springs exactly (float64 ``evaluate_drive``),
-    each drive (motor, gearbox) fixed; the start is its best stored cell (over fronts, the best point).
-
-    One gait: a pattern search from each drive's best stored cell in (log r_s, 1/k_s, k_p, θ_eq):
-    each step tries ± the step on every free coordinate (k_s only where the start has a series
-    spring, k_p and θ_eq only where it has a parallel one), moves to the best feasible neighbour
-    (E_elec ≤ ``max_energy`` too, by default the sweep pass's own cap) if it improves
-    ``objective``, else halves the step. Every accepted design is feasible by
-    ``model.evaluate_drive``; the result is never worse than the start. The box: the swept stage
-    ratios' range, and ``bounds`` (``refinement.Bounds``, default the paper's search ranges; its n
-    range is not used) for the springs, widened to hold the start.
-
-    Over a gait set: see ``_refine_day`` (the day's energy, every condition's limits; ``options``:
-    its ``refinement.RefineOptions``, not used over one gait).
-    """
-
-    ds, meta = stored_cells(path)
-    if "weights" in meta:
-        return _refine_day(path, ds, meta, top=top, objective=objective, max_energy=max_energy, bounds=bounds,
-                           iterations=iterations, options=options)
-    check_by(objective, "objective")
-    if options is not None:
-        raise InputError("refine options", "the optimizer's options do not apply to a drive file over one gait "
-                                           "(an exact pattern search)")
-    if max_energy is None and math.isfinite(float(meta.get("max_energy_J", math.inf))):
-        max_energy = float(meta["max_energy_J"])  # the pass's own cap holds for the polish too
-    best = _drive_starts(path, by=objective, max_energy=max_energy, top=top)
-    cat, gait, options = drive_context(path)
-    eff = meta.get("stage_efficiency", 1.0)
-    cap = math.inf if max_energy is None else max_energy
-    b = bounds or rf.Bounds()
-    stages = ds.ratio.values
-    out = []
-    for start in best.rows:
-        x0 = np.array([math.log(start["stage_ratio"]), 0.0 if math.isinf(start["k_s"]) else 1.0 / start["k_s"],
-                       start["k_p"], start["theta_eq_deg"]])
-        lo = np.minimum(x0, [math.log(stages.min()), 1.0 / b.k_s[1], b.k_p[0], b.theta_eq_deg[0]])
-        hi = np.maximum(x0, [math.log(stages.max()), 1.0 / b.k_s[0], b.k_p[1], b.theta_eq_deg[1]])
-        free = [0] + ([1] if x0[1] > 0 else []) + ([2, 3] if start["k_p"] > 0 else [])
-        scale = np.array([0.25, max(x0[1], 1e-4) * 0.5, max(start["k_p"], 10.0) * 0.5, 4.0])
-
-        m, g = cat.drive(start["motor"], start["gearbox"], stage_efficiency=eff)
-        r_g = float(g.gearbox_ratio)
-
-        def score(xs):
-            """Objective (inf where infeasible or over the cap) of each row of xs, exact float64."""
-            xs = np.atleast_2d(xs)
-            with float64():
-                design = model.Design(jnp.asarray(r_g * np.exp(xs[:, 0])), jnp.asarray(xs[:, 1]),
-                                      jnp.asarray(xs[:, 2]), jnp.asarray(np.deg2rad(xs[:, 3])))
-                met, extra = _batched(design, m, g, gait, options)
-                vals = {**met._asdict(), **extra._asdict()}
-                v = np.asarray(vals[objective], np.float64)
-                ok = (np.asarray(met.feasible) & (np.asarray(met.E_elec_J) <= cap)) & np.isfinite(v)
-            return np.where(ok, v, np.inf)
-
-        x, _, evals = rf.pattern_search(score, x0, free, scale=scale, lo=lo, hi=hi, step=1.0, min_step=1e-3,
-                                       iterations=iterations)
-        springs = {"k_s": math.inf if x[1] == 0 else 1.0 / x[1], "k_p": float(x[2]), "theta_eq_deg": float(x[3])}
-        rx = evaluate_row(cat, start["motor"], start["gearbox"], float(math.exp(x[0])), springs, gait, options,
-                          stage_efficiency=eff)  # the recheck
-        good = rx["feasible"] == 1.0 and rx["E_elec_J"] <= cap and rx[objective] <= start[objective]
-        final = rx if good else start
-        final = {"drive": start["drive"], **final}
-        out.append({"drive": start["drive"], "objective": objective, "start": start, "refined": final,
-                    "start_value": start[objective], "value": final[objective],
-                    "improvement": 1.0 - final[objective] / start[objective] if start[objective] else 0.0,
-                    "evaluations": evals})
-    return out
-
-
-def _day_box(ds, start: dict, r_g: float):
+def _day_box(ds, start: dict, r_g: float, over: dict):
     """A start's box from the file's axes (the stage ratio's range times r_g; each spring axis's
-    range, the series compliance from 1/max k_s, 0 where the axis holds rigid, to 1/min k_s) and
-    which of (n, compliance, k_p, θ_eq) move: those the design's topology has (a series spring
-    where k_s is finite, a parallel one where k_p > 0) over an axis with more than one value."""
+    range, the series compliance from 1/max k_s, 0 where the axis holds rigid, to 1/min k_s), a
+    spring's range in ``over`` (``_spring_bounds``) in place of its axis's, widened to hold the
+    start; and which of (n, compliance, k_p, θ_eq) move: those the design's topology has (a series
+    spring where k_s is finite, a parallel one where k_p > 0) over a range wider than a point."""
 
     def span(values):
         v = np.asarray(values, np.float64)
@@ -397,69 +330,98 @@ def _day_box(ds, start: dict, r_g: float):
 
     stage = span(ds.ratio.values)
     configs = store.spring_configs(ds)
-    ks, kp, th = (span(configs[k]) for k in SPRING_AXES)
+    ks, kp, th = ((min(over[k][0], start[k]), max(over[k][1], start[k])) if k in over else span(configs[k])
+                  for k in SPRING_AXES)
     free = np.array([stage[1] > stage[0], math.isfinite(start["k_s"]) and ks[1] > ks[0],
                      start["k_p"] > 0 and kp[1] > kp[0], start["k_p"] > 0 and th[1] > th[0]])
     dflt = rf.Bounds()  # a fixed coordinate keeps its start value: its (valid) range is never read
     box = rf.Bounds(n=(r_g * stage[0], r_g * stage[1]) if free[0] else dflt.n,
-                 k_s=ks if free[1] else dflt.k_s, k_p=kp if free[2] else dflt.k_p,
-                 theta_eq_deg=th if free[3] else dflt.theta_eq_deg)
+                    k_s=ks if free[1] else dflt.k_s, k_p=kp if free[2] else dflt.k_p,
+                    theta_eq_deg=th if free[3] else dflt.theta_eq_deg)
     return box, free, stage
 
 
-def _refine_day(path, ds, meta, *, top, objective, max_energy, bounds, iterations, options) -> list[dict]:
-    """Refine the best ``top`` drives of a drive file over a gait set for the day's energy.
+def _spring_bounds(bounds) -> dict:
+    """The springs' ranges a drive file's refinement takes from ``bounds`` in place of the file's axes:
+    those a "k_s=100:inf,..." string names (as on a plain cube, on top of the file's span), or every
+    spring's of a ``refinement.Bounds``. A drive's n is its gearbox's ratio times the stage ratio,
+    which stays within the file's stage ratios: an n range is refused."""
+    if bounds is None:
+        return {}
+    if isinstance(bounds, rf.Bounds):
+        return {k: getattr(bounds, k) for k in SPRING_AXES}
+    names = [part.partition("=")[0].strip() for part in bounds.split(",")]
+    parsed = rf.Bounds.parse(bounds)
+    if "n" in names:
+        raise InputError("bounds", "n does not apply to a drive file: its stage ratio stays within the file's stage "
+                                   "ratios (give k_s, k_p or theta_eq_deg ranges)")
+    return {k: getattr(parsed, k) for k in names}
 
-    Each drive's best stored cell (by the day's energy Σ_c w_c·E_elec,c, J per day, feasible in
-    every condition and under ``max_energy``, by default the sweep pass's cap) starts
-    ``refinement.refine`` over the set with the drive fixed (``gearing``: its own limits too): the
-    optax augmented Lagrangian on the smoothed problem with every condition's constraints, the
-    exact float64 choice among its candidates, then the exact pattern search from the chosen
-    design (``search``). The stage ratio and springs move within the file's axes (``_day_box``).
-    Each refined design is re-evaluated in every condition by ``gaitset.evaluate_set`` (float64
-    ``evaluate_drive``); one that fails any condition, or the cap, is reported infeasible and
-    claims nothing. ``improvement``: against the stored cell's day energy.
+
+@in_float64
+def refine_drives(path, *, top: int = 3, objective: str = "E_elec_J", max_energy: float | None = None,
+                  bounds=None, iterations: int = 80, options=None) -> list[dict]:
+    """Refine the best ``top`` drives of a drive file, each drive (motor, gearbox) fixed and its stage
+    ratio and springs moving: one gait, or a gait set (the day's energy, every condition's limits).
+
+    Each drive's best stored cell by ``objective`` (``DRIVE_BY``: E_elec per stride or the actuator
+    mass over one gait; over a day the day's energy Σ_c w_c·E_elec,c, J per day), feasible and
+    under ``max_energy`` (by default the sweep pass's cap), starts ``refinement.refine`` with the
+    drive's gearing (its own limits too): the optax augmented Lagrangian on the smoothed problem
+    (``options``: its ``refinement.RefineOptions``), the exact float64 choice among its candidates,
+    then up to ``iterations`` steps of the exact pattern search from the chosen design. The stage
+    ratio and springs move within the file's axes (``_day_box``), as a plain cube's within its
+    grid's span; ``bounds`` ("k_p=0:1500,k_s=100:inf" or a ``refinement.Bounds``) gives springs'
+    ranges in place of their axes' (``_spring_bounds``), widened to hold the start. Each refined
+    design is re-evaluated by ``evaluate_row`` (over a day in every condition); one that fails a
+    limit or the cap is reported infeasible and claims nothing, and one no better than its stored
+    cell leaves the cell standing. ``improvement``: against the stored cell's value.
     """
 
-    if objective not in ("E_elec_J", "E_elec_weighted_J"):
+    ds, meta = stored_cells(path)
+    day = "weights" in meta
+    if day and objective == "E_elec_weighted_J":  # the day's energy by its own name
+        objective = "E_elec_J"
+    check_by(objective, "objective")
+    if day and objective != "E_elec_J":
         raise InputError("objective", f"a drive file over a gait set is refined for the day's energy (E_elec_J, "
                                       f"J per day); {objective} does not apply")
-    if bounds is not None:
-        raise InputError("bounds", "does not apply to a drive file over a gait set: the stage ratio and springs "
-                                   "stay within the file's axes")
     if max_energy is None and math.isfinite(float(meta.get("max_energy_J", math.inf))):
         max_energy = float(meta["max_energy_J"])  # the pass's own cap holds for the polish too
-    best = _drive_starts(path, by="E_elec_J", max_energy=max_energy, top=top)
-    cat, gs, model_options = drive_context(path)
+    best = _drive_starts(path, by=objective, max_energy=max_energy, top=top)
+    cat, gait, model_options = drive_context(path)
     eff = meta.get("stage_efficiency", 1.0)
     cap = math.inf if max_energy is None else max_energy
+    energy = "E_elec_weighted_J" if day else "E_elec_J"
+    name = energy if objective == "E_elec_J" else objective  # the refined value; over a day, J per day
     pairs = [(r["motor"], gearbox_key(r["gearbox"])) for r in best.rows]
     motors, gearing = cat.drives(pairs, stage_efficiency=eff)
-    boxes, masks, stages = zip(*(_day_box(ds, r, float(g)) for r, g in zip(best.rows, gearing.gearbox_ratio)))
+    over = _spring_bounds(bounds)
+    boxes, masks, stages = zip(*(_day_box(ds, r, float(g), over) for r, g in zip(best.rows, gearing.gearbox_ratio)))
     starts = model.Design.make(np.array([r["n"] for r in best.rows]),
                                **{k: np.array([r[k] for r in best.rows]) for k in SPRING_AXES})
-    res = rf.refine(starts, motors, gs, options or rf.RefineOptions(), free=np.stack(masks),
-                    objective="E_elec_J", bounds=list(boxes), model_options=model_options,
+    res = rf.refine(starts, motors, gait, options or rf.RefineOptions(), free=np.stack(masks),
+                    objective=objective, bounds=list(boxes), model_options=model_options,
                     gearing=gearing, search=iterations)
     out = []
     for i, start in enumerate(best.rows):
         d = {k: float(v[i]) for k, v in res.design.items()}
         stage = float(np.clip(d["n"] / float(gearing.gearbox_ratio[i]), *stages[i]))
-        rx = evaluate_row(cat, start["motor"], pairs[i][1], stage, d, gs, model_options,
-                          stage_efficiency=eff)  # the recheck, every condition
+        rx = evaluate_row(cat, start["motor"], pairs[i][1], stage, d, gait, model_options,
+                          stage_efficiency=eff)  # the recheck (over a day, in every condition)
         rx = {"drive": start["drive"], **rx}
-        stored = start["stored"]["E_elec_weighted_J"]
-        good = bool(res.feasible[i]) and rx["feasible"] == 1.0 and rx["E_elec_weighted_J"] <= cap
-        source, value = str(res.source[i]), rx["E_elec_weighted_J"]
+        stored = start["stored"][name]
+        good = bool(res.feasible[i]) and rx["feasible"] == 1.0 and rx[energy] <= cap
+        source, value = str(res.source[i]), rx[name]
         if good and not value <= stored:
             # not better than the stored cell (a rounding of r_s = n / r_g at the box's end): the cell stands,
-            # with its stored energy (its re-evaluation may differ in the last digit)
+            # with its stored value (its re-evaluation may differ in the last digit)
             rx, source, value = {k: v for k, v in start.items() if k not in ("stored", "front_point")}, "start", stored
         gain = (1.0 - value / stored if stored else 0.0) if good else None
-        out.append({"drive": start["drive"], "objective": "E_elec_weighted_J", "start": start, "refined": rx,
-                    "feasible": good, "start_value": stored, "value": value if good else None,
-                    "improvement": gain,
-                    "binding_condition": rx["binding_condition"], "binding_constraint": rx["binding_constraint"],
-                    "source": source,
-                    "evaluations": 0 if res.evaluations is None else int(res.evaluations[i])})
+        row = {"drive": start["drive"], "objective": name, "start": start, "refined": rx, "feasible": good,
+               "start_value": stored, "value": value if good else None, "improvement": gain, "source": source,
+               "evaluations": 0 if res.evaluations is None else int(res.evaluations[i])}
+        if day:
+            row |= {"binding_condition": rx["binding_condition"], "binding_constraint": rx["binding_constraint"]}
+        out.append(row)
     return out

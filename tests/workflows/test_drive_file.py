@@ -201,6 +201,12 @@ def test_best_and_refine_cli(drive_file, run_cli, tmp_path):
     r = run_cli("refine", path, "--top", "1", "--objective", "E_elec_J", "--json", out)
     assert r.exit_code == 0, r.output
     row = json.loads(out.read_text())["refined"][0]
+    assert row["refined"]["feasible"] == 1.0 and 0.0 <= row["improvement"] < 0.01  # within the file's axes (θ_eq = 0)
+    assert row["refined"]["theta_eq_deg"] == 0.0
+    paper = "k_s=100:inf,k_p=0:1500,theta_eq_deg=-10:10"  # the springs beyond the file's axes
+    r = run_cli("refine", path, "--top", "1", "--objective", "E_elec_J", "--bounds", paper, "--json", out)
+    assert r.exit_code == 0 and "within --bounds" in r.output, r.output
+    row = json.loads(out.read_text())["refined"][0]
     assert row["refined"]["feasible"] == 1.0 and row["value"] <= row["start_value"]
     assert row["improvement"] > 0.01  # the springs and stage between the grid's values do better
     lo, hi = 1.0, 10.0
@@ -215,6 +221,28 @@ def test_best_and_refine_cli(drive_file, run_cli, tmp_path):
     r = run_cli("refine", path, "--top", "2", "--no-store")
     assert r.exit_code == 0 and "not stored" in r.output, r.output
     assert cube_mod.read_group(path, "refined")[1]["created"] == attrs["created"]  # --no-store: left as it was
+
+
+def test_refine_by_mass_under_a_cap_is_the_optimizer_then_the_exact_search(drive_file):
+    """By the actuator's mass under an energy cap over one gait: the optimizer with the drive's limits, then
+    the pattern search; each refined design rechecked here by model.evaluate_drive (the oracle)."""
+    path = drive_file[0]
+    cap = 40.0
+    paper = "k_s=100:inf,k_p=0:1500,theta_eq_deg=-10:10"
+    rows = aj.refine_cube(path, top=2, objective="actuator_mass_kg", max_energy=cap, bounds=paper, store=False,
+                          options=aj.RefineOptions(rounds=4, steps=20))
+    cat, gait, opts = store.drive_catalog(path), store.gait(path), store.options(store.meta(path))
+    assert len(rows) == 2 and all(r["feasible"] for r in rows)
+    for r in rows:
+        x = r["refined"]
+        assert r["objective"] == "actuator_mass_kg" and r["value"] <= r["start_value"]
+        m, g = cat.drive(x["motor"], x["gearbox"])
+        met, dm = model.evaluate_drive(model.Design.make(float(g.gearbox_ratio) * x["stage_ratio"],
+                                                         k_s=float(x["k_s"]), k_p=x["k_p"],
+                                                         theta_eq_deg=x["theta_eq_deg"]), m, g, gait, opts)
+        assert bool(met.feasible) and float(met.E_elec_J) <= cap
+        assert float(dm.actuator_mass_kg) == pytest.approx(r["value"], rel=1e-12)
+    assert any(r["improvement"] > 0 for r in rows)  # the springs' mass falls between the grid's values
 
 
 def test_answers_name_each_drive_in_a_buyers_words(drive_file, run_cli, tmp_path):

@@ -61,6 +61,22 @@ def test_refine_cube_stores_feasible_rows(pea):
     assert aj.best(pea, top=1).refined_attrs["objective"] == "E_elec_J"
 
 
+def test_the_pattern_search_after_the_optimizer_never_does_worse(pea, copy_cube):
+    """``iterations`` adds the exact pattern search to a plain cube's refinement, as on every kind: each row
+    at most the optimizer's alone, exactly feasible, its evaluations stored; without it the group is as
+    the release stored it."""
+    opts = aj.RefineOptions(rounds=4, steps=20)
+    alone = aj.refine_cube(copy_cube(pea), top=2, options=opts, store=False).result
+    searched = aj.refine_cube(pea, top=2, options=opts, iterations=30).result
+    both = alone.feasible & searched.feasible
+    assert both.any() and np.all(searched.feasible >= alone.feasible)
+    assert np.all(searched.objective[both] <= alone.objective[both])
+    assert any("+search" in str(s) for s in searched.source)
+    arrays, attrs = check_group(pea, "E_elec_J")
+    assert attrs["search_iterations"] == 30 and np.all(arrays["evaluations"] > 0)
+    assert alone.evaluations is None
+
+
 def test_weights_gear_ratios_nearly_feasible(sea):
     aj.refine_cube(sea, top=2, nearly_feasible=True, objective="E_elec_J=1,P_elec_peak_W=0.01",
                    gear_ratios=[150, 200, 230, 250, 270, 300], options=aj.RefineOptions(rounds=6, steps=30))

@@ -159,7 +159,7 @@ def test_flags_that_do_not_apply_to_a_day_file_are_refused(day_files, run_cli):
     for args, words in ((["--integer-n"], ["--integer-n", "does not apply"]),
                         (["--weights", "E_elec_J=1"], ["--weights", "does not apply"]),
                         (["--objective", "actuator_mass_kg"], ["--objective", "day's energy"]),
-                        (["--bounds", "k_p=0:100"], ["--bounds", "file's axes"])):
+                        (["--bounds", "n=50:800"], ["--bounds", "stage ratio stays within the file's"])):
         r = run_cli("refine", path, *args)
         assert r.one_line_error(*words), (args, r.output)
 
@@ -185,7 +185,8 @@ def test_a_design_that_fails_the_recheck_is_reported_and_not_claimed(day_files, 
 
 
 def test_refine_a_one_gait_file_that_keeps_fronts(day_files, run_cli, tmp_path):
-    """Over one gait a front file is polished from each drive's best front point (the pattern search)."""
+    """Over one gait a front file is refined from each drive's best front point (the optimizer, then the
+    pattern search), as over a day."""
     path = day_files["front_one_gait"]
     out = tmp_path / "r.json"
     r = run_cli("refine", path, "--top", "2", "--json", out)
@@ -204,5 +205,5 @@ def test_refine_a_one_gait_file_that_keeps_fronts(day_files, run_cli, tmp_path):
         met, _ = model.evaluate_drive(model.Design.make(float(g.gearbox_ratio) * x["stage_ratio"], k_s=float(x["k_s"]),
                                                         k_p=x["k_p"], theta_eq_deg=x["theta_eq_deg"]), m, g, gait, opts)
         assert bool(met.feasible) and float(met.E_elec_J) == pytest.approx(row["value"], rel=1e-12)
-    r = run_cli("refine", path, "--rounds", "3")  # over one gait the optimizer is not run
-    assert r.one_line_error("--rounds/--steps", "do not apply")
+    r = run_cli("refine", path, "--bounds", "n=50:800")  # a drive's n follows its stage ratio
+    assert r.one_line_error("--bounds", "n does not apply to a drive file")
