@@ -164,8 +164,6 @@ def refine(path, *, top: int | None = None, objective=None, nearly_feasible: boo
     if top is not None:
         check_count("top", top)
     k = kind_of(path)
-    if isinstance(bounds, str) and k == "set":  # a plain cube's and a drive file's on top of their axes' span
-        bounds = rf.Bounds.parse(bounds)
     if k in ("plain", None):
         _refuse(path, k, "a plain cube's refinement has no energy cap (best --max-energy lists the designs under one)",
                 max_energy=max_energy)

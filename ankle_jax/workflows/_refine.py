@@ -96,15 +96,16 @@ def starting_cells(c: cube.Cube, objective: rf.Objective, top: int, *, nearly_fe
     return out
 
 
-def bounds_of(c: cube.Cube, override: str | rf.Bounds | None) -> tuple[rf.Bounds, dict]:
-    """The cube's grid span per free axis (k_s up to inf when the grid holds rigid), then ``override``
-    ("n=50:800,k_s=100:inf" on top of the span, or a whole ``Bounds``).
+def bounds_of(grid: dict, override: str | rf.Bounds | None) -> tuple[rf.Bounds, dict]:
+    """A grid's span per free axis (``grid``: axis -> values, the reduced axes' too; k_s up to inf
+    when the grid holds rigid), then ``override`` ("n=50:800,k_s=100:inf" on top of the span, or a
+    whole ``Bounds``).
 
     Returns the bounds and which parameters can move (an axis with a single value cannot).
     """
     spans, movable = {}, {}
     for axis, param in model.PARAM_OF.items():
-        vals = np.asarray(c.grid.get(axis, np.zeros(0)), float)
+        vals = np.asarray(grid.get(axis, np.zeros(0)), float)
         vals = vals[~np.isnan(vals)]
         movable[param] = np.unique(vals).size > 1
         if movable[param]:
@@ -170,7 +171,7 @@ def refine_cube(path, *, top: int = 8, objective=None, nearly_feasible: bool = F
             raise InputError("cube", f"{path} has no {'feasible ' if not nearly_feasible else ''}"
                                      f"finished cell to start from{hint}")
         cells = c.designs(flat)
-        bounds, movable = bounds_of(c, bounds)
+        bounds, movable = bounds_of(c.grid, bounds)
         topology = c.topology
         catalog, gait, model_options = c.catalog(), c.gait(), c.options()
         metric_names = c.metric_names
@@ -268,19 +269,23 @@ def refine_set(ds, gait_set: GaitSet, *, top: int = 4, bounds=None, options=None
                catalog=None, refine_options=None) -> list[SetRefined]:
     """Refine the best cells of a set sweep for the day's energy with every condition's constraints.
 
-    The starts are each motor's best ``top`` stored cells feasible in every condition.
+    The starts are each motor's best ``top`` stored cells feasible in every condition; the box is
+    the cube's grid span, ``bounds`` on top of it ("k_s=100:inf,..." or a whole ``Bounds``:
+    ``bounds_of``), as a plain cube's.
     ``refinement.refine`` over the set: the optax augmented Lagrangian on the smoothed problem (the
     day's Σ_c w_c·E_elec,c, J per day, without regeneration where the cube was swept without it,
     ``energy_names``; the constraints of eqs. (8)–(11) in every condition), the
     exact float64 choice among its candidates (the start included, so never worse), then up to
     ``iterations`` steps of the exact pattern search from the chosen design. Within ``bounds``
-    (default ``refinement.Bounds()``) over the topology's free parameters; every result is
+    over the topology's free parameters that the grid moves; every result is
     rechecked with ``gaitset.evaluate_set`` in every condition.
     """
     from ankle_jax.physics.gaitset import evaluate_set
 
     topology = ds.attrs["topology"]
-    bounds = bounds or rf.Bounds()
+    grid = {cube.axis_of(a): ds[a].values for a in ds["E_elec_weighted_J"].dims if a != "drive"}
+    grid |= {cube.axis_of(a): ds[f"grid_{a}"].values for a in ds.attrs["reduced_over"]}
+    bounds, movable = bounds_of(grid, bounds)
     options = options or model.ModelOptions()
     catalog = catalog or catalog_mod.load_catalog()
     rows = _starts(ds, top)
@@ -292,7 +297,8 @@ def refine_set(ds, gait_set: GaitSet, *, top: int = 4, bounds=None, options=None
                                **{k: np.array([r.get(k, dflt) for r in rows])
                                   for k, dflt in (("k_s", np.inf), ("k_p", 0.0), ("theta_eq_deg", 0.0))})
     res = rf.refine(starts, catalog.subset(names).motors, gait_set,
-                    refine_options or rf.RefineOptions(), free=topology, objective=one,
+                    refine_options or rf.RefineOptions(),
+                    free=rf.free_mask(topology) & np.array([movable[p] for p in rf.PARAMS]), objective=one,
                     bounds=bounds, model_options=options, search=iterations)
     out = []
     for i, row in enumerate(rows):

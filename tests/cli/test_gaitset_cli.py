@@ -166,6 +166,13 @@ def test_sweep_and_best_on_a_gait_set(run_cli, tmp_path):
     refined = json.loads(rj.read_text())["refined"]
     assert refined and all(x["feasible"] and all(c["feasible"] for c in x["conditions"].values()) for x in refined)
     assert all(x["E_elec_weighted_J"] <= x["start_E_elec_weighted_J"] for x in refined)
+    grid = {a: ds[a].values if a in ds.dims else ds[f"grid_{a}"].values for a in ("ratio", "k_p", "theta_eq_deg")}
+    for x in refined:  # within the cube's grid span, as a plain cube is refined
+        n = {**x["start"], **x["design"]}["n"]
+        assert grid["ratio"].min() * (1 - 1e-9) <= n <= grid["ratio"].max() * (1 + 1e-9)
+        for a in ("k_p", "theta_eq_deg"):
+            v = {**x["start"], **x["design"]}.get(a)
+            assert v is None or grid[a].min() - 1e-9 <= v <= grid[a].max() + 1e-9, (a, v)
     arrays, attrs = cube_mod.read_group(out, "refined")  # the set cube keeps them, as a plain cube does
     assert attrs["objective"] == "E_elec_weighted_J" and len(arrays["motor"]) == len(refined)
     assert sorted(arrays["objective"].tolist()) == sorted(x["E_elec_weighted_J"] for x in refined)
