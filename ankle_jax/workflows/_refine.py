@@ -323,45 +323,23 @@ def _drive_starts(path, **kw):
     return best
 
 
-def _day_box(ds, start: dict, r_g: float, over: dict):
-    """A start's box from the file's axes (the stage ratio's range times r_g; each spring axis's
-    range, the series compliance from 1/max k_s, 0 where the axis holds rigid, to 1/min k_s), a
-    spring's range in ``over`` (``_spring_bounds``) in place of its axis's, widened to hold the
-    start; and which of (n, compliance, k_p, θ_eq) move: those the design's topology has (a series
-    spring where k_s is finite, a parallel one where k_p > 0) over a range wider than a point."""
-
-    def span(values):
-        v = np.asarray(values, np.float64)
-        return float(v.min()), float(v.max())
-
-    stage = span(ds.ratio.values)
-    configs = store.spring_configs(ds)
-    ks, kp, th = ((min(over[k][0], start[k]), max(over[k][1], start[k])) if k in over else span(configs[k])
-                  for k in SPRING_AXES)
-    free = np.array([stage[1] > stage[0], math.isfinite(start["k_s"]) and ks[1] > ks[0],
-                     start["k_p"] > 0 and kp[1] > kp[0], start["k_p"] > 0 and th[1] > th[0]])
-    dflt = rf.Bounds()  # a fixed coordinate keeps its start value: its (valid) range is never read
-    box = rf.Bounds(n=(r_g * stage[0], r_g * stage[1]) if free[0] else dflt.n,
-                    k_s=ks if free[1] else dflt.k_s, k_p=kp if free[2] else dflt.k_p,
-                    theta_eq_deg=th if free[3] else dflt.theta_eq_deg)
-    return box, free, stage
-
-
-def _spring_bounds(bounds) -> dict:
-    """The springs' ranges a drive file's refinement takes from ``bounds`` in place of the file's axes:
-    those a "k_s=100:inf,..." string names (as on a plain cube, on top of the file's span), or every
-    spring's of a ``refinement.Bounds``. A drive's n is its gearbox's ratio times the stage ratio,
-    which stays within the file's stage ratios: an n range is refused."""
-    if bounds is None:
-        return {}
-    if isinstance(bounds, rf.Bounds):
-        return {k: getattr(bounds, k) for k in SPRING_AXES}
-    names = [part.partition("=")[0].strip() for part in bounds.split(",")]
-    parsed = rf.Bounds.parse(bounds)
-    if "n" in names:
+def _drive_box(ds, start: dict, r_g: float, bounds):
+    """A drive's box and which of (n, compliance, k_p, θ_eq) move: ``bounds_of`` the file's axes (n =
+    r_g times each stage ratio, the springs' configurations), ``bounds`` on top; of those, the ones
+    the start's topology has (a series spring where its k_s is finite, a parallel one where its k_p
+    > 0). A drive's n follows its stage ratio, within the file's: an n range is refused."""
+    if isinstance(bounds, str) and "n" in (part.partition("=")[0].strip() for part in bounds.split(",")):
         raise InputError("bounds", "n does not apply to a drive file: its stage ratio stays within the file's stage "
                                    "ratios (give k_s, k_p or theta_eq_deg ranges)")
-    return {k: getattr(parsed, k) for k in names}
+    grid = {"n": r_g * np.asarray(ds.ratio.values, np.float64), **store.spring_configs(ds)}
+    box, movable = bounds_of(grid, bounds)
+    if isinstance(bounds, rf.Bounds):  # a whole box: the file's stage ratios still hold n
+        box = dataclasses.replace(box, n=(float(grid["n"].min()), float(grid["n"].max())) if len(ds.ratio) > 1
+                                  else rf.Bounds().n)
+        movable["n"] = len(ds.ratio) > 1
+    has = {"n": True, "compliance": math.isfinite(start["k_s"]), "k_p": start["k_p"] > 0,
+           "theta_eq": start["k_p"] > 0}
+    return box, np.array([movable[p] and has[p] for p in rf.PARAMS])
 
 
 @in_float64
@@ -376,9 +354,9 @@ def refine_drives(path, *, top: int = 3, objective: str = "E_elec_J", max_energy
     drive's gearing (its own limits too): the optax augmented Lagrangian on the smoothed problem
     (``options``: its ``refinement.RefineOptions``), the exact float64 choice among its candidates,
     then up to ``iterations`` steps of the exact pattern search from the chosen design. The stage
-    ratio and springs move within the file's axes (``_day_box``), as a plain cube's within its
-    grid's span; ``bounds`` ("k_p=0:1500,k_s=100:inf" or a ``refinement.Bounds``) gives springs'
-    ranges in place of their axes' (``_spring_bounds``), widened to hold the start. Each refined
+    ratio and springs move within the file's axes, as a plain cube's within its grid's span;
+    ``bounds`` ("k_p=0:1500,k_s=100:inf" or a ``refinement.Bounds``) on top of them
+    (``_drive_box``). Each refined
     design is re-evaluated by ``evaluate_row`` (over a day in every condition); one that fails a
     limit or the cap is reported infeasible and claims nothing, and one no better than its stored
     cell leaves the cell standing. ``improvement``: against the stored cell's value.
@@ -402,8 +380,8 @@ def refine_drives(path, *, top: int = 3, objective: str = "E_elec_J", max_energy
     name = energy if objective == "E_elec_J" else objective  # the refined value; over a day, J per day
     pairs = [(r["motor"], gearbox_key(r["gearbox"])) for r in best.rows]
     motors, gearing = cat.drives(pairs, stage_efficiency=eff)
-    over = _spring_bounds(bounds)
-    boxes, masks, stages = zip(*(_day_box(ds, r, float(g), over) for r, g in zip(best.rows, gearing.gearbox_ratio)))
+    boxes, masks = zip(*(_drive_box(ds, r, float(g), bounds) for r, g in zip(best.rows, gearing.gearbox_ratio)))
+    stages = np.asarray(ds.ratio.values, np.float64)
     starts = model.Design.make(np.array([r["n"] for r in best.rows]),
                                **{k: np.array([r[k] for r in best.rows]) for k in SPRING_AXES})
     res = rf.refine(starts, motors, gait, options or rf.RefineOptions(), free=np.stack(masks),
@@ -412,7 +390,7 @@ def refine_drives(path, *, top: int = 3, objective: str = "E_elec_J", max_energy
     out = []
     for i, start in enumerate(best.rows):
         d = {k: float(v[i]) for k, v in res.design.items()}
-        stage = float(np.clip(d["n"] / float(gearing.gearbox_ratio[i]), *stages[i]))
+        stage = float(np.clip(d["n"] / float(gearing.gearbox_ratio[i]), stages.min(), stages.max()))
         rx = evaluate_row(cat, start["motor"], pairs[i][1], stage, d, gait, model_options,
                           stage_efficiency=eff)  # the recheck (over a day, in every condition)
         rx = {"drive": start["drive"], **rx}
