@@ -54,3 +54,16 @@ def plain_cells(path) -> dict:
                             bool(met.feasible[j]), (float(d["n"][i]), float(d["k_p"][i]), float(d["theta_eq_deg"][i])))
                            for j, i in enumerate(sel)]
     return out
+
+
+def check_kg_prices(points: list[dict], energy: str, mass: str) -> int:
+    """Each point of an (energy, mass) front priced against the next lighter one (``kg_more``, the mass it
+    adds, and ``energy_saved_per_kg``), the lightest unpriced (NaN, or None in JSON); the priced count."""
+    by_mass = sorted(points, key=lambda x: (x[mass], x[energy]))
+    none = lambda v: v is None or v != v  # noqa: E731  (NaN, or JSON's null)
+    assert none(by_mass[0]["energy_saved_per_kg"]) and none(by_mass[0]["kg_more"])
+    for lighter, x in zip(by_mass, by_mass[1:]):
+        kg, saved = x[mass] - lighter[mass], lighter[energy] - x[energy]
+        assert kg > 0 and saved > 0 and abs(x["kg_more"] - kg) <= 1e-12 * kg
+        assert abs(x["energy_saved_per_kg"] - saved / kg) <= 1e-12 * saved / kg
+    return len(by_mass) - 1

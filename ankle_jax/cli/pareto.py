@@ -29,7 +29,8 @@ def format_table(table, names, *, limit: int | None = None, kind: str = "plain")
         lines.append(f"{table['motor'][i]:6s} {table['n'][i]:7.4g} {'rigid' if math.isinf(ks) else f'{ks:.4g}':>7s} "
                      f"{table['k_p'][i]:7.4g} {table['theta_eq_deg'][i]:+6.3g} "
                      + " ".join(f"{table[o][i]:22.6g}" for o in names)
-                     + (f"  binding {table['binding_condition'][i]}" if "binding_condition" in table else ""))
+                     + (f"  binding {table['binding_condition'][i]}" if "binding_condition" in table else "")
+                     + _price({k: table[k][i] for k in ("kg_more", "energy_saved_per_kg") if k in table}, names))
     return lines
 
 

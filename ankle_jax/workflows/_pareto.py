@@ -11,7 +11,6 @@ file's ``pareto`` group.
 
 from __future__ import annotations
 
-import math
 from typing import Iterator, NamedTuple
 
 import numpy as np
@@ -135,6 +134,7 @@ def pareto_front(path, objectives=DEFAULT_OBJECTIVES, *, duplicates: str = "firs
     with cube_mod.open(path) as c:
         front = cube_front(c, names, senses, duplicates=duplicates, block_cells=block_cells)
         table = front_table(c, names, front)
+        table |= kg_prices(table, names, senses)
         cells, complete = int(np.prod(c.shape)), c.complete
     if store:
         cube_mod.write_group(path, "pareto", table,
@@ -203,7 +203,7 @@ def set_pareto_front(ds, objectives=SET_DEFAULT_OBJECTIVES, *, duplicates: str =
         out.append({**{k: r[k] for k in r if k in ("motor", "n", "k_s", "k_p", "theta_eq_deg")},
                     **{n: float(vals[flat, i]) for i, n in enumerate(names)},
                     "binding_condition": r["binding_condition"], "flat_index": int(flat)})
-    return out
+    return priced(out, names, [c[1] for c in cols])
 
 
 DEFAULT_DRIVE_OBJECTIVES = ("E_elec_J", "actuator_mass_kg")
@@ -236,27 +236,35 @@ def parse_drive_objectives(spec: str, ds) -> tuple[tuple[str, ...], tuple[str, .
 
 #: The (energy, mass) pairs of a front whose steps ``kg_prices`` prices: what each kg added buys in energy.
 _ENERGIES = ("E_elec_J", "E_elec_noregen_J", "E_elec_weighted_J", "E_elec_noregen_weighted_J")
-_MASSES = ("actuator_mass_kg", "actuator_mass_day_kg", "system_mass_kg")
+_MASSES = ("actuator_mass_kg", "actuator_mass_day_kg", "system_mass_kg", "spring_mass_kg")
 
 
-def kg_prices(rows: list[dict], names, senses) -> None:
-    """On a front of energy against mass (both minimized), what each step buys: to every point but the
-    lightest, ``kg_more`` (its mass above the next lighter point's) and ``energy_saved_per_kg`` (the
-    energy it saves against that point per kg added: J per stride per kg, or J per day per kg over a
-    gait set). Other fronts are left as they are."""
+def kg_prices(values: dict, names, senses) -> dict[str, np.ndarray]:
+    """On a front of energy against mass (both minimized; ``values``: each objective's column), what
+    each step buys: ``kg_more`` (each point's mass above the next lighter point's) and
+    ``energy_saved_per_kg`` (the energy it saves against that point per kg added: J per stride per
+    kg, or J per day per kg over a gait set), NaN for the lightest (and the price where the masses
+    are equal); {} for any other front. On every kind of file (``pareto``)."""
     if len(names) != 2 or set(senses) != {"min"}:
-        return
+        return {}
     energy = next((n for n in names if n in _ENERGIES), None)
     mass = next((n for n in names if n in _MASSES), None)
     if energy is None or mass is None:
-        return
-    by_mass = sorted(rows, key=lambda r: (r[mass], r[energy]))
-    for lighter, r in zip(by_mass, by_mass[1:]):
-        kg = r[mass] - lighter[mass]
-        r["kg_more"] = kg
-        r["energy_saved_per_kg"] = (lighter[energy] - r[energy]) / kg if kg > 0 else math.nan
-    if by_mass:
-        by_mass[0] |= {"kg_more": math.nan, "energy_saved_per_kg": math.nan}
+        return {}
+    e, m = (np.asarray(values[n], np.float64) for n in (energy, mass))
+    order = np.lexsort((e, m))  # by mass, of equal masses by energy
+    lighter, heavier = order[:-1], order[1:]
+    kg, price = np.full(len(e), np.nan), np.full(len(e), np.nan)
+    kg[heavier] = m[heavier] - m[lighter]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        price[heavier] = np.where(kg[heavier] > 0, (e[lighter] - e[heavier]) / kg[heavier], np.nan)
+    return {"kg_more": kg, "energy_saved_per_kg": price}
+
+
+def priced(rows: list[dict], names, senses) -> list[dict]:
+    """``rows`` (a front's points as dicts) with ``kg_prices``' two values added to each, where they apply."""
+    prices = kg_prices({n: [r[n] for r in rows] for n in names}, names, senses)
+    return [r | {k: float(v[i]) for k, v in prices.items()} for i, r in enumerate(rows)]
 
 
 def default_objectives(path) -> str:
@@ -306,7 +314,7 @@ def drive_pareto(path, objectives: str | None = None, *, duplicates: str = "firs
                      **{k: float(got[k][p]) for k in _AXES[1:]},
                      **{n: float(values[flat, j]) for j, n in enumerate(names)}})
     rows.sort(key=lambda r: (r[names[0]] * (1 if senses[0] == "min" else -1), r["drive"]))
-    kg_prices(rows, names, senses)
+    rows = priced(rows, names, senses)
     return {"cube": str(path), "pass_objective": meta["objective"], "objectives": list(names),
             "senses": list(senses), "cells": int(feas.size), "feasible_cells": int(feas.sum()), "kept": meta.get("keep", "argmin"),
             "stored": stored_what(meta, ds.dims), "designs": rows}

@@ -188,8 +188,13 @@ def test_sweep_and_best_on_a_gait_set(run_cli, tmp_path):
     assert r.exit_code == 0 and "per motor by actuator_mass_kg" in r.output, r.output
     r = run_cli("best", out, "--by", "voltage_ratio")  # not a mass or the energy
     assert r.one_line_error("--by", "one of E_elec_J, actuator_mass_kg, system_mass_kg"), r.output
-    r = run_cli("pareto", out, "--objectives", "E_elec_weighted_J,actuator_mass_day_kg", "--no-store")
-    assert r.exit_code == 0 or "no feasible design in every condition" in r.output, r.output
+    r = run_cli("pareto", out, "--objectives", "E_elec_weighted_J,actuator_mass_day_kg", "--no-store", "--json", pj)
+    assert r.exit_code == 0, r.output  # the day's energy against its mass: what each kg buys in Wh per day
+    import drives_oracle
+
+    points = json.loads(pj.read_text())["designs"]
+    if drives_oracle.check_kg_prices(points, "E_elec_weighted_J", "actuator_mass_day_kg"):
+        assert "kg over the next lighter saves" in r.output and "Wh/day per kg" in r.output, r.output
     r = run_cli("report", out, "-o", tmp_path / "no" / "such" / "rep")  # only the last folder is created
     assert r.one_line_error("-o", "does not exist") and not (tmp_path / "no").exists(), r.output
     r = run_cli("report", out, "-o", tmp_path / "rep1", "--objectives", "E_elec_J,P_elec_peak_W")  # the day's front

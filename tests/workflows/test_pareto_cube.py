@@ -99,3 +99,5 @@ def test_a_front_on_the_actuator_mass_of_a_plain_cube_is_exact(make_cube, reduce
         for i, c in zip(feas[ref], np.asarray([c[col] for c in cells if c[4]])[ref]):
             assert got[int(i)] == pytest.approx(float(c), rel=1e-12), name
         assert len(f) >= 2, name  # a trade-off, not one point
+    points = [{k: f.table[k][i] for k in f.table} for i in range(len(f))]  # spring_mass_kg's front
+    assert drives_oracle.check_kg_prices(points, "E_elec_J", "spring_mass_kg") == len(f) - 1  # what each kg buys
