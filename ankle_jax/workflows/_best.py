@@ -1241,24 +1241,35 @@ def answer_cells(view: dict, ok=None) -> dict:
     return cells
 
 
-def _drive_least_overloaded(ds, meta, cat, gait, options) -> tuple[list, str]:
+def _drive_least_overloaded(path, ds, meta, cat, gait, options) -> tuple[list, str]:
     """The CLOSEST_ROWS designs with the smallest largest limit ratio (over the conditions of a set)
-    among every swept design, or an even sample of OVERLOADED_BUDGET of them, float64."""
+    among every swept design, float64: a file of every design ranks its stored ratios; a reduced one
+    re-evaluates every swept design, or an even sample of OVERLOADED_BUDGET of them."""
     configs = store.spring_configs(ds)
     D, S, C = ds.sizes["drive"], ds.sizes["ratio"], len(configs["k_s"])
     total = D * S * C
-    step = max(1, math.ceil(total / OVERLOADED_BUDGET))
-    flat = np.arange(0, total, step)
-    d, s, c = np.unravel_index(flat, (D, S, C))
-    group = d * S + s
-    first = np.searchsorted(group, group)  # flat is sorted: each (drive, stage) group is contiguous
-    j = np.arange(len(flat)) - first
-    which = np.full((D, S, int(j.max()) + 1), -1, np.int64)
-    which[d, s, j] = c
+    if meta.get("keep") == "all":  # every design's ratios are in the file: read, not evaluated again
+        step, n_read = 1, total
+        which = np.ascontiguousarray(np.broadcast_to(np.arange(C), (D, S, C)))
+        full = store.open_dataset(path, variables=[*_LIMITS, "winding_temperature_ratio"])
+        lead = lambda k: full[k].shape[:full[k].dims.index("ratio") + 1]  # noqa: E731  ([condition,] drive, ratio)
+        cells = {k: np.asarray(full[k].values, np.float64).reshape(lead(k) + (C,))  # the spring dims: one config axis
+                 for k in (*_LIMITS, "winding_temperature_ratio")}
+    else:
+        step = max(1, math.ceil(total / OVERLOADED_BUDGET))
+        flat = np.arange(0, total, step)
+        n_read = len(flat)
+        d, s, c = np.unravel_index(flat, (D, S, C))
+        group = d * S + s
+        first = np.searchsorted(group, group)  # flat is sorted: each (drive, stage) group is contiguous
+        j = np.arange(len(flat)) - first
+        which = np.full((D, S, int(j.max()) + 1), -1, np.int64)
+        which[d, s, j] = c
     pairs = [(str(m), gearbox_key(str(g))) for m, g in zip(ds.motor.values, ds.gearbox.values)]
     stage = np.asarray(ds.ratio.values, np.float64)
     eff = float(meta.get("stage_efficiency", 1.0))
-    cells = drive_sweep.block_cells(cat, pairs, stage, configs, which, gait, options, stage_efficiency=eff)
+    if meta.get("keep") != "all":
+        cells = drive_sweep.block_cells(cat, pairs, stage, configs, which, gait, options, stage_efficiency=eff)
     ratios = {k: np.asarray(cells[k], np.float64) for k in _LIMITS}
     if options.thermal_limit:  # as drive_feasible: the winding temperature in place of the RMS limit where known
         heat = np.asarray(cells["winding_temperature_ratio"], np.float64)
@@ -1290,7 +1301,7 @@ def _drive_least_overloaded(ds, meta, cat, gait, options) -> tuple[list, str]:
         row["worst_ratio"] = float(worst[at])
         rows.append({"drive": str(ds.drive.values[dd]), **row})
     what = (f"every one of the {total:,} designs swept" if step == 1 else
-            f"an even sample of {len(flat):,} of the {total:,} designs swept (one in {step})")
+            f"an even sample of {n_read:,} of the {total:,} designs swept (one in {step})")
     return rows, what
 
 
@@ -1333,7 +1344,7 @@ def drive_best(path, *, by: str = "E_elec_J", max_energy: float | None = None, t
                              f"{path}: no feasible design stored ({ds.sizes['drive']} drives) to compare with")
         ds = ds.drop_vars(list(ds.data_vars))
         cat, gait, options = drive_context(path)
-        closest, note = _drive_least_overloaded(ds, meta, cat, gait, options)
+        closest, note = _drive_least_overloaded(path, ds, meta, cat, gait, options)
         return DriveBest(str(path), meta["objective"], by, max_energy, ds.sizes["drive"], ds.sizes["ratio"], 0,
                          [], {}, None, closest, note, **_drive_words(meta), kept=meta.get("keep", "argmin"),
                          stored=stored_what(meta, ds.dims))

@@ -224,3 +224,36 @@ def test_what_does_not_apply_to_every_design_is_one_line(files, run_cli, tmp_pat
     r = run_cli("drives", bad, *[str(tmp_path / a) if a.endswith(".h5") else a for a in args], "--quiet")
     assert r.exit_code == 2 and r.output.startswith(f"error: {field}:") and r.output.count("\n") == 1, r.output
     assert not (tmp_path / "x.h5").exists()
+
+
+@pytest.mark.parametrize("cond", ["gait", "day"])
+def test_nothing_feasible_ranks_every_stored_design(tmp_path, run_cli, monkeypatch, cond):
+    """Where no design is feasible, a file of every design lists the least overloaded from its stored ratios
+    (every design, none evaluated again): the brute force's over them, largest ratio (over the conditions)
+    first."""
+    (tmp_path / "cat").mkdir()
+    cat_dir = folder(tmp_path / "cat", MOTORS3, GEARS3, COMPAT3)
+    (tmp_path / "day.toml").write_text(SET)
+    spec = tmp_path / "s.toml"
+    spec.write_text(f'catalog = "{cat_dir}"\nmotor_filter = "mass_kg <= 1"\n' + CONDITIONS[cond] + KEEP["all"]
+                    + AXES3.replace("u_max = 60.0", "u_max = 2.0"))  # no drive reaches its speed on 2 V
+    path = tmp_path / "none.h5"
+    assert run_cli("drives", spec, "-o", path, "--quiet").exit_code == 0
+
+    def evaluated_again(*a, **k):
+        raise AssertionError("the stored ratios are read, not evaluated again")
+
+    monkeypatch.setattr(drive_sweep, "block_cells", evaluated_again)
+    res = aj.best(path)
+    ds = aj.open_dataset(path)
+    D, S = ds.sizes["drive"], ds.sizes["ratio"]
+    limits = ("speed_ratio", "rms_torque_ratio", "peak_current_ratio", "voltage_ratio", "gearbox_torque_ratio",
+              "gearbox_peak_torque_ratio")
+    lead = ds["speed_ratio"].shape[:ds["speed_ratio"].dims.index("ratio") + 1]
+    worst = np.max([np.nan_to_num(ds[k].values.reshape(lead + (-1,)), nan=np.inf) for k in limits], axis=0)
+    if cond == "day":
+        worst = worst.max(axis=0)
+    assert not ds["feasible_all" if cond == "day" else "feasible"].values.any()
+    want = np.sort(worst, axis=None)[:len(res.closest)]
+    assert [r["worst_ratio"] for r in res.closest] == pytest.approx(want.tolist(), rel=1e-12)
+    assert res.closest_note == f"every one of the {D * S * 27:,} designs swept"
