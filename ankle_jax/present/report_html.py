@@ -268,10 +268,12 @@ def _plain_report(cube_path, out: Path, *, objectives: str | None, top: int) -> 
         order = np.argsort(np.asarray(table[names[0]], dtype=np.float64), kind="stable")
         prow = [{k: (table[k][i]) for k in table} for i in order]
         what = ", ".join(f"{s} {quantities.axis_label(o)}" for o, s in zip(names, senses))  # the registry's words
+        prow, cols, priced = _priced(prow, ['motor', *design_cols, *[o for o in names if o not in design_cols]], False)
         front_html = f"""<h2>Pareto front ({quantities.count(count, 'design')}; {html.escape(what)})</h2>
-<details{' open' if count <= 50 else ''}><summary>{quantities.count(count, 'row')}, sorted by
+{"<p>What each kg buys: every point's mass above the next lighter point, and the energy that saves per kg added.</p>"
+ if priced else ""}<details{' open' if count <= 50 else ''}><summary>{quantities.count(count, 'row')}, sorted by
 {html.escape(quantities.axis_label(names[0]))}</summary>
-{_table_html(prow, ['motor', *design_cols, *[o for o in names if o not in design_cols]])}
+{_table_html(prow, cols)}
 </details>"""
     refined = ""
     if best.refined:
@@ -369,9 +371,9 @@ def _set_report(path, out: Path, condition: str | None, top: int) -> ReportFiles
     names = workflows.default_objectives(path).split(",")
     front = workflows.set_pareto_front(ds, names) if ds["feasible_all"].values.any() else []
     if front:
-        cols = [c for c in ("motor", *model.free_axes(topology)) if c in front[0]] + names + ["binding_condition"]
-        sections.append("<h2>Pareto front (feasible in every condition)</h2>"
-                        + _table_html(front[:40], cols, "front"))
+        rows, cols, _ = _priced(front[:40], [c for c in ("motor", *model.free_axes(topology)) if c in front[0]]
+                                + names + ["binding_condition"], True)
+        sections.append("<h2>Pareto front (feasible in every condition)</h2>" + _table_html(rows, cols, "front"))
     figs = []
     shown = next((row for key, row in a.rows() if row is not None), None)
     if shown is not None:
@@ -488,17 +490,22 @@ def _answers_html(rc) -> str:
     return out
 
 
+def _priced(rows: list[dict], cols: list[str], day: bool) -> tuple[list[dict], list[str], bool]:
+    """A front's rows and columns with what each step's kg buys (``workflows.kg_prices``: the mass above
+    the next lighter point, and the energy that saves per kg, in Wh/day over a day), where it is priced."""
+    if not any(math.isfinite(r.get("energy_saved_per_kg", math.nan)) for r in rows):
+        return rows, cols, False
+    price = "Wh_day_per_kg" if day else "J_stride_per_kg"
+    rows = [{**r, price: r["energy_saved_per_kg"] / (gaitset_mod.J_PER_WH if day else 1.0)} for r in rows]
+    return rows, [*cols, "kg_more", price], True
+
+
 def _front_html(rc, figure: tuple | None) -> str:
     f = rc.front
     names = list(rc.objectives)
     what = ", ".join(f"{s} {quantities.axis_label(o)}" for o, s in zip(names, rc.senses))
-    cols = [*_DESIGN, *[n for n in names if n not in _DESIGN]]
     count = len(f["designs"])
-    rows, priced = f["designs"], any(math.isfinite(r.get("energy_saved_per_kg", math.nan)) for r in f["designs"])
-    if priced:  # a front of energy against mass: what each step's kg buys (workflows.kg_prices)
-        price = "Wh_day_per_kg" if rc.many else "J_stride_per_kg"
-        rows = [{**r, price: r["energy_saved_per_kg"] / (gaitset_mod.J_PER_WH if rc.many else 1.0)} for r in rows]
-        cols += ["kg_more", price]
+    rows, cols, priced = _priced(f["designs"], [*_DESIGN, *[n for n in names if n not in _DESIGN]], rc.many)
     return (f"<h2>Pareto front ({quantities.count(count, 'design')}; {html.escape(what)})</h2>"
             f"<p>The exact front of the {f['feasible_cells']} feasible stored cells"
             + (f" ({f['stored']}: on those two objectives the exact front of every spring design)"

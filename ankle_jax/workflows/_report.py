@@ -30,7 +30,7 @@ from ankle_jax.workflows._best import (RATIO_VALUES, BestDesigns, DriveBest, bes
 from ankle_jax.workflows._explore import design_curves
 from ankle_jax.workflows._feasibility import default_y, feasibility_slice
 from ankle_jax.workflows._pareto import (check_objectives_in_cube, default_objectives, drive_pareto, objective_blocks,
-                                        parse_drive_objectives, pareto_front, stored_front)
+                                        kg_prices, parse_drive_objectives, pareto_front, stored_front)
 
 #: at most this many feasible points drawn behind the front
 BACKGROUND_POINTS = 20000
@@ -83,6 +83,7 @@ def report_contents(path, *, objectives: str | None = None, top: int = 5) -> Rep
             table = stored_front(path, names, senses)
             if table is None:
                 table = pareto_front(path, names, store=False).table
+            table = {**table, **kg_prices(table, names, senses)}  # a front stored before it was priced, too
             background = _background(c, names)
         x = "n" if "n" in c.axes else next(iter(c.axes))
         objective = best.objective if best.objective in c.metric_names else "E_elec_J"

@@ -46,6 +46,20 @@ def test_report_writes_figures_and_self_contained_html(pea_cube, tmp_path):
     assert best in page
 
 
+def test_a_plain_reports_energy_mass_front_says_what_each_kg_buys(pea_cube, tmp_path):
+    """On a front of the energy against the actuator mass the page prices each step, as pareto does (and as a
+    drive file's page does): its mass above the next lighter point and the energy that saves per kg."""
+    f = aj.pareto(pea_cube, ("E_elec_J", "actuator_mass_kg"), store=False)
+    page = aj.report(pea_cube, tmp_path / "rep", objectives="E_elec_J,actuator_mass_kg").html.read_text()
+    assert "What each kg buys" in page and "energy it saves per kg added<br>[J per stride per kg]" in page
+    price = f.table["energy_saved_per_kg"]
+    assert len(f) >= 2 and np.isfinite(price).sum() == len(f) - 1
+    for v in price[np.isfinite(price)]:
+        assert f"<td>{v:.4g}</td>" in page
+    other = aj.report(pea_cube, tmp_path / "rep2", objectives="E_elec_J,P_elec_peak_W").html.read_text()
+    assert "What each kg buys" not in other  # not a front against a mass
+
+
 def test_report_bad_input(pea_cube, infeasible_cube, tmp_path):
     with pytest.raises(aj.InputError, match="unknown objective 'bogus'"):
         aj.report(pea_cube, tmp_path / "a", objectives="E_elec_J,bogus")
