@@ -351,7 +351,7 @@ def refine_drives(path, *, top: int = 3, objective: str = "E_elec_J", max_energy
     Each drive's best stored cell by ``objective`` (``DRIVE_BY``: E_elec per stride or the actuator
     mass over one gait; over a day the day's energy Σ_c w_c·E_elec,c, J per day), feasible and
     under ``max_energy`` (by default the sweep pass's cap), starts ``refinement.refine`` with the
-    drive's gearing (its own limits too): the optax augmented Lagrangian on the smoothed problem
+    drive's gearing (its own limits, and the cap, too): the optax augmented Lagrangian on the smoothed problem
     (``options``: its ``refinement.RefineOptions``), the exact float64 choice among its candidates,
     then up to ``iterations`` steps of the exact pattern search from the chosen design. The stage
     ratio and springs move within the file's axes, as a plain cube's within its grid's span;
@@ -386,7 +386,7 @@ def refine_drives(path, *, top: int = 3, objective: str = "E_elec_J", max_energy
                                **{k: np.array([r[k] for r in best.rows]) for k in SPRING_AXES})
     res = rf.refine(starts, motors, gait, options or rf.RefineOptions(), free=np.stack(masks),
                     objective=objective, bounds=list(boxes), model_options=model_options,
-                    gearing=gearing, search=iterations)
+                    gearing=gearing, search=iterations, energy_cap=None if math.isinf(cap) else cap)
     out = []
     for i, start in enumerate(best.rows):
         d = {k: float(v[i]) for k, v in res.design.items()}

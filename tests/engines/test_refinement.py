@@ -356,3 +356,25 @@ def test_a_drives_mass_is_an_objective_of_the_drive_alone(tmp_path, g400, catalo
     gs = gaitset.GaitSet((gaitset.Condition(gait, "a", 1.0), gaitset.Condition(gait, "b", 2.0)))
     with pytest.raises(InputError, match="the actuator's mass for the day is the largest over the conditions"):
         rf.refine(design, m, gs, FAST, objective="actuator_mass_kg", gearing=g)
+
+
+def test_an_energy_cap_is_one_more_constraint_and_part_of_every_exact_check(g400, catalog):
+    """``energy_cap``: the smoothed problem gains E/cap − 1 (exact: eq. 13 is smooth), and a start over the
+    cap is infeasible to the exact judge; a cap ≤ 0 is one line."""
+    motor = catalog["RE50"]
+    design = model.Design.make(150.0, k_p=500.0, theta_eq_deg=0.0)
+    u, z0, mask, lo, hi = unit_problem(design, np.array([True, False, True, True]))
+    scales = rf.Scales(jnp.asarray(100.0), jnp.asarray(300.0))
+    obj = rf.Objective.of("P_elec_peak_W")
+    options = model.ModelOptions()
+    _, g, true = rf.smoothed_problem(u, z0, mask, lo, hi, motor, g400, options, obj, 1e-3, scales)
+    e = float(model.evaluate(design, motor, g400, options).E_elec_J)
+    _, gc, truec = rf.smoothed_problem(u, z0, mask, lo, hi, motor, g400, options, obj, 1e-3, scales,
+                                       cap=jnp.asarray(0.5 * e))
+    assert gc.shape == (len(g) + 1,) and np.allclose(gc[:-1], g) and float(gc[-1]) == pytest.approx(1.0, rel=1e-9)
+    assert float(truec[-1]) == float(gc[-1])
+    res = rf.refine(design, motor, g400, FAST, free="pea", objective="P_elec_peak_W", energy_cap=0.5 * e)
+    assert not bool(res.start_feasible[0])  # over the cap: infeasible, whatever its limits
+    assert not bool(res.feasible[0]) or float(res.metrics["E_elec_J"][0]) <= 0.5 * e
+    with pytest.raises(InputError, match="energy_cap"):
+        rf.refine(design, motor, g400, FAST, free="pea", energy_cap=0.0)

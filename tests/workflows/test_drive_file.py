@@ -241,6 +241,12 @@ def test_refine_by_mass_under_a_cap_is_the_optimizer_then_the_exact_search(drive
         assert bool(met.feasible) and float(met.E_elec_J) <= cap
         assert float(dm.actuator_mass_kg) == pytest.approx(r["value"], rel=1e-12)
     assert any(r["improvement"] > 0 for r in rows)  # the springs' mass falls between the grid's values
+    # a cap that binds: each start's own energy, so no lighter design of more energy may be claimed
+    tight = min(r["start"]["E_elec_J"] for r in rows)
+    capped = aj.refine_cube(path, top=2, objective="actuator_mass_kg", max_energy=tight, bounds=paper, store=False,
+                            options=aj.RefineOptions(rounds=4, steps=20))
+    assert capped and all(r["feasible"] and r["refined"]["E_elec_J"] <= tight for r in capped)
+    assert all(r["value"] <= r["start_value"] for r in capped)
 
 
 def test_answers_name_each_drive_in_a_buyers_words(drive_file, run_cli, tmp_path):

@@ -109,31 +109,40 @@ def _smoothed_one(design, motor, gait, options, objective, tau, scales, gearing)
         smooth, true = _drive_ratios(traj, design, motor, gearing, options, tau)
         g = jnp.concatenate([g.at[1].set(smooth[0]), smooth[1:]])
         peak = jnp.concatenate([peak.at[1].set(true[0]), true[1:]])
-    return objective.value(sm), g - 1.0, peak - 1.0
+    return objective.value(sm), g - 1.0, peak - 1.0, sm["E_elec_J"]
 
 
 def smoothed_problem(u, z0, mask, lo, hi, motor, gait, options, objective: Objective, tau, scales, weights=None,
-                     gearing=None):
+                     gearing=None, cap=None):
     """Smoothed objective f, constraints g = r − 1 (≤ 0 feasible) and true-max g of unit coordinates u.
 
     One gait: f and the 4 constraints (8)–(11). ``weights`` (C,): ``gait`` holds C strides on a
     leading axis (``GaitSet.stacked``), f = Σ_c w_c·f_c (the day's energy for E_elec_J) and the
     constraints of every condition, (4·C,). ``gearing``: a catalog drive (design.n = r_g·r_s), its
-    limits of ``model.drive_feasible`` added (6 per condition).
+    limits of ``model.drive_feasible`` added (6 per condition). ``cap``: a cap on E_elec (J per
+    stride; over a set the day's Σ_c w_c·E_elec,c, J per day), one more constraint E / cap − 1 (the
+    energy of eq. 13 is smooth as it stands).
     """
     design = from_unit(u, z0, mask, lo, hi)
     if weights is None:
-        return _smoothed_one(design, motor, gait, options, objective, tau, scales, gearing)
-    f, g, peak = jax.vmap(lambda gt: _smoothed_one(design, motor, gt, options, objective, tau, scales, gearing))(gait)
-    return jnp.sum(weights * f), g.reshape(-1), peak.reshape(-1)
+        f, g, peak, energy = _smoothed_one(design, motor, gait, options, objective, tau, scales, gearing)
+    else:
+        f, g, peak, energy = jax.vmap(
+            lambda gt: _smoothed_one(design, motor, gt, options, objective, tau, scales, gearing))(gait)
+        f, g, peak, energy = jnp.sum(weights * f), g.reshape(-1), peak.reshape(-1), jnp.sum(weights * energy)
+    if cap is not None:
+        over = jnp.reshape(energy / cap - 1.0, (1,))
+        g, peak = jnp.concatenate([g, over]), jnp.concatenate([peak, over])
+    return f, g, peak
 
 
 def _optimize_one(u0, z0, mask, lo, hi, motor, scales, gait, options, objective, ropts: RefineOptions, weights=None,
-                  gearing=None):
+                  gearing=None, cap=None):
     """Augmented Lagrangian with Adam inner loops for one start (vmapped by ``_optimize``)."""
     taus = jnp.asarray(ropts.taus(), u0.dtype)
     problem = functools.partial(smoothed_problem, z0=z0, mask=mask, lo=lo, hi=hi, motor=motor, gait=gait,
-                                options=options, objective=objective, scales=scales, weights=weights, gearing=gearing)
+                                options=options, objective=objective, scales=scales, weights=weights, gearing=gearing,
+                                cap=cap)
     f0, g0, _ = problem(u0, tau=taus[0])
     f_scale = jnp.abs(f0)
     f_scale = jnp.maximum(f_scale, 1e-12)
@@ -182,10 +191,12 @@ def _optimize_one(u0, z0, mask, lo, hi, motor, scales, gait, options, objective,
     return Run(u, best_u, f_hist.reshape(-1), v_hist.reshape(-1), lam, jnp.max(g_end - peak_end))
 
 
-def _optimize_impl(u0, z0, mask, lo, hi, motors, scales, gait, options, objective, ropts, weights=None, gearing=None):
-    """All starts at once; per start its box (lo, hi (B, 4)), motor, scales and, for a catalog drive, gearing."""
-    fn = jax.vmap(_optimize_one, in_axes=(0, 0, 0, 0, 0, 0, 0, None, None, None, None, None, 0))
-    return fn(u0, z0, mask, lo, hi, motors, scales, gait, options, objective, ropts, weights, gearing)
+def _optimize_impl(u0, z0, mask, lo, hi, motors, scales, gait, options, objective, ropts, weights=None, gearing=None,
+                   cap=None):
+    """All starts at once; per start its box (lo, hi (B, 4)), motor, scales and, for a catalog drive, gearing;
+    ``cap`` (one for all) a cap on the energy."""
+    fn = jax.vmap(_optimize_one, in_axes=(0, 0, 0, 0, 0, 0, 0, None, None, None, None, None, 0, None))
+    return fn(u0, z0, mask, lo, hi, motors, scales, gait, options, objective, ropts, weights, gearing, cap)
 
 
 _optimize = jax.jit(_optimize_impl, static_argnums=(8, 9, 10))

@@ -95,20 +95,24 @@ class _Exact(NamedTuple):
     weights: np.ndarray | None  # (C,) strides per day over a set, else None
     options: model.ModelOptions
     objective: Objective
+    cap: float = np.inf  # on E_elec, J per stride (over a set the day's, J per day): over it is infeasible
 
     @in_float64
     def __call__(self, design: model.Design) -> tuple[dict, np.ndarray, np.ndarray]:
         """(metrics, feasible, objective): over a set the metrics are (B, C), feasible in every
-        condition and the objective Σ_c w_c·objective_c (``gaitset.weighted_sum``)."""
+        condition and the objective Σ_c w_c·objective_c (``gaitset.weighted_sum``); feasible only
+        at most ``cap``."""
         if self.weights is None:
             m = exact_metrics(design, self.motors, self.gait, self.options, self.gearing)
-            return m, np.asarray(m["feasible"], bool), np.asarray(self.objective.value(m), np.float64)
+            ok = np.asarray(m["feasible"], bool) & (np.asarray(m["E_elec_J"], np.float64) <= self.cap)
+            return m, ok, np.asarray(self.objective.value(m), np.float64)
         g = None if self.gearing is None else self.gearing.astype(jnp.float64)
         m = _exact_stacked(design.astype(jnp.float64), self.motors.astype(jnp.float64), self.gait, self.options, g)
         m = {k: np.asarray(v) for k, v in m.items()}
         per = np.moveaxis(np.asarray(self.objective.value(m), np.float64), 1, 0)  # (C, B)
-        return m, gaitset_mod.feasible_all(np.moveaxis(m["feasible"], 1, 0)), gaitset_mod.weighted_sum(per,
-                                                                                                       self.weights)
+        day = gaitset_mod.weighted_sum(np.moveaxis(np.asarray(m["E_elec_J"], np.float64), 1, 0), self.weights)
+        ok = gaitset_mod.feasible_all(np.moveaxis(m["feasible"], 1, 0)) & (day <= self.cap)
+        return m, ok, gaitset_mod.weighted_sum(per, self.weights)
 
 
 def _broadcast_motors(motors: Motor, count: int) -> Motor:
@@ -155,7 +159,7 @@ class _Stage(NamedTuple):
 
 
 def _stage(z0, mask, lo, hi, motors, scales, gait, smooth_opts, exact: _Exact, ropts, start_exact,
-           weights=None, gearing=None) -> _Stage:
+           weights=None, gearing=None, cap=None) -> _Stage:
     """One optimization over all rows, then the exact choice among the candidates per row."""
     u0 = np.clip(np.asarray(to_unit(z0, lo, hi)), 0.0, 1.0)
     u0 = np.where(mask, u0, 0.0)  # fixed parameters are not read from u (log of k_p=0 etc.)
@@ -164,7 +168,8 @@ def _stage(z0, mask, lo, hi, motors, scales, gait, smooth_opts, exact: _Exact, r
     dt = jnp.dtype(ropts.dtype)
     cast = lambda t: jax.tree_util.tree_map(lambda x: jnp.asarray(x, dt), t)  # noqa: E731
     run = _optimize(cast(jnp.asarray(u0)), cast(z0), jnp.asarray(mask), cast(lo), cast(hi), cast(motors),
-                    cast(scales), cast(gait), smooth_opts, exact.objective, ropts, cast(weights), cast(gearing))
+                    cast(scales), cast(gait), smooth_opts, exact.objective, ropts, cast(weights), cast(gearing),
+                    cast(cap))
     run = jax.tree_util.tree_map(lambda x: np.asarray(x, np.float64), run)
     mask_j = jnp.asarray(mask)
     des = lambda u: from_unit(jnp.asarray(u), z0, mask_j, lo, hi)  # noqa: E731
@@ -282,6 +287,7 @@ def refine(
     gear_ratios: Sequence[float] | np.ndarray | None = None,
     gearing: Gearing | None = None,
     search: int = 0,
+    energy_cap: float | None = None,
 ) -> RefineResult:
     """Refine a batch of starting designs (1-D leaves, B of them); see the module note.
 
@@ -297,9 +303,13 @@ def refine(
     with ``options.switch_width`` if that is wider). integer_n / gear_ratios: round n to integers
     or to the nearest available ratios below and above, re-optimizing the rest at each. search:
     after the exact choice, up to this many steps of the exact pattern search (``pattern_search``)
-    from each chosen design, in its box over its free parameters (continuous n only).
+    from each chosen design, in its box over its free parameters (continuous n only). energy_cap:
+    E_elec at most this (J per stride; over a set the day's, J per day), one more constraint of the
+    optimizer and of every exact check (a start over it is infeasible, as any design).
     """
     objective = Objective.of(objective)
+    if energy_cap is not None and not energy_cap > 0:
+        raise InputError("energy_cap", f"must be > 0, got {energy_cap}")
     if gear_ratios is not None:
         gear_ratios = np.asarray(gear_ratios, float)
         if gear_ratios.size == 0 or not np.all(np.isfinite(gear_ratios) & (gear_ratios > 0)):
@@ -328,13 +338,15 @@ def refine(
     mask = _masks(free, count)
     lo, hi = (jnp.asarray(a) for a in _boxes(bounds, count))
     smooth_opts = dataclasses.replace(model_options, switch_width=max(model_options.switch_width, options.switch_width))
-    exact = _Exact(motors, gearing, gait, weights, model_options, objective)
+    exact = _Exact(motors, gearing, gait, weights, model_options, objective,
+                   np.inf if energy_cap is None else float(energy_cap))
     start_exact = exact(starts)
     peak = lambda k: np.asarray(start_exact[0][k]).reshape(count, -1).max(axis=1)  # noqa: E731  (largest condition)
     scales = Scales(jnp.maximum(jnp.asarray(peak("P_mech_peak_W")), 1.0),
                     jnp.maximum(jnp.asarray(peak("P_elec_peak_W")), 1.0))
     stage = functools.partial(_stage, lo=lo, hi=hi, motors=motors, scales=scales, gait=gait, smooth_opts=smooth_opts,
-                              exact=exact, ropts=options, weights=weights, gearing=gearing)
+                              exact=exact, ropts=options, weights=weights, gearing=gearing,
+                              cap=None if energy_cap is None else jnp.asarray(float(energy_cap)))
     result = stage(natural(starts), mask, start_exact=start_exact)
     runs = [result.run]
     if integer_n or gear_ratios is not None:  # re-optimize the rest at the admissible n below and above
