@@ -22,7 +22,7 @@ from ankle_jax.errors import InputError
 FLAGS = {"top": "--top", "slack": "--slack", "gear_ratios": "--gear-ratios", "bounds": "--bounds",
          "objective": "--objective", "weights": "--weights", "refine options": "--rounds/--steps",
          "integer_n": "--integer-n", "nearly_feasible": "--nearly-feasible", "iterations": "--iterations",
-         "search": "--iterations"}
+         "search": "--iterations", "max_energy": "--max-energy", "energy_cap": "--max-energy"}
 
 
 def _ratios(text: str) -> np.ndarray:
@@ -55,6 +55,9 @@ def _fmt(v):
 @click.option("--rounds", type=int, default=rf.RefineOptions.rounds, show_default=True,
               help="Augmented-Lagrangian rounds.")
 @click.option("--steps", type=int, default=rf.RefineOptions.steps, show_default=True, help="Adam steps per round.")
+@click.option("--max-energy", "max_energy", type=float, default=None,
+              help="A cap on E_elec, a constraint of the refinement: J per stride (J per day on a drive file over a "
+                   "day; default a drive file's own pass cap). Not on a gait-set cube, refined for its energy.")
 @click.option("--iterations", type=int, default=None,
               help="Steps of the exact pattern search after the optimizer (default 0 on a plain cube, 60 on a "
                    "gait-set cube, 80 on a drive file).")
@@ -62,7 +65,7 @@ def _fmt(v):
 @click.option("--json", "json_path", type=click.Path(), help="Write every start and its refined design as JSON here.")
 @flags(FLAGS)
 def refine_cmd(cube_path, top, objective, weights, nearly_feasible, slack, integer_n, gear_ratios, bounds_spec,
-               rounds, steps, iterations, no_store, json_path):
+               rounds, steps, max_energy, iterations, no_store, json_path):
     """Refine the best designs of CUBE (any kind of file); the feasible results go into its 'refined' group
     (unless --no-store), which ``best`` lists.
 
@@ -94,7 +97,7 @@ def refine_cmd(cube_path, top, objective, weights, nearly_feasible, slack, integ
         kw = dict(top=top, objective=objective, nearly_feasible=nearly_feasible,
                   slack=slack if "--slack" in given else None, integer_n=integer_n,
                   gear_ratios=None if gear_ratios is None else _ratios(gear_ratios), bounds=bounds_spec, options=opts,
-                  iterations=iterations, store=not no_store)
+                  iterations=iterations, max_energy=max_energy, store=not no_store)
         return (_refine_drives if kind == "drive" else _refine_set)(cube_path, kw, json_path)
     if objective is not None and weights is not None:
         raise InputError("--weights", "give either --objective or --weights, not both")
@@ -110,7 +113,7 @@ def refine_cmd(cube_path, top, objective, weights, nearly_feasible, slack, integ
                                    nearly_feasible=nearly_feasible, slack=slack, integer_n=integer_n,
                                    gear_ratios=None if gear_ratios is None else _ratios(gear_ratios),
                                    bounds=bounds_spec, options=rf.RefineOptions(rounds=rounds, steps=steps),
-                                   iterations=iterations, store=not no_store)
+                                   iterations=iterations, max_energy=max_energy, store=not no_store)
     except workflows.NotStoredError as e:  # the work is done: show it, then say why it is not in the cube
         out, not_stored = e.result, e
     except InputError as e:

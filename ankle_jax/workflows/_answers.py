@@ -165,12 +165,10 @@ def refine(path, *, top: int | None = None, objective=None, nearly_feasible: boo
         check_count("top", top)
     k = kind_of(path)
     if k in ("plain", None):
-        _refuse(path, k, "a plain cube's refinement has no energy cap (best --max-energy lists the designs under one)",
-                max_energy=max_energy)
         return refine_cube(path, top=8 if top is None else top, objective=objective, nearly_feasible=nearly_feasible,
                            slack=0.05 if slack is None else slack, integer_n=integer_n, gear_ratios=gear_ratios,
                            bounds=bounds, options=rf.RefineOptions() if options is None else options,
-                           iterations=0 if iterations is None else iterations, store=store)
+                           iterations=0 if iterations is None else iterations, max_energy=max_energy, store=store)
     grid_only = {"nearly_feasible": nearly_feasible, "slack": slack, "integer_n": integer_n, "gear_ratios": gear_ratios}
     if k == "set":
         _refuse(path, k, "refine minimizes the day's energy with every condition's constraints", objective=objective,

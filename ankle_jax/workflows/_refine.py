@@ -31,8 +31,8 @@ from ankle_jax.store import cube
 from ankle_jax.store import dataset as store
 from ankle_jax.engine import refinement as rf
 from ankle_jax.engine.drive_sweep import evaluate_row
-from ankle_jax.workflows._best import (check_by, drive_best, drive_context, energy_names, gearbox_key, set_row,
-                                      set_row_design, stored_cells)
+from ankle_jax.workflows._best import (CAP_SLACK, check_by, check_cap, drive_best, drive_context, energy_names,
+                                      gearbox_key, set_row, set_row_design, stored_cells)
 
 
 class NotStoredError(InputError):
@@ -63,23 +63,27 @@ def _top(keys: np.ndarray, idx: np.ndarray, k: int):
 
 
 def starting_cells(c: cube.Cube, objective: rf.Objective, top: int, *, nearly_feasible: bool = False,
-                   slack: float = 0.05) -> dict[int, np.ndarray]:
+                   slack: float = 0.05, max_energy: float | None = None) -> dict[int, np.ndarray]:
     """Flat indices of the starting cells per motor coordinate (sorted by the stored objective).
 
-    Feasible cells: the ``top`` best. With ``nearly_feasible`` also the ``top`` best of the
-    infeasible cells whose largest constraint ratio is ≤ 1 + slack. Streams the cube in blocks.
+    Feasible cells (with ``max_energy``, those whose stored E_elec is at most it): the ``top`` best.
+    With ``nearly_feasible`` also the ``top`` best of the other cells whose largest constraint
+    ratio is ≤ 1 + slack. Streams the cube in blocks.
     """
     names = [k for k, _ in objective.terms]
     missing = [n for n in names + ["feasible"] if n not in c.metric_names]
     if missing:
         raise InputError("objective", f"metric {missing[0]!r} is not stored in {c.path}")
-    needed = sorted(set(names) | {"feasible"} | (set(model.CONSTRAINTS) if nearly_feasible else set()))
+    needed = sorted(set(names) | {"feasible"} | (set(model.CONSTRAINTS) if nearly_feasible else set())
+                    | ({"E_elec_J"} if max_energy is not None else set()))
     motor_axis = list(c.axes).index("motor") if "motor" in c.axes else None
     best: dict[tuple[int, bool], tuple[np.ndarray, np.ndarray]] = {}
     for flat, vals in c.iter_blocks(needed):
         value = np.asarray(objective.value({k: vals[k].astype(np.float64) for k in names}))
         value = np.where(np.isfinite(value), value, np.inf)
         feasible = vals["feasible"].astype(bool) & np.isfinite(value)
+        if max_energy is not None:  # the stored float32 energy, with the slack of best's cap
+            feasible &= np.asarray(vals["E_elec_J"], np.float64) <= max_energy * (1 + CAP_SLACK)
         groups = np.unravel_index(flat, c.shape)[motor_axis] if motor_axis is not None else np.zeros(flat.size, int)
         kinds = [(True, feasible)]
         if nearly_feasible:
@@ -134,14 +138,17 @@ def check_storable(path) -> None:
 @in_float64
 def refine_cube(path, *, top: int = 8, objective=None, nearly_feasible: bool = False, slack: float = 0.05,
                 integer_n: bool = False, gear_ratios=None, bounds: str | rf.Bounds | None = None,
-                options: rf.RefineOptions = rf.RefineOptions(), iterations: int = 0, store: bool = True) -> RefinedCube:
+                options: rf.RefineOptions = rf.RefineOptions(), iterations: int = 0, max_energy: float | None = None,
+                store: bool = True) -> RefinedCube:
     """Refine the best cells of the cube at ``path``; the feasible results go into its ``refined`` group.
 
     objective: a metric, {metric: weight}, "a=1,b=0.01" or ``Objective`` (default: the cube's
     battery energy). bounds: beyond the cube's grid span (see ``bounds_of``). integer_n /
     gear_ratios: as ``refinement.refine``. iterations: steps of the exact pattern search after the
     optimizer's exact choice (``refinement.refine``'s ``search``; 0, the default, none, as the
-    release's refinement). With ``store`` the cube must be writable and free of a
+    release's refinement). max_energy: a cap on E_elec, J per stride (``refinement.refine``'s
+    ``energy_cap``: the starts under it, a constraint of the optimizer and of every exact check),
+    e.g. the least peak power under an energy budget. With ``store`` the cube must be writable and free of a
     sweep's lock (checked before any work); should storing still fail at the end,
     ``NotStoredError`` carries the computed result.
     """
@@ -153,6 +160,7 @@ def refine_cube(path, *, top: int = 8, objective=None, nearly_feasible: bool = F
     ratios = None if gear_ratios is None else np.asarray(gear_ratios, float)
     if iterations < 0:
         raise InputError("iterations", f"must be >= 0, got {iterations}")
+    check_cap(max_energy, "J per stride")
     if iterations and (integer_n or gear_ratios is not None):
         raise InputError("iterations", "the pattern search moves n continuously: not with integer_n or gear_ratios")
     t0 = time.perf_counter()
@@ -162,11 +170,15 @@ def refine_cube(path, *, top: int = 8, objective=None, nearly_feasible: bool = F
         check_storable(path)
     with cube.open(path) as c:
         obj = rf.Objective.of(objective if objective is not None else ("E_elec_J" if c.regen else "E_elec_noregen_J"))
-        starts_by_motor = starting_cells(c, obj, top, nearly_feasible=nearly_feasible, slack=slack)
+        starts_by_motor = starting_cells(c, obj, top, nearly_feasible=nearly_feasible, slack=slack,
+                                         max_energy=max_energy)
         flat = np.concatenate(list(starts_by_motor.values())) if starts_by_motor else np.zeros(0, np.int64)
         if flat.size == 0:
             if not c.complete:
                 raise c.nothing_found()
+            if max_energy is not None:
+                raise InputError("max_energy", f"{path} has no feasible cell under {max_energy:g} J per stride to "
+                                               "start from")
             hint = "" if nearly_feasible else " (start from nearly feasible cells too)"
             raise InputError("cube", f"{path} has no {'feasible ' if not nearly_feasible else ''}"
                                      f"finished cell to start from{hint}")
@@ -181,12 +193,14 @@ def refine_cube(path, *, top: int = 8, objective=None, nearly_feasible: bool = F
     starts = model.Design.from_axes(cells)
     mask = rf.free_mask(topology) & np.array([movable[p] for p in rf.PARAMS])
     res = rf.refine(starts, stacked, gait, options, free=mask, objective=obj, bounds=bounds,
-                    model_options=model_options, integer_n=integer_n, gear_ratios=ratios, search=iterations)
+                    model_options=model_options, integer_n=integer_n, gear_ratios=ratios, search=iterations,
+                    energy_cap=max_energy)
     elapsed = time.perf_counter() - t0
     if store:
         arrays, attrs = _refined_group(res, names, flat, metric_names, obj, options, bounds, mask, gait, elapsed,
                                        topology=topology, top=top, nearly_feasible=nearly_feasible, slack=slack,
-                                       integer_n=integer_n, gear_ratios=ratios, search=iterations)
+                                       integer_n=integer_n, gear_ratios=ratios, search=iterations,
+                                       max_energy=max_energy)
         try:
             cube.write_group(path, "refined", arrays, attrs)
         except InputError as e:
@@ -196,7 +210,7 @@ def refine_cube(path, *, top: int = 8, objective=None, nearly_feasible: bool = F
 
 
 def _refined_group(res, names, flat, metric_names, obj, options, bounds, mask, gait, elapsed, *, topology, top,
-                   nearly_feasible, slack, integer_n, gear_ratios, search=0):
+                   nearly_feasible, slack, integer_n, gear_ratios, search=0, max_energy=None):
     """The 'refined' group's arrays (feasible rows only) and attributes."""
     keep = np.flatnonzero(res.feasible)
     out = res.select(keep)
@@ -225,6 +239,8 @@ def _refined_group(res, names, flat, metric_names, obj, options, bounds, mask, g
     if out.evaluations is not None:  # after the pattern search (a refinement without one stores as before)
         arrays["evaluations"] = np.asarray(out.evaluations, np.int64)
         attrs["search_iterations"] = search
+    if max_energy is not None:  # a refinement without a cap stores as before
+        attrs["max_energy_J"] = max_energy
     return arrays, attrs
 
 

@@ -104,7 +104,8 @@ def test_nothing_feasible_answers_with_the_least_overloaded(make_cube, run_cli, 
     (lambda p: aj.best(p, max_energy=1.0), "max_energy: no feasible design under 1 J per stride"),
     (lambda p: aj.pareto(p, duplicates="some"), "duplicates: must be 'first' or 'all'"),
     (lambda p: aj.refine_cube(p, iterations=10, integer_n=True), "iterations: the pattern search moves n"),
-    (lambda p: aj.refine_cube(p, max_energy=30.0), "max_energy: does not apply to a plain cube"),
+    (lambda p: aj.refine_cube(p, max_energy=-1.0), "max_energy: must be > 0 J per stride"),
+    (lambda p: aj.refine_cube(p, max_energy=1.0), "max_energy: "),  # no cell under 1 J to start from
 ])
 def test_one_entry_per_answer_refuses_what_does_not_apply(pea_cube, call, words):
     """aj.best / aj.pareto / aj.refine_cube take every kind of file and name the option that does not apply

@@ -61,6 +61,32 @@ def test_refine_cube_stores_feasible_rows(pea):
     assert aj.best(pea, top=1).refined_attrs["objective"] == "E_elec_J"
 
 
+def test_the_least_peak_power_under_an_energy_cap_stays_under_it(pea, run_cli):
+    """``max_energy`` on a plain cube: the starts under it, a constraint of the optimizer and of the exact
+    check: every stored design is under it (re-evaluated here), and the group records it."""
+    with cube.open(pea) as c:
+        e = np.where(np.asarray(c["feasible"][...]).astype(bool), np.asarray(c["E_elec_J"][...], np.float64), np.inf)
+    cap = float(np.min(e)) * 1.05  # binds: the least peak power of the grid lies far above it
+    r = run_cli("refine", pea, "--top", "2", "--objective", "P_elec_peak_W", "--max-energy", cap,
+                "--rounds", "4", "--steps", "20")
+    assert r.exit_code == 0, r.output
+    arrays, attrs = cube.read_group(pea, "refined")
+    assert attrs["max_energy_J"] == cap and len(arrays["motor"]) > 0
+    with cube.open(pea) as c:
+        g, cat, opts = c.gait(), c.catalog(), c.options()
+        peak = np.asarray(c["P_elec_peak_W"][...], np.float64)
+        for i, name in enumerate(arrays["motor"]):  # each stored design, re-evaluated: under the cap, feasible
+            m = aj.evaluate(aj.Design.from_axes({k: arrays[k][i] for k in model.PARAM_OF}), cat[str(name)], g, opts)
+            assert bool(m.feasible) and float(m.E_elec_J) <= cap
+            assert float(m.P_elec_peak_W) == pytest.approx(arrays["objective"][i], rel=1e-9)
+        for mi, name in enumerate(c.axes["motor"]):  # each motor's best: never worse than its best cell under the cap
+            sel = arrays["motor"] == name
+            if sel.any():
+                assert arrays["objective"][sel].min() <= np.min(np.where(e[mi] <= cap, peak[mi], np.inf)) * (1 + 1e-5)
+    r = run_cli("refine", pea, "--max-energy", "0.5")
+    assert r.one_line_error("--max-energy", "no feasible cell under 0.5 J per stride"), r.output
+
+
 def test_the_pattern_search_after_the_optimizer_never_does_worse(pea, copy_cube):
     """``iterations`` adds the exact pattern search to a plain cube's refinement, as on every kind: each row
     at most the optimizer's alone, exactly feasible, its evaluations stored; without it the group is as
