@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 import click
+import jax
 import numpy as np
 
 from ankle_jax.physics import catalog as catalog_mod
@@ -84,6 +85,7 @@ def evaluate_cmd(topology, n, ks, kp, theta_eq, motor_name, gait_src, mass, stri
         _refuse_with_strides(gait_set, timeseries)
     if gearbox_key is not None and not drive:
         raise InputError("--gearbox", "needs an MGDB catalog (--catalog mgdb or a folder)")
+    gearing = None
     if drive:
         cat, motor, gearing, n = _catalog_drive(catalog_src, motor_name, gearbox_key, stage_ratio, stage_efficiency, n)
     check_design(topology, n, ks, kp, theta_eq)
@@ -92,20 +94,25 @@ def evaluate_cmd(topology, n, ks, kp, theta_eq, motor_name, gait_src, mass, stri
                                  thermal_limit=thermal_limit, ambient_C=ambient_C, max_winding_C=max_winding_C)
     if not drive:
         files = (*motors_files, *(() if catalog_src is None else (catalog_src,)))
-        motor = catalog_mod.load_catalog(*files)[motor_name]
+        paper = catalog_mod.load_catalog(*files)
+        motor = paper[motor_name]
+        if {"mass_kg", "thermal_resistance_K_per_W"} & set(paper.entries[paper.names.index(motor_name)]):
+            # the two numbers that make a paper motor a drive: evaluated as one (an ideal gearbox), so that
+            # its mass and winding temperature are reported and --thermal-limit is honoured, as a sweep does
+            motor, gearing = (jax.tree_util.tree_map(lambda x: x[0], t) for t in paper.drives([(motor_name, None)]))
     if strides_path is not None:
         return _evaluate_strides(topology, n, ks, kp, theta_eq, motor_name, motor, options, strides_path,
                                  feasible_at or "worst", harmonics, samples, force_gait, no_regen, json_path,
-                                 gearing=gearing if drive else None, gearbox_key=gearbox_key)
+                                 gearing=gearing, gearbox_key=gearbox_key)
     if gait_set is not None:
         return _evaluate_set(topology, n, ks, kp, theta_eq, motor_name, motor, options, gait_set, force_gait,
                              no_regen, json_path, timeseries, battery_wh_per_kg,
-                             gearing=gearing if drive else None, gearbox_key=gearbox_key,
+                             gearing=gearing, gearbox_key=gearbox_key,
                              defaults=given_set_defaults(mass=mass, harmonics=harmonics, samples=samples),
                              strides_per_day=strides_per_day)
     gait = load_gait(gait_src, mass, stride_time, harmonics, samples, force_gait)
     design = model.Design.make(n, k_s=ks, k_p=kp, theta_eq_deg=theta_eq)
-    if drive:
+    if gearing is not None:
         metrics, extra = model.evaluate_drive(design, motor, gearing, gait, options)
     else:
         metrics, extra = model.evaluate(design, motor, gait, options), None

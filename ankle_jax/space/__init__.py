@@ -19,6 +19,7 @@ from ankle_jax.space._spec import MAX_AXIS_VALUES as MAX_AXIS_VALUES
 from ankle_jax.space._spec import MAX_CHUNK_CELLS as MAX_CHUNK_CELLS
 from ankle_jax.space._spec import SPRING_AXES as SPRING_AXES
 from ankle_jax.space._spec import GridSpec as GridSpec
+from ankle_jax.space._spec import check_thermal as check_thermal
 from ankle_jax.space._spec import parse_axis as parse_axis
 from ankle_jax.space._spec import parse_spec_gait as parse_spec_gait
 from ankle_jax.space._spec import parse_spec_model as parse_spec_model

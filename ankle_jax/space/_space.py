@@ -24,6 +24,7 @@ from typing import Any
 
 
 from ankle_jax.physics import gait as gait_mod
+from ankle_jax.physics import catalog as catalog_mod
 from ankle_jax.physics import gaitset as gaitset_mod
 from ankle_jax.physics import model
 from ankle_jax.errors import InputError, quote, read_toml
@@ -327,6 +328,8 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
     grid = dataclasses.replace(grid, source=doc)
     if keep == "front":
         _paper_front(grid, red, red_field is not None)
+    elif grid.options.thermal_limit:  # the grid engine's argmin: a winding limit it does not model
+        _spec.check_thermal(grid, catalog_mod.load_catalog(*grid.motors_files))
     return SweepSpec("paper", conditions, grid=grid, keep=keep, front_size=front_size, source=doc)
 
 

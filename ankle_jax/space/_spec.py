@@ -273,3 +273,20 @@ DEFAULT_GRIDS = {
     "sea_ups": {"n": {"logspace": [50, 800, 100]}, "k_s": {"logspace": [100, 2000, 24], "rigid": True},
                 "k_p": {"linspace": [0, 1500, 101]}, "theta_eq_deg": {"linspace": [-10, 10, 21]}},
 }
+
+
+def check_thermal(spec: GridSpec, catalog) -> None:
+    """A grid sweep's argmin runs on the grid engine, whose limits are eqs. (8)–(11): with
+    ``thermal_limit`` a motor whose TOML gives a winding's thermal resistance would be judged by a
+    limit it does not model, so it is refused in one line, before any work (a motor without one
+    keeps its RMS limit, as on every path)."""
+    if not spec.options.thermal_limit:
+        return
+    hot = [m for m in spec.motors if "thermal_resistance_K_per_W" in catalog.entries[catalog.names.index(m)]]
+    if hot:
+        raise InputError("model.thermal_limit", f"{', '.join(hot)} give{'s' if len(hot) == 1 else ''} a winding "
+                                                "thermal resistance, whose temperature limit a grid sweep's argmin "
+                                                "does not model: keep each (motor, n)'s front ([reduce] keep = "
+                                                "[\"front\", \"E_elec_J\", \"actuator_mass_kg\"]: each motor then "
+                                                "runs as a drive, its winding limit honoured) or set thermal_limit "
+                                                "= false")

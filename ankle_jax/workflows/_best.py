@@ -1298,8 +1298,11 @@ def _drive_least_overloaded(path, ds, meta, cat, gait, options) -> tuple[list, s
             row["binding_condition"] = str(ds.condition.values[cond])
             per = per[:, cond]
         row["binding_constraint"] = names[int(np.argmax(per))]
+        if (row["binding_constraint"] == "rms_torque_ratio" and options.thermal_limit
+                and np.isfinite(row.get("winding_temperature_ratio", math.nan))):
+            row["binding_constraint"] = "winding_temperature_ratio"  # its ratio stood in for the RMS one
         row["worst_ratio"] = float(worst[at])
-        rows.append({"drive": str(ds.drive.values[dd]), **row})
+        rows.append({"drive": str(ds.drive.values[dd]), **row, "gearbox": str(ds.gearbox.values[dd])})  # as stored
     what = (f"every one of the {total:,} designs swept" if step == 1 else
             f"an even sample of {n_read:,} of the {total:,} designs swept (one in {step})")
     return rows, what

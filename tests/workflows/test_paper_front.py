@@ -181,6 +181,38 @@ def test_explore_labels_paper_drives_and_its_commands_evaluate_them(files, run_c
     assert r.exit_code == 0, r.output
     got = json.loads((d / "one.json").read_text())
     assert got["E_elec_J"] == pytest.approx(float(t.columns["E_elec_J"][i]), rel=1e-9)
+    # a motor with a mass is evaluated as the drive it is in the file: its actuator mass is the stored one
+    assert got["actuator_mass_kg"] == pytest.approx(float(t.columns["actuator_mass_kg"][i]), rel=1e-9)
+
+
+def test_a_winding_limit_the_grid_engine_does_not_model_is_refused_and_evaluate_honours_it(tmp_path, run_cli):
+    """A motor whose TOML gives a thermal resistance, with thermal_limit: a grid sweep's argmin (eqs. 8-11
+    alone) refuses it in one line and writes nothing; a front (each motor as a drive) honours it, and so does
+    evaluate, which reports the winding temperature and judges by it."""
+    ref = dict(aj.load_catalog().entries[aj.load_catalog().names.index("RE50")])
+    (tmp_path / "hot.toml").write_text("[RE50hot]\n" + "".join(
+        f"{k} = {json.dumps(v)}\n" for k, v in {**ref, "thermal_resistance_K_per_W": 6.0}.items()))
+    spec = PLAIN.replace('["RE50", "RE50kg"]', '["RE50hot"]').replace("mine.toml", "hot.toml").replace(KEEP, "")
+    spec += "[model]\nthermal_limit = true\nmax_winding_C = 60\n"
+    (tmp_path / "argmin.toml").write_text(spec)
+    r = run_cli("sweep", tmp_path / "argmin.toml", "-o", tmp_path / "a.h5")
+    assert r.one_line_error("model.thermal_limit", "RE50hot gives a winding thermal resistance"), r.output
+    assert not (tmp_path / "a.h5").exists()
+    (tmp_path / "front.toml").write_text(spec + KEEP)
+    assert run_cli("sweep", tmp_path / "front.toml", "-o", tmp_path / "f.h5", "--quiet").exit_code == 0
+    design = ["--topology", "sea_ups", "--n", "150", "--ks", "500", "--kp", "150", "--theta-eq", "0"]
+    hot = ["--motors-file", tmp_path / "hot.toml", "--motor", "RE50hot"]
+    docs = {}
+    for name, extra in (("plain", ["--motor", "RE50"]), ("off", hot), ("on", [*hot, "--thermal-limit",
+                                                                            "--max-winding", "40"])):
+        r = run_cli("evaluate", *design, *extra, "--json", tmp_path / f"{name}.json")
+        assert r.exit_code == 0, r.output
+        docs[name] = json.loads((tmp_path / f"{name}.json").read_text())
+    assert docs["off"]["E_elec_J"] == docs["plain"]["E_elec_J"] and "winding_temperature_C" not in docs["plain"]
+    assert docs["off"]["feasible"] == docs["plain"]["feasible"]  # the limit is off: eqs. (8)-(11) alone
+    heat = docs["on"]["winding_temperature_ratio"]
+    assert docs["on"]["winding_temperature_C"] > 25.0 and docs["on"]["feasible"] == (docs["plain"]["feasible"]
+                                                                                    and heat <= 1.0)
 
 
 def test_refine_a_paper_drive_file_keeps_each_motor_and_improves_in_float64(files, run_cli):

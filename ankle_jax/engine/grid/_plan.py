@@ -35,7 +35,7 @@ from ankle_jax.physics.gaitset import GaitSet
 from ankle_jax.engine.grid._argmin import argmin_feasible, flatten, reduce_exact
 from ankle_jax.engine.grid._kernels import (KERNELS, Arrays, _decode, _fast_parts, cell_constraint_peaks, electrical_peaks,
                                      internal_axes, peak_ratios, signal_rows)
-from ankle_jax.space._spec import SPRING_AXES, GridSpec
+from ankle_jax.space import SPRING_AXES, GridSpec, check_thermal
 from ankle_jax.engine.grid._tiles import tile_grid
 
 
@@ -186,6 +186,7 @@ def tile_spring_mass(origin, tile, arr: Arrays, options) -> jax.Array:
 def make_plan(spec: GridSpec, gait: Gait | GaitSet, catalog: Catalog, *, kernel: str = "fast",
               dtype: DTypeLike = jnp.float32) -> Plan:
     """The plan of ``spec`` over one gait, or over every condition of a ``GaitSet`` (``_set_plan``)."""
+    check_thermal(spec, catalog)  # a GridSpec built in Python meets the spec's check here
     if isinstance(gait, GaitSet):
         return _set_plan(spec, gait, catalog, kernel, dtype)
     arr = Arrays(spec, gait, catalog, dtype)
