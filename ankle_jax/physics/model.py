@@ -352,6 +352,19 @@ def spring_mass_many(design: Design, gait: Gait, options: ModelOptions = ModelOp
     return _in_chunks(_spring_mass_batch, design, (gait, options), chunk)
 
 
+@in_float64
+def winding_of_rms(rms_torque_ratio, motor: Motor, thermal_resistance: float, options: ModelOptions
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """(steady winding temperature, °C; its ratio (T − T_a)/(T_max − T_a)) of designs whose eq. (9)
+    ratio is ``rms_torque_ratio``, float64: the stride's ⟨I²⟩ = (ratio·T_cont/k_t)², through
+    ``motor.winding_temperature`` (as ``drive_metrics_of`` forms them from the current itself). The
+    metrics of a paper motor whose TOML gives a thermal resistance, read from what a grid stores."""
+    i2 = np.square(np.asarray(rms_torque_ratio, np.float64) * float(motor.torque_cont) / float(motor.k_t))
+    temp = np.asarray(motor_mod.winding_temperature(i2, float(motor.R), float(thermal_resistance),
+                                                    options.ambient_C), np.float64)
+    return temp, (temp - options.ambient_C) / (options.max_winding_C - options.ambient_C)
+
+
 DriveMetrics = NamedTuple("DriveMetrics", [(name, jax.Array) for name in quantities.DRIVE_METRIC_NAMES])
 DriveMetrics.__doc__ = """What a catalog drive adds to ``Metrics``: the ``quantities.DRIVE_METRICS`` (gearbox torque
 ratios, winding temperature, masses)."""

@@ -242,6 +242,7 @@ def rescore(c: cube.Cube, flat: np.ndarray, gait, catalog, options):
         cols = {k: np.asarray(getattr(m, k)) for k in cube.METRICS}
         cols["spring_mass_kg"] = model.spring_mass_many(design, gait, options, chunk=chunk)
         cols["actuator_mass_kg"] = motor_masses(catalog, [name])[0] + cols["spring_mass_kg"]
+        cols |= winding_cols(catalog, str(name), cols["rms_torque_ratio"], options)
         for j, i in enumerate(sel):
             row = {"flat_index": int(flat[i]), "motor": str(name), "n": float(d["n"][i]), "k_s": float(d["k_s"][i]),
                    "k_p": float(d["k_p"][i]), "theta_eq_deg": float(d["theta_eq_deg"][i])}
@@ -322,15 +323,34 @@ def design_text(row: dict) -> str:
 
 
 def limit_edge_words(row: dict) -> list[str]:
-    """'limit: a, b' and 'edge: c low' of a row's ``at_limit`` and ``at_edge`` (what it has of them): the
-    flags of ``best``'s lines and tables on every kind."""
-    return ([f"limit: {', '.join(row['at_limit'])}"] if row.get("at_limit") else []) + \
+    """'WINDING OVER ITS LIMIT', 'limit: a, b' and 'edge: c low' of a row (what it has of them: its
+    steady winding temperature over its limit, flagged also where ``thermal_limit`` is off and it is
+    no constraint; ``at_limit``; ``at_edge``): the flags of ``best``'s lines and tables on every kind."""
+    hot = []
+    if _winding_over(row):
+        ok = row.get("feasible", row.get("feasible_all")) in (True, 1.0)
+        hot = ["WINDING OVER ITS LIMIT" + (" (thermal_limit off: not a constraint)" if ok else "")]
+    return hot + ([f"limit: {', '.join(row['at_limit'])}"] if row.get("at_limit") else []) + \
         ([f"edge: {', '.join(row['at_edge'])}"] if row.get("at_edge") else [])
+
+
+def winding_cols(catalog, motor: str, rms_torque_ratio, options) -> dict:
+    """A paper motor's steady winding temperature (°C) and its ratio to the limit at the designs of eq.
+    (9)'s ``rms_torque_ratio`` (``model.winding_of_rms``), where its TOML gives a thermal resistance;
+    else {} (no thermal data: no winding temperature, as on a drive file)."""
+    rth = catalog.entries[catalog.names.index(motor)].get("thermal_resistance_K_per_W")
+    if rth is None:
+        return {}
+    temp, ratio = model.winding_of_rms(rms_torque_ratio, catalog[motor], rth, options)
+    return {"winding_temperature_C": temp, "winding_temperature_ratio": ratio}
 
 
 def flag_text(row: dict) -> str:
     """'at the RMS (continuous) torque limit (0.998); at the grid's high end of k_s', or ''."""
     out = []
+    if _winding_over(row):
+        out.append(f"over its winding's temperature limit ({row['winding_temperature_C']:.4g} °C; thermal_limit "
+                   "is off, so not a constraint)")
     if row.get("at_limit"):
         out.append("at the " + " and ".join(f"{quantities.get(k).limit} limit ({row[k]:.3f})"
                                             for k in row["at_limit"]))
@@ -725,6 +745,8 @@ def set_designs(ds, gait_set: GaitSet, catalog, options, top: int, *, by: str = 
             feas = feas & (e_day[day_key] <= max_energy)
         rank = {"E_elec_J": e_day[day_key], "actuator_mass_kg": kg_day, "system_mass_kg": sys_kg}[by]
         ratios = {k: cols[k] for k in quantities.CONSTRAINTS}
+        hot = {k: np.max(v, axis=0) for k, v in winding_cols(catalog, motor, cols["rms_torque_ratio"],
+                                                             options).items()}  # the hottest condition's
         per_condition = gaitset_mod.worst_ratio(ratios)  # (C, B)
         largest = np.max(np.where(np.isnan(per_condition), np.inf, per_condition), axis=0)  # (B,)
         bind = gaitset_mod.binding_index(ratios)
@@ -734,7 +756,8 @@ def set_designs(ds, gait_set: GaitSet, catalog, options, top: int, *, by: str = 
                  **{k: float(v[j]) for k, v in e_day.items()},
                  "E_elec_weighted_Wh": float(e_day["E_elec_weighted_J"][j]) / gaitset_mod.J_PER_WH,
                  "actuator_mass_day_kg": float(kg_day[j]), "system_mass_kg": float(sys_kg[j]),
-                 "feasible_all": bool(feas[j]), "binding_condition": names[int(bind[j])]}
+                 "feasible_all": bool(feas[j]), "binding_condition": names[int(bind[j])],
+                 **{k: float(v[j]) for k, v in hot.items()}}
             worst = {k: v[int(bind[j]), j] for k, v in ratios.items()}
             r["binding_constraint"] = max(worst, key=lambda k: -np.inf if np.isnan(worst[k]) else worst[k])
             if overloaded:
@@ -1070,10 +1093,7 @@ def drive_flags(r: dict) -> list[str]:
     constraint at its limit (``at_limit``), an axis at its edge (``at_edge``). Shared by ``best``'s
     lines, the report's tables and the recommendation."""
 
-    out = [] if r["feasible"] == 1.0 else ["INFEASIBLE in float64"]
-    if _winding_over(r):
-        out.append("WINDING OVER ITS LIMIT" + (" (thermal_limit off: not a constraint)" if r["feasible"] == 1.0 else ""))
-    return out + limit_edge_words(r)
+    return ([] if r["feasible"] == 1.0 else ["INFEASIBLE in float64"]) + limit_edge_words(r)
 
 
 def _amounts(r: dict, day: bool) -> str:

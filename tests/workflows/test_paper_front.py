@@ -234,3 +234,42 @@ def test_refine_a_paper_drive_file_keeps_each_motor_and_improves_in_float64(file
             met = model.evaluate(model.Design.make(x["n"], k_s=x["k_s"], k_p=x["k_p"], theta_eq_deg=x["theta_eq_deg"]),
                                  motor, gait, opts)
         assert bool(met.feasible) and float(met.E_elec_J) == pytest.approx(row["value"], rel=1e-9)
+
+
+@pytest.mark.parametrize("kind", ["plain", "set"])
+def test_a_winding_over_its_limit_is_flagged_with_the_thermal_limit_off(tmp_path, run_cli, kind):
+    """A motor whose TOML gives a thermal resistance, swept with thermal_limit off: best's rows carry its steady
+    winding temperature, the drive oracle's (model.evaluate_drive of the motor as a drive; over a day the hottest
+    condition's), and flag it where it passes its limit, as a drive file's rows do."""
+    ref = dict(aj.load_catalog().entries[aj.load_catalog().names.index("RE50")])
+    (tmp_path / "hot.toml").write_text("[RE50hot]\n" + "".join(
+        f"{k} = {json.dumps(v)}\n" for k, v in {**ref, "thermal_resistance_K_per_W": 6.0}.items()))
+    (tmp_path / "day.toml").write_text(DAY)
+    spec = (PLAIN if kind == "plain" else SET.replace('topology = "sea_ups"\n', 'topology = "sea_ups"\nmotors = '
+                                                      '["RE50hot"]\nmotors_files = ["hot.toml"]\n'))
+    spec = spec.replace('["RE50", "RE50kg"]', '["RE50hot"]').replace("mine.toml", "hot.toml").replace(KEEP, "")
+    (tmp_path / "s.toml").write_text(spec + "[model]\nmax_winding_C = 45\n")
+    path = tmp_path / "s.h5"
+    assert run_cli("sweep", tmp_path / "s.toml", "-o", path, "--quiet").exit_code == 0
+    res = aj.best(path, top=3)
+    rows = [r for rs in (res.motors if kind == "plain" else res.designs).values() for r in rs]
+    cat = aj.load_catalog(str(tmp_path / "hot.toml"))
+    m, g = (jax.tree_util.tree_map(lambda x: x[0], t) for t in cat.drives([("RE50hot", None)]))
+    opts = model.ModelOptions(max_winding_C=45.0)
+    if kind == "plain":
+        from ankle_jax.store import cube as cube_mod
+
+        with cube_mod.open(path) as c:
+            gaits = [c.gait()]
+    else:
+        gaits = [c.gait for c in res.gait_set.conditions]
+    assert rows
+    for r in rows:
+        design = model.Design.make(r["n"], k_s=r["k_s"], k_p=r["k_p"], theta_eq_deg=r["theta_eq_deg"])
+        hot = max(float(model.evaluate_drive(design, m, g, gt, opts)[1].winding_temperature_C) for gt in gaits)
+        assert r["winding_temperature_C"] == pytest.approx(hot, rel=1e-9)
+        over = r["winding_temperature_ratio"] > 1.0
+        assert over == any("WINDING OVER ITS LIMIT" in w for w in workflows.limit_edge_words(r))
+    assert any(r["winding_temperature_ratio"] > 1.0 for r in rows)  # the premise: 45 °C is passed
+    r = run_cli("best", path)
+    assert r.exit_code == 0 and "WINDING OVER ITS LIMIT (thermal_limit off: not a constraint)" in r.output, r.output
