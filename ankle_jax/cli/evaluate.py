@@ -166,7 +166,7 @@ def _evaluate_set(topology, n, ks, kp, theta_eq, motor_name, motor, options, sou
     gait_set = load_gait_set(source, force, defaults, strides_per_day)
     design = model.Design.make(n, k_s=ks, k_p=kp, theta_eq_deg=theta_eq)
     result = gaitset_mod.evaluate_set(design, motor, gait_set, options, gearing=gearing)
-    drive = "" if gearing is None else f" gearbox={gearbox_key}"
+    drive = "" if gearbox_key is None else f" gearbox={gearbox_key}"  # a paper motor, or no gearbox: none
     click.echo(f"{topology} n={n:g} k_s={ks:g} N·m/rad k_p={kp:g} N·m/rad θ_eq={theta_eq:g}° motor={motor_name}{drive}")
     _echo_set(result, gait_set, regen=not no_regen, battery_wh_per_kg=battery_wh_per_kg)
     if json_path:
@@ -198,7 +198,7 @@ def _evaluate_strides(topology, n, ks, kp, theta_eq, motor_name, motor, options,
     result = trials_mod.evaluate_strides(design, motor, gaits, options, feasible_at=feasible_at, gearing=gearing)
     summary = result.summary()
     energy_key = "E_elec_noregen_J" if no_regen else "E_elec_J"
-    drive = "" if gearing is None else f" gearbox={gearbox_key}"
+    drive = "" if gearbox_key is None else f" gearbox={gearbox_key}"  # a paper motor, or no gearbox: none
     click.echo(f"{topology} n={n:g} k_s={ks:g} N·m/rad k_p={kp:g} N·m/rad θ_eq={theta_eq:g}° motor={motor_name}{drive} "
                f"strides={Path(path).name} ({quantities.count(len(strides), 'stride')}, {strides.mass:g} kg, "
                f"{harmonics} harmonics)")
