@@ -5,7 +5,7 @@ report tables all read their names, units, senses and labels here. Adding a metr
 ``Quantity`` line in ``METRICS`` plus its computation in ``model.metrics_of`` (and the sweep
 kernel's closed form).
 
-Unit conversions, one constant per direction: ``RPM_TO_RAD_S`` and ``RAD_S_TO_RPM``.
+Unit conversions, one constant per direction: ``RPM_TO_RAD_S`` and ``RAD_S_TO_RPM``; ``J_PER_WH``.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import math
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
+J_PER_WH = 3600.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -150,6 +151,33 @@ def axis_label(name: str) -> str:
     if base is not None:  # a set objective: the metric's worst condition
         return f"{base.label}, worst condition" + (f" [{base.unit}]" if base.unit else "")
     return q.axis_label if q is not None else name
+
+
+def _shown_as(name: str) -> tuple[str, str, float]:
+    """(short name, unit, scale) a stored value is shown with: the registry's short name (its symbol,
+    else its name), a metric's worst condition so named, the day's energies (J/day) in Wh/day."""
+    worst = name not in REGISTRY and name.endswith("_worst")
+    q = REGISTRY.get(name[:-len("_worst")] if worst else name)
+    if q is None:
+        return name, "", 1.0
+    scale = 1.0
+    if q.unit == "J/day" and f"{q.name[:-2]}_Wh" in REGISTRY:
+        q, scale = REGISTRY[f"{q.name[:-2]}_Wh"], 1.0 / J_PER_WH
+    return (q.short or q.symbol or q.name) + (", worst condition" if worst else ""), q.unit, scale
+
+
+def shown(name: str, value: float) -> str:
+    """'E_day 22.96 Wh/day', 'actuator mass, day 0.6737 kg': a stored value as a person reads it
+    (``_shown_as``; 4 significant digits)."""
+    text, unit, scale = _shown_as(name)
+    return f"{text} {value * scale:.4g}" + (f" {unit}" if unit else "")
+
+
+def heading(name: str) -> tuple[str, float]:
+    """('E_day [Wh/day]', scale): a table column's heading of a stored quantity and the factor its
+    stored values are shown with (``_shown_as``)."""
+    text, unit, scale = _shown_as(name)
+    return (f"{text} [{unit}]" if unit else text), scale
 
 
 def count(k: int, noun: str) -> str:

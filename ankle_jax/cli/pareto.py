@@ -18,17 +18,18 @@ def format_table(table, names, *, limit: int | None = None, kind: str = "plain")
     """Rows sorted by the first objective, one line each; a drive file's rows name the drive (and come sorted)."""
     if kind == "drive":
         rows = [{k: v[i].item() for k, v in table.items()} for i in range(len(table["flat_index"]))[:limit]]
-        return [f"{drive_design_text(r)}  " + "  ".join(f"{n}={r[n]:.6g}" for n in names) + _price(r, names)
+        return [f"{drive_design_text(r)}  " + "  ".join(quantities.shown(n, r[n]) for n in names) + _price(r, names)
                 for r in rows]
     order = np.argsort(table[names[0]], kind="stable")[:limit]
     count = len(table["flat_index"])
     table = {"k_s": np.full(count, np.inf), "k_p": np.zeros(count), "theta_eq_deg": np.zeros(count), **table}
-    lines = [f"{'motor':6s} {'n':>7s} {'k_s':>7s} {'k_p':>7s} {'θ_eq':>6s} " + " ".join(f"{o:>22s}" for o in names)]
+    heads = [quantities.heading(o) for o in names]
+    lines = [f"{'motor':6s} {'n':>7s} {'k_s':>7s} {'k_p':>7s} {'θ_eq':>6s} " + " ".join(f"{h:>22s}" for h, _ in heads)]
     for i in order:
         ks = table["k_s"][i]
         lines.append(f"{table['motor'][i]:6s} {table['n'][i]:7.4g} {'rigid' if math.isinf(ks) else f'{ks:.4g}':>7s} "
                      f"{table['k_p'][i]:7.4g} {table['theta_eq_deg'][i]:+6.3g} "
-                     + " ".join(f"{table[o][i]:22.6g}" for o in names)
+                     + " ".join(f"{table[o][i] * scale:22.6g}" for o, (_, scale) in zip(names, heads))
                      + (f"  binding {table['binding_condition'][i]}" if "binding_condition" in table else "")
                      + _price({k: table[k][i] for k in ("kg_more", "energy_saved_per_kg") if k in table}, names))
     return lines
@@ -41,7 +42,7 @@ def _price(r: dict, names) -> str:
     if not math.isfinite(price):
         return ""
     day = any("weighted" in n for n in names)
-    scale, unit = (3600.0, "Wh/day") if day else (1.0, "J per stride")
+    scale, unit = (quantities.J_PER_WH, "Wh/day") if day else (1.0, "J per stride")
     return (f"  +{r['kg_more']:.3g} kg over the next lighter saves {price * r['kg_more'] / scale:.3g} {unit} "
             f"({price / scale:.3g} {unit} per kg)")
 

@@ -32,7 +32,7 @@ from ankle_jax._precision import in_float64
 from ankle_jax.errors import InputError, quote, token
 from ankle_jax.physics.gait import Gait
 
-J_PER_WH = 3600.0
+J_PER_WH = quantities.J_PER_WH
 #: Li-ion cell specific energy, Wh/kg: Panasonic NCR18650B datasheet, 3.6 V nominal, 3.2-3.35 Ah,
 #: at most 48.5 g: 238-249 Wh/kg; 240 taken. Cells only: a pack (casing, protection, wiring) weighs more.
 DEFAULT_SPECIFIC_ENERGY_WH_PER_KG = 240.0

@@ -286,6 +286,14 @@ def default_objectives(path) -> str:
     return ",".join(DEFAULT_OBJECTIVES)
 
 
+def _points(view: dict, meta: dict) -> int:
+    """The stored cells of a drive file: every cell, or of a front file the slots that hold a point (a
+    front shorter than ``front_size`` leaves the rest empty)."""
+    if meta.get("keep") == "front":
+        return int(np.isfinite(view["energy"]).sum())
+    return int(view["feasible"].size)
+
+
 def drive_pareto(path, objectives: str | None = None, *, duplicates: str = "first") -> dict:
     """The exact Pareto front (``pareto.front``) of the feasible stored cells on ``objectives``
     (stored float64 values; default ``default_objectives``). The cells are the (drive, stage ratio)
@@ -316,5 +324,6 @@ def drive_pareto(path, objectives: str | None = None, *, duplicates: str = "firs
     rows.sort(key=lambda r: (r[names[0]] * (1 if senses[0] == "min" else -1), r["drive"]))
     rows = priced(rows, names, senses)
     return {"cube": str(path), "pass_objective": meta["objective"], "objectives": list(names),
-            "senses": list(senses), "cells": int(feas.size), "feasible_cells": int(feas.sum()), "kept": meta.get("keep", "argmin"),
+            "senses": list(senses), "cells": _points(v, meta), "feasible_cells": int(feas.sum()),
+            "kept": meta.get("keep", "argmin"),
             "stored": stored_what(meta, ds.dims), "designs": rows}

@@ -285,7 +285,7 @@ def test_the_estimate_counts_conditions_and_front_points_in_bytes_not_in_memory(
     front = ds.estimate(84242, 8, 441, 7 * 400, 64, **day, front=40)
     one = ds.estimate(84242, 8, 441, 400, 64)
     assert front.disk_bytes == argmin.disk_bytes < 2e9 and front.bound_bytes > 35 * front.disk_bytes
-    assert argmin.bound_bytes == 0 and "if every front slot holds a point" in front.summary()
+    assert argmin.bound_bytes == 0 and "if every front slot holds one" in front.summary()
     assert "if every front slot" not in argmin.summary()
     assert one.memory_bytes < argmin.memory_bytes < front.memory_bytes < 1.5e9  # the samples of 7 conditions
     assert front.cells == argmin.cells == 7 * one.cells == 7 * 84242 * 8 * 441

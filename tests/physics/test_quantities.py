@@ -48,3 +48,17 @@ def test_every_quantity_has_a_compact_axis_label_that_is_not_its_name():
         assert q.compact and (name not in q.compact or name in (q.symbol, "feasible")), (name, q.compact)
         assert q.compact.endswith(f"[{q.unit}]") == bool(q.unit), (name, q.compact)
         assert len(q.compact) <= 26, (name, q.compact)  # fits one axis of a crowded figure
+
+
+def test_a_stored_value_is_shown_by_its_short_name_and_unit_the_days_energy_in_wh():
+    """What ``pareto`` prints: no raw names; J per day as Wh per day (the factor a table applies)."""
+    assert quantities.shown("E_elec_weighted_J", 82661.2) == "E_day 22.96 Wh/day"
+    assert quantities.heading("E_elec_noregen_weighted_J") == ("E_day, no regen [Wh/day]", 1 / quantities.J_PER_WH)
+    assert quantities.shown("actuator_mass_day_kg", 0.673672) == "actuator mass, day 0.6737 kg"
+    assert quantities.shown("speed_ratio", 0.5) == "speed / max 0.5"
+    assert quantities.heading("P_elec_peak_W_worst") == ("peak P_elec, worst condition [W]", 1.0)
+    assert quantities.heading("k_s") == ("k_s [N·m/rad]", 1.0)
+    assert quantities.shown("colour", 2.0) == "colour 2"  # not registered: its name
+    for name in quantities.REGISTRY:
+        text, scale = quantities.heading(name)
+        assert scale in (1.0, 1 / quantities.J_PER_WH) and "J/day" not in text, name

@@ -85,6 +85,10 @@ def test_each_cells_front_and_the_days_front_are_the_brute_forces(day_file, run_
     out = tmp_path / "p.json"
     r = run_cli("pareto", path, "--json", out)
     assert r.exit_code == 0, r.output
+    # the points the fronts hold are counted, not their slots; values in Wh/day and kg, not raw names
+    points = sum(len(front(ok, e, ms)) for _, _, ok, e, ms in cells)
+    assert f"Pareto-optimal of {points} stored optima" in r.output and int(fc.size) > points
+    assert " Wh/day  actuator mass, day " in r.output and "E_elec_weighted_J=" not in r.output
     doc = json.loads(out.read_text())
     assert doc["objectives"] == ["E_elec_weighted_J", "actuator_mass_day_kg"]
     got = {(x["drive"], x["stage_ratio"], round(x["E_elec_weighted_J"], 6)) for x in doc["designs"]}

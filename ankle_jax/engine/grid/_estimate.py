@@ -57,9 +57,12 @@ class Estimate:
     bound_bytes: int = 0  # a drive file's fronts: the file if every front slot held a point (0: no bound)
 
     def summary(self) -> str:
-        """One line: 'cells, chunks, ~disk (raw[, up to the bound]), ~peak memory, ~time'."""
-        bound = f", up to {_size(self.bound_bytes)} if every front slot holds a point" if self.bound_bytes else ""
-        return (f"{self.cells:.3g} cells in {self.chunks} chunks; cube ~{_size(self.disk_bytes)} "
+        """One line: 'cells, chunks, ~disk (raw[; the bound]), ~peak memory, ~time'."""
+        bound, expected = "", ""
+        if self.bound_bytes:  # a front's empty slots are not stored: expected one point per cell
+            bound = f"; a cell with none stores nothing, up to {_size(self.bound_bytes)} if every front slot holds one"
+            expected = " at one front point per cell"
+        return (f"{self.cells:.3g} cells in {self.chunks} chunks; cube ~{_size(self.disk_bytes)}{expected} "
                 f"({_size(self.raw_bytes)} raw{bound}), peak memory ~{_size(self.memory_bytes)}, "
                 f"~{_duration(self.seconds)} on 2 CPU cores")
 
