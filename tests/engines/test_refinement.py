@@ -378,3 +378,23 @@ def test_an_energy_cap_is_one_more_constraint_and_part_of_every_exact_check(g400
     assert not bool(res.feasible[0]) or float(res.metrics["E_elec_J"][0]) <= 0.5 * e
     with pytest.raises(InputError, match="energy_cap"):
         rf.refine(design, motor, g400, FAST, free="pea", energy_cap=0.0)
+
+
+def test_the_source_says_where_the_pattern_search_improved_the_optimizers_pick(catalog):
+    """``search``: a row the search made better is its pick's name and "+search", in full whatever the
+    name's length (a NumPy string array once cut "best-iterate+search" to "best-iterate"); a row it
+    left alone keeps its pick's name and value."""
+    from ankle_jax.physics import gait as gait_mod
+
+    g = gait_mod.load("winter1991")
+    rng = np.random.default_rng(0)
+    B = 12
+    starts = model.Design.make(rng.uniform(150, 350, B), k_s=np.full(B, np.inf), k_p=rng.uniform(200, 800, B),
+                               theta_eq_deg=rng.uniform(-5, 3, B))
+    opts = rf.RefineOptions(rounds=2, steps=10)
+    alone = rf.refine(starts, catalog["RE40"], g, opts, free="pea")
+    searched = rf.refine(starts, catalog["RE40"], g, opts, free="pea", search=20)
+    improved = searched.feasible & (searched.objective < alone.objective)
+    assert improved.any() and (alone.source[improved] != "end").any()  # a longer name than "end" was improved
+    for a, s, better in zip(alone.source, searched.source, improved):
+        assert str(s) == (f"{a}+search" if better else str(a))

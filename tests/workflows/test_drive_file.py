@@ -247,6 +247,8 @@ def test_refine_by_mass_under_a_cap_is_the_optimizer_then_the_exact_search(drive
                             options=aj.RefineOptions(rounds=4, steps=20))
     assert capped and all(r["feasible"] and r["refined"]["E_elec_J"] <= tight for r in capped)
     assert all(r["value"] <= r["start_value"] for r in capped)
+    picks = ("end", "best-iterate", "bisection", "start")  # the optimizer's pick, "+search" where the search improved it
+    assert all(r["source"].removesuffix("+search") in picks for r in rows + capped), [r["source"] for r in rows + capped]
 
 
 def test_answers_name_each_drive_in_a_buyers_words(drive_file, run_cli, tmp_path):

@@ -226,7 +226,8 @@ def _search(result: _Stage, mask, lo, hi, exact: _Exact, iterations: int) -> tup
 
     z = np.asarray(natural(result.chosen), np.float64)
     lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
-    out = {f: np.array(getattr(result, f), copy=True) for f in ("feasible", "score", "source")}
+    out = {f: np.array(getattr(result, f), copy=True) for f in ("feasible", "score")}
+    out["source"] = np.array(result.source, dtype=object)  # "+search" must not be cut to the names' width
     chosen = {f.name: np.array(getattr(result.chosen, f.name), copy=True) for f in dataclasses.fields(model.Design)}
     metrics = {k: np.array(v, copy=True) for k, v in result.metrics.items()}
     evals = np.zeros(len(z), np.int64)
@@ -257,6 +258,7 @@ def _search(result: _Stage, mask, lo, hi, exact: _Exact, iterations: int) -> tup
             metrics[k][b] = np.asarray(m[k])[0]
         out["score"][b] = value
         out["source"][b] = f"{out['source'][b]}+search"
+    out["source"] = np.array([str(x) for x in out["source"]], dtype=str)
     return result._replace(chosen=model.Design(**chosen), metrics=metrics, **out), evals
 
 
