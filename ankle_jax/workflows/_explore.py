@@ -692,15 +692,24 @@ def _set_source(meta, stored) -> tuple[list[str], str]:
         defaults |= {"harmonics": int(first.harmonics), "samples": int(first.samples)}
         if "strides_per_day" in cond:  # its day, where the spec gave one
             per_day = {"strides_per_day": float(cond["strides_per_day"])}
+
+    def gives_stored(defaults) -> bool:
+        try:
+            loaded = gaitset_mod.load(src, defaults=defaults or None, **per_day)
+        except InputError:
+            return False
+        return ([(c.name, c.weight, samples_hash(c.gait)) for c in loaded.conditions]
+                == [(c.name, c.weight, samples_hash(c.gait)) for c in stored.conditions])
+
+    same = gives_stored(defaults)
+    masses = {float(c.gait.mass) for c in stored.conditions}
+    if not same and len(masses) == 1 and "mass" not in defaults:  # a --mass the file's spec does not record
+        same = gives_stored({**defaults, "mass": masses.pop()})
+        if same:
+            defaults["mass"] = float(stored.conditions[0].gait.mass)
     words = ["--gait-set", src, *(w for k, v in defaults.items() for w in (f"--{k}", _num(v) if k == "mass"
                                                                            else str(int(v)))),
              *(w for v in per_day.values() for w in ("--strides-per-day", _num(v)))]
-    try:
-        loaded = gaitset_mod.load(src, defaults=defaults or None, **per_day)
-        same = ([(c.name, c.weight, samples_hash(c.gait)) for c in loaded.conditions]
-                == [(c.name, c.weight, samples_hash(c.gait)) for c in stored.conditions])
-    except InputError:
-        same = False
     note = "" if same else (f" The evaluate commands load the day from {src}, which no longer gives the strides this "
                             "file was swept over (moved or edited since): they do not re-evaluate it exactly.")
     return words, note

@@ -167,6 +167,13 @@ def test_gait_set_cube_and_drive_file(tmp_path, run_cli):
         float(t.columns["E_elec_weighted_J"][0]), rel=1e-5)
     r = run_cli("explore", cube, "-o", tmp_path / "set.html")
     assert r.exit_code == 0, r.output
+    # a mass given only as --mass, which the spec does not record: the commands still give the stored strides
+    bare, by_flag = tmp_path / "bare.toml", tmp_path / "flag.h5"
+    bare.write_text(grid.read_text().replace("[gait]\nmass = 82\n", ""))
+    assert run_cli("sweep", bare, "--gait-set", s, "--mass", "77", "-o", by_flag, "--quiet").exit_code == 0
+    t = exploration_table(by_flag)
+    words = shlex.split(t.commands[0])
+    assert words[words.index("--mass") + 1] == "77.0" and "the strides this file was swept over" not in t.summary
 
     from catalogs import COMPAT3, GEARS3, MOTORS3, folder
 
