@@ -219,6 +219,8 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
                        f"Wh/day, actuator {r['actuator_mass_day_kg']:.4g} kg, system {r['system_mass_kg']:.4g} kg"
                        f"{over}  binding {r['binding_condition']} ({r['binding_constraint']})"
                        + ("  " + "; ".join(marks) if marks else ""))
+    if a.mass_note:
+        click.echo(f"  actuator mass: {a.mass_note}")
     _echo_refined(a.refined, lambda r: f"{set_design_text(r)}  {r['objective']:.6g} J/day")
     if b.only is not None and out["only"]["feasible"] and b.day is not None:
         d = a.day_J(a.results["only"]) - a.day_J(a.results["day"])

@@ -366,7 +366,9 @@ def _set_report(path, out: Path, condition: str | None, top: int) -> ReportFiles
                          if over else
                          "<h2>Best distinct designs for the day, per motor</h2><p>Each feasible in every condition")
                         + ", rechecked in float64 there; a design within one grid step on every axis of a better one "
-                        "is not listed (as <code>ankle-jax best</code>).</p>" + tables)
+                        "is not listed (as <code>ankle-jax best</code>). Actuator mass: "
+                        + html.escape(a.mass_note or "the motor's mass_kg from the motor TOML and the springs'")
+                        + ".</p>" + tables)
     ds = a.dataset
     names = workflows.default_objectives(path).split(",")
     front = workflows.set_pareto_front(ds, names) if ds["feasible_all"].values.any() else []

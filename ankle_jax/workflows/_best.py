@@ -812,6 +812,7 @@ class SetAnswers(Answer):
     dataset: object
     refined: tuple | list = ()  # the cube's 'refined' group (``refine``), as rows
     designs: dict | None = None  # motor -> its best distinct designs for the day (``set_designs``)
+    mass_note: str = ""  # motors without mass_kg: their actuator mass is the springs' alone
 
     kind: ClassVar[str] = "set"
 
@@ -840,7 +841,7 @@ class SetAnswers(Answer):
     @property
     def recommendation(self) -> str:
         """One paragraph: ``set_recommendation`` of the answer."""
-        return set_recommendation(self.best, self.topology)
+        return set_recommendation(self.best, self.topology, self.mass_note)
 
     def as_dict(self, battery_wh_per_kg: float = gaitset_mod.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG) -> dict:
         """The answer as ``best --json`` writes it: each row (None where none qualifies) with its float64
@@ -854,7 +855,8 @@ class SetAnswers(Answer):
                 **set_json(self.results[key], self.gait_set, regen=self.regen, battery_wh_per_kg=battery_wh_per_kg)}
         designs = {m: [{k: json_number(v) if isinstance(v, float) else v for k, v in r.items()} for r in rows]
                    for m, rows in (self.designs or {}).items()}
-        return out | {"designs": designs, "refined": list(self.refined), "recommendation": self.recommendation}
+        return out | {"designs": designs, "refined": list(self.refined), "mass_note": self.mass_note,
+                      "recommendation": self.recommendation}
 
     def rows(self) -> list[tuple[str, dict | None]]:
         """(key, row) in the order they are shown: the day's best, the least overloaded where nothing
@@ -880,9 +882,10 @@ def answers_text(low: dict, answers, same, describe) -> str:
     return text
 
 
-def set_recommendation(best: SetBest, topology: str) -> str:
+def set_recommendation(best: SetBest, topology: str, mass_note: str = "") -> str:
     """One paragraph from a set cube's best rows: the lowest energy for the day (Wh per day, binding condition)
-    and what designing for ``best.condition`` only costs on the day, or the least overloaded design."""
+    and what designing for ``best.condition`` only costs on the day, or the least overloaded design;
+    ``mass_note`` (motors without a mass) where it names a mass."""
 
     day, only, name = best.day, best.only, TOPOLOGY_NAMES.get(topology, topology)
     if day is None:
@@ -904,6 +907,8 @@ def set_recommendation(best: SetBest, topology: str) -> str:
                          lambda r: (f"{r['motor']} ({design_text({**model.ABSENT, **r})}), actuator "
                                     f"{r['actuator_mass_day_kg']:.4g} kg for the day, "
                                     f"{r[best.energy] / gaitset_mod.J_PER_WH:.4g} Wh per day"))
+    if mass_note and best.lightest is not None:  # the masses just named count an unknown motor mass as 0
+        text += f" {mass_note[0].upper()}{mass_note[1:]}."
     if best.extra_J_per_day is not None:
         text += f" The best design for {best.condition} only costs {best.extra_J_per_day / 3600:+.3g} Wh per day more."
     elif only is not None:
@@ -939,7 +944,8 @@ def set_answers(path, condition: str | None = None, top: int = 5, *, by: str = "
                                 ("only", b.only)) if row is not None}
     designs = set_designs(ds, gs, cat, options, top, by=by, max_energy=max_energy)
     return SetAnswers(str(path), ds.attrs["topology"], ds.attrs["objective"], gs, b, results, options, cat,
-                      bool(meta.get("regen", True)), ds, designs=designs)
+                      bool(meta.get("regen", True)), ds, designs=designs,
+                      mass_note=cat.mass_note([str(m) for m in ds["motor"].values]))
 
 
 def set_json(result, gait_set: GaitSet, *, regen: bool, battery_wh_per_kg: float) -> dict:

@@ -125,6 +125,31 @@ def test_best_on_a_set_cube_lists_them_and_json_is_the_answer(tmp_path, run_cli)
     best_day = min((v[0] for v in doc["designs"].values()), key=lambda r: r["E_elec_weighted_J"])
     assert best_day["E_elec_weighted_J"] == pytest.approx(doc["day"]["E_elec_weighted_J"], rel=1e-12)
     assert run_cli("best", cube, "--top", "0").one_line_error("top")
+    # the paper's motors give no mass_kg: every mass shown is the springs' alone, and best says so
+    note = "RE40, RE50: no mass_kg in the motor TOML, so the actuator mass is the springs' alone"
+    assert doc["mass_note"].startswith(note) and f"actuator mass: {note}" in r.output
+    assert (note in a.recommendation) == (a.best.lightest is not None)
+    report = tmp_path / "report"
+    assert run_cli("report", cube, "-o", report).exit_code == 0
+    import html
+
+    assert note in html.unescape((report / "index.html").read_text())
+
+
+def test_a_set_cube_of_motors_with_a_mass_has_no_mass_note(tmp_path, run_cli):
+    cat = aj.load_catalog()
+    motors = tmp_path / "m.toml"
+    motors.write_text("".join(f"[{m}]\n" + "".join(f"{k} = {v!r}\n" for k, v in t.items()) + "mass_kg = 0.48\n"
+                              for m, t in zip(cat.names, cat.entries)))
+    grid = tmp_path / "g.toml"
+    grid.write_text(f'topology = "pea"\nmotors = ["RE40", "RE50"]\nmotors_files = ["{motors}"]\n[axes]\n'
+                    'n = {logspace = [60, 600, 7]}\nk_p = {linspace = [0, 900, 4]}\ntheta_eq_deg = [-4, 0, 4]\n')
+    (tmp_path / "s.toml").write_text(SET)
+    cube = tmp_path / "s.h5"
+    assert run_cli("sweep", grid, "--gait-set", tmp_path / "s.toml", "-o", cube, "--quiet").exit_code == 0
+    a = aj.best(cube, top=2)
+    assert a.mass_note == "" and "no mass_kg" not in a.recommendation
+    assert all(r["actuator_mass_day_kg"] > 0.48 for rows in a.designs.values() for r in rows)
 
 
 def test_a_set_swept_without_regeneration_ranks_by_that_energy(day):
