@@ -124,6 +124,8 @@ def best_cmd(cubes, top, json_path, condition=None, by=None, max_energy=None):
             for i, r in enumerate(res.closest, 1):
                 click.echo(f"    {i:<2d} {r['motor']}  {_fmt_row(r, obj)}  {r['binding_constraint']} "
                            f"{r['worst_ratio']:.3g}x")
+        if res.mass_note and any(res.motors.values()):  # the rows' actuator_mass_kg column
+            click.echo(f"  actuator mass: {res.mass_note}")
         if res.refined:
             click.echo(f"  refined ({(res.refined_attrs or {}).get('objective', obj)}):")
             for r in res.refined:

@@ -70,6 +70,8 @@ def test_best_cli_labels_every_column(pea_cube, run_cli):
     assert any(ln.startswith("Recommendation: Lowest E_elec_J overall") for ln in r.lines)
     assert any(ln.startswith("best: [1/1] ") and "done in" in ln for ln in r.lines)
     res = aj.best(pea_cube, top=3)
+    # the actuator_mass_kg column of motors whose TOML gives no mass is the springs' alone, and says so
+    assert res.mass_note and f"  actuator mass: {res.mass_note}" in r.lines
     for motor, rows in res.motors.items():
         note = f"({len(rows)} distinct of the {res.examined[motor]} best feasible cells"
         assert (note in r.output) == (len(rows) < 3), (motor, r.output)
