@@ -180,6 +180,13 @@ def heading(name: str) -> tuple[str, float]:
     return (f"{text} [{unit}]" if unit else text), scale
 
 
+def figure_axis(name: str) -> tuple[str, float]:
+    """(figure axis label, scale): ``axis_label`` of the quantity a stored value is shown as, the
+    day's energies (J/day) in Wh/day (``_shown_as``), and the factor its stored values are drawn with."""
+    _, _, scale = _shown_as(name)
+    return (axis_label(name), 1.0) if scale == 1.0 else (axis_label(f"{name[:-2]}_Wh"), scale)
+
+
 def count(k: int, noun: str) -> str:
     """'1 condition', '7 conditions': a count in words, as every layer's text says one."""
     return f"{k} {noun}{'' if k == 1 else 's'}"

@@ -326,6 +326,11 @@ def pareto_front(values: ArrayLike, objectives: Sequence[str], *, senses: Sequen
         raise InputError("pareto plot", f"need an (m, k) front with 2 to 4 objectives, got {values.shape}")
     if len(values) == 0:
         raise InputError("pareto plot", "the front is empty")
+    shown = [quantities.figure_axis(o) for o in objectives]  # the day's energies drawn in Wh/day
+    scale = np.asarray([f for _, f in shown])
+    values = values * scale
+    if background is not None:
+        background = np.asarray(background, np.float64) * scale
     pairs = [(i, j) for i in range(k) for j in range(i + 1, k)]
     cols = min(3, len(pairs))
     rows = math.ceil(len(pairs) / cols)
@@ -348,9 +353,9 @@ def pareto_front(values: ArrayLike, objectives: Sequence[str], *, senses: Sequen
             c = [m for m in range(k) if m not in (i, j)][0]
             sc = ax.scatter(values[:, i], values[:, j], c=values[:, c], s=8, cmap="viridis")
             cb = fig.colorbar(sc, ax=ax, pad=0.02)
-            cb.set_label(quantities.axis_label(objectives[c]))
-        ax.set_xlabel(quantities.axis_label(objectives[i]))
-        ax.set_ylabel(quantities.axis_label(objectives[j]))
+            cb.set_label(shown[c][0])
+        ax.set_xlabel(shown[i][0])
+        ax.set_ylabel(shown[j][0])
     sense_txt = ""
     if senses is not None:
         sense_txt = " (" + ", ".join(f"{s} {quantities.get(o).label if o in quantities.REGISTRY else quantities.axis_label(o)}"

@@ -77,6 +77,19 @@ def test_pareto_figures(tmp_path):
               tmp_path, f"p{k}")
 
 
+def test_a_days_energy_is_drawn_in_wh_per_day(tmp_path):
+    """A front on the day's energy (stored J/day): the axis and the points in Wh/day, the mass as stored."""
+    v = np.array([[72000.0, 0.9], [90000.0, 0.6], [108000.0, 0.5]])
+    fig = plots.pareto_front(v, ["E_elec_weighted_J", "actuator_mass_day_kg"], senses=["min", "min"],
+                             background=np.array([[100800.0, 0.95]]))
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "electrical energy per day [Wh/day]" and ax.get_ylabel() == "actuator mass for the day [kg]"
+    drawn = np.concatenate([line.get_xdata() for line in ax.get_lines()])
+    assert set(np.round(drawn, 9)) == {20.0, 25.0, 30.0}
+    assert np.allclose(ax.collections[0].get_offsets(), [[28.0, 0.95]])  # the background too
+    check(fig, tmp_path, "day")
+
+
 def test_feasibility_slice_and_figure(pea_cube, tmp_path):
     with cube_mod.open(pea_cube) as c:
         sl = aj.feasibility_slice(c, "n", "k_p", "E_elec_J", {"motor": "RE40"})
