@@ -257,7 +257,7 @@ def test_sweep_prints_its_estimate(tmp_path, run_cli):
     cfg.write_text(BASE)
     r = run_cli("sweep", cfg, "-o", tmp_path / "a.h5", "--quiet")
     assert r.exit_code == 0, r.output
-    assert re.search(r"a\.h5: estimate 16 cells in 1 chunks; cube ~[\d.]+ \w*B \([\d.]+ \w*B raw\), "
+    assert re.search(r"a\.h5: estimate 16 cells in 1 chunk; cube ~[\d.]+ \w*B \([\d.]+ \w*B raw\), "
                      r"peak memory ~[\d.]+ \wB, ~[\d.]+ s", r.output), r.output
 
 

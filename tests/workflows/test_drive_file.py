@@ -33,7 +33,7 @@ def drive_file(tmp_path_factory, run_cli):
     out = tmp / "d.h5"
     r = run_cli("drives", spec, "-o", out, "--json", tmp / "best.json", "--quiet")
     assert r.exit_code == 0, r.output
-    assert re.search(r"estimate .* cells in \d+ chunks; cube ~.*, peak memory ~.*, ~.* on 2 CPU cores", r.output)
+    assert re.search(r"estimate .* cells in \d+ chunks?; cube ~.*, peak memory ~.*, ~.* on 2 CPU cores", r.output)
     return out, spec, cat_dir
 
 

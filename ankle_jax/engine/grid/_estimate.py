@@ -62,7 +62,8 @@ class Estimate:
         if self.bound_bytes:  # a front's empty slots are not stored: expected one point per cell
             bound = f"; a cell with none stores nothing, up to {_size(self.bound_bytes)} if every front slot holds one"
             expected = " at one front point per cell"
-        return (f"{self.cells:.3g} cells in {self.chunks} chunks; cube ~{_size(self.disk_bytes)}{expected} "
+        return (f"{self.cells:.3g} cells in {quantities.count(self.chunks, 'chunk')}; "
+                f"cube ~{_size(self.disk_bytes)}{expected} "
                 f"({_size(self.raw_bytes)} raw{bound}), peak memory ~{_size(self.memory_bytes)}, "
                 f"~{_duration(self.seconds)} on 2 CPU cores")
 
