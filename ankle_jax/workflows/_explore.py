@@ -704,9 +704,10 @@ def _set_source(meta, stored) -> tuple[list[str], str]:
     same = gives_stored(defaults)
     masses = {float(c.gait.mass) for c in stored.conditions}
     if not same and len(masses) == 1 and "mass" not in defaults:  # a --mass the file's spec does not record
-        same = gives_stored({**defaults, "mass": masses.pop()})
+        mass = masses.pop()
+        same = gives_stored({**defaults, "mass": mass})
         if same:
-            defaults["mass"] = float(stored.conditions[0].gait.mass)
+            defaults["mass"] = mass
     words = ["--gait-set", src, *(w for k, v in defaults.items() for w in (f"--{k}", _num(v) if k == "mass"
                                                                            else str(int(v)))),
              *(w for v in per_day.values() for w in ("--strides-per-day", _num(v)))]
