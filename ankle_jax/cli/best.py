@@ -25,7 +25,16 @@ _COLUMNS = (("n", 8, ".4g"), ("k_s", 15, ".4g"), ("k_p", 15, ".4g"), ("theta_eq_
 
 
 def _cols(objective):
-    return [(objective if name is None else name, w, f) for name, w, f in _COLUMNS]
+    """The columns, the cube's objective in the first slot; a cube minimizing a peak also shows its energy."""
+    out = []
+    for name, w, f in _COLUMNS:
+        if name is None:
+            out.append((objective, max(w, len(quantities.label(objective))), f))
+            if not objective.startswith("E_elec"):
+                out.append(("E_elec_J", w, f))
+        elif name != objective:
+            out.append((name, w, f))
+    return out
 
 
 def _header(objective):
@@ -107,7 +116,7 @@ def best_cmd(cubes, top, json_path, condition=None, by=None, max_energy=None):
                    f"objective {obj} (float64 re-scored)"
                    + (f", reduced over {', '.join(res.reduced_over)}" if res.reduced_over else "")
                    + (f"; ranked by {res.by}" if res.by != "E_elec_J" else "")
-                   + (f", {obj} ≤ {res.max_energy_J:g} J per stride" if res.max_energy_J is not None else ""))
+                   + (f", {res.energy} ≤ {res.max_energy_J:g} J per stride" if res.max_energy_J is not None else ""))
         top = 5 if top is None else top
         for name, rows in res.motors.items():
             flag = "  <- smallest motor with a feasible design" if name == res.smallest_feasible_motor else ""

@@ -33,7 +33,8 @@ from ankle_jax.space._drives import DriveSpec
 
 KINDS = ("plain", "set", "drives", "drives_set")
 #: Objectives each kind of sweep can minimize today (``[objective] metric``).
-OBJECTIVES = {"paper": ("E_elec_J", "E_elec_noregen_J"), "catalog": ("E_elec_J", "actuator_mass_kg")}
+OBJECTIVES = {"paper": ("E_elec_J", "E_elec_noregen_J", *_spec.PEAK_OBJECTIVES),
+              "catalog": ("E_elec_J", "actuator_mass_kg")}
 
 _TOP = {"topology", "drives", "conditions", "axes", "objective", "reduce", "model", "run", "chunk_drives",
         # aliases (today's spellings)
@@ -306,6 +307,10 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
     for k in ("max_energy_J", "max_energy_Wh_per_day"):
         if k in obj:
             raise InputError(seen[k], "a cap does not apply to a grid sweep over paper drives yet")
+    if metric in _spec.PEAK_OBJECTIVES and set_src is not None:
+        raise InputError(seen.get("metric", "objective.metric"),
+                         f"{metric} over a gait set is not swept yet (only the day's energy): sweep one condition "
+                         f"with it, or take the set cube's front on {metric}_worst (ankle-jax pareto)")
     if "chunk_drives" in doc:
         raise InputError("chunk_drives", "applies to sweeps over catalog drives (a grid's chunks: [run] chunk_cells)")
     if keep == "front":
@@ -318,7 +323,9 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
                                     "of one motor)")
     gdoc = {k: doc[k] for k in ("topology", "axes", "model", "run") if k in doc}
     gdoc.update({k: drives[k] for k in ("motors", "motors_files") if k in drives})
-    gdoc.update(regen=metric == "E_elec_J", reduce=[] if keep == "front" else red, gait=gait_in)
+    gdoc.update(regen=metric != "E_elec_noregen_J", reduce=[] if keep == "front" else red, gait=gait_in)
+    if metric in _spec.PEAK_OBJECTIVES:
+        gdoc["objective"] = metric
     if set_src is not None:
         gdoc["gait"] = {k: v for k, v in gait_in.items() if k not in ("source", "stride_time")}
     try:

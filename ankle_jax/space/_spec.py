@@ -43,13 +43,16 @@ class GridSpec:
     options: model.ModelOptions = model.ModelOptions()
     regen: bool = True
     reduce: tuple[str, ...] = ()
+    metric: str | None = None  # an objective other than the energy (``PEAK_OBJECTIVES``); None: E_elec by regen
     chunk_cells: int = DEFAULT_CHUNK_CELLS
     compression: str = "lzf"
     source: dict[str, Any] = dataclasses.field(default_factory=dict)  # the TOML document as given
 
     @property
     def objective(self) -> str:
-        return "E_elec_J" if self.regen else "E_elec_noregen_J"
+        """What each reduction minimizes: ``metric``, else the energy per stride (without
+        regeneration where ``regen`` is false)."""
+        return self.metric or ("E_elec_J" if self.regen else "E_elec_noregen_J")
 
     @property
     def cells(self) -> int:
@@ -150,7 +153,10 @@ def parse_axis(name: str, value) -> np.ndarray:
     return vals
 
 
-_TOP_KEYS = {"topology", "motors", "motors_files", "regen", "reduce", "gait", "model", "axes", "run"}
+_TOP_KEYS = {"topology", "motors", "motors_files", "regen", "objective", "reduce", "gait", "model", "axes", "run"}
+#: Objectives of a grid beside its energy (``regen``): the peak electrical power (eq. 13's peak of U·I),
+#: which sizes the battery's and driver's current; a reduction then takes every cell's peaks.
+PEAK_OBJECTIVES = ("P_elec_peak_W",)
 _GAIT_KEYS = {"source", "mass", "stride_time", "harmonics", "samples"}
 _MODEL_KEYS = {"u_max", "smoothing", "parallel", "switch_width",
                "driver_current", "gearbox_efficiency", "thermal_limit", "ambient_C", "max_winding_C"}
@@ -239,6 +245,10 @@ def _from_dict(doc: dict, *, base_dir: Path | None = None) -> GridSpec:
     regen = doc.get("regen", True)
     if not isinstance(regen, bool):
         raise InputError("regen", "must be true or false")
+    metric = doc.get("objective")
+    if metric is not None and metric not in PEAK_OBJECTIVES:
+        raise InputError("objective", f"one of {', '.join(PEAK_OBJECTIVES)} (the energy is the default; regen = false "
+                                      f"for the energy without regeneration), got {metric!r}")
     reduce = doc.get("reduce", [])
     if not isinstance(reduce, list) or not all(isinstance(x, str) for x in reduce):
         raise InputError("reduce", "must be a list of axis names")
@@ -262,7 +272,7 @@ def _from_dict(doc: dict, *, base_dir: Path | None = None) -> GridSpec:
                          f"more than {MAX_CHUNK_CELLS} (bounded memory); use fewer values or reduce over fewer axes")
     return GridSpec(topology=topology, axes=axes, motors=tuple(motors), motors_files=tuple(motors_files), gait=gait,
                 options=options, regen=regen, reduce=tuple(a for a in axes if a in reduce),
-                chunk_cells=chunk_cells, compression=compression, source=doc)
+                chunk_cells=chunk_cells, compression=compression, source=doc, metric=metric)
 
 
 #: The built-in default grids (the paper's ranges, >= 1e7 cells per topology with both motors).

@@ -81,7 +81,7 @@ class BestDesigns(Answer):
 
     path: str
     topology: str
-    objective: str  # the cube's battery energy: E_elec_J or E_elec_noregen_J
+    objective: str  # what the cube's reductions minimize: its energy (E_elec_J, E_elec_noregen_J) or P_elec_peak_W
     regen: bool
     complete: bool
     cells: int
@@ -98,13 +98,18 @@ class BestDesigns(Answer):
     #: ``worst_ratio`` and ``binding_constraint``), least first
     closest: list[dict] = dataclasses.field(default_factory=list)
     by: str = "E_elec_J"  # what the designs are ranked by: the objective, or actuator_mass_kg
-    max_energy_J: float | None = None  # the cap on the objective (J per stride) the designs meet
+    max_energy_J: float | None = None  # the cap on the energy (``energy``, J per stride) the designs meet
     mass_note: str = ""  # motors without mass_kg: their actuator mass is the springs' alone
 
     kind: ClassVar[str] = "plain"
 
     def _listed(self) -> list[tuple[str, list[dict]]]:
         return list(self.motors.items())
+
+    @property
+    def energy(self) -> str:
+        """The energy the cube counts (with or without regeneration): what ``max_energy_J`` caps."""
+        return "E_elec_J" if self.regen else "E_elec_noregen_J"
 
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -173,7 +178,8 @@ def _slab_mass(c: cube.Cube, mass, sl) -> np.ndarray:
 
 
 def top_candidates(c: cube.Cube, objective: str, per_motor: int, *, by: str = "E_elec_J",
-                   max_energy: float | None = None, block_cells: int = 1 << 22) -> dict[int, np.ndarray]:
+                   max_energy: float | None = None, energy: str | None = None,
+                   block_cells: int = 1 << 22) -> dict[int, np.ndarray]:
     """Flat indices of the ``per_motor`` best feasible cells (float32 objective) for each motor index.
 
     Reads only the objective and the feasible flags, work chunk by work chunk, and merges every
@@ -181,8 +187,10 @@ def top_candidates(c: cube.Cube, objective: str, per_motor: int, *, by: str = "E
     motor's candidates of a block are its cells in chunk order, C order within a chunk (so the
     selection, ties included, is that of one pass of ``np.argpartition`` over those scores).
     ``by="actuator_mass_kg"``: the lightest cells instead (``cell_mass``), of equal masses the lowest
-    objective. ``max_energy``: only cells whose stored objective is at most it (``CAP_SLACK`` over).
+    objective. ``max_energy``: only cells whose stored ``energy`` (default the objective) is at most
+    it (``CAP_SLACK`` over).
     """
+    energy = energy or objective
     shape = c.shape
     block = int(np.prod(shape[1:]))
     strides = np.cumprod((1,) + shape[:0:-1])[::-1]  # of the axes after the motor, in cells
@@ -208,7 +216,7 @@ def top_candidates(c: cube.Cube, objective: str, per_motor: int, *, by: str = "E
         obj, feas = c._read(objective, sl), c._read("feasible", sl)
         ok = feas.astype(bool) & ~np.isnan(obj)
         if max_energy is not None:
-            ok &= obj <= max_energy * (1 + CAP_SLACK)
+            ok &= (obj if energy == objective else c._read(energy, sl)) <= max_energy * (1 + CAP_SLACK)
         tie = np.where(ok, obj, np.inf)
         score = tie if mass is None else np.where(ok, _slab_mass(c, mass, sl), np.inf)
         score = np.where(np.isnan(score), np.inf, score)
@@ -408,9 +416,10 @@ def recommend(results: list["BestDesigns"]) -> str:
     objs = {res.objective for res, _, _ in cands}
     obj = next(iter(objs)) if len(objs) == 1 else "E_elec_J"
     unit = quantities.get(obj).unit
+    per = f"{unit} per stride" if unit == "J" else unit  # an energy is per stride, a peak power is not
     by_mass = all(res.by == "actuator_mass_kg" for res, _, _ in cands)
     caps = {res.max_energy_J for res, _, _ in cands} - {None}
-    cap = f" under {min(caps):g} {unit} per stride" if caps else ""
+    cap = f" under {min(caps):g} J per stride" if caps else ""
 
     def where(res, m, r):
         return f"{TOPOLOGY_NAMES.get(res.topology, res.topology)} with {m} ({design_text(r)})"
@@ -424,9 +433,9 @@ def recommend(results: list["BestDesigns"]) -> str:
     small = min((x for x in cands if x[1] == smallest_m), key=rank)
     if by_mass:
         kg, e = best[2]["actuator_mass_kg"], best[2][obj]
-        text = [f"Lightest feasible design{cap}: {where(*best)}, actuator {kg:.4g} kg, {e:.4g} {unit} per stride."]
+        text = [f"Lightest feasible design{cap}: {where(*best)}, actuator {kg:.4g} kg, {e:.4g} {per}."]
     else:
-        text = [f"Lowest {obj} overall{cap}: {where(*best)}, {best[2][obj]:.4g} {unit} per stride."]
+        text = [f"Lowest {obj} overall{cap}: {where(*best)}, {best[2][obj]:.4g} {per}."]
     if small is best or small[2] is best[2]:
         text.append(f"It also uses the smallest motor with a feasible design ({smallest_m}).")
     elif by_mass:
@@ -440,7 +449,7 @@ def recommend(results: list["BestDesigns"]) -> str:
                     f"at best, as {where(*small)}: {d:+.3g} {unit} ({100 * d / best[2][obj]:+.1f} %) against the "
                     f"lowest.")
     said = None
-    first = "The lightest design" if by_mass else "The lowest-energy design"
+    first = "The lightest design" if by_mass else "The lowest-energy design" if unit == "J" else f"The design of least {obj}"
     for label, (res, m, r) in ((first, best), (f"The best {smallest_m} design", small)):
         f = flag_text(r)
         if not f or (label != first and r is best[2]):
@@ -493,15 +502,16 @@ def best_designs(path: str | os.PathLike, top: int = 5, *, by: str = "E_elec_J",
     check_cap(max_energy, "J per stride")
     with cube.open(path) as c:
         objective = c.meta.get("objective", "E_elec_J")
+        energy = "E_elec_J" if c.regen else "E_elec_noregen_J"  # the cap's, whatever the objective
         gait, catalog, options = c.gait(), c.catalog(), c.options()
         near = 3 ** sum(1 for a in c.grid if a != "motor" and len(c.grid[a]) > 1)  # a cell and its neighbours
         want = min(max(4 * top, top + 8) * near, max(MAX_CANDIDATES, 4 * top))
-        cand = top_candidates(c, objective, want, by=by, max_energy=max_energy)
+        cand = top_candidates(c, objective, want, by=by, max_energy=max_energy, energy=energy)
         key = (lambda r: r[objective]) if by == "E_elec_J" else (lambda r: (r[by], r[objective]))
         motors, examined = {}, {}
         for m_idx, name in enumerate(c.axes["motor"]):
             rows = rescore(c, cand[m_idx], gait, catalog, options) if m_idx in cand and cand[m_idx].size else []
-            rows = sorted((r for r in rows if r["feasible"] and (max_energy is None or r[objective] <= max_energy)),
+            rows = sorted((r for r in rows if r["feasible"] and (max_energy is None or r[energy] <= max_energy)),
                           key=key)
             examined[str(name)] = len(rows)
             rows = distinct(rows, _grid_index(c, rows), top)
@@ -509,8 +519,8 @@ def best_designs(path: str | os.PathLike, top: int = 5, *, by: str = "E_elec_J",
         smallest = next((m for m in catalog.names if motors.get(m)), None)
         closest = []
         if smallest is None and max_energy is not None:
-            low = top_candidates(c, objective, 1)
-            lows = [rescore(c, i, gait, catalog, options)[0][objective] for i in low.values() if i.size]
+            low = top_candidates(c, energy, 1)
+            lows = [rescore(c, i, gait, catalog, options)[0][energy] for i in low.values() if i.size]
             raise InputError("max_energy", f"no feasible design under {max_energy:g} J per stride in {path}"
                                            + (f" (lowest {min(lows):.4g})" if lows else " (none is feasible)"))
         if smallest is None and c.complete:  # nothing feasible: the least overloaded, as for a gait set

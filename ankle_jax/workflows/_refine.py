@@ -169,7 +169,8 @@ def refine_cube(path, *, top: int = 8, objective=None, nearly_feasible: bool = F
     if store:
         check_storable(path)
     with cube.open(path) as c:
-        obj = rf.Objective.of(objective if objective is not None else ("E_elec_J" if c.regen else "E_elec_noregen_J"))
+        own = c.meta.get("objective") or ("E_elec_J" if c.regen else "E_elec_noregen_J")  # what the sweep minimized
+        obj = rf.Objective.of(objective if objective is not None else own)
         starts_by_motor = starting_cells(c, obj, top, nearly_feasible=nearly_feasible, slack=slack,
                                          max_energy=max_energy)
         flat = np.concatenate(list(starts_by_motor.values())) if starts_by_motor else np.zeros(0, np.int64)

@@ -83,7 +83,8 @@ def identity(spec: space.GridSpec, gait, catalog, plan: grid.Plan) -> dict:
         "grid": {a: v for a, v in spec.axes.items()},
         "gait": dict(source=gait_mod.display_name(gait.source), sha256=gait.sha256, mass=gait.mass,
                      harmonics=gait.harmonics, samples=gait.samples, stride_time=gait.stride_time),
-        "model": spec.options.asdict() | {"regen": spec.regen},
+        # the objective beside regen only where it is not the energy: earlier cubes keep their identity
+        "model": spec.options.asdict() | {"regen": spec.regen} | ({"objective": spec.metric} if spec.metric else {}),
         "motors": {"names": list(sub.names), "entries": list(sub.entries)},
         "reduction": list(spec.reduce),
         "chunking": list(plan.tile),

@@ -138,6 +138,12 @@ def test_a_set_file_that_gives_another_mass_is_refused(tmp_path):
     ({**DRIVES, "objective": {"max_energy_Wh_per_day": -1}}, {"gait_set": "day"}, "objective.max_energy_Wh_per_day"),
     ({**GRID, "drives": {"nope": 1}}, {}, "drives.nope"),
     ({**GRID, "conditions": {"gait_set": ""}}, {}, "conditions.gait_set"),
+    # the least peak power: over one gait, argmin only; refused with a front and over a set
+    ({**GRID, "regen": None, "objective": {"metric": "P_elec_peak_W"}}, {"gait_set": "day"}, "objective.metric"),
+    ({**GRID, "objective": {"metric": "P_elec_peak_W"}}, {}, "regen"),
+    ({**GRID, "regen": None, "objective": {"metric": "P_elec_peak_W"},
+      "reduce": {"keep": ["front", "E_elec_J", "actuator_mass_kg"]}}, {}, "objective.metric"),
+    ({**DRIVES, "objective": {"metric": "P_elec_peak_W"}}, {}, "objective.metric"),
 ])
 def test_contradictions_and_axes_that_do_not_apply_are_one_line(doc, kw, field):
     doc = {k: v for k, v in doc.items() if v is not None}
@@ -145,6 +151,14 @@ def test_contradictions_and_axes_that_do_not_apply_are_one_line(doc, kw, field):
         space.SweepSpec.from_dict(doc, **kw)
     assert e.value.field == field, e.value
     assert "\n" not in str(e.value)
+
+
+def test_the_least_peak_power_is_a_grids_objective_in_every_spelling():
+    doc = {k: v for k, v in GRID.items() if k != "regen"}
+    for spelling in ({"objective": {"metric": "P_elec_peak_W"}}, {"objective": "P_elec_peak_W"}):
+        s = space.SweepSpec.from_dict({**doc, **spelling})
+        assert s.kind == "plain" and s.grid.objective == "P_elec_peak_W" and s.grid.regen
+    assert space.SweepSpec.from_dict(doc).grid.metric is None
 
 
 @pytest.mark.parametrize("reduce", [[], {"axes": []}])

@@ -137,6 +137,59 @@ def test_reduced_sweep_is_min_over_feasible(small_cube, tmp_path):
         np.testing.assert_array_equal(d["theta_eq_deg"], full.axes["theta_eq_deg"][th])
 
 
+def test_a_sweep_for_the_least_peak_power_is_its_min_over_feasible(small_cube, tmp_path, run_cli):
+    """objective = "P_elec_peak_W": each group's feasible design of least peak electrical power, from
+    every cell's peaks (the full cube's values at the first such index); best ranks by it, and its
+    energy cap stays on E_elec; refine refines it; another objective is another sweep (resume refused);
+    over a gait set, refused in one line."""
+    path, _ = small_cube
+    text = SMALL.replace('motors = ["RE40", "RE50"]',
+                         'motors = ["RE40", "RE50"]\nobjective = "P_elec_peak_W"\nreduce = ["k_p", "theta_eq_deg"]')
+    spec = space.GridSpec.load(write_toml(tmp_path / "pk.toml", text))
+    assert spec.objective == "P_elec_peak_W" and spec.regen
+    out = tmp_path / "pk.h5"
+    aj.sweep(spec, out)
+    with cube.open(path) as full, cube.open(out) as c:
+        assert c.meta["objective"] == "P_elec_peak_W" and c.shape == (2, 12, 5)
+        p = full["P_elec_peak_W"][...].reshape(2, 12, 5, -1)
+        feas = full["feasible"][...].astype(bool).reshape(2, 12, 5, -1)
+        anyf = feas.any(-1)
+        j = np.argmin(np.where(anyf[..., None], np.where(feas, p, np.inf), p), axis=-1)
+        for k in METRICS:
+            at = np.take_along_axis(full[k][...].reshape(2, 12, 5, -1), j[..., None], -1)[..., 0]
+            np.testing.assert_allclose(c[k][...], at, rtol=1e-6, err_msg=k)
+        np.testing.assert_array_equal(c["feasible"][...].astype(bool), anyf)
+        d = c.designs(np.arange(int(np.prod(c.shape))))
+        kp, th = np.unravel_index(j.reshape(-1), (7, 4))
+        np.testing.assert_array_equal(d["k_p"], full.axes["k_p"][kp])
+        np.testing.assert_array_equal(d["theta_eq_deg"], full.axes["theta_eq_deg"][th])
+        # the reduction changed the answer: elsewhere the energy's argmin is another design
+        e = full["E_elec_J"][...].reshape(2, 12, 5, -1)
+        assert (np.argmin(np.where(feas, e, np.inf), axis=-1) != j)[anyf].any()
+    b = aj.best(out, top=3)
+    rows = [r for rs in b.motors.values() for r in rs]
+    assert rows and b.objective == "P_elec_peak_W" and b.recommendation.startswith("Lowest P_elec_peak_W overall")
+    for rs in b.motors.values():
+        assert [r["P_elec_peak_W"] for r in rs] == sorted(r["P_elec_peak_W"] for r in rs)
+    cap = float(np.median([r["E_elec_J"] for r in rows]))
+    capped = aj.best(out, top=3, max_energy=cap)
+    assert all(r["E_elec_J"] <= cap for rs in capped.motors.values() for r in rs)
+    r = run_cli("best", out, "--max-energy", f"{cap:g}")
+    assert r.exit_code == 0 and f"E_elec_J ≤ {cap:g} J per stride" in r.output and " W per stride" not in r.output
+    refined = aj.refine_cube(out, top=1, store=False, options=aj.RefineOptions(rounds=2, steps=10)).result
+    assert refined.objective_name == "P_elec_peak_W"
+    # the energy's sweep does not resume this cube
+    energy = write_toml(tmp_path / "e.toml", text.replace('objective = "P_elec_peak_W"\n', ""))
+    r = run_cli("sweep", energy, "-o", out, "--quiet")
+    assert r.exit_code == 2 and "model" in r.output, r.output
+    # over a gait set: one line, nothing written
+    r = run_cli("sweep", tmp_path / "pk.toml", "--gait-set", "day", "-o", tmp_path / "set.h5", "--quiet")
+    assert r.one_line_error("objective", "over a gait set is not swept yet") and not (tmp_path / "set.h5").exists()
+    with pytest.raises(aj.InputError, match="objective: one of P_elec_peak_W"):
+        space.GridSpec.from_dict({"topology": "pea", "objective": "E_elec_J", "axes": {"n": [100.0], "k_p": [0.0],
+                                                                                       "theta_eq_deg": [0.0]}})
+
+
 def test_a_sweep_reduced_over_n_names_it_by_the_one_layouts_ratio(small_cube, tmp_path):
     """Reduced over n: the file's argmin and grid are argmin_ratio and grid_ratio (no n coordinate: no
     ratio dim), the Cube API and the designs name n as the spec does, and every argmin is the brute force's."""

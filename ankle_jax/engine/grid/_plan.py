@@ -29,6 +29,7 @@ from jax.typing import DTypeLike
 from ankle_jax import quantities
 from ankle_jax.physics import springs
 from ankle_jax._precision import in_float64
+from ankle_jax.errors import InputError
 from ankle_jax.physics.catalog import Catalog
 from ankle_jax.physics.gait import Gait
 from ankle_jax.physics.gaitset import GaitSet
@@ -224,6 +225,8 @@ def make_plan(spec: GridSpec, gait: Gait | GaitSet, catalog: Catalog, *, kernel:
 def _set_plan(spec: GridSpec, gait_set: GaitSet, catalog: Catalog, kernel: str, dtype: DTypeLike) -> Plan:
     """One gait's layout (a tile of ``chunk_cells / C`` cells) and the set's chunk function:
     tile origin -> (per-condition metrics, each with a leading condition axis; the aggregates)."""
+    if spec.metric is not None:  # a GridSpec built in Python meets the spec's check here
+        raise InputError("objective", f"{spec.metric} over a gait set is not swept yet (only the day's energy)")
     C = len(gait_set)
     stacked = gait_set.stacked()  # one sample count in every condition
     per_spec = dataclasses.replace(spec, chunk_cells=max(1, spec.chunk_cells // C))
