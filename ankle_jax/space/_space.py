@@ -323,9 +323,8 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
                                     "of one motor)")
     gdoc = {k: doc[k] for k in ("topology", "axes", "model", "run") if k in doc}
     gdoc.update({k: drives[k] for k in ("motors", "motors_files") if k in drives})
-    gdoc.update(regen=metric != "E_elec_noregen_J", reduce=[] if keep == "front" else red, gait=gait_in)
-    if metric in _spec.PEAK_OBJECTIVES:
-        gdoc["objective"] = metric
+    gdoc.update(reduce=[] if keep == "front" else red, gait=gait_in)
+    gdoc.update({"objective": metric} if metric in _spec.PEAK_OBJECTIVES else {"regen": metric == "E_elec_J"})
     if set_src is not None:
         gdoc["gait"] = {k: v for k, v in gait_in.items() if k not in ("source", "stride_time")}
     try:

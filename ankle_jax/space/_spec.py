@@ -249,6 +249,8 @@ def _from_dict(doc: dict, *, base_dir: Path | None = None) -> GridSpec:
     if metric is not None and metric not in PEAK_OBJECTIVES:
         raise InputError("objective", f"one of {', '.join(PEAK_OBJECTIVES)} (the energy is the default; regen = false "
                                       f"for the energy without regeneration), got {metric!r}")
+    if metric is not None and "regen" in doc:  # regen names the energy objective: one objective, given once
+        raise InputError("regen", f"an energy objective, not with objective = {metric!r}")
     reduce = doc.get("reduce", [])
     if not isinstance(reduce, list) or not all(isinstance(x, str) for x in reduce):
         raise InputError("reduce", "must be a list of axis names")

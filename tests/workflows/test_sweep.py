@@ -185,6 +185,9 @@ def test_a_sweep_for_the_least_peak_power_is_its_min_over_feasible(small_cube, t
     # over a gait set: one line, nothing written
     r = run_cli("sweep", tmp_path / "pk.toml", "--gait-set", "day", "-o", tmp_path / "set.h5", "--quiet")
     assert r.one_line_error("objective", "over a gait set is not swept yet") and not (tmp_path / "set.h5").exists()
+    with pytest.raises(aj.InputError, match="regen: an energy objective, not with objective = 'P_elec_peak_W'"):
+        space.GridSpec.from_dict({"topology": "pea", "regen": False, "objective": "P_elec_peak_W",
+                                  "axes": {"n": [100.0], "k_p": [0.0], "theta_eq_deg": [0.0]}})
     with pytest.raises(aj.InputError, match="objective: one of P_elec_peak_W"):
         space.GridSpec.from_dict({"topology": "pea", "objective": "E_elec_J", "axes": {"n": [100.0], "k_p": [0.0],
                                                                                        "theta_eq_deg": [0.0]}})
