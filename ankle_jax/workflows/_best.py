@@ -1284,6 +1284,9 @@ def _drive_least_overloaded(path, ds, meta, cat, gait, options) -> tuple[list, s
     configs = store.spring_configs(ds)
     D, S, C = ds.sizes["drive"], ds.sizes["ratio"], len(configs["k_s"])
     total = D * S * C
+    pairs = [(str(m), gearbox_key(str(g))) for m, g in zip(ds.motor.values, ds.gearbox.values)]
+    stage = np.asarray(ds.ratio.values, np.float64)
+    eff = float(meta.get("stage_efficiency", 1.0))
     if meta.get("keep") == "all":  # every design's ratios are in the file: read, not evaluated again
         step, n_read = 1, total
         which = np.ascontiguousarray(np.broadcast_to(np.arange(C), (D, S, C)))
@@ -1301,10 +1304,6 @@ def _drive_least_overloaded(path, ds, meta, cat, gait, options) -> tuple[list, s
         j = np.arange(len(flat)) - first
         which = np.full((D, S, int(j.max()) + 1), -1, np.int64)
         which[d, s, j] = c
-    pairs = [(str(m), gearbox_key(str(g))) for m, g in zip(ds.motor.values, ds.gearbox.values)]
-    stage = np.asarray(ds.ratio.values, np.float64)
-    eff = float(meta.get("stage_efficiency", 1.0))
-    if meta.get("keep") != "all":
         cells = drive_sweep.block_cells(cat, pairs, stage, configs, which, gait, options, stage_efficiency=eff)
     ratios = {k: np.asarray(cells[k], np.float64) for k in _LIMITS}
     if options.thermal_limit:  # as drive_feasible: the winding temperature in place of the RMS limit where known
