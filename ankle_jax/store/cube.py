@@ -268,6 +268,12 @@ class Cube:
     def regen(self) -> bool:
         return bool(self.meta.get("regen", True))
 
+    @property
+    def energy(self) -> str:
+        """The energy per stride the cube counts: E_elec_J, or E_elec_noregen_J where swept without
+        regeneration (its objective, unless the sweep minimized another metric)."""
+        return "E_elec_J" if self.regen else "E_elec_noregen_J"
+
     def close(self) -> None:
         self._f.close()
 

@@ -502,7 +502,7 @@ def best_designs(path: str | os.PathLike, top: int = 5, *, by: str = "E_elec_J",
     check_cap(max_energy, "J per stride")
     with cube.open(path) as c:
         objective = c.meta.get("objective", "E_elec_J")
-        energy = "E_elec_J" if c.regen else "E_elec_noregen_J"  # the cap's, whatever the objective
+        energy = c.energy  # the cap's, whatever the objective
         gait, catalog, options = c.gait(), c.catalog(), c.options()
         near = 3 ** sum(1 for a in c.grid if a != "motor" and len(c.grid[a]) > 1)  # a cell and its neighbours
         want = min(max(4 * top, top + 8) * near, max(MAX_CANDIDATES, 4 * top))

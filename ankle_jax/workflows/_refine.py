@@ -169,7 +169,7 @@ def refine_cube(path, *, top: int = 8, objective=None, nearly_feasible: bool = F
     if store:
         check_storable(path)
     with cube.open(path) as c:
-        own = c.meta.get("objective") or ("E_elec_J" if c.regen else "E_elec_noregen_J")  # what the sweep minimized
+        own = c.meta.get("objective") or c.energy  # what the sweep minimized
         obj = rf.Objective.of(objective if objective is not None else own)
         starts_by_motor = starting_cells(c, obj, top, nearly_feasible=nearly_feasible, slack=slack,
                                          max_energy=max_energy)
