@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 import subprocess
+import tempfile
 import uuid
 
 import jax
@@ -18,11 +20,21 @@ from click.testing import CliRunner
 
 import ankle_jax as aj
 
-# The CLI keeps compiled kernels in the user's cache dir; in-process CLI tests must not write there.
-os.environ.setdefault("ANKLE_JAX_NO_CACHE", "1")
+# One compilation cache for the whole run, never the user's: the workers (xdist's children inherit
+# this environment) and every command they start compile each kernel once between them.
+_RUN_CACHE = "ANKLE_JAX_TEST_RUN_CACHE"
+if "ANKLE_JAX_CACHE_DIR" not in os.environ:
+    os.environ["ANKLE_JAX_CACHE_DIR"] = os.environ[_RUN_CACHE] = tempfile.mkdtemp(prefix="ankle-jax-tests-")
+aj.enable_compilation_cache()
 
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 jax.config.update("jax_numpy_rank_promotion", "raise")
+
+
+def pytest_unconfigure(config):
+    """The run's compilation cache goes with the run (in the process that made it, after its workers)."""
+    if not hasattr(config, "workerinput") and os.environ.get(_RUN_CACHE) == os.environ.get("ANKLE_JAX_CACHE_DIR"):
+        shutil.rmtree(os.environ.pop(_RUN_CACHE), ignore_errors=True)
 
 #: The small PEA grid most cube-reading tests use (2 motors × 24 n × 16 k_p × 4 θ_eq).
 PEA_AXES = {"n": {"logspace": [50, 800, 24]}, "k_p": {"linspace": [0, 1500, 16]}, "theta_eq_deg": [-5, -1, 0, 5]}
