@@ -158,7 +158,7 @@ def sweep_cmd(config, output, topologies, overwrite, quiet, kernel, scheduler, c
         raise InputError("--shards", "only with CONFIG (one sweep, one shard directory)")
     if config is not None and topologies:
         raise InputError("--topology", "only without CONFIG (the config names its topology)")
-    whole = space.SweepSpec.load(config) if config is not None else None
+    whole = space.SweepSpec.load(config, gait_set=gait_set, mass=mass) if config is not None else None
     kind = whole.kind if whole is not None else "plain"
     if whole is not None and whole.drives == "paper" and whole.keep == "front":
         return _paper_front(config, output, gait_set, mass, overwrite, quiet, force, scheduler, cluster,
@@ -193,6 +193,7 @@ def _set_sweep(config, output, gait_set, overwrite, quiet, kernel, scheduler, cl
     conds = spec.conditions
     set_path = conds.set_path
     gs = conds.load_set(force=force)
+    spec.grid.check_over(gs.names)
     with dask as source:
         _run_set_sweep(spec.grid, output, gs, overwrite=overwrite, quiet=quiet, force=force, kernel=kernel,
                       set_path=set_path, source=source)

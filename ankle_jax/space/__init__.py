@@ -12,11 +12,13 @@ from ankle_jax.space._drives import spring_configs as spring_configs
 from ankle_jax.space._space import KINDS as KINDS
 from ankle_jax.space._space import Conditions as Conditions
 from ankle_jax.space._space import SweepSpec as SweepSpec
+from ankle_jax.space._spec import DAY_MASS_OBJECTIVES as DAY_MASS_OBJECTIVES
 from ankle_jax.space._spec import DEFAULT_CHUNK_CELLS as DEFAULT_CHUNK_CELLS
 from ankle_jax.space._spec import DEFAULT_GRIDS as DEFAULT_GRIDS
 from ankle_jax.space._spec import DEFAULT_SAMPLES as DEFAULT_SAMPLES
 from ankle_jax.space._spec import MAX_AXIS_VALUES as MAX_AXIS_VALUES
 from ankle_jax.space._spec import MAX_CHUNK_CELLS as MAX_CHUNK_CELLS
+from ankle_jax.space._spec import PEAK_OBJECTIVES as PEAK_OBJECTIVES
 from ankle_jax.space._spec import SPRING_AXES as SPRING_AXES
 from ankle_jax.space._spec import GridSpec as GridSpec
 from ankle_jax.space._spec import check_thermal as check_thermal

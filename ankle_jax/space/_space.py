@@ -33,7 +33,7 @@ from ankle_jax.space._drives import DriveSpec
 
 KINDS = ("plain", "set", "drives", "drives_set")
 #: Objectives each kind of sweep can minimize today (``[objective] metric``).
-OBJECTIVES = {"paper": ("E_elec_J", "E_elec_noregen_J", *_spec.PEAK_OBJECTIVES),
+OBJECTIVES = {"paper": ("E_elec_J", "E_elec_noregen_J", *_spec.PEAK_OBJECTIVES, *_spec.DAY_MASS_OBJECTIVES),
               "catalog": ("E_elec_J", "actuator_mass_kg")}
 
 _TOP = {"topology", "drives", "conditions", "axes", "objective", "reduce", "model", "run", "chunk_drives",
@@ -227,14 +227,19 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
         if not isinstance(doc["regen"], bool):
             raise InputError("regen", "must be true or false")
         _merge(obj, "metric", "E_elec_J" if doc["regen"] else "E_elec_noregen_J", "regen", seen)
-    if obj.get("over", "weighted") != "weighted":
-        raise InputError("objective.over", f"only 'weighted' (the day's strides) is supported, got {obj['over']!r}")
     metric = obj.get("metric", "E_elec_J")
+    if metric == "battery_mass_kg":
+        raise InputError(seen.get("metric", "objective.metric"),
+                         f"the battery's mass is the day's energy at {gaitset_mod.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG:g} "
+                         "Wh/kg, so its designs are the energy's: give metric = 'E_elec_J' (best states the battery), "
+                         "or 'system_mass_kg' for the actuator and battery together")
     allowed = OBJECTIVES["catalog" if catalog else "paper"]
     if metric not in allowed:
         raise InputError(seen.get("metric", "objective.metric"),
                          f"{metric!r} is not an objective of a sweep over {'catalog' if catalog else 'paper'} "
                          f"drives (one of {', '.join(allowed)})")
+
+    over = _over(obj, metric, set_src is not None, catalog, seen)
 
     red, keep, front_size = doc.get("reduce", []), "argmin", FRONT_SIZE
     # reduce.axes given (even empty), or left out: a kind that reduces over every spring axis takes
@@ -307,10 +312,11 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
     for k in ("max_energy_J", "max_energy_Wh_per_day"):
         if k in obj:
             raise InputError(seen[k], "a cap does not apply to a grid sweep over paper drives yet")
-    if metric in _spec.PEAK_OBJECTIVES and set_src is not None:
+    if metric in _spec.DAY_MASS_OBJECTIVES and set_src is None:
         raise InputError(seen.get("metric", "objective.metric"),
-                         f"{metric} over a gait set is not swept yet (only the day's energy): sweep one condition "
-                         f"with it, or take the set cube's front on {metric}_worst (ankle-jax pareto)")
+                         f"{metric} is the day's (the springs sized for its heaviest condition): sweep it over a "
+                         "gait set (conditions.gait_set); over one gait sweep the energy and rank by mass with "
+                         "`ankle-jax best --by actuator_mass_kg`")
     if "chunk_drives" in doc:
         raise InputError("chunk_drives", "applies to sweeps over catalog drives (a grid's chunks: [run] chunk_cells)")
     if keep == "front":
@@ -318,25 +324,54 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
             raise InputError(seen.get("metric", "objective.metric"),
                              f"the front kept is of {FRONT[0]} (with regeneration) against {FRONT[1]}; "
                              f"{metric} does not apply to it")
+        if over != "weighted":
+            raise InputError("objective.over", f"the front kept is of the day's (weighted) energy against the "
+                                               f"actuator's mass; over = {over!r} does not apply to it")
         if "run" in doc:
             raise InputError("run", "does not apply to a front over paper drives (a drive file, written by blocks "
                                     "of one motor)")
     gdoc = {k: doc[k] for k in ("topology", "axes", "model", "run") if k in doc}
     gdoc.update({k: drives[k] for k in ("motors", "motors_files") if k in drives})
     gdoc.update(reduce=[] if keep == "front" else red, gait=gait_in)
-    gdoc.update({"objective": metric} if metric in _spec.PEAK_OBJECTIVES else {"regen": metric == "E_elec_J"})
+    gdoc.update({"objective": metric} if metric in _spec.PEAK_OBJECTIVES + _spec.DAY_MASS_OBJECTIVES
+                else {"regen": metric == "E_elec_J"})
     if set_src is not None:
         gdoc["gait"] = {k: v for k, v in gait_in.items() if k not in ("source", "stride_time")}
     try:
         grid = _spec.GridSpec.from_dict(gdoc, base_dir=base)
     except InputError as e:
         raise InputError(seen.get(e.field.removeprefix("gait."), e.field), e.message) from None
-    grid = dataclasses.replace(grid, source=doc)
+    grid = dataclasses.replace(grid, source=doc, over=over)
     if keep == "front":
         _paper_front(grid, red, red_field is not None)
     elif grid.options.thermal_limit:  # the grid engine's argmin: a winding limit it does not model
         _spec.check_thermal(grid, catalog_mod.load_catalog(*grid.motors_files))
     return SweepSpec("paper", conditions, grid=grid, keep=keep, front_size=front_size, source=doc)
+
+
+def _over(obj: dict, metric: str, many: bool, catalog: bool, seen: dict) -> str:
+    """``[objective] over``, checked against the metric and the conditions: "weighted" (the default for
+    an energy), "worst" (the default for a peak, which a day does not sum) or a condition's name (checked
+    against the set when it is loaded, before any work)."""
+    over = obj.get("over")
+    field = seen.get("over", "objective.over")
+    if over is not None and (not isinstance(over, str) or not over):
+        raise InputError(field, f"'weighted', 'worst' or a condition's name, got {over!r}")
+    if over is None or over == "weighted" and metric not in _spec.PEAK_OBJECTIVES:
+        return "worst" if metric in _spec.PEAK_OBJECTIVES and many else "weighted"
+    if not many:
+        raise InputError(field, "applies to a gait set (conditions.gait_set): one gait is its only condition")
+    if catalog:
+        raise InputError(field, "a sweep over catalog drives minimizes the day's (weighted) energy or mass; 'worst' "
+                                "and one condition are swept over the paper's motors ([drives] motors)")
+    if metric in _spec.DAY_MASS_OBJECTIVES:
+        battery = " and the battery for the weighted day" if "system" in metric else ""
+        raise InputError(field, f"{metric} is the day's already (the heaviest condition's springs{battery}): "
+                                "leave over out")
+    if over == "weighted":
+        raise InputError(field, f"{metric} is a peak, which a day does not sum: 'worst' (the day's peak, the "
+                                "default) or a condition's name")
+    return over
 
 
 def _paper_front(grid: _spec.GridSpec, red, given: bool) -> None:

@@ -43,7 +43,9 @@ class GridSpec:
     options: model.ModelOptions = model.ModelOptions()
     regen: bool = True
     reduce: tuple[str, ...] = ()
-    metric: str | None = None  # an objective other than the energy (``PEAK_OBJECTIVES``); None: E_elec by regen
+    metric: str | None = None  # an objective other than the energy (``PEAK_OBJECTIVES``, ``DAY_MASS_OBJECTIVES``)
+    # over a gait set: "weighted" (the day's Σ w_c·x_c), "worst" (the largest over conditions) or a condition's name
+    over: str = "weighted"
     chunk_cells: int = DEFAULT_CHUNK_CELLS
     compression: str = "lzf"
     source: dict[str, Any] = dataclasses.field(default_factory=dict)  # the TOML document as given
@@ -53,6 +55,23 @@ class GridSpec:
         """What each reduction minimizes: ``metric``, else the energy per stride (without
         regeneration where ``regen`` is false)."""
         return self.metric or ("E_elec_J" if self.regen else "E_elec_noregen_J")
+
+    @property
+    def objective_name(self) -> str:
+        """What a sweep over a gait set minimizes, in words a cube stores: 'weighted E_elec_J' (the day's),
+        'worst P_elec_peak_W' (its largest condition's), 'E_elec_J in stairs_up' (one condition's), or
+        a mass for the day ('system_mass_kg')."""
+        if self.objective in DAY_MASS_OBJECTIVES:
+            return self.objective
+        return f"{self.objective} in {self.over}" if self.over not in ("weighted", "worst") \
+            else f"{self.over} {self.objective}"
+
+    def check_over(self, names) -> None:
+        """``over`` naming a condition names one of the set's (``names``): checked once the set is loaded,
+        before any work."""
+        if self.over not in ("weighted", "worst") and self.over not in names:
+            raise InputError("objective.over", f"{self.over!r} is not a condition of the set ({', '.join(names)}): "
+                                               "'weighted', 'worst' or one of them")
 
     @property
     def cells(self) -> int:
@@ -157,6 +176,9 @@ _TOP_KEYS = {"topology", "motors", "motors_files", "regen", "objective", "reduce
 #: Objectives of a grid beside its energy (``regen``): the peak electrical power (eq. 13's peak of U·I),
 #: which sizes the battery's and driver's current; a reduction then takes every cell's peaks.
 PEAK_OBJECTIVES = ("P_elec_peak_W",)
+#: Objectives of a sweep over a gait set only: the actuator's mass for the day (the motor's and the springs
+#: sized for the heaviest condition) and the system mass (that and the battery for the day's energy).
+DAY_MASS_OBJECTIVES = ("actuator_mass_kg", "system_mass_kg")
 _GAIT_KEYS = {"source", "mass", "stride_time", "harmonics", "samples"}
 _MODEL_KEYS = {"u_max", "smoothing", "parallel", "switch_width",
                "driver_current", "gearbox_efficiency", "thermal_limit", "ambient_C", "max_winding_C"}
@@ -246,9 +268,9 @@ def _from_dict(doc: dict, *, base_dir: Path | None = None) -> GridSpec:
     if not isinstance(regen, bool):
         raise InputError("regen", "must be true or false")
     metric = doc.get("objective")
-    if metric is not None and metric not in PEAK_OBJECTIVES:
-        raise InputError("objective", f"one of {', '.join(PEAK_OBJECTIVES)} (the energy is the default; regen = false "
-                                      f"for the energy without regeneration), got {metric!r}")
+    if metric is not None and metric not in PEAK_OBJECTIVES + DAY_MASS_OBJECTIVES:
+        raise InputError("objective", f"one of {', '.join(PEAK_OBJECTIVES + DAY_MASS_OBJECTIVES)} (the energy is the "
+                                      f"default; regen = false for the energy without regeneration), got {metric!r}")
     if metric is not None and "regen" in doc:  # regen names the energy objective: one objective, given once
         raise InputError("regen", f"an energy objective, not with objective = {metric!r}")
     reduce = doc.get("reduce", [])

@@ -598,8 +598,9 @@ def set_identity(spec: space.GridSpec, gait_set: GaitSet, catalog, plan, kernel:
               "topology": spec.topology, "grid": {a: np.asarray(v).tolist() for a, v in plan.grid.items()},
               "motors (catalog rows)": {"names": list(sub.names), "entries": list(sub.entries)},
               "model": spec.options.asdict() | {"regen": spec.regen},
-              "objective": spec.objective, "reduction": list(spec.reduce),
-              "chunking": [kernel, list(plan.tile), list(plan.cube_tile)]}
+              # the day's energy by its earlier name, so that cubes of earlier releases resume
+              "objective": spec.objective if spec.objective_name.startswith("weighted ") else spec.objective_name,
+              "reduction": list(spec.reduce), "chunking": [kernel, list(plan.tile), list(plan.cube_tile)]}
     return hash_parts(parts)
 
 
@@ -649,7 +650,7 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
     full_meta = {**(meta or {}), "gait_set": gait_set.source, "gait_set_sha256": gait_set.sha256,
                  "motors": list(spec.motors), "options": spec.options.asdict(),
                  "motor_tables": dict(zip(motors.names, motors.entries)), "regen": spec.regen,
-                 "topology": spec.topology, "objective": f"weighted {spec.objective}",
+                 "topology": spec.topology, "objective": spec.objective_name,
                  "reduced_over": list(spec.reduce), "weights": dict(zip(gait_set.names, gait_set.weights.tolist())),
                  "kernel": kernel, "identity": ident}
     est = set_estimate(spec, len(gait_set))

@@ -139,7 +139,8 @@ def test_a_set_file_that_gives_another_mass_is_refused(tmp_path):
     ({**GRID, "drives": {"nope": 1}}, {}, "drives.nope"),
     ({**GRID, "conditions": {"gait_set": ""}}, {}, "conditions.gait_set"),
     # the least peak power: over one gait, argmin only; refused with a front and over a set
-    ({**GRID, "regen": None, "objective": {"metric": "P_elec_peak_W"}}, {"gait_set": "day"}, "objective.metric"),
+    ({**GRID, "regen": None, "objective": {"metric": "P_elec_peak_W", "over": "weighted"}}, {"gait_set": "day"},
+     "objective.over"),
     ({**GRID, "objective": {"metric": "P_elec_peak_W"}}, {}, "regen"),
     ({**GRID, "regen": None, "objective": {"metric": "P_elec_peak_W"},
       "reduce": {"keep": ["front", "E_elec_J", "actuator_mass_kg"]}}, {}, "objective.metric"),

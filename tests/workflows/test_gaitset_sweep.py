@@ -102,6 +102,36 @@ def test_reduced_set_sweep_is_the_argmin_of_the_day(day, full):
         np.testing.assert_allclose(red[k].values, full[k].values[m, g, ip, iq], rtol=1e-6, err_msg=k)
 
 
+def test_the_objective_over_a_set_is_refused_where_it_does_not_apply(tmp_path):
+    from ankle_jax.errors import InputError
+
+    base = {"topology": "pea", "drives": {"motors": ["RE40"]}, "axes": AXES, "reduce": {"axes": ["k_p"]}}
+    (tmp_path / "t.toml").write_text(SET)
+    day_ = {"gait_set": str(tmp_path / "t.toml")}
+    cases = [
+        ({"objective": {"over": "worst"}}, "objective.over", "gait set"),  # one gait
+        ({"conditions": day_, "objective": {"metric": "P_elec_peak_W", "over": "weighted"}}, "objective.over", "peak"),
+        ({"conditions": day_, "objective": {"metric": "actuator_mass_kg", "over": "worst"}}, "objective.over",
+         "leave over out"),
+        ({"objective": {"metric": "system_mass_kg"}}, "objective.metric", "gait set"),
+        ({"conditions": day_, "objective": {"metric": "battery_mass_kg"}}, "objective.metric", "E_elec_J"),
+        ({"conditions": day_, "objective": {"over": 3}}, "objective.over", "condition"),
+        ({"conditions": day_, "objective": {"over": "worst"}, "reduce": {"axes": ["k_p", "theta_eq_deg"],
+                                                                       "keep": ["front", "E_elec_J", "actuator_mass_kg"]}},
+         "objective.over", "front"),
+    ]
+    for extra, field, word in cases:
+        with pytest.raises(InputError) as e:
+            aj.SweepSpec.from_dict({**base, **extra})
+        assert e.value.field == field and word in e.value.message, (extra, e.value)
+    spec = aj.SweepSpec.from_dict({**base, "conditions": day_, "objective": {"over": "uphill"}})
+    with pytest.raises(InputError) as e:  # a condition's name is checked against the set, before any work
+        sweep_set(spec.grid, gs_mod.load(str(tmp_path / "t.toml")))
+    assert e.value.field == "objective.over" and "nat, fast, down" in e.value.message
+    peak = aj.SweepSpec.from_dict({**base, "conditions": day_, "objective": {"metric": "P_elec_peak_W"}})
+    assert peak.grid.over == "worst" and peak.grid.objective_name == "worst P_elec_peak_W"
+
+
 def test_best_for_the_day_next_to_best_for_natural_only(full):
     b = best_for_set(full)
     assert b.condition == "nat" and b.only["feasible"]
@@ -172,10 +202,14 @@ def test_set_cube_chunk_by_chunk_resumes_after_a_signal_to_the_in_memory_arrays(
 
 
 @pytest.fixture(scope="module")
-def easy():
+def easy_day():
     """A day whose designs are feasible in every condition: natural and slow walking."""
-    return sweep_set(_spec(), gs_mod.from_toml(set_toml(NATURAL, ("slow", "bovi2011/level_slow", 300), samples=160),
-                                               name="easy.toml"))
+    return gs_mod.from_toml(set_toml(NATURAL, ("slow", "bovi2011/level_slow", 300), samples=160), name="easy.toml")
+
+
+@pytest.fixture(scope="module")
+def easy(easy_day):
+    return sweep_set(_spec(), easy_day)
 
 
 @pytest.mark.parametrize("mass", ["actuator_mass_day_kg", "system_mass_kg"])
@@ -209,3 +243,55 @@ def test_the_lightest_design_and_the_least_system_mass_for_the_day(easy):
     system = kg + gs_mod.battery_mass_kg(e)
     assert b.least_system_mass["system_mass_kg"] == pytest.approx(system[ok].min(), rel=1e-6)
     assert b.day["E_elec_weighted_J"] == pytest.approx(e[ok].min(), rel=1e-6)
+
+
+def _objective_of(full, metric, over):
+    """The objective a set sweep minimizes, from the full cube in float64 (the engine's is float32)."""
+    names = list(full["condition"].values)
+    if metric == "actuator_mass_kg":
+        return full["actuator_mass_day_kg"].values.astype(np.float64)
+    if metric == "system_mass_kg":
+        return (full["actuator_mass_day_kg"].values.astype(np.float64)
+                + gs_mod.battery_mass_kg(full["E_elec_weighted_J"].values))
+    per = full[metric].values.astype(np.float64)
+    return np.max(per, axis=0) if over == "worst" else per[names.index(over)]
+
+
+@pytest.fixture(scope="module")
+def climb_day():
+    """Natural walking and stairs: the stairs' stride costs more than natural walking's, and the day's
+    weights favour natural walking, so the day's, the worst and one condition's optima differ."""
+    return gs_mod.from_toml(set_toml(NATURAL, ("up", "bovi2011/step_ascent", 300), samples=160), name="climb.toml")
+
+
+@pytest.mark.parametrize("metric, over", [("E_elec_J", "worst"), ("E_elec_J", "up"), ("P_elec_peak_W", "worst"),
+                                          ("P_elec_peak_W", "nat"), ("actuator_mass_kg", "weighted"),
+                                          ("system_mass_kg", "weighted")])
+def test_a_reduced_set_sweep_keeps_the_least_of_its_objective_feasible_all_day(climb_day, metric, over):
+    """Over the day's worst condition, one condition, or the day's masses: each (motor, n) keeps the
+    design of least objective among those feasible in every condition (float32 ties aside: its value
+    is the least to 1e-6), and every condition's metrics there."""
+    import dataclasses
+
+    spec = _spec(reduce=["k_p", "theta_eq_deg"], **({} if metric == "E_elec_J" else {"objective": metric}))
+    red, full = sweep_set(dataclasses.replace(spec, over=over), climb_day), sweep_set(_spec(), climb_day)
+    assert red.attrs["objective"] == dataclasses.replace(spec, over=over).objective_name
+    value = _objective_of(full, metric, over)
+    feas = full["feasible_all"].values.astype(bool)
+    flat = lambda a: a.reshape(a.shape[:2] + (-1,))  # noqa: E731  (motor, n, k_p x theta_eq)
+    ok = flat(feas)
+    least = np.min(np.where(ok, flat(value), np.inf), -1)
+    ip, iq = red["argmin_k_p"].values, red["argmin_theta_eq_deg"].values
+    m, g = np.indices(ip.shape)
+    chosen = value[m, g, ip, iq]
+    np.testing.assert_array_equal(red["feasible_all"].values.astype(bool), ok.any(-1))
+    assert ok.any(-1).sum() >= 5  # the groups with a design feasible all day
+    day = np.argmin(np.where(ok, flat(full["E_elec_weighted_J"].values), np.inf), -1)
+    assert (day != np.ravel_multi_index((ip, iq), value.shape[2:]))[ok.any(-1)].any()  # not the day's energy's
+    np.testing.assert_array_equal(feas[m, g, ip, iq], ok.any(-1))
+    np.testing.assert_allclose(chosen[ok.any(-1)], least[ok.any(-1)], rtol=1e-6)
+    for k in ("E_elec_J", "P_elec_peak_W", "E_elec_noregen_J", "voltage_ratio"):
+        np.testing.assert_allclose(red[k].values, full[k].values[:, m, g, ip, iq], rtol=1e-6, err_msg=k)
+    np.testing.assert_allclose(red["E_elec_weighted_J"].values, full["E_elec_weighted_J"].values[m, g, ip, iq],
+                               rtol=1e-6)
+

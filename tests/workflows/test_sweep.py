@@ -182,9 +182,11 @@ def test_a_sweep_for_the_least_peak_power_is_its_min_over_feasible(small_cube, t
     energy = write_toml(tmp_path / "e.toml", text.replace('objective = "P_elec_peak_W"\n', ""))
     r = run_cli("sweep", energy, "-o", out, "--quiet")
     assert r.exit_code == 2 and "model" in r.output, r.output
-    # over a gait set: one line, nothing written
-    r = run_cli("sweep", tmp_path / "pk.toml", "--gait-set", "day", "-o", tmp_path / "set.h5", "--quiet")
-    assert r.one_line_error("objective", "over a gait set is not swept yet") and not (tmp_path / "set.h5").exists()
+    # a peak summed over a day: one line, nothing written (over a set it is the worst condition's or one's)
+    summed = write_toml(tmp_path / "sum.toml", text.replace('objective = "P_elec_peak_W"\n', "")
+                        + '\n[objective]\nmetric = "P_elec_peak_W"\nover = "weighted"\n')
+    r = run_cli("sweep", summed, "--gait-set", "day", "-o", tmp_path / "set.h5", "--quiet")
+    assert r.one_line_error("objective.over", "a peak") and not (tmp_path / "set.h5").exists()
     with pytest.raises(aj.InputError, match="regen: an energy objective, not with objective = 'P_elec_peak_W'"):
         space.GridSpec.from_dict({"topology": "pea", "regen": False, "objective": "P_elec_peak_W",
                                   "axes": {"n": [100.0], "k_p": [0.0], "theta_eq_deg": [0.0]}})

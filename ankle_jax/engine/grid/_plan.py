@@ -32,11 +32,11 @@ from ankle_jax._precision import in_float64
 from ankle_jax.errors import InputError
 from ankle_jax.physics.catalog import Catalog
 from ankle_jax.physics.gait import Gait
-from ankle_jax.physics.gaitset import GaitSet
+from ankle_jax.physics.gaitset import DEFAULT_SPECIFIC_ENERGY_WH_PER_KG, GaitSet
 from ankle_jax.engine.grid._argmin import argmin_feasible, flatten, reduce_exact
 from ankle_jax.engine.grid._kernels import (KERNELS, Arrays, _decode, _fast_parts, cell_constraint_peaks, electrical_peaks,
                                      internal_axes, peak_ratios, signal_rows)
-from ankle_jax.space import SPRING_AXES, GridSpec, check_thermal
+from ankle_jax.space import DAY_MASS_OBJECTIVES, PEAK_OBJECTIVES, SPRING_AXES, GridSpec, check_thermal
 from ankle_jax.engine.grid._tiles import tile_grid
 
 
@@ -190,6 +190,8 @@ def make_plan(spec: GridSpec, gait: Gait | GaitSet, catalog: Catalog, *, kernel:
     check_thermal(spec, catalog)  # a GridSpec built in Python meets the spec's check here
     if isinstance(gait, GaitSet):
         return _set_plan(spec, gait, catalog, kernel, dtype)
+    if spec.metric in DAY_MASS_OBJECTIVES or spec.over != "weighted":  # the spec's checks, for a GridSpec of Python
+        raise InputError("objective", f"{spec.objective_name} is an objective over a gait set, not one gait")
     arr = Arrays(spec, gait, catalog, dtype)
     tile = choose_tile(spec)
     internal = internal_axes(spec)
@@ -225,12 +227,13 @@ def make_plan(spec: GridSpec, gait: Gait | GaitSet, catalog: Catalog, *, kernel:
 def _set_plan(spec: GridSpec, gait_set: GaitSet, catalog: Catalog, kernel: str, dtype: DTypeLike) -> Plan:
     """One gait's layout (a tile of ``chunk_cells / C`` cells) and the set's chunk function:
     tile origin -> (per-condition metrics, each with a leading condition axis; the aggregates)."""
-    if spec.metric is not None:  # a GridSpec built in Python meets the spec's check here
-        raise InputError("objective", f"{spec.metric} over a gait set is not swept yet (only the day's energy)")
     C = len(gait_set)
+    day_objective = _day_objective(spec, gait_set)
     stacked = gait_set.stacked()  # one sample count in every condition
     per_spec = dataclasses.replace(spec, chunk_cells=max(1, spec.chunk_cells // C))
-    base = make_plan(per_spec, gait_set.gaits[0], catalog, kernel=kernel, dtype=dtype)  # layout; its fn unused
+    one = dataclasses.replace(per_spec, over="weighted",  # one gait's layout; its fn unused
+                              metric=None if spec.metric in DAY_MASS_OBJECTIVES else spec.metric)
+    base = make_plan(one, gait_set.gaits[0], catalog, kernel=kernel, dtype=dtype)
     arr0 = Arrays(per_spec, gait_set.gaits[0], catalog, dtype)
     # motor + gearbox mass per motor (the TOML's mass_kg, 0 where it gives none: the springs' alone)
     drive_kg = jnp.asarray(catalog.drives([(m, None) for m in spec.motors])[1].mass, dtype)
@@ -262,14 +265,15 @@ def _set_plan(spec: GridSpec, gait_set: GaitSet, catalog: Catalog, kernel: str, 
         }
         if not reduce_dims:
             return per, agg
-        objective = "E_elec_weighted_J" if spec.objective == "E_elec_J" else "E_elec_noregen_weighted_J"
-        m = {**agg, "feasible": agg["feasible_all"]}
+        objective = "objective"
+        m = {**agg, "feasible": agg["feasible_all"], objective: day_objective(per, agg)}
         m.update({f"{k}@{c}": per[k][c] for k in per for c in range(C)})
         m, idx = _reduce(m, reduce_dims, objective)
         m.pop("feasible")
+        m.pop(objective)
         per_out = {k: jnp.stack([m.pop(f"{k}@{c}") for c in range(C)]) for k in per}
         if lazy:
-            shape = m[objective].shape
+            shape = m["E_elec_weighted_J"].shape
             row, ig, _ = kept_cells(idx, shape, reduce_dims, tile)
             n_kept = arr0.n[ig]
 
@@ -283,7 +287,33 @@ def _set_plan(spec: GridSpec, gait_set: GaitSet, catalog: Catalog, kernel: str, 
         m.update({f"argmin_{a}": idx[d].astype(jnp.int32) for a, d in zip(spec.reduce, reduce_dims)})
         return per_out, m
 
-    return dataclasses.replace(base, fn=fn, gait=gait_set)
+    return dataclasses.replace(base, spec=per_spec, fn=fn, gait=gait_set)
+
+
+def _day_objective(spec: GridSpec, gait_set: GaitSet) -> Callable:
+    """What a reduced set sweep minimizes among the designs feasible in every condition, as a function of
+    a tile's per-condition metrics (C, ...) and the day's aggregates: the day's weighted energy (J/day);
+    a metric's largest value over the conditions (``over = "worst"``) or one condition's; the actuator's
+    mass for the day; the system mass (that and the battery for the day's energy, at
+    ``gaitset.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG``). A GridSpec of Python meets the spec's checks here."""
+    metric, over, names = spec.objective, spec.over, list(gait_set.names)
+    spec.check_over(names)
+    if metric in DAY_MASS_OBJECTIVES and over != "weighted":
+        raise InputError("objective.over", f"{metric} is the day's already: leave over out")
+    if metric in PEAK_OBJECTIVES and over == "weighted":
+        raise InputError("objective.over", f"{metric} is a peak, which a day does not sum: 'worst' or a condition")
+    per_wh = quantities.J_PER_WH * DEFAULT_SPECIFIC_ENERGY_WH_PER_KG  # J per kg of cells
+
+    def value(per: dict, agg: dict) -> jax.Array:
+        if metric == "actuator_mass_kg":
+            return agg["actuator_mass_day_kg"]
+        if metric == "system_mass_kg":
+            return agg["actuator_mass_day_kg"] + jnp.maximum(agg["E_elec_weighted_J"], 0.0) / per_wh
+        if over == "weighted":
+            return agg["E_elec_weighted_J" if metric == "E_elec_J" else "E_elec_noregen_weighted_J"]
+        return jnp.max(per[metric], axis=0) if over == "worst" else per[metric][names.index(over)]
+
+    return value
 
 
 def chunk_origin(plan: Plan, cid: int) -> np.ndarray:
