@@ -82,7 +82,9 @@ def _clean(x):
 @click.option("--by", default=None,
               help=f"Rank the designs (on a drive file the drives) by {' or '.join(workflows.DRIVE_BY)} (the energy "
                    "the file counts, per stride or for the day; the actuator mass, for the day over a gait set), "
-                   "over a gait set also system_mass_kg (actuator + the day's battery)  [default: E_elec_J].")
+                   "over a gait set also system_mass_kg (actuator + the day's battery), <metric>_worst (the worst "
+                   "condition's, e.g. P_elec_peak_W_worst) or <metric>@<condition> (one condition's)  [default: "
+                   "E_elec_J; a gait-set cube: what its sweep minimized].")
 @click.option("--max-energy", type=float, default=None,
               help="Only designs with E_elec ≤ this, J per stride, or J per day over a gait set; also answers the "
                    "lightest feasible design under it ('the lightest drive under X J').")
@@ -190,12 +192,7 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
     click.echo(f"{path}: {a.topology}, gait set {gs.source} ({len(gs)} conditions, "
                f"{sum(gs.weights):g} strides/day), objective {a.objective} (float64 rechecked)")
     out = a.as_dict(battery_wh_per_kg)
-    labels = {"day": "best for the day", "only": f"best for {b.condition} only",
-              "closest": f"least overloaded on the day (largest ratio {b.closest['worst_ratio']:.3g})"
-              if b.closest is not None else "", **workflows.SET_MASS_LABELS}
-    if b.max_energy_J is not None:
-        labels["lightest_under"] = (f"lightest feasible all day under {b.max_energy_J:g} J per day "
-                                    f"({b.max_energy_J / gaitset_mod.J_PER_WH:.4g} Wh)")
+    labels = b.labels
     for key, row in a.rows():
         if row is None:
             click.echo(f"  {labels[key]}: no design in the cube is feasible "
@@ -205,18 +202,19 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
         e = a.day_J(res)
         mass = (f"actuator {row['actuator_mass_day_kg']:.4g} kg, system {row['system_mass_kg']:.4g} kg; "
                 if "actuator_mass_day_kg" in row else "")
-        click.echo(f"  {labels[key]}: {set_design_text(row)}  ->  {e:.5g} J/day = {e / gaitset_mod.J_PER_WH:.4g} "
+        value = f"{workflows.set_by_value(b.objective, row[b.objective])}, " if key == "least" else ""
+        click.echo(f"  {labels[key]}: {set_design_text(row)}  ->  {value}{e:.5g} J/day = {e / gaitset_mod.J_PER_WH:.4g} "
                    f"Wh/day, battery {1000 * res.battery_mass_kg(battery_wh_per_kg, regen=a.regen):.4g} g; {mass}"
                    f"feasible in every condition: {'yes' if res.feasible else 'NO'} (binding {res.binding_condition})")
         click.echo(res.format_table(regen=a.regen))
     top = 5 if given["top"] is None else given["top"]
     day = a.day_energy
-    by, cap = given["by"] or "E_elec_J", given["max_energy"]
+    by, cap = a.by, given["max_energy"]
     if b.day is None:
         click.echo(f"  the {top} least overloaded distinct designs per motor (float64; none is feasible in every "
                    "condition):")
     else:
-        what = "the day's energy" if by == "E_elec_J" else by
+        what = workflows.set_by_words(by) + ("" if by == "E_elec_J" else f" ({by})")
         click.echo(f"  the {top} best distinct designs for the day per motor by {what}"
                    + ("" if cap is None else f" under {cap:g} J per day ({cap / gaitset_mod.J_PER_WH:.4g} Wh)")
                    + " (float64, feasible in every condition):")
@@ -226,6 +224,7 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
         for i, r in enumerate(rows, 1):
             marks = workflows.limit_edge_words(r)
             over = f"  largest ratio {r['worst_ratio']:.3g}x" if "worst_ratio" in r else ""
+            over += f"  {workflows.set_by_value(by, r[by])}" if "_worst" in by or "@" in by else ""
             click.echo(f"    {i:<2d} {set_design_text(r)}  {r[day]:.5g} J/day = {r[day] / gaitset_mod.J_PER_WH:.4g} "
                        f"Wh/day, actuator {r['actuator_mass_day_kg']:.4g} kg, system {r['system_mass_kg']:.4g} kg"
                        f"{over}  binding {r['binding_condition']} ({r['binding_constraint']})"

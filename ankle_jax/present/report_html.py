@@ -35,7 +35,7 @@ from ankle_jax.physics import model
 from ankle_jax.present import plots
 from ankle_jax import quantities, workflows
 from ankle_jax.errors import InputError
-from ankle_jax.workflows import SET_MASS_LABELS, flag_text, report_contents
+from ankle_jax.workflows import flag_text, report_contents
 
 
 class ReportFiles(NamedTuple):
@@ -319,10 +319,7 @@ def _set_report(path, out: Path, condition: str | None, top: int) -> ReportFiles
     def title(row):
         return plots.design_title(topology, row["motor"], row)
 
-    labels = {"day": "Best for the day", "only": f"Best for {b.condition} only",
-              "closest": f"None feasible all day: the least overloaded (largest ratio "
-                         f"{b.closest['worst_ratio']:.3g})" if b.closest is not None else "",
-              **{k: v[0].upper() + v[1:] for k, v in SET_MASS_LABELS.items()}}
+    labels = {k: v[0].upper() + v[1:] for k, v in b.labels.items()}
     sections = []
     for key, row in a.rows():
         if row is None:
@@ -331,8 +328,9 @@ def _set_report(path, out: Path, condition: str | None, top: int) -> ReportFiles
                                "No stored design qualifies.") + "</p>")
             continue
         res = a.results[key]
+        value = f"{workflows.set_by_value(b.objective, row[b.objective])} (stored), " if key == "least" else ""
         sections.append(
-            f"<h2>{html.escape(labels[key])}</h2><p>{html.escape(title(row))}: "
+            f"<h2>{html.escape(labels[key])}</h2><p>{html.escape(title(row))}: {html.escape(value)}"
             f"{a.day_J(res):.5g} J/day = {a.day_J(res) / gaitset_mod.J_PER_WH:.4g} Wh/day{noregen}, battery "
             f"{1000 * res.battery_mass_kg(regen=a.regen):.4g} g ({gaitset_mod.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG:g} "
             "Wh/kg cells); "
@@ -391,7 +389,8 @@ def _set_report(path, out: Path, condition: str | None, top: int) -> ReportFiles
     body = f"""<h1>{html.escape(topology)} over the gait set {html.escape(gs.source)}</h1>
 <p class="recommendation"><strong>Recommendation:</strong> {html.escape(a.recommendation)}</p>
 <p>Set cube <code>{html.escape(Path(path).name)}</code>; {len(gs)} conditions, {sum(gs.weights):g} strides/day;
-objective: the day's electrical energy; a design is feasible iff feasible in every condition. Generated
+objective: {html.escape(workflows.set_by_words(b.objective))} ({html.escape(a.objective)}); a design is feasible
+iff feasible in every condition. Generated
 {_generated()}.</p>
 {_conditions_html(conds)}
 {''.join(sections)}

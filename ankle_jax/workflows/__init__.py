@@ -31,7 +31,9 @@ from ankle_jax.workflows._best import stored_worst as stored_worst
 from ankle_jax.workflows._best import set_answers as set_answers
 from ankle_jax.workflows._best import set_recommendation as set_recommendation
 from ankle_jax.workflows._best import SetAnswers as SetAnswers
-from ankle_jax.workflows._best import SET_MASS_LABELS as SET_MASS_LABELS
+from ankle_jax.workflows._best import set_by_value as set_by_value
+from ankle_jax.workflows._best import set_objective as set_objective
+from ankle_jax.workflows._best import set_by_words as set_by_words
 from ankle_jax.workflows._best import set_json as set_json
 from ankle_jax.workflows._best import set_row_design as set_row_design
 from ankle_jax.workflows._best import DRIVE_BY as DRIVE_BY
@@ -43,7 +45,6 @@ from ankle_jax.workflows._best import drive_best as drive_best
 from ankle_jax.workflows._pareto import DEFAULT_OBJECTIVES as DEFAULT_OBJECTIVES
 from ankle_jax.workflows._pareto import ParetoFront as ParetoFront
 from ankle_jax.workflows._pareto import pareto_front as pareto_front
-from ankle_jax.workflows._pareto import set_objective as set_objective
 from ankle_jax.workflows._pareto import set_pareto_front as set_pareto_front
 from ankle_jax.workflows._pareto import SET_DEFAULT_OBJECTIVES as SET_DEFAULT_OBJECTIVES
 from ankle_jax.workflows._pareto import DEFAULT_DRIVE_OBJECTIVES as DEFAULT_DRIVE_OBJECTIVES

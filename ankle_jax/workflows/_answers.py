@@ -34,9 +34,10 @@ from ankle_jax.errors import InputError, check_count
 from ankle_jax.physics import model
 from ankle_jax.store import cube as cube_mod
 from ankle_jax.store import dataset
-from ankle_jax.workflows._best import best_designs, drive_best, refined_rows, set_answers
-from ankle_jax.workflows._pareto import (ParetoFront, default_objectives, drive_pareto, pareto_front, set_objective,
-                                        set_pareto_front, stored_front)
+from ankle_jax.workflows._best import (best_designs, drive_best, refined_rows, set_answers, set_by_words, set_objective,
+                                      swept_objective)
+from ankle_jax.workflows._pareto import (ParetoFront, default_objectives, drive_pareto, pareto_front, set_pareto_front,
+                                        stored_front)
 from ankle_jax.workflows._refine import NotStoredError, check_storable, refine_cube, refine_drives, refine_set
 
 #: What each kind is called in a refusal (None: not a file of a sweep; its reader says what is wrong).
@@ -71,7 +72,8 @@ def best(path, *, top: int | None = None, condition: str | None = None, by: str 
     best with (default ``level_natural``, else the heaviest-weighted); on a drive file over a day,
     its drives are swept again over that condition alone (``progress(done, total)``). ``by``
     (``DRIVE_BY``: the energy the file counts or the actuator mass; over a day also
-    ``system_mass_kg``) ranks the designs (drives) listed, and ``max_energy`` (J per stride, or per
+    ``system_mass_kg``; on a set cube also a metric's worst condition or one condition's, ``set_by``,
+    by default what its sweep minimized) ranks the designs (drives) listed, and ``max_energy`` (J per stride, or per
     day over a set) keeps those under it and answers the lightest under that cap: on every kind.
     """
     k = kind_of(path)
@@ -80,7 +82,7 @@ def best(path, *, top: int | None = None, condition: str | None = None, by: str 
                          condition=condition, progress=progress)
         return dataclasses.replace(res, refined=refined_rows(path)[0])
     if k == "set":
-        res = set_answers(path, condition, 5 if top is None else top, by=by or "E_elec_J", max_energy=max_energy)
+        res = set_answers(path, condition, 5 if top is None else top, by=by, max_energy=max_energy)
         return dataclasses.replace(res, refined=refined_rows(path)[0])
     _refuse(path, k, "it was swept over one gait (sweep a gait set to compare conditions)", condition=condition)
     return best_designs(path, 5 if top is None else top, by=by or "E_elec_J", max_energy=max_energy)
@@ -176,13 +178,15 @@ def refine(path, *, top: int | None = None, objective=None, nearly_feasible: boo
     else:
         _refuse(path, k, "each drive is fixed and only its stage ratio and springs move, for one objective",
                 **grid_only)
+    if k == "set" and swept_objective(ds := dataset.open_dataset(path)) != "E_elec_J":
+        raise InputError("cube", f"{path} was swept for {set_by_words(swept_objective(ds))} ({ds.attrs['objective']}), "
+                                 "and refine minimizes the day's energy: `ankle-jax best` answers the cube's objective")
     if store:
         check_storable(path)
     t0 = time.perf_counter()
     if k == "set":
         import json
 
-        ds = dataset.open_dataset(path)
         meta = json.loads(ds.attrs["meta"])
         rows = refine_set(ds, dataset.gait_set(path), top=8 if top is None else top, bounds=bounds,
                           options=dataset.options(meta), catalog=dataset.set_catalog(meta),

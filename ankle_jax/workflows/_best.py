@@ -568,6 +568,33 @@ class SetBest:
     # with a cap on the day's energy (J/day): the lightest design feasible all day under it
     lightest_under: dict | None = None
     max_energy_J: float | None = None
+    # what the sweep minimized (``set_objective``) and, where that is neither the day's energy nor a
+    # mass for the day (answered above), the design of its least value feasible all day
+    objective: str = "E_elec_J"
+    least: dict | None = None
+
+    def rows(self) -> list[tuple[str, dict | None]]:
+        """(key, row) in the order they are shown: the day's best, the least of the sweep's objective
+        where that is another, the least overloaded where nothing is feasible all day, the lightest
+        feasible all day and the least system mass where the cube stores the day's mass, the best for
+        one condition only."""
+        return [("day", self.day), *([("least", self.least)] if self.least is not None else []),
+                *([("closest", self.closest)] if self.closest is not None else []),
+                *((k, getattr(self, k)) for k in SET_MASS_LABELS if getattr(self, k) is not None),
+                ("only", self.only)]
+
+    @property
+    def labels(self) -> dict[str, str]:
+        """Each row's name, as ``best`` and the report show it."""
+        out = {"day": "best for the day", "only": f"best for {self.condition} only", **SET_MASS_LABELS}
+        if self.least is not None:
+            out["least"] = f"least of the sweep's objective, {set_by_words(self.objective)} (feasible all day)"
+        if self.closest is not None:
+            out["closest"] = f"least overloaded on the day (largest ratio {self.closest['worst_ratio']:.3g})"
+        if self.max_energy_J is not None:
+            out["lightest_under"] = (f"lightest feasible all day under {self.max_energy_J:g} J per day "
+                                     f"({self.max_energy_J / gaitset_mod.J_PER_WH:.4g} Wh)")
+        return out
 
     @property
     def extra_J_per_day(self) -> float | None:
@@ -618,6 +645,94 @@ def energy_names(ds) -> tuple[str, str]:
     return ("E_elec_noregen_weighted_J", "E_elec_noregen_J") if noregen else ("E_elec_weighted_J", "E_elec_J")
 
 
+def swept_objective(ds) -> str:
+    """What a set cube's sweep minimized (its ``objective`` attribute), as ``best --by`` names it:
+    'E_elec_J' (the day's energy it counts), 'actuator_mass_kg' or 'system_mass_kg' (the day's),
+    '<metric>_worst' (its worst condition's) or '<metric>@<condition>' (one condition's)."""
+    text = str(ds.attrs.get("objective", "weighted E_elec_J"))
+    if text.startswith("weighted ") or text in ("actuator_mass_kg", "system_mass_kg"):
+        return "E_elec_J" if text.startswith("weighted ") else text
+    if text.startswith("worst "):
+        return f"{text.removeprefix('worst ')}_worst"
+    metric, _, cond = text.partition(" in ")
+    return f"{metric}@{cond}"
+
+
+def set_by(ds, by: str) -> tuple[str, str | int]:
+    """(metric, over) of a set cube's ``by``: over "day" for the day's energy (the one it counts) and
+    masses, "worst" for '<metric>_worst', a condition's index for '<metric>@<condition>' (a metric
+    minimized); anything else is one line naming the choices."""
+    names = [str(x) for x in ds["condition"].values]
+    if by in (*DRIVE_BY, "system_mass_kg"):
+        return by, "day"
+    metric, at, cond = by.partition("@")
+    metric = metric if at else by.removesuffix("_worst")
+    minimized = metric in quantities.OBJECTIVE_METRICS and quantities.get(metric).sense == "min"
+    if minimized and (cond in names if at else by.endswith("_worst")):
+        return metric, names.index(cond) if at else "worst"
+    raise InputError("by", f"one of {', '.join((*DRIVE_BY, 'system_mass_kg'))}, <metric>_worst (the worst "
+                           f"condition's) or <metric>@<condition> (e.g. P_elec_peak_W_worst, E_elec_J@{names[0]}; "
+                           f"conditions: {', '.join(names)}), got {by!r}")
+
+
+def set_values(ds, by: str) -> np.ndarray:
+    """A set cube's stored value of ``by`` (``set_by``) at every cell of its day grid (drive, <axes>),
+    float64, NaN where unknown."""
+    set_by(ds, by)
+    if by == "E_elec_J":
+        return np.asarray(ds[energy_names(ds)[0]].values, np.float64)
+    return set_objective(ds, "actuator_mass_day_kg" if by == "actuator_mass_kg" else by)[0]
+
+
+def set_objective(ds, name: str) -> tuple[np.ndarray, str]:
+    """(values over the stored cells, sense) of a set objective: ``E_elec_weighted_J``,
+    ``E_elec_noregen_weighted_J`` (J/day, min), the day's ``actuator_mass_day_kg`` and
+    ``binding_ratio`` and ``system_mass_kg`` (the actuator and the battery cells for the day's
+    energy the cube counts, ``energy_names``, at ``gaitset.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG``;
+    min; cubes of earlier releases hold none of these), ``<metric>_worst``: the metric's worst
+    condition (max over conditions for a 'min' metric, min for a 'max' one), or
+    ``<metric>@<condition>``: one condition's."""
+    day = [n for n in ("E_elec_weighted_J", "E_elec_noregen_weighted_J", "actuator_mass_day_kg", "binding_ratio")
+           if n in ds.data_vars]
+    if name in day:
+        return ds[name].values.astype(np.float64), "min"
+    massed = "actuator_mass_day_kg" in ds.data_vars
+    if name == "system_mass_kg" and massed:
+        return set_system_mass(ds), "min"
+    metric, at, cond = name.partition("@")
+    names = [str(x) for x in ds["condition"].values]
+    if at and metric in quantities.OBJECTIVE_METRICS and cond in names:
+        return ds[metric].values[names.index(cond)].astype(np.float64), quantities.get(metric).sense
+    if name.endswith("_worst") and name[:-6] in quantities.OBJECTIVE_METRICS:
+        q = quantities.get(name[:-6])
+        v = ds[q.name].values.astype(np.float64)
+        return (np.max(v, axis=0) if q.sense == "min" else np.min(v, axis=0)), q.sense
+    known = day + (["system_mass_kg"] if massed else []) + [f"{m}_worst" for m in quantities.OBJECTIVE_METRICS]
+    raise InputError("objectives", f"unknown set objective {name!r} (known: {', '.join(known)}, or "
+                                   f"<metric>@<condition> of {', '.join(names)})")
+
+
+def set_by_words(by: str) -> str:
+    """'the worst condition's energy per stride', 'the peak electrical power in stairs_up': a set cube's
+    ``by`` in words."""
+    if by in ("E_elec_J", "actuator_mass_kg", "system_mass_kg"):
+        return {"E_elec_J": "the day's energy", "actuator_mass_kg": "the actuator's mass for the day",
+                "system_mass_kg": "the system mass (actuator + the day's battery)"}[by]
+    metric, at, cond = by.partition("@")
+    metric = metric.removesuffix("_worst")
+    what = "energy per stride" if metric == "E_elec_J" else "peak electrical power"
+    return f"the {what} in {cond}" if at else f"the worst condition's {what}"
+
+
+def set_by_value(by: str, value: float) -> str:
+    """'31.2 J per stride', '412 W': a value of a set cube's ``by`` (``set_by``) as a person reads it."""
+    if by in ("actuator_mass_kg", "system_mass_kg"):
+        return f"{value:.4g} kg"
+    if by == "E_elec_J":
+        return f"{value / gaitset_mod.J_PER_WH:.4g} Wh per day"
+    return f"{value:.4g} " + ("J per stride" if by.startswith("E_elec_J") else "W")
+
+
 def stored_worst(ds) -> np.ndarray:
     """Each cell's largest stored constraint ratio over every constraint and condition, on a set cube's
     day grid (drive, <axes>): how far a design is from feasible all day (float64; NaN where a ratio is NaN)."""
@@ -655,13 +770,19 @@ def best_for_set(ds, condition: str | None = None, max_energy: float | None = No
     cells = answer_cells(view, None if max_energy is None else e_day <= max_energy)  # as a drive file's
     day, lightest, least_system, under = (None if cells.get(k) is None else set_row(ds, cells[k], condition)
                                           for k in ("lowest_energy", "lightest", "least_system_mass", "lightest_under"))
+    objective = swept_objective(ds)
+    least = None
+    if objective not in ("E_elec_J", "actuator_mass_kg", "system_mass_kg"):  # else answered above
+        value = set_values(ds, objective).reshape(-1)
+        at = _best_cell(value, view["feasible"], view["energy"])  # of equal values the lower energy
+        least = None if at is None else set_row(ds, at, condition) | {objective: float(value[at])}
     closest = None
     if day is None:
         worst = stored_worst(ds).reshape(-1)
         worst = np.where(np.isnan(worst), np.inf, worst)
         if np.isfinite(worst).any():
             closest = set_row(ds, int(np.argmin(worst)), condition) | {"worst_ratio": float(np.min(worst))}
-    return SetBest(condition, day, only, closest, day_key, lightest, least_system, under, max_energy)
+    return SetBest(condition, day, only, closest, day_key, lightest, least_system, under, max_energy, objective, least)
 
 
 def _cell_designs(ds, flat: np.ndarray) -> tuple[dict, np.ndarray]:
@@ -705,6 +826,7 @@ def set_designs(ds, gait_set: GaitSet, catalog, options, top: int, *, by: str = 
     """
 
     day_key, _ = energy_names(ds)
+    metric, over = set_by(ds, by)
     names, w = list(gait_set.names), np.asarray(gait_set.weights, np.float64)
     stacked = gait_set.stacked()
     M = len(ds["motor"])
@@ -715,8 +837,7 @@ def set_designs(ds, gait_set: GaitSet, catalog, options, top: int, *, by: str = 
     tie = np.where(ok, e_stored, np.inf).reshape(M, -1)
     key = tie
     if by != "E_elec_J":
-        kg = set_system_mass(ds) if by == "system_mass_kg" else ds["actuator_mass_day_kg"].values
-        key = np.where(ok, np.asarray(kg, np.float64), np.inf).reshape(M, -1)
+        key = np.where(ok, set_values(ds, by), np.inf).reshape(M, -1)
         key = np.where(np.isnan(key), np.inf, key)
     overloaded = not (ds["feasible_all"].values.astype(bool) & ~np.isnan(e_stored)).any()
     if overloaded:  # nothing feasible all day: rank by the largest stored constraint ratio instead
@@ -753,7 +874,11 @@ def set_designs(ds, gait_set: GaitSet, catalog, options, top: int, *, by: str = 
         sys_kg = kg_day + gaitset_mod.battery_mass_kg(e_day[day_key])
         if max_energy is not None:
             feas = feas & (e_day[day_key] <= max_energy)
-        rank = {"E_elec_J": e_day[day_key], "actuator_mass_kg": kg_day, "system_mass_kg": sys_kg}[by]
+        if over == "day":
+            rank = {"E_elec_J": e_day[day_key], "actuator_mass_kg": kg_day, "system_mass_kg": sys_kg}[by]
+        else:  # a metric's worst condition, or one condition's
+            per_c = np.asarray(getattr(met, metric), np.float64)[:, :len(cand)]
+            rank = np.max(per_c, axis=0) if over == "worst" else per_c[over]
         ratios = {k: cols[k] for k in quantities.CONSTRAINTS}
         hot = {k: np.max(v, axis=0) for k, v in winding_cols(catalog, motor, cols["rms_torque_ratio"],
                                                              options).items()}  # the hottest condition's
@@ -767,7 +892,7 @@ def set_designs(ds, gait_set: GaitSet, catalog, options, top: int, *, by: str = 
                  "E_elec_weighted_Wh": float(e_day["E_elec_weighted_J"][j]) / gaitset_mod.J_PER_WH,
                  "actuator_mass_day_kg": float(kg_day[j]), "system_mass_kg": float(sys_kg[j]),
                  "feasible_all": bool(feas[j]), "binding_condition": names[int(bind[j])],
-                 **{k: float(v[j]) for k, v in hot.items()}}
+                 **{k: float(v[j]) for k, v in hot.items()}, **({} if over == "day" else {by: float(rank[j])})}
             worst = {k: v[int(bind[j]), j] for k, v in ratios.items()}
             r["binding_constraint"] = max(worst, key=lambda k: -np.inf if np.isnan(worst[k]) else worst[k])
             if overloaded:
@@ -823,6 +948,7 @@ class SetAnswers(Answer):
     refined: tuple | list = ()  # the cube's 'refined' group (``refine``), as rows
     designs: dict | None = None  # motor -> its best distinct designs for the day (``set_designs``)
     mass_note: str = ""  # motors without mass_kg: their actuator mass is the springs' alone
+    by: str = "E_elec_J"  # what ``designs`` are ranked by (``set_by``)
 
     kind: ClassVar[str] = "set"
 
@@ -869,13 +995,8 @@ class SetAnswers(Answer):
                       "recommendation": self.recommendation}
 
     def rows(self) -> list[tuple[str, dict | None]]:
-        """(key, row) in the order they are shown: the day's best, the least overloaded where nothing
-        is feasible all day, the lightest feasible all day and the least system mass where the cube
-        stores the day's mass, the best for one condition only."""
-        b = self.best
-        return [("day", b.day), *([("closest", b.closest)] if b.closest is not None else []),
-                *((k, getattr(b, k)) for k in SET_MASS_LABELS if getattr(b, k) is not None),
-                ("only", b.only)]
+        """``SetBest.rows``."""
+        return self.best.rows()
 
 
 def answers_text(low: dict, answers, same, describe) -> str:
@@ -909,6 +1030,13 @@ def set_recommendation(best: SetBest, topology: str, mass_note: str = "") -> str
     text = (f"Lowest energy for the day{noregen}: {name} with {day['motor']} ({design_text(row)}), "
             f"{day[best.energy] / gaitset_mod.J_PER_WH:.4g} Wh per day; binding condition "
             f"{day['binding_condition']}.")
+    if best.least is not None:  # what the sweep minimized, where it is neither the day's energy nor a mass
+        r = best.least
+        same = all(day.get(a) == r.get(a) for a in ("motor", *model.PARAM_OF))
+        text += (f" The sweep's objective, {set_by_words(best.objective)}, is least at "
+                 + ("the same design" if same else f"{r['motor']} ({design_text({**model.ABSENT, **r})})")
+                 + f": {set_by_value(best.objective, r[best.objective])}"
+                 + ("" if same else f", {r[best.energy] / gaitset_mod.J_PER_WH:.4g} Wh per day") + ".")
     cap = "" if best.max_energy_J is None else f" under {best.max_energy_J / gaitset_mod.J_PER_WH:.4g} Wh per day"
     text += answers_text(day, [("Lightest feasible all day", best.lightest),
                                (f"Lightest feasible all day{cap}", best.lightest_under),
@@ -926,11 +1054,12 @@ def set_recommendation(best: SetBest, topology: str, mass_note: str = "") -> str
     return text
 
 
-def set_answers(path, condition: str | None = None, top: int = 5, *, by: str = "E_elec_J",
+def set_answers(path, condition: str | None = None, top: int = 5, *, by: str | None = None,
                 max_energy: float | None = None) -> SetAnswers:
     """Open a set cube and answer ``best_for_set(ds, condition, max_energy)``, every row rechecked in
     float64 (``gaitset.evaluate_set``) in every condition with the stored options and catalog, and
-    each motor's ``top`` best distinct designs for the day by ``by`` (``set_designs``)."""
+    each motor's ``top`` best distinct designs for the day by ``by`` (``set_designs``; default what the
+    sweep minimized, ``set_objective``)."""
     import json
 
     from ankle_jax.errors import check_count
@@ -938,11 +1067,11 @@ def set_answers(path, condition: str | None = None, top: int = 5, *, by: str = "
     from ankle_jax.store import dataset as store
 
     check_count("top", top)
-    if by not in (*DRIVE_BY, "system_mass_kg"):
-        raise InputError("by", f"one of {', '.join((*DRIVE_BY, 'system_mass_kg'))}, got {by!r}")
     check_cap(max_energy, "J per day")
     ds = store.open_dataset(path)
-    if by != "E_elec_J" and "actuator_mass_day_kg" not in ds.data_vars:
+    by = swept_objective(ds) if by is None else by
+    set_by(ds, by)
+    if by in ("actuator_mass_kg", "system_mass_kg") and "actuator_mass_day_kg" not in ds.data_vars:
         raise InputError("by", f"{path} stores no actuator mass for the day (an earlier release wrote it): sweep "
                                "it again to rank by mass")
     gs = store.gait_set(path)
@@ -950,11 +1079,10 @@ def set_answers(path, condition: str | None = None, top: int = 5, *, by: str = "
     b = best_for_set(ds, condition, max_energy)
     cat, options = store.set_catalog(meta), store.options(meta)
     results = {key: evaluate_set(set_row_design(row), cat[row["motor"]], gs, options)
-               for key, row in (("day", b.day), ("closest", b.closest), *((k, getattr(b, k)) for k in SET_MASS_LABELS),
-                                ("only", b.only)) if row is not None}
+               for key, row in b.rows() if row is not None}
     designs = set_designs(ds, gs, cat, options, top, by=by, max_energy=max_energy)
     return SetAnswers(str(path), ds.attrs["topology"], ds.attrs["objective"], gs, b, results, options, cat,
-                      bool(meta.get("regen", True)), ds, designs=designs,
+                      bool(meta.get("regen", True)), ds, designs=designs, by=by,
                       mass_note=cat.mass_note([str(m) for m in ds["motor"].values]))
 
 

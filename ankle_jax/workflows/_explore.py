@@ -473,8 +473,8 @@ def _motor_flags(meta) -> list[str]:
 def _set(path, objectives, include, max_points) -> ExplorationTable:
     """A gait-set cube: per-condition metrics and the day's aggregates."""
     from ankle_jax.store import dataset as store
-    from ankle_jax.workflows._pareto import default_objectives, set_objective
-    from ankle_jax.workflows._best import best_for_set, set_recommendation, stored_worst
+    from ankle_jax.workflows._pareto import default_objectives
+    from ankle_jax.workflows._best import best_for_set, set_objective, set_recommendation, stored_worst
 
     ds = store.open_dataset(path)
     day = [n for n in ("actuator_mass_day_kg", "binding_ratio") if n in ds.data_vars]  # cubes of earlier releases: none

@@ -20,7 +20,7 @@ from ankle_jax.errors import InputError
 from ankle_jax.store import cube as cube_mod
 from ankle_jax.store import dataset
 from ankle_jax.engine import pareto
-from ankle_jax.workflows._best import (RATIO_VALUES, cell_mass, cell_values, cell_view, set_row, set_system_mass,
+from ankle_jax.workflows._best import (RATIO_VALUES, cell_mass, cell_values, cell_view, set_objective, set_row,
                                       stored_cells, stored_what)
 
 AXES = tuple(q.name for q in quantities.AXES)
@@ -155,29 +155,6 @@ def stored_front(path, names, senses) -> dict | None:
 
 #: Objectives of a set front: the day's aggregates, or ``<metric>_worst`` (the worst condition's value).
 SET_DEFAULT_OBJECTIVES = ("E_elec_weighted_J", "P_elec_peak_W_worst")
-
-
-def set_objective(ds, name: str) -> tuple[np.ndarray, str]:
-    """(values over the stored cells, sense) of a set objective: ``E_elec_weighted_J``,
-    ``E_elec_noregen_weighted_J`` (J/day, min), the day's ``actuator_mass_day_kg`` and
-    ``binding_ratio`` and ``system_mass_kg`` (the actuator and the battery cells for the day's
-    energy the cube counts, ``_best.energy_names``, at ``gaitset.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG``;
-    min; cubes of earlier releases hold none of these),
-    or ``<metric>_worst``: the metric's worst condition (max over conditions for a 'min' metric, min
-    for a 'max' one)."""
-    day = [n for n in ("E_elec_weighted_J", "E_elec_noregen_weighted_J", "actuator_mass_day_kg", "binding_ratio")
-           if n in ds.data_vars]
-    if name in day:
-        return ds[name].values.astype(np.float64), "min"
-    massed = "actuator_mass_day_kg" in ds.data_vars
-    if name == "system_mass_kg" and massed:
-        return set_system_mass(ds), "min"
-    if name.endswith("_worst") and name[:-6] in quantities.OBJECTIVE_METRICS:
-        q = quantities.get(name[:-6])
-        v = ds[q.name].values.astype(np.float64)
-        return (np.max(v, axis=0) if q.sense == "min" else np.min(v, axis=0)), q.sense
-    known = day + (["system_mass_kg"] if massed else []) + [f"{m}_worst" for m in quantities.OBJECTIVE_METRICS]
-    raise InputError("objectives", f"unknown set objective {name!r} (known: {', '.join(known)})")
 
 
 def set_pareto_front(ds, objectives=SET_DEFAULT_OBJECTIVES, *, duplicates: str = "first") -> list[dict]:

@@ -185,7 +185,7 @@ def test_sweep_and_best_on_a_gait_set(run_cli, tmp_path):
         r = run_cli("refine", out, *flag)  # what does not apply to a set cube is refused, not ignored
         assert r.one_line_error(flag[0], "does not apply to a gait-set cube"), r.output
     r = run_cli("best", out, "--by", "actuator_mass_kg")  # the designs listed by the day's mass
-    assert r.exit_code == 0 and "per motor by actuator_mass_kg" in r.output, r.output
+    assert r.exit_code == 0 and "per motor by the actuator's mass for the day (actuator_mass_kg)" in r.output, r.output
     r = run_cli("best", out, "--by", "voltage_ratio")  # not a mass or the energy
     assert r.one_line_error("--by", "one of E_elec_J, actuator_mass_kg, system_mass_kg"), r.output
     r = run_cli("pareto", out, "--objectives", "E_elec_weighted_J,actuator_mass_day_kg", "--no-store", "--json", pj)

@@ -295,3 +295,40 @@ def test_a_reduced_set_sweep_keeps_the_least_of_its_objective_feasible_all_day(c
     np.testing.assert_allclose(red["E_elec_weighted_J"].values, full["E_elec_weighted_J"].values[m, g, ip, iq],
                                rtol=1e-6)
 
+
+def test_best_of_a_set_cube_answers_what_its_sweep_minimized(tmp_path, climb_day, run_cli):
+    """A set cube swept for the day's peak power: best ranks each motor's designs by their float64 worst
+    condition's peak, answers the stored design of least peak feasible all day beside the day's lowest
+    energy, says so in the recommendation; another --by ranks by it; refine, which minimizes the day's
+    energy, is refused in one line."""
+    (tmp_path / "climb.toml").write_text(set_toml(NATURAL, ("up", "bovi2011/step_ascent", 300), samples=160))
+    doc = {"topology": "pea", "drives": {"motors": ["RE40", "RE50"]}, "axes": AXES,
+           "conditions": {"gait_set": str(tmp_path / "climb.toml")}, "objective": {"metric": "P_elec_peak_W"},
+           "reduce": {"axes": ["k_p", "theta_eq_deg"]}}
+    path = tmp_path / "peak.h5"
+    aj.sweep(aj.SweepSpec.from_dict(doc), path)
+    ds = aj.open_dataset(path)
+    assert ds.attrs["objective"] == "worst P_elec_peak_W"
+    a = aj.best(path, top=3)
+    assert a.by == a.best.objective == "P_elec_peak_W_worst"
+    peak, ok = ds["P_elec_peak_W"].values.max(0), ds["feasible_all"].values.astype(bool)
+    least = a.best.least
+    assert least["P_elec_peak_W_worst"] == pytest.approx(float(np.min(peak[ok])), rel=1e-7)
+    assert max(a.results["least"].conditions[c]["P_elec_peak_W"] for c in ("nat", "up")) == pytest.approx(
+        least["P_elec_peak_W_worst"], rel=1e-5)  # the stored (float32) value, rechecked in float64
+    assert (least["n"], least["k_p"]) != (a.best.day["n"], a.best.day["k_p"])  # another design than the day's
+    rows = [r for rs in a.designs.values() for r in rs]
+    assert rows and all(r["feasible_all"] for r in rows)
+    for rs in a.designs.values():
+        assert [r["P_elec_peak_W_worst"] for r in rs] == sorted(r["P_elec_peak_W_worst"] for r in rs)
+    assert "The sweep's objective, the worst condition's peak electrical power, is least at" in a.recommendation
+    assert a.as_dict()["least"]["P_elec_peak_W_worst"] == least["P_elec_peak_W_worst"]
+    one = aj.best(path, top=3, by="E_elec_J@nat")
+    for rs in one.designs.values():
+        assert [r["E_elec_J@nat"] for r in rs] == sorted(r["E_elec_J@nat"] for r in rs)
+    r = run_cli("best", path, "--by", "E_elec_J@stairs")
+    assert r.one_line_error("--by", "conditions: nat, up"), r.output
+    r = run_cli("best", path)
+    assert r.exit_code == 0 and "least of the sweep's objective, the worst condition's peak electrical power" in r.output
+    r = run_cli("refine", path, "--no-store")
+    assert r.one_line_error("cube", "refine minimizes the day's energy"), r.output
