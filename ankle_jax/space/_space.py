@@ -309,9 +309,7 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
     if "stage_ratio" in axes:
         raise InputError("axes.stage_ratio", "paper drives take n (the gear ratio); stage_ratio is for catalog "
                                              "drives")
-    for k in ("max_energy_J", "max_energy_Wh_per_day"):
-        if k in obj:
-            raise InputError(seen[k], "a cap does not apply to a grid sweep over paper drives yet")
+    cap = _paper_cap(obj, seen, set_src is not None, red, keep)
     if metric in _spec.DAY_MASS_OBJECTIVES and set_src is None:
         raise InputError(seen.get("metric", "objective.metric"),
                          f"{metric} is the day's (the springs sized for its heaviest condition): sweep it over a "
@@ -341,12 +339,34 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
         grid = _spec.GridSpec.from_dict(gdoc, base_dir=base)
     except InputError as e:
         raise InputError(seen.get(e.field.removeprefix("gait."), e.field), e.message) from None
-    grid = dataclasses.replace(grid, source=doc, over=over)
+    grid = dataclasses.replace(grid, source=doc, over=over, max_energy_J=cap)
     if keep == "front":
         _paper_front(grid, red, red_field is not None)
     elif grid.options.thermal_limit:  # the grid engine's argmin: a winding limit it does not model
         _spec.check_thermal(grid, catalog_mod.load_catalog(*grid.motors_files))
     return SweepSpec("paper", conditions, grid=grid, keep=keep, front_size=front_size, source=doc)
+
+
+def _paper_cap(obj: dict, seen: dict, many: bool, red, keep: str) -> float:
+    """A reduced sweep's cap on the energy over paper drives, in J (per stride; over a set per day), or inf:
+    ``max_energy_J`` over one gait, ``max_energy_Wh_per_day`` over a set."""
+    given = [k for k in ("max_energy_J", "max_energy_Wh_per_day") if k in obj]
+    if not given:
+        return math.inf
+    field = seen[given[0]]
+    if keep == "front":
+        raise InputError(field, "a front keeps every energy of its designs; give the cap to `ankle-jax best "
+                                "--max-energy`")
+    if not red:
+        raise InputError(field, "a cap picks each reduction's optimum; a sweep reduced over no axis stores every "
+                                "design (give the cap to `ankle-jax best --max-energy`)")
+    if "max_energy_J" in obj and many:
+        raise InputError(seen["max_energy_J"], "a cap per stride does not apply to a gait set "
+                                               "(objective.max_energy_Wh_per_day)")
+    cap = obj[given[0]]
+    if isinstance(cap, bool) or not isinstance(cap, (int, float)) or not cap > 0 or not math.isfinite(cap):
+        raise InputError(field, f"must be a number > 0, got {cap!r}")
+    return float(cap) * (gaitset_mod.J_PER_WH if given[0] == "max_energy_Wh_per_day" else 1.0)
 
 
 def _over(obj: dict, metric: str, many: bool, catalog: bool, seen: dict) -> str:

@@ -46,6 +46,9 @@ class GridSpec:
     metric: str | None = None  # an objective other than the energy (``PEAK_OBJECTIVES``, ``DAY_MASS_OBJECTIVES``)
     # over a gait set: "weighted" (the day's Σ w_c·x_c), "worst" (the largest over conditions) or a condition's name
     over: str = "weighted"
+    # a cap on the energy the sweep counts (J per stride; over a gait set J per day): a reduced sweep's
+    # design over it is not feasible (``feasible`` / ``feasible_all`` stored so)
+    max_energy_J: float = math.inf
     chunk_cells: int = DEFAULT_CHUNK_CELLS
     compression: str = "lzf"
     source: dict[str, Any] = dataclasses.field(default_factory=dict)  # the TOML document as given

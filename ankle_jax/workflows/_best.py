@@ -484,6 +484,20 @@ def check_cap(max_energy: float | None, unit: str) -> None:
         raise InputError("max_energy", f"must be > 0 {unit}, got {max_energy!r}")
 
 
+def swept_cap(max_energy: float | None, meta: dict, unit: str) -> float | None:
+    """The cap an answer of a cube keeps: ``max_energy`` where given, else the sweep's own (a capped grid
+    sweep's ``max_energy_J``: its designs over it are not feasible in the file); one above the sweep's
+    is refused, since the designs over that were not kept."""
+    check_cap(max_energy, unit)
+    swept = float(meta.get("max_energy_J", math.inf))
+    if not math.isfinite(swept):
+        return max_energy
+    if max_energy is not None and max_energy > swept:
+        raise InputError("max_energy", f"the cube was swept under {swept:g} {unit}, so its designs over that were "
+                                       f"not kept: give at most {swept:g}")
+    return swept if max_energy is None else max_energy
+
+
 @in_float64
 def best_designs(path: str | os.PathLike, top: int = 5, *, by: str = "E_elec_J",
                  max_energy: float | None = None) -> BestDesigns:
@@ -501,6 +515,7 @@ def best_designs(path: str | os.PathLike, top: int = 5, *, by: str = "E_elec_J",
     check_by(by)
     check_cap(max_energy, "J per stride")
     with cube.open(path) as c:
+        max_energy = swept_cap(max_energy, c.meta, "J per stride")
         objective = c.meta.get("objective", "E_elec_J")
         energy = c.energy  # the cap's, whatever the objective
         gait, catalog, options = c.gait(), c.catalog(), c.options()
@@ -1076,6 +1091,7 @@ def set_answers(path, condition: str | None = None, top: int = 5, *, by: str | N
                                "it again to rank by mass")
     gs = store.gait_set(path)
     meta = json.loads(ds.attrs["meta"])
+    max_energy = swept_cap(max_energy, meta, "J per day")
     b = best_for_set(ds, condition, max_energy)
     cat, options = store.set_catalog(meta), store.options(meta)
     results = {key: evaluate_set(set_row_design(row), cat[row["motor"]], gs, options)

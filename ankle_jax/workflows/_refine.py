@@ -32,7 +32,7 @@ from ankle_jax.store import dataset as store
 from ankle_jax.engine import refinement as rf
 from ankle_jax.engine.drive_sweep import evaluate_row
 from ankle_jax.workflows._best import (CAP_SLACK, check_by, check_cap, drive_best, drive_context, energy_names,
-                                      gearbox_key, set_row, set_row_design, stored_cells)
+                                      gearbox_key, set_row, set_row_design, stored_cells, swept_cap)
 
 
 class NotStoredError(InputError):
@@ -169,6 +169,7 @@ def refine_cube(path, *, top: int = 8, objective=None, nearly_feasible: bool = F
     if store:
         check_storable(path)
     with cube.open(path) as c:
+        max_energy = swept_cap(max_energy, c.meta, "J per stride")  # the sweep's own cap holds for the polish too
         own = c.meta.get("objective") or c.energy  # what the sweep minimized
         obj = rf.Objective.of(objective if objective is not None else own)
         starts_by_motor = starting_cells(c, obj, top, nearly_feasible=nearly_feasible, slack=slack,

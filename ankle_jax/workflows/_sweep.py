@@ -84,13 +84,20 @@ def identity(spec: space.GridSpec, gait, catalog, plan: grid.Plan) -> dict:
         "gait": dict(source=gait_mod.display_name(gait.source), sha256=gait.sha256, mass=gait.mass,
                      harmonics=gait.harmonics, samples=gait.samples, stride_time=gait.stride_time),
         # the objective beside regen only where it is not the energy: earlier cubes keep their identity
-        "model": spec.options.asdict() | {"regen": spec.regen} | ({"objective": spec.metric} if spec.metric else {}),
+        "model": spec.options.asdict() | {"regen": spec.regen} | ({"objective": spec.metric} if spec.metric else {})
+        | cap_meta(spec),
         "motors": {"names": list(sub.names), "entries": list(sub.entries)},
         "reduction": list(spec.reduce),
         "chunking": list(plan.tile),
         "layout": "shards" if plan.shard_dir else "contiguous",
     }
     return {k: hashlib.sha256(dumps(v).encode()).hexdigest()[:16] for k, v in parts.items()}
+
+
+def cap_meta(spec: space.GridSpec) -> dict:
+    """``{"max_energy_J": cap}`` of a capped grid sweep (J per stride; over a set J per day), else nothing:
+    cubes swept without one keep their metadata and identity."""
+    return {"max_energy_J": float(spec.max_energy_J)} if math.isfinite(spec.max_energy_J) else {}
 
 
 def metadata(spec: space.GridSpec, gait, catalog, plan: grid.Plan) -> dict:
@@ -104,6 +111,7 @@ def metadata(spec: space.GridSpec, gait, catalog, plan: grid.Plan) -> dict:
         "motors": {"names": list(sub.names), "entries": list(sub.entries)},
         "regen": spec.regen,
         "objective": spec.objective,
+        **cap_meta(spec),
         "reduce": list(spec.reduce),
         "grid_spec": without_directories(spec.source),
         "grid": {a: v for a, v in spec.axes.items()},
@@ -505,6 +513,7 @@ def sweep(spec: space.GridSpec, path, *, overwrite: bool = False, progress=None,
     """
     path = Path(path)
     check_output_path(path)
+    existed = path.exists()
     est = grid.estimate(spec)
     grid.check_estimate(est, path, force=force)
     plan = plan_of(spec, kernel=kernel, force=force)
@@ -521,7 +530,28 @@ def sweep(spec: space.GridSpec, path, *, overwrite: bool = False, progress=None,
                     on_start=None if on_estimate is None else lambda: on_estimate(est),
                     cells_of=chunk_cells(plan.grid, plan.cube_tile),
                     progress=None if progress is None else lambda done: progress(done, spec.cells))
+    if w.complete:
+        check_cap_met(path, spec, existed, "feasible", "max_energy_J", "J per stride")
     return SweepResult(str(path), spec.topology, spec.cells, plan.n_chunks, w.cells, w.seconds, w.complete, w.damaged)
+
+
+def check_cap_met(path: Path, spec: space.GridSpec, existed: bool, flag: str, field: str, unit: str) -> None:
+    """A capped sweep that stores no design feasible under its cap is bad input: one line naming the cap,
+    and the file this call made is not kept (as a drive sweep's)."""
+    from ankle_jax.store import cube, dataset as store
+
+    if not math.isfinite(spec.max_energy_J):
+        return
+    if flag == "feasible":  # a plain cube: its one reader
+        with cube.open(path) as c:
+            met = bool(np.asarray(c["feasible"][...]).any())
+    else:
+        met = bool(store.open_dataset(path, variables=[flag])[flag].values.any())
+    if not met:
+        if not existed:
+            path.unlink(missing_ok=True)
+        raise InputError(field, f"no design of {spec.cells:.4g} is feasible under {spec.max_energy_J:g} {unit}"
+                                + ("; nothing written" if not existed else ""))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -600,7 +630,8 @@ def set_identity(spec: space.GridSpec, gait_set: GaitSet, catalog, plan, kernel:
               "model": spec.options.asdict() | {"regen": spec.regen},
               # the day's energy by its earlier name, so that cubes of earlier releases resume
               "objective": spec.objective if spec.objective_name.startswith("weighted ") else spec.objective_name,
-              "reduction": list(spec.reduce), "chunking": [kernel, list(plan.tile), list(plan.cube_tile)]}
+              "reduction": list(spec.reduce), "chunking": [kernel, list(plan.tile), list(plan.cube_tile)],
+              **{f"cap ({k}, J per day)": v for k, v in cap_meta(spec).items()}}
     return hash_parts(parts)
 
 
@@ -643,6 +674,7 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
 
     path = Path(path)
     check_output_path(path)
+    existed = path.exists()
     catalog = catalog_mod.load_catalog(*spec.motors_files)
     plan = grid.make_plan(spec, gait_set, catalog, kernel=kernel)
     ident = set_identity(spec, gait_set, catalog, plan, kernel)
@@ -650,7 +682,7 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
     full_meta = {**(meta or {}), "gait_set": gait_set.source, "gait_set_sha256": gait_set.sha256,
                  "motors": list(spec.motors), "options": spec.options.asdict(),
                  "motor_tables": dict(zip(motors.names, motors.entries)), "regen": spec.regen,
-                 "topology": spec.topology, "objective": spec.objective_name,
+                 "topology": spec.topology, "objective": spec.objective_name, **cap_meta(spec),
                  "reduced_over": list(spec.reduce), "weights": dict(zip(gait_set.names, gait_set.weights.tolist())),
                  "kernel": kernel, "identity": ident}
     est = set_estimate(spec, len(gait_set))
@@ -691,6 +723,9 @@ def sweep_set_to(path, spec: space.GridSpec, gait_set: GaitSet, *, meta: dict | 
                     cells_of=chunk_cells(plan.grid, plan.cube_tile),
                     on_start=None if on_estimate is None else lambda: on_estimate(est),
                     progress=None if progress is None else lambda done: progress(done, spec.cells))
+    if w.complete:
+        check_cap_met(path, spec, existed, "feasible_all", "objective.max_energy_Wh_per_day", "J per day "
+                      f"({spec.max_energy_J / quantities.J_PER_WH:.4g} Wh) in every condition")
     return SetSweepResult(str(path), plan.n_chunks, w.chunks, time.perf_counter() - t0, w.complete)
 
 

@@ -138,9 +138,16 @@ def test_a_set_file_that_gives_another_mass_is_refused(tmp_path):
     ({**DRIVES, "objective": {"max_energy_Wh_per_day": -1}}, {"gait_set": "day"}, "objective.max_energy_Wh_per_day"),
     ({**GRID, "drives": {"nope": 1}}, {}, "drives.nope"),
     ({**GRID, "conditions": {"gait_set": ""}}, {}, "conditions.gait_set"),
-    # the least peak power: over one gait, argmin only; refused with a front and over a set
+    # the least peak power: over one gait or a set (its worst condition's or one's), argmin only
     ({**GRID, "regen": None, "objective": {"metric": "P_elec_peak_W", "over": "weighted"}}, {"gait_set": "day"},
      "objective.over"),
+    # a cap over paper drives: a reduced argmin's, per stride over one gait and per day over a set
+    ({**GRID, "reduce": [], "max_energy_J": 30}, {}, "max_energy_J"),
+    ({**GRID, "max_energy_J": 30}, {"gait_set": "day"}, "max_energy_J"),
+    ({**GRID, "regen": None, "objective": {"max_energy_Wh_per_day": 30},
+      "reduce": {"keep": ["front", "E_elec_J", "actuator_mass_kg"]}}, {"gait_set": "day"},
+     "objective.max_energy_Wh_per_day"),
+    ({**GRID, "max_energy_J": float("inf")}, {}, "max_energy_J"),
     ({**GRID, "objective": {"metric": "P_elec_peak_W"}}, {}, "regen"),
     ({**GRID, "regen": None, "objective": {"metric": "P_elec_peak_W"},
       "reduce": {"keep": ["front", "E_elec_J", "actuator_mass_kg"]}}, {}, "objective.metric"),

@@ -1,6 +1,9 @@
-"""Set sweeps: per-condition metrics along ``condition``, aggregates, reduction on the day's objective."""
+"""Set sweeps: per-condition metrics along ``condition``, aggregates, reduction on the sweep's objective (the
+day's energy, the worst or one condition's, the day's masses), under a cap."""
 
 from __future__ import annotations
+
+import json
 
 import jax
 import numpy as np
@@ -332,3 +335,42 @@ def test_best_of_a_set_cube_answers_what_its_sweep_minimized(tmp_path, climb_day
     assert r.exit_code == 0 and "least of the sweep's objective, the worst condition's peak electrical power" in r.output
     r = run_cli("refine", path, "--no-store")
     assert r.one_line_error("cube", "refine minimizes the day's energy"), r.output
+
+
+def test_a_capped_set_sweep_keeps_the_lightest_design_under_the_cap(tmp_path, climb_day, run_cli):
+    """objective.max_energy_Wh_per_day with the day's actuator mass: each (motor, n) keeps its lightest
+    design feasible all day under the cap, the brute force's over the full set cube; best answers under it."""
+    full = sweep_set(_spec(), climb_day)
+    e, kg = full["E_elec_weighted_J"].values.astype(np.float64), full["actuator_mass_day_kg"].values.astype(np.float64)
+    ok = full["feasible_all"].values.astype(bool)
+    cap = float(np.quantile(e[ok], 0.5, method="nearest"))  # a stored float32 value: exact in either precision
+    (tmp_path / "climb.toml").write_text(set_toml(NATURAL, ("up", "bovi2011/step_ascent", 300), samples=160))
+    doc = {"topology": "pea", "drives": {"motors": ["RE40", "RE50"]}, "axes": AXES,
+           "conditions": {"gait_set": str(tmp_path / "climb.toml")}, "reduce": {"axes": ["k_p", "theta_eq_deg"]},
+           "objective": {"metric": "actuator_mass_kg", "max_energy_Wh_per_day": cap / 3600.0}}
+    spec = aj.SweepSpec.from_dict(doc)
+    assert spec.grid.max_energy_J == pytest.approx(cap, rel=1e-15)
+    path = tmp_path / "light.h5"
+    aj.sweep(spec, path)
+    red = aj.open_dataset(path)
+    cap = json.loads(red.attrs["meta"])["max_energy_J"]
+    flat = lambda a: a.reshape(a.shape[:2] + (-1,))  # noqa: E731
+    under = flat(ok & (e <= cap))
+    got = red["feasible_all"].values.astype(bool)
+    np.testing.assert_array_equal(got, under.any(-1))
+    assert got.any() and (flat(ok).any(-1) & ~got).any()  # some groups are feasible, but none under the cap
+    m, g = np.indices(got.shape)
+    at = kg[m, g, red["argmin_k_p"].values, red["argmin_theta_eq_deg"].values]
+    np.testing.assert_allclose(at[got], np.min(np.where(under, flat(kg), np.inf), -1)[got], rtol=1e-6)
+    assert (red["E_elec_weighted_J"].values[got] <= cap).all()
+    a = aj.best(path, top=2)
+    assert a.best.max_energy_J == cap and a.by == "actuator_mass_kg"
+    assert all(r["E_elec_weighted_J"] <= cap for rs in a.designs.values() for r in rs)
+    r = run_cli("best", path, "--max-energy", f"{2 * cap:g}")
+    assert r.one_line_error("--max-energy", "swept under"), r.output
+    for extra, field in (({"reduce": {"axes": []}}, "objective.max_energy_Wh_per_day"),
+                         ({"objective": {"max_energy_J": 30.0}}, "objective.max_energy_J")):
+        with pytest.raises(aj.InputError) as err:
+            aj.SweepSpec.from_dict({**doc, **extra} if "reduce" in extra else
+                                   {**doc, "objective": {**extra["objective"]}})
+        assert err.value.field == field, err.value

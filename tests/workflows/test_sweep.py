@@ -195,6 +195,52 @@ def test_a_sweep_for_the_least_peak_power_is_its_min_over_feasible(small_cube, t
                                                                                        "theta_eq_deg": [0.0]}})
 
 
+@pytest.mark.parametrize("objective", ["E_elec_J", "P_elec_peak_W"])
+def test_a_capped_sweep_keeps_the_least_objective_under_its_cap(small_cube, tmp_path, run_cli, objective):
+    """max_energy_J: each group's design of least objective among those feasible with E_elec under the cap,
+    the brute force's over the full cube (the energy: its own argmin, feasible only where under the cap,
+    by the exact bounds' path); best and refine keep the cap, a larger one is refused, another cap is
+    another sweep, and a cap nothing meets is one line with nothing written."""
+    path, _ = small_cube
+    with cube.open(path) as full:
+        e, p = (full[k][...].reshape(2, 12, -1).astype(np.float64) for k in ("E_elec_J", "P_elec_peak_W"))
+        feas = full["feasible"][...].astype(bool).reshape(2, 12, -1)
+    cap = float(np.quantile(e[feas], 0.3, method="nearest"))  # a stored float32 value: exact in either precision
+    line = f'max_energy_J = {cap!r}\nreduce = ["k_s", "k_p", "theta_eq_deg"]'
+    text = SMALL.replace('motors = ["RE40", "RE50"]', 'motors = ["RE40", "RE50"]\n' + line
+                         + ('\nobjective = "P_elec_peak_W"' if objective != "E_elec_J" else ""))
+    out = tmp_path / "capped.h5"
+    r = run_cli("sweep", write_toml(tmp_path / "capped.toml", text), "-o", out, "--quiet")
+    assert r.exit_code == 0, r.output
+    under = feas & (e <= cap)
+    with cube.open(out) as c:
+        assert c.meta["max_energy_J"] == cap
+        got = c["feasible"][...].astype(bool)
+        chosen = {k: c[k][...].astype(np.float64) for k in ("E_elec_J", "P_elec_peak_W")}
+    if objective == "E_elec_J":  # the energy's argmin, marked feasible where it is under the cap
+        least = np.min(np.where(feas, e, np.inf), -1)
+        np.testing.assert_array_equal(got, feas.any(-1) & (least <= cap))
+        np.testing.assert_allclose(chosen["E_elec_J"][feas.any(-1)], least[feas.any(-1)], rtol=1e-6)
+    else:
+        np.testing.assert_array_equal(got, under.any(-1))
+        np.testing.assert_allclose(chosen["P_elec_peak_W"][got], np.min(np.where(under, p, np.inf), -1)[got],
+                                   rtol=1e-6)
+        assert (np.argmin(np.where(feas, p, np.inf), -1) != np.argmin(np.where(under, p, np.inf), -1))[got].any()
+    assert got.any() and not got.all() and (chosen["E_elec_J"][got] <= cap).all()
+    b = aj.best(out, top=3)
+    assert b.max_energy_J == cap and all(r["E_elec_J"] <= cap for rs in b.motors.values() for r in rs)
+    r = run_cli("best", out, "--max-energy", f"{2 * cap:g}")
+    assert r.one_line_error("--max-energy", "swept under"), r.output
+    other = write_toml(tmp_path / "other.toml", text.replace(f"max_energy_J = {cap!r}", f"max_energy_J = {2 * cap!r}"))
+    r = run_cli("sweep", other, "-o", out, "--quiet")
+    assert r.exit_code == 2 and "model" in r.output, r.output  # another cap: another sweep
+    none = write_toml(tmp_path / "none.toml", text.replace(f"max_energy_J = {cap!r}", "max_energy_J = 0.001"))
+    r = run_cli("sweep", none, "-o", tmp_path / "none.h5", "--quiet")
+    assert r.exit_code == 2 and r.lines[-1].startswith("error: max_energy_J: no design of 3360 is feasible under "
+                                                       "0.001 J per stride; nothing written"), r.output  # after the estimate
+    assert not (tmp_path / "none.h5").exists()
+
+
 def test_a_sweep_reduced_over_n_names_it_by_the_one_layouts_ratio(small_cube, tmp_path):
     """Reduced over n: the file's argmin and grid are argmin_ratio and grid_ratio (no n coordinate: no
     ratio dim), the Cube API and the designs name n as the spec does, and every argmin is the brute force's."""

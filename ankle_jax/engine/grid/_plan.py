@@ -205,13 +205,18 @@ def make_plan(spec: GridSpec, gait: Gait | GaitSet, catalog: Catalog, *, kernel:
     lazy = is_lazy(spec, kernel)
 
     prune = uses_bounds(spec, kernel)
+    energy, capped = capped_energy(spec)
+    after = capped and objective == energy  # the energy's own argmin: the cap then only marks it
 
     @jax.jit
     def fn(origin):
         if prune:
-            return _lazy_reduced(origin, tile, arr, options, spec.reduce, reduce_dims, objective)
-        m, rows = tile_metrics(origin, tile, arr, options, kernel, lazy)
-        if reduce_dims:
+            m = _lazy_reduced(origin, tile, arr, options, spec.reduce, reduce_dims, objective)
+        else:
+            m, rows = tile_metrics(origin, tile, arr, options, kernel, lazy)
+        if reduce_dims and not prune:
+            if capped and not after:  # the least objective among the designs feasible under the cap
+                m["feasible"] = m["feasible"] & (m[energy] <= spec.max_energy_J)
             m, idx = _reduce(m, reduce_dims, objective)
             if lazy:
                 shape = m[objective].shape
@@ -219,9 +224,21 @@ def make_plan(spec: GridSpec, gait: Gait | GaitSet, catalog: Catalog, *, kernel:
                 pk, ep = electrical_peaks(*(r[row] for r in rows), arr.n[ig], arr.dt)
                 m["P_elec_peak_W"], m["E_elec_noregen_J"] = pk.reshape(shape), ep.reshape(shape)
             m.update({f"argmin_{a}": idx[d].astype(jnp.int32) for a, d in zip(spec.reduce, reduce_dims)})
+        if after:
+            m["feasible"] = m["feasible"] & (m[energy] <= spec.max_energy_J)
         return m
 
     return Plan(spec, grid, tile, cube_tile, n_chunks, fn, kernel, gait, catalog)
+
+
+def capped_energy(spec: GridSpec) -> tuple[str, bool]:
+    """(the energy a sweep counts, whether its cap applies): a reduced sweep's designs over
+    ``max_energy_J`` are not feasible for it. A cap without a reduction (a GridSpec of Python) is refused."""
+    capped = bool(np.isfinite(spec.max_energy_J))
+    if capped and not spec.reduce:
+        raise InputError("max_energy_J", "a cap picks each reduction's optimum; a sweep reduced over no axis "
+                                         "stores every design (give the cap to `ankle-jax best --max-energy`)")
+    return ("E_elec_J" if spec.regen else "E_elec_noregen_J"), capped
 
 
 def _set_plan(spec: GridSpec, gait_set: GaitSet, catalog: Catalog, kernel: str, dtype: DTypeLike) -> Plan:
@@ -231,8 +248,10 @@ def _set_plan(spec: GridSpec, gait_set: GaitSet, catalog: Catalog, kernel: str, 
     day_objective = _day_objective(spec, gait_set)
     stacked = gait_set.stacked()  # one sample count in every condition
     per_spec = dataclasses.replace(spec, chunk_cells=max(1, spec.chunk_cells // C))
-    one = dataclasses.replace(per_spec, over="weighted",  # one gait's layout; its fn unused
+    one = dataclasses.replace(per_spec, over="weighted", max_energy_J=np.inf,  # one gait's layout; its fn unused
                               metric=None if spec.metric in DAY_MASS_OBJECTIVES else spec.metric)
+    energy, capped = capped_energy(spec)
+    day_energy = "E_elec_weighted_J" if energy == "E_elec_J" else "E_elec_noregen_weighted_J"
     base = make_plan(one, gait_set.gaits[0], catalog, kernel=kernel, dtype=dtype)
     arr0 = Arrays(per_spec, gait_set.gaits[0], catalog, dtype)
     # motor + gearbox mass per motor (the TOML's mass_kg, 0 where it gives none: the springs' alone)
@@ -266,10 +285,11 @@ def _set_plan(spec: GridSpec, gait_set: GaitSet, catalog: Catalog, kernel: str, 
         if not reduce_dims:
             return per, agg
         objective = "objective"
-        m = {**agg, "feasible": agg["feasible_all"], objective: day_objective(per, agg)}
+        ok = agg["feasible_all"] & (agg[day_energy] <= spec.max_energy_J) if capped else agg["feasible_all"]
+        m = {**agg, "feasible": ok, objective: day_objective(per, agg)}
         m.update({f"{k}@{c}": per[k][c] for k in per for c in range(C)})
         m, idx = _reduce(m, reduce_dims, objective)
-        m.pop("feasible")
+        m["feasible_all"] = m.pop("feasible")  # under the cap too, where there is one
         m.pop(objective)
         per_out = {k: jnp.stack([m.pop(f"{k}@{c}") for c in range(C)]) for k in per}
         if lazy:
