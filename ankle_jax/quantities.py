@@ -144,26 +144,40 @@ def label(name: str) -> str:
     return f"{name} [{q.unit}]" if q is not None and q.unit else name
 
 
+def _of_conditions(name: str) -> tuple[Quantity | None, str]:
+    """A set objective's metric and words: '<metric>_worst' (', worst condition') or '<metric>@<condition>'
+    (', in <condition>'); (None, "") for any other name."""
+    if name in REGISTRY:
+        return None, ""
+    metric, at, cond = name.partition("@")
+    if at and metric in REGISTRY:
+        return REGISTRY[metric], f", in {cond}"
+    if name.endswith("_worst") and name[:-len("_worst")] in REGISTRY:
+        return REGISTRY[name[:-len("_worst")]], ", worst condition"
+    return None, ""
+
+
 def axis_label(name: str) -> str:
     """The registry's 'label symbol [unit]' for a figure axis (``name`` itself where not registered)."""
     q = REGISTRY.get(name)
-    base = REGISTRY.get(name[:-len("_worst")]) if q is None and name.endswith("_worst") else None
-    if base is not None:  # a set objective: the metric's worst condition
-        return f"{base.label}, worst condition" + (f" [{base.unit}]" if base.unit else "")
+    base, words = _of_conditions(name)
+    if base is not None:  # a set objective: the metric's worst condition, or one condition's
+        return f"{base.label}{words}" + (f" [{base.unit}]" if base.unit else "")
     return q.axis_label if q is not None else name
 
 
 def _shown_as(name: str) -> tuple[str, str, float]:
     """(short name, unit, scale) a stored value is shown with: the registry's short name (its symbol,
-    else its name), a metric's worst condition so named, the day's energies (J/day) in Wh/day."""
-    worst = name not in REGISTRY and name.endswith("_worst")
-    q = REGISTRY.get(name[:-len("_worst")] if worst else name)
+    else its name), a metric's worst condition or one condition's so named, the day's energies (J/day)
+    in Wh/day."""
+    base, words = _of_conditions(name)
+    q = base or REGISTRY.get(name)
     if q is None:
         return name, "", 1.0
     scale = 1.0
     if q.unit == "J/day" and f"{q.name[:-2]}_Wh" in REGISTRY:
         q, scale = REGISTRY[f"{q.name[:-2]}_Wh"], 1.0 / J_PER_WH
-    return (q.short or q.symbol or q.name) + (", worst condition" if worst else ""), q.unit, scale
+    return (q.short or q.symbol or q.name) + words, q.unit, scale
 
 
 def shown(name: str, value: float) -> str:

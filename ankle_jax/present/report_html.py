@@ -351,8 +351,10 @@ def _set_report(path, out: Path, condition: str | None, top: int) -> ReportFiles
     if listed:
         day = a.day_energy
         over = b.day is None  # nothing feasible all day: the least overloaded designs
-        cols = ["#", *[c for c in model.free_axes(topology) if c in next(iter(listed.values()))[0]], day, "E_day_Wh",
-                "actuator_mass_day_kg", "system_mass_kg", *(["worst_ratio"] if over else []), "binding", "flags"]
+        ranked = [a.by] if "_worst" in a.by or "@" in a.by else []  # what the rows are ranked by, where not below
+        cols = ["#", *[c for c in model.free_axes(topology) if c in next(iter(listed.values()))[0]], *ranked, day,
+                "E_day_Wh", "actuator_mass_day_kg", "system_mass_kg", *(["worst_ratio"] if over else []), "binding",
+                "flags"]
         tables = "".join(
             f"<h3>{html.escape(m)}</h3>" + _table_html(
                 [{**r, "#": i, "E_day_Wh": r[day] / gaitset_mod.J_PER_WH,

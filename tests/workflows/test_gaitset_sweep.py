@@ -335,6 +335,9 @@ def test_best_of_a_set_cube_answers_what_its_sweep_minimized(tmp_path, climb_day
     assert r.exit_code == 0 and "least of the sweep's objective, the worst condition's peak electrical power" in r.output
     r = run_cli("refine", path, "--no-store")
     assert r.one_line_error("cube", "refine minimizes the day's energy"), r.output
+    page = (aj.report(path, tmp_path / "report").html).read_text()  # the objective named, its section and column
+    assert "objective: the worst condition&#x27;s peak electrical power (worst P_elec_peak_W)" in page
+    assert "Least of the sweep&#x27;s objective" in page and "peak electrical power, worst condition<br>[W]" in page
 
 
 def test_a_capped_set_sweep_keeps_the_lightest_design_under_the_cap(tmp_path, climb_day, run_cli):
