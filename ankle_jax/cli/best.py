@@ -244,7 +244,7 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
 
 
 def _best_drives(paths, given, json_path) -> None:
-    by, max_energy, condition = given["by"] or "E_elec_J", given["max_energy"], given["condition"]
+    max_energy, condition = given["max_energy"], given["condition"]
     out, capped = [], []
     for p in paths:
         res = None
@@ -277,9 +277,11 @@ def _best_drives(paths, given, json_path) -> None:
         stored = ("stored designs (every design swept)" if res.kept == "all" else
                   f"stored optima ({res.stored} by {res.objective})")
         click.echo(f"{p}: {res.drives} {res.axes[0]} × {res.stage_ratios} {res.axes[1]}, {res.feasible_cells} feasible "
-                   f"{stored}; best {len(res.rows)} {res.axes[0]} by {by}{cap} (float64 re-evaluated):")
+                   f"{stored}; best {len(res.rows)} {res.axes[0]} by {res.by}{cap} (float64 re-evaluated):")
+        ranked = workflows.of_conditions(res.by)  # the worst or one condition's value, before the day's
         for i, r in enumerate(res.rows, 1):
-            click.echo(f"  {i:<2d} {drive_design_text(r)}  {drive_metrics_text(r)}")
+            click.echo(f"  {i:<2d} {drive_design_text(r)}  "
+                       + (f"{quantities.shown(res.by, r[res.by])}  " if ranked else "") + drive_metrics_text(r))
         for k, r in res.answers.items():
             if r is not None:
                 click.echo(f"  {_ANSWER_NAMES[k]}{cap if k == 'lightest_under' else ''}: {drive_design_text(r)}  "

@@ -191,10 +191,12 @@ def _chunk_fn(terms, stage, conds, options, objective, energy_cap, K, *, dense=F
         a_plus = 1.0 if smooth else 1.0 / d["eta_s"][:, None, None]  # smooth: the terms hold C_s·T_l
         a_minus = a_plus if constant or smooth else d["eta_s"][:, None, None]
         energy = spring = ok = None
+        each = []  # every condition's energy, for an objective of the worst or one condition
         for (dt, nsamp, w), t, cfg in zip(conds, per, cfgs):
             quad = jnp.einsum("dsp,cp->dsc", prods, t["gram"])  # cᵀGc (Dc, S, C)
             lin = jnp.einsum("dsi,ci->dsc", c, t["g"])
             e = dt * (d["R"][:, None, None] / kt2 * quad + n[..., None] * lin)
+            each.append(e)
             i2 = quad / (nsamp * kt2)
             gb_rms2 = (cfg["tp2"] * a_plus * a_plus + cfg["tm2"] * a_minus * a_minus) / (rs * rs)
             gb_peak = jnp.maximum(cfg["tpmax"] * a_plus, cfg["tmmax"] * a_minus) / rs
@@ -216,7 +218,12 @@ def _chunk_fn(terms, stage, conds, options, objective, energy_cap, K, *, dense=F
                 ok = ok_c if ok is None else ok & ok_c
         ok = ok & (energy <= energy_cap)
         mass = d["mass"][:, None, None] + spring
-        obj = energy if objective == "E_elec_J" else mass
+        if objective.startswith("E_elec_J_worst"):
+            obj = functools.reduce(jnp.maximum, each)
+        elif "@" in objective:  # "E_elec_J@<condition index>"
+            obj = each[int(objective.partition("@")[2])]
+        else:
+            obj = mass if objective == "actuator_mass_kg" else energy  # a front's order too
         ok = ok & jnp.isfinite(obj)
         if objective == "front":  # every cell's energy and mass, within the bounds of the peaks
             ok = ok & jnp.isfinite(energy) & jnp.isfinite(mass)
@@ -446,16 +453,37 @@ def config_groups(spring_axes: dict, kept) -> np.ndarray | None:
 KEEP = ("argmin", "front", "all")
 
 
-def check_drive_sweep(stage_ratios, *, objective: str = "E_elec_J", keep: str = "argmin") -> np.ndarray:
-    """The arguments of a drive sweep that are checked before any work; the stage ratios as an array."""
+def check_drive_sweep(stage_ratios, *, objective: str = "E_elec_J", keep: str = "argmin",
+                      names: tuple[str, ...] | None = None) -> np.ndarray:
+    """The arguments of a drive sweep that are checked before any work; the stage ratios as an array.
+    ``names``: the conditions of a gait set, for an objective of its worst condition or one condition's
+    (``engine_objective``)."""
     if objective not in OBJECTIVES:
-        raise InputError("objective", f"one of {', '.join(OBJECTIVES)}, got {objective!r}")
+        engine_objective(objective, names or (), keep)
     if keep not in KEEP:
         raise InputError("keep", f"one of {', '.join(KEEP)}, got {keep!r}")
     stage = np.asarray(stage_ratios, float)
     if stage.ndim != 1 or not len(stage) or not np.all(np.isfinite(stage) & (stage > 0)):
         raise InputError("stage_ratio", "must be a non-empty list of finite ratios > 0")
     return stage
+
+
+def engine_objective(objective: str, names: tuple[str, ...], keep: str = "argmin") -> str:
+    """What the passes minimize: ``E_elec_J`` (over a set the day's Σ w_c·E_c), ``actuator_mass_kg``, or
+    over a gait set of ``names`` the energy per stride of its worst condition (``E_elec_J_worst``) or of
+    one (``E_elec_J@<name>``, which the passes read as its index)."""
+    if objective in OBJECTIVES:
+        return objective
+    base, at, cond = objective.partition("@")
+    if base not in ("E_elec_J", "E_elec_J_worst") or bool(at) == (base == "E_elec_J_worst") or not names:
+        raise InputError("objective", f"one of {', '.join(OBJECTIVES)}, or over a gait set E_elec_J_worst or "
+                                      f"E_elec_J@<condition>, got {objective!r}")
+    if keep != "argmin":
+        raise InputError("objective", f"{objective} is an optimum's objective (the front and every design stored "
+                                      "are kept whatever it is)")
+    if at and cond not in names:
+        raise InputError("objective", f"{cond!r} is not a condition of the set ({', '.join(names)})")
+    return f"E_elec_J@{names.index(cond)}" if at else base
 
 
 def drive_plan(catalog: MgdbCatalog, pairs, stage_ratios, configs: dict, gait: Gait | GaitSet,
@@ -467,11 +495,12 @@ def drive_plan(catalog: MgdbCatalog, pairs, stage_ratios, configs: dict, gait: G
     fit the available memory are refused before any work (one line; ``force`` skips the check)."""
     from ankle_jax.engine.grid._estimate import _size, available_memory
 
-    stage = check_drive_sweep(stage_ratios, objective=objective, keep=keep)
+    gaits, names, weights = _conditions(gait)
+    stage = check_drive_sweep(stage_ratios, objective=objective, keep=keep, names=names)
     if keep == "all":  # no reduction to plan: each design is evaluated in float64 as it is stored
         raise InputError("keep", "'all' stores every design: sweep to a drive file (workflows.sweep_drives_to)")
     pairs = tuple(pairs)
-    gaits, _, weights = _conditions(gait)
+    objective = engine_objective(objective, names, keep)
     C, S, D = len(configs["k_s"]), len(stage), len(pairs)
     groups = None if groups is None else np.asarray(groups, np.int64)
     G = 1 if groups is None else len(groups)

@@ -489,7 +489,8 @@ def _answers_html(rc) -> str:
         quantities.axis_label(b.by)  # drive_best's energy is the day's over a set
     out += (f"<h3>The best {quantities.count(len(ranked), 'drive')} by {html.escape(by)}</h3>"
             "<p>Each drive's best stored design.</p>"
-            + _table_html(ranked, _named(ranked, ["#", *_DESIGN, *_metric_cols(rc.many)])))
+            + _table_html(ranked, _named(ranked, ["#", *_DESIGN, *([b.by] if workflows.of_conditions(b.by) else []),
+                                                  *_metric_cols(rc.many)])))
     return out
 
 

@@ -67,7 +67,7 @@ class DriveSpec:
     motor_filter: str | None
     gearbox_filter: str | None
     stage_efficiency: float
-    objective: str
+    objective: str  # DRIVE_OBJECTIVES, or over a set E_elec_J_worst / E_elec_J@<condition> ([objective] over)
     max_energy_J: float
     stage_ratio: np.ndarray
     configs: dict

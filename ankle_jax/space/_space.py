@@ -239,7 +239,7 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
                          f"{metric!r} is not an objective of a sweep over {'catalog' if catalog else 'paper'} "
                          f"drives (one of {', '.join(allowed)})")
 
-    over = _over(obj, metric, set_src is not None, catalog, seen)
+    over = _over(obj, metric, set_src is not None, seen)
 
     red, keep, front_size = doc.get("reduce", []), "argmin", FRONT_SIZE
     # reduce.axes given (even empty), or left out: a kind that reduces over every spring axis takes
@@ -305,6 +305,12 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
             if k in doc:
                 raise InputError(k, "does not apply to a sweep over catalog drives")
         drive = dataclasses.replace(DriveSpec.from_dict(ddoc, base), kept=kept)
+        if over != "weighted":  # the drive engine's names: the worst condition's energy, or one condition's
+            if keep != "argmin":
+                raise InputError("objective.over", f"over = {over!r} picks each reduction's optimum; "
+                                                   + ("a front is of the day's energy against the mass" if keep ==
+                                                      "front" else "with reduce.axes = [] every design is stored"))
+            drive = dataclasses.replace(drive, objective="E_elec_J_worst" if over == "worst" else f"E_elec_J@{over}")
         return SweepSpec("catalog", conditions, drive=drive, keep=keep, front_size=front_size, source=doc)
     if "stage_ratio" in axes:
         raise InputError("axes.stage_ratio", "paper drives take n (the gear ratio); stage_ratio is for catalog "
@@ -369,7 +375,7 @@ def _paper_cap(obj: dict, seen: dict, many: bool, red, keep: str) -> float:
     return float(cap) * (gaitset_mod.J_PER_WH if given[0] == "max_energy_Wh_per_day" else 1.0)
 
 
-def _over(obj: dict, metric: str, many: bool, catalog: bool, seen: dict) -> str:
+def _over(obj: dict, metric: str, many: bool, seen: dict) -> str:
     """``[objective] over``, checked against the metric and the conditions: "weighted" (the default for
     an energy), "worst" (the default for a peak, which a day does not sum) or a condition's name (checked
     against the set when it is loaded, before any work)."""
@@ -381,9 +387,6 @@ def _over(obj: dict, metric: str, many: bool, catalog: bool, seen: dict) -> str:
         return "worst" if metric in _spec.PEAK_OBJECTIVES and many else "weighted"
     if not many:
         raise InputError(field, "applies to a gait set (conditions.gait_set): one gait is its only condition")
-    if catalog:
-        raise InputError(field, "a sweep over catalog drives minimizes the day's (weighted) energy or mass; 'worst' "
-                                "and one condition are swept over the paper's motors ([drives] motors)")
     if metric in _spec.DAY_MASS_OBJECTIVES:
         battery = " and the battery for the weighted day" if "system" in metric else ""
         raise InputError(field, f"{metric} is the day's already (the heaviest condition's springs{battery}): "

@@ -31,6 +31,7 @@ from ankle_jax.workflows._best import stored_worst as stored_worst
 from ankle_jax.workflows._best import set_answers as set_answers
 from ankle_jax.workflows._best import set_recommendation as set_recommendation
 from ankle_jax.workflows._best import SetAnswers as SetAnswers
+from ankle_jax.workflows._best import of_conditions as of_conditions
 from ankle_jax.workflows._best import set_by_value as set_by_value
 from ankle_jax.workflows._best import set_objective as set_objective
 from ankle_jax.workflows._best import set_by_words as set_by_words

@@ -78,7 +78,7 @@ def best(path, *, top: int | None = None, condition: str | None = None, by: str 
     """
     k = kind_of(path)
     if k == "drive":
-        res = drive_best(path, by=by or "E_elec_J", max_energy=max_energy, top=5 if top is None else top,
+        res = drive_best(path, by=by, max_energy=max_energy, top=5 if top is None else top,
                          condition=condition, progress=progress)
         return dataclasses.replace(res, refined=refined_rows(path)[0])
     if k == "set":

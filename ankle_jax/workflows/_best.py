@@ -690,6 +690,11 @@ def set_by(ds, by: str) -> tuple[str, str | int]:
                            f"conditions: {', '.join(names)}), got {by!r}")
 
 
+def set_by_metric(by: str) -> str:
+    """The metric of a '<metric>_worst' or '<metric>@<condition>' ``by``."""
+    return by.partition("@")[0] if "@" in by else by.removesuffix("_worst")
+
+
 def set_values(ds, by: str) -> np.ndarray:
     """A set cube's stored value of ``by`` (``set_by``) at every cell of its day grid (drive, <axes>),
     float64, NaN where unknown."""
@@ -733,10 +738,8 @@ def set_by_words(by: str) -> str:
     if by in ("E_elec_J", "actuator_mass_kg", "system_mass_kg"):
         return {"E_elec_J": "the day's energy", "actuator_mass_kg": "the actuator's mass for the day",
                 "system_mass_kg": "the system mass (actuator + the day's battery)"}[by]
-    metric, at, cond = by.partition("@")
-    metric = metric.removesuffix("_worst")
-    what = "energy per stride" if metric == "E_elec_J" else "peak electrical power"
-    return f"the {what} in {cond}" if at else f"the worst condition's {what}"
+    what = quantities.get(set_by_metric(by)).label
+    return f"the {what} in {by.partition('@')[2]}" if "@" in by else f"the worst condition's {what}"
 
 
 def set_by_value(by: str, value: float) -> str:
@@ -745,7 +748,8 @@ def set_by_value(by: str, value: float) -> str:
         return f"{value:.4g} kg"
     if by == "E_elec_J":
         return f"{value / gaitset_mod.J_PER_WH:.4g} Wh per day"
-    return f"{value:.4g} " + ("J per stride" if by.startswith("E_elec_J") else "W")
+    unit = quantities.get(set_by_metric(by)).unit
+    return f"{value:.4g}" + (f" {unit}" if unit else "") + (" per stride" if unit == "J" else "")
 
 
 def stored_worst(ds) -> np.ndarray:
@@ -1198,6 +1202,10 @@ class DriveBest(Answer):
         text += answers_text(low, [(name, self.answers.get(key)) for key, name in names],
                              lambda x, r: drive_design(x) == drive_design(r),
                              lambda r: f"{drive_text(r)}, {_amounts(r, day)}")
+        if of_conditions(self.by) and self.rows:  # the drives ranked by the worst or one condition's value
+            r, own = self.rows[0], " (the sweep's objective)" if self.by == self.objective else ""
+            text += (f" By {set_by_words(self.by)}{own}: {drive_text(r)}, {set_by_value(self.by, r[self.by])}, "
+                     f"{_amounts(r, day)}.")
         light = self.answers.get("lightest")
         if self.mass_note:  # a motor's unknown mass counts as 0: no price per kg across motors
             text += f" {self.mass_note[0].upper()}{self.mass_note[1:]}."
@@ -1285,8 +1293,8 @@ def stored_cells(path, extra=()):
         raise InputError("cube", f"{path} is not a drive file (ankle-jax drives SPEC -o FILE.h5 writes one)")
     meta = store.meta(path)
     names = [*_READ, *extra]
-    if "weights" in meta:  # over a set: the day's aggregates, not each condition's metrics
-        names = [n for n in names if n not in ("feasible", "E_elec_J", "actuator_mass_kg")]
+    if "weights" in meta:  # over a set: the day's aggregates, not each condition's metrics (unless asked)
+        names = [n for n in names if n not in ("feasible", "E_elec_J", "actuator_mass_kg") or n in extra]
     ds = store.open_dataset(path, variables=names)
     return ds, meta
 
@@ -1495,16 +1503,28 @@ def _drive_words(meta: dict) -> dict:
     return {"axes": ("motors", "gear ratios n"), "mass_note": meta.get("actuator_mass", "")}
 
 
-def drive_best(path, *, by: str = "E_elec_J", max_energy: float | None = None, top: int = 10,
+def of_conditions(by: str | None) -> bool:
+    """Whether ``by`` names a metric's worst condition or one condition's (``set_by``)."""
+    return by is not None and ("@" in by or by.endswith("_worst"))
+
+
+def drive_best(path, *, by: str | None = None, max_energy: float | None = None, top: int = 10,
                condition: str | None = None, progress=None) -> DriveBest:
     """Each drive's best stored cell by ``by`` (feasible, its energy ≤ ``max_energy`` when given: J
     per stride, or J per day for a file over a gait set), the ``top`` best drives re-evaluated in
     float64, and the answers a designer asks: the lowest-energy drive, the lightest, the lightest
     under ``max_energy``, and over a set the least system mass (actuator + the day's battery).
+    ``by``: ``DRIVE_BY``, over a set also ``system_mass_kg``, '<metric>_worst' or
+    '<metric>@<condition>' (``set_by``); default the energy, or the sweep's own objective where it
+    is the worst condition's or one condition's.
 
     ``condition`` (a file over a set only): also the drive best for that condition alone and what
     it costs on the day (``best_for_condition``; ``progress`` as ``drive_sweep.sweep_drives``'s)."""
-    ds, meta = stored_cells(path)
+    meta = store.meta(path) if store.kind(path) in ("drive", "drive-1") else {}
+    swept = str(meta.get("objective", "E_elec_J"))
+    by = by if by is not None else swept if of_conditions(swept) else "E_elec_J"
+    metric = set_by_metric(by) if of_conditions(by) else None
+    ds, meta = stored_cells(path, () if metric is None else (metric,))
     v = cell_view(ds)
     unit = "J per day" if v["many"] else "J per stride"
     if condition is not None and not v["many"]:
@@ -1512,9 +1532,10 @@ def drive_best(path, *, by: str = "E_elec_J", max_energy: float | None = None, t
                                       "compare the day's best with")
     if condition is not None and condition not in meta["weights"]:
         raise InputError("condition", f"{condition!r} is not a condition of {path} ({', '.join(meta['weights'])})")
-    if by not in DRIVE_BY and not (v["many"] and by == "system_mass_kg"):
-        raise InputError("by", f"one of {', '.join(DRIVE_BY + (('system_mass_kg',) if v['many'] else ()))}, "
-                               f"got {by!r}")
+    if v["many"]:
+        set_by(ds, by)
+    elif by not in DRIVE_BY:
+        raise InputError("by", f"one of {', '.join(DRIVE_BY)}, got {by!r}")
     if top < 1:
         raise InputError("top", f"must be >= 1, got {top}")
     if max_energy is not None and not max_energy > 0:
@@ -1535,7 +1556,8 @@ def drive_best(path, *, by: str = "E_elec_J", max_energy: float | None = None, t
         raise InputError("max_energy", f"no feasible stored design under {max_energy:g} {unit} in {path} "
                                        f"(lowest {np.nanmin(np.where(feas, energy, np.nan)):.4g})")
     K = v["per_drive"]
-    vals = np.where(ok, v["energy" if by == "E_elec_J" else by], np.inf).reshape(-1, K)
+    ranked = set_objective(ds, by)[0].reshape(-1) if metric is not None else v["energy" if by == "E_elec_J" else by]
+    vals = np.where(ok, ranked, np.inf).reshape(-1, K)
     # each drive's least value; of equal ones the lowest energy (as answer_cells), then the first stored
     arg = np.lexsort((np.broadcast_to(np.arange(K), vals.shape), energy.reshape(-1, K), vals), axis=1)[:, 0]
     per = vals[np.arange(len(vals)), arg]
@@ -1543,6 +1565,8 @@ def drive_best(path, *, by: str = "E_elec_J", max_energy: float | None = None, t
     order = order[np.isfinite(per[order])][:top]
     ctx = drive_context(path)
     rows = [_drive_row(path, ds, meta, np.unravel_index(d * K + arg[d], v["shape"]), ctx) for d in order]
+    if metric is not None:  # what the drives are ranked by: the stored float64 value of each row
+        rows = [{**r, by: float(per[d])} for r, d in zip(rows, order)]
     answers = {name: _drive_row(path, ds, meta, np.unravel_index(cell, v["shape"]), ctx) if cell is not None else None
                for name, cell in answer_cells(v, ok if max_energy is not None else None).items()}
     alone = None

@@ -32,7 +32,8 @@ from ankle_jax.store import dataset as store
 from ankle_jax.engine import refinement as rf
 from ankle_jax.engine.drive_sweep import evaluate_row
 from ankle_jax.workflows._best import (CAP_SLACK, check_by, check_cap, drive_best, drive_context, energy_names,
-                                      gearbox_key, set_row, set_row_design, stored_cells, swept_cap)
+                                      gearbox_key, of_conditions, set_by_words, set_row, set_row_design, stored_cells,
+                                      swept_cap)
 
 
 class NotStoredError(InputError):
@@ -382,6 +383,9 @@ def refine_drives(path, *, top: int = 3, objective: str = "E_elec_J", max_energy
 
     ds, meta = stored_cells(path)
     day = "weights" in meta
+    if of_conditions(meta.get("objective")):  # as a set cube swept so
+        raise InputError("cube", f"{path} was swept for {set_by_words(meta['objective'])} ({meta['objective']}), "
+                                 "and refine minimizes the day's energy: `ankle-jax best` answers the file's objective")
     if day and objective == "E_elec_weighted_J":  # the day's energy by its own name
         objective = "E_elec_J"
     check_by(objective, "objective")

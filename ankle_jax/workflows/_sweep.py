@@ -36,7 +36,7 @@ from ankle_jax.physics import catalog as catalog_mod
 from ankle_jax.physics import gait as gait_mod
 from ankle_jax.physics import model
 from ankle_jax.physics.gaitset import GaitSet
-from ankle_jax.space import SPRING_AXES
+from ankle_jax.space import DRIVE_OBJECTIVES, SPRING_AXES
 from ankle_jax.store import cube
 from ankle_jax.store import dataset as store
 from ankle_jax.engine import drive_sweep, grid
@@ -828,7 +828,8 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
     path = Path(path)
     check_output_path(path)
     pairs, stage = tuple(tuple(p) for p in pairs), np.asarray(stage_ratios, np.float64)
-    drive_sweep.check_drive_sweep(stage, objective=objective, keep=keep)  # before any file is touched
+    drive_sweep.check_drive_sweep(stage, objective=objective, keep=keep,  # before any file is touched
+                                  names=tuple(gait.names) if hasattr(gait, "names") else None)
     D, S, C = len(pairs), len(stage), len(configs["k_s"])
     every = keep == "all"
     kept = tuple(a for a in SPRING_AXES if a in kept)
@@ -892,8 +893,10 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
     variables = {} if every else {
         "best_config": (optimum, np.int64, -1, {"units": "1", "comment": "index into config (-1: none feasible)"}),
         "objective_value": (optimum, np.float64, np.inf,
-                            {"units": units(objective), "comment": f"the sweep's {objective}{' per day' if many else ''}"
-                                                                   " at its optimum (inf: none feasible)"})}
+                            {"units": units(objective.partition("@")[0].removesuffix("_worst")),
+                             "comment": f"the sweep's {objective}"
+                                        f"{' per day' if many and objective in DRIVE_OBJECTIVES else ''}"
+                                        " at its optimum (inf: none feasible)"})}
     if F:
         variables["front_config"] = (cell, np.int64, -1, {"units": "1", "comment": "index into config of each point "
                                                           "of the (energy, actuator mass) front, by energy (-1: none)"})

@@ -141,6 +141,12 @@ def test_a_set_file_that_gives_another_mass_is_refused(tmp_path):
     # the least peak power: over one gait or a set (its worst condition's or one's), argmin only
     ({**GRID, "regen": None, "objective": {"metric": "P_elec_peak_W", "over": "weighted"}}, {"gait_set": "day"},
      "objective.over"),
+    # over catalog drives: the worst or one condition's energy is an optimum's objective, over a set
+    ({**DRIVES, "objective": {"over": "worst"}}, {}, "objective.over"),
+    ({**DRIVES, "objective": {"over": "worst"}, "reduce": {"axes": []}}, {"gait_set": "day"}, "objective.over"),
+    ({**DRIVES, "objective": {"over": "worst"}, "reduce": {"keep": ["front", "E_elec_J", "actuator_mass_kg"]}},
+     {"gait_set": "day"}, "objective.over"),
+    ({**DRIVES, "objective": {"metric": "actuator_mass_kg", "over": "worst"}}, {"gait_set": "day"}, "objective.over"),
     # a cap over paper drives: a reduced argmin's, per stride over one gait and per day over a set
     ({**GRID, "reduce": [], "max_energy_J": 30}, {}, "max_energy_J"),
     ({**GRID, "max_energy_J": 30}, {"gait_set": "day"}, "max_energy_J"),
@@ -220,6 +226,10 @@ def test_catalog_drives_over_a_day_keep_their_front_under_a_cap_per_day():
                                    "reduce": {"keep": ["front", "actuator_mass_kg", "E_elec_J"]}})
     assert s.kind == "drives_set" and s.keep == "front" and s.front_size == 32
     assert s.drive.max_energy_J == 30 * 3600.0  # J per day, the engine's objective over a set
+    worst = space.SweepSpec.from_dict({**DRIVES, "conditions": {"gait_set": "day"}, "objective": {"over": "worst"}})
+    assert worst.drive.objective == "E_elec_J_worst" and worst.kind == "drives_set"
+    one = space.SweepSpec.from_dict({**DRIVES, "conditions": {"gait_set": "day"}, "objective": {"over": "stairs_up"}})
+    assert one.drive.objective == "E_elec_J@stairs_up"  # the name is checked against the set before the sweep
     assert {c.gait.mass for c in s.conditions.load_set().conditions} == {80.0}
 
 

@@ -134,6 +134,67 @@ def test_the_argmin_and_the_fronts_are_filters_of_every_design(files, cond, keep
                     assert got == {int(grp[i]) for i in front(ok[d, s, grp], e[d, s, grp], m[d, s, grp])}, (d, s, g)
 
 
+#: denser springs than AXES3's, so that the day's, the worst condition's and one condition's optima part
+CLIMB_AXES = """[axes]
+stage_ratio = [1.0, 2.5, 6.0, 15.0]
+k_s = [250.0, 400.0, 600.0, 1000.0, "inf"]
+k_p = [0.0, 75.0, 150.0, 250.0, 350.0]
+theta_eq_deg = [-4.0, -2.0, 0.0, 2.0, 4.0]
+"""
+
+
+@pytest.fixture(scope="module")
+def climb(files, tmp_path_factory, run_cli):
+    """Every design of the catalog over a day of natural walking and stairs (whose stride costs more),
+    and the spec that swept it (its [reduce] table last)."""
+    spec, _ = files["day", "all"]
+    tmp = tmp_path_factory.mktemp("climb")
+    (tmp / "climb.toml").write_text(set_toml(("natural", "winter1991", 1000), ("up", "bovi2011/step_ascent", 300),
+                                             samples=100))
+    text = spec.read_text().replace('gait_set = "day.toml"', 'gait_set = "climb.toml"').replace(
+        AXES3.split("[model]")[0], CLIMB_AXES)
+    (tmp / "all.toml").write_text(text)
+    r = run_cli("drives", tmp / "all.toml", "-o", tmp / "all.h5", "--quiet", "--top", "3")
+    assert r.exit_code == 0, r.output
+    return tmp, text.replace(KEEP["all"], ""), tmp / "all.h5"
+
+
+@pytest.mark.parametrize("over", ["worst", "up"])
+def test_an_optimum_of_the_worst_or_one_condition_is_a_filter_of_every_design(climb, run_cli, over):
+    """[objective] over = "worst" (or a condition's name) over catalog drives: each stored optimum is the
+    design of least energy per stride in its worst condition (in that condition), among those feasible
+    all day, exactly the full file's; best ranks the drives by it, and refine refuses such a file."""
+    tmp, text, full = climb
+    (tmp / f"{over}.toml").write_text(text + f'[objective]\nover = "{over}"\n')
+    path = tmp / f"{over}.h5"
+    r = run_cli("drives", tmp / f"{over}.toml", "-o", path, "--quiet", "--top", "3")
+    assert r.exit_code == 0, r.output
+    ds = aj.open_dataset(full)
+    D, S = ds.sizes["drive"], ds.sizes["ratio"]
+    per = ds.E_elec_J.values.reshape(ds.sizes["condition"], D, S, -1)
+    value = per.max(axis=0) if over == "worst" else per[list(ds.condition.values).index(over)]
+    ok = ds.feasible_all.values.astype(bool).reshape(D, S, -1)
+    least = np.where(ok, value, np.inf)
+    want = np.where(np.isfinite(least).any(-1), np.argmin(least, -1), -1)
+    red = aj.open_dataset(path)
+    name = "E_elec_J_worst" if over == "worst" else f"E_elec_J@{over}"
+    assert json.loads(red.attrs["meta"])["objective"] == name
+    np.testing.assert_array_equal(red.best_config.values, want)
+    day = np.argmin(np.where(ok, ds.E_elec_weighted_J.values.reshape(D, S, -1), np.inf), -1)
+    assert (day != want)[want >= 0].any()  # another optimum than the day's energy's
+    b = aj.best(path, top=3)
+    assert b.by == name and [r[name] for r in b.rows] == sorted(r[name] for r in b.rows)
+    assert b.rows[0][name] == pytest.approx(float(np.min(least)), rel=1e-9)
+    assert "(the sweep's objective)" in b.recommendation
+    r = run_cli("refine", path, "--no-store")
+    assert r.one_line_error("cube", "refine minimizes the day's energy"), r.output
+    r = run_cli("best", path, "--top", "2")
+    assert r.exit_code == 0 and f"best 2 drives by {name}" in r.output, r.output
+    if over == "up":  # the drives' table shows what ranks them
+        page = aj.report(path, tmp / "report").html.read_text()
+        assert "The best 5 drives by electrical energy per stride, in up [J]" in page and "in up<br>[J]" in page
+
+
 @pytest.mark.parametrize("cond", CONDITIONS)
 def test_the_answers_read_every_design(files, run_cli, tmp_path, cond):
     spec, path = files[cond, "all"]
