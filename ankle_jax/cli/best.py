@@ -203,8 +203,9 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
         mass = (f"actuator {row['actuator_mass_day_kg']:.4g} kg, system {row['system_mass_kg']:.4g} kg; "
                 if "actuator_mass_day_kg" in row else "")
         value = f"{workflows.set_by_value(b.objective, row[b.objective])}, " if key == "least" else ""
-        click.echo(f"  {labels[key]}: {set_design_text(row)}  ->  {value}{e:.5g} J/day = {e / gaitset_mod.J_PER_WH:.4g} "
-                   f"Wh/day, battery {1000 * res.battery_mass_kg(battery_wh_per_kg, regen=a.regen):.4g} g; {mass}"
+        battery = 1000 * res.battery_mass_kg(battery_wh_per_kg, regen=a.regen)
+        click.echo(f"  {labels[key]}: {set_design_text(row)}  ->  {value}{e:.5g} J/day = "
+                   f"{e / gaitset_mod.J_PER_WH:.4g} Wh/day, battery {battery:.4g} g; {mass}"
                    f"feasible in every condition: {'yes' if res.feasible else 'NO'} (binding {res.binding_condition})")
         click.echo(res.format_table(regen=a.regen))
     top = 5 if given["top"] is None else given["top"]
@@ -224,7 +225,7 @@ def _best_set(path, given, *, battery_wh_per_kg=gaitset_mod.DEFAULT_SPECIFIC_ENE
         for i, r in enumerate(rows, 1):
             marks = workflows.limit_edge_words(r)
             over = f"  largest ratio {r['worst_ratio']:.3g}x" if "worst_ratio" in r else ""
-            over += f"  {workflows.set_by_value(by, r[by])}" if "_worst" in by or "@" in by else ""
+            over += f"  {workflows.set_by_value(by, r[by])}" if workflows.of_conditions(by) else ""
             click.echo(f"    {i:<2d} {set_design_text(r)}  {r[day]:.5g} J/day = {r[day] / gaitset_mod.J_PER_WH:.4g} "
                        f"Wh/day, actuator {r['actuator_mass_day_kg']:.4g} kg, system {r['system_mass_kg']:.4g} kg"
                        f"{over}  binding {r['binding_condition']} ({r['binding_constraint']})"

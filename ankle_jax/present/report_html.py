@@ -351,7 +351,7 @@ def _set_report(path, out: Path, condition: str | None, top: int) -> ReportFiles
     if listed:
         day = a.day_energy
         over = b.day is None  # nothing feasible all day: the least overloaded designs
-        ranked = [a.by] if "_worst" in a.by or "@" in a.by else []  # what the rows are ranked by, where not below
+        ranked = [a.by] if workflows.of_conditions(a.by) else []  # what the rows are ranked by, where not below
         cols = ["#", *[c for c in model.free_axes(topology) if c in next(iter(listed.values()))[0]], *ranked, day,
                 "E_day_Wh", "actuator_mass_day_kg", "system_mass_kg", *(["worst_ratio"] if over else []), "binding",
                 "flags"]

@@ -119,9 +119,9 @@ def test_the_objective_over_a_set_is_refused_where_it_does_not_apply(tmp_path):
         ({"objective": {"metric": "system_mass_kg"}}, "objective.metric", "gait set"),
         ({"conditions": day_, "objective": {"metric": "battery_mass_kg"}}, "objective.metric", "E_elec_J"),
         ({"conditions": day_, "objective": {"over": 3}}, "objective.over", "condition"),
-        ({"conditions": day_, "objective": {"over": "worst"}, "reduce": {"axes": ["k_p", "theta_eq_deg"],
-                                                                       "keep": ["front", "E_elec_J", "actuator_mass_kg"]}},
-         "objective.over", "front"),
+        ({"conditions": day_, "objective": {"over": "worst"}, "reduce": {
+            "axes": ["k_p", "theta_eq_deg"], "keep": ["front", "E_elec_J", "actuator_mass_kg"]}}, "objective.over",
+         "front"),
     ]
     for extra, field, word in cases:
         with pytest.raises(InputError) as e:
@@ -332,7 +332,8 @@ def test_best_of_a_set_cube_answers_what_its_sweep_minimized(tmp_path, climb_day
     r = run_cli("best", path, "--by", "E_elec_J@stairs")
     assert r.one_line_error("--by", "conditions: nat, up"), r.output
     r = run_cli("best", path)
-    assert r.exit_code == 0 and "least of the sweep's objective, the worst condition's peak electrical power" in r.output
+    assert r.exit_code == 0, r.output
+    assert "least of the sweep's objective, the worst condition's peak electrical power" in r.output
     r = run_cli("refine", path, "--no-store")
     assert r.one_line_error("cube", "refine minimizes the day's energy"), r.output
     page = (aj.report(path, tmp_path / "report").html).read_text()  # the objective named, its section and column

@@ -236,8 +236,8 @@ def test_a_capped_sweep_keeps_the_least_objective_under_its_cap(small_cube, tmp_
     assert r.exit_code == 2 and "model" in r.output, r.output  # another cap: another sweep
     none = write_toml(tmp_path / "none.toml", text.replace(f"max_energy_J = {cap!r}", "max_energy_J = 0.001"))
     r = run_cli("sweep", none, "-o", tmp_path / "none.h5", "--quiet")
-    assert r.exit_code == 2 and r.lines[-1].startswith("error: max_energy_J: no design of 3360 is feasible under "
-                                                       "0.001 J per stride; nothing written"), r.output  # after the estimate
+    assert r.exit_code == 2, r.output  # the line after the estimate
+    assert r.lines[-1] == "error: max_energy_J: no design of 3360 is feasible under 0.001 J per stride; nothing written"
     assert not (tmp_path / "none.h5").exists()
 
 
