@@ -284,13 +284,15 @@ def _set_plan(spec: GridSpec, gait_set: GaitSet, catalog: Catalog, kernel: str, 
         }
         if not reduce_dims:
             return per, agg
-        objective = "objective"
+        stored, value = day_objective  # an aggregate the chunk stores anyway, or a value of its own
+        objective = stored or "objective"
         ok = agg["feasible_all"] & (agg[day_energy] <= spec.max_energy_J) if capped else agg["feasible_all"]
-        m = {**agg, "feasible": ok, objective: day_objective(per, agg)}
+        m = {**agg, "feasible": ok, **({} if stored else {objective: value(per, agg)})}
         m.update({f"{k}@{c}": per[k][c] for k in per for c in range(C)})
         m, idx = _reduce(m, reduce_dims, objective)
         m["feasible_all"] = m.pop("feasible")  # under the cap too, where there is one
-        m.pop(objective)
+        if not stored:
+            m.pop(objective)
         per_out = {k: jnp.stack([m.pop(f"{k}@{c}") for c in range(C)]) for k in per}
         if lazy:
             shape = m["E_elec_weighted_J"].shape
@@ -310,12 +312,13 @@ def _set_plan(spec: GridSpec, gait_set: GaitSet, catalog: Catalog, kernel: str, 
     return dataclasses.replace(base, spec=per_spec, fn=fn, gait=gait_set)
 
 
-def _day_objective(spec: GridSpec, gait_set: GaitSet) -> Callable:
-    """What a reduced set sweep minimizes among the designs feasible in every condition, as a function of
-    a tile's per-condition metrics (C, ...) and the day's aggregates: the day's weighted energy (J/day);
-    a metric's largest value over the conditions (``over = "worst"``) or one condition's; the actuator's
-    mass for the day; the system mass (that and the battery for the day's energy, at
-    ``gaitset.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG``). A GridSpec of Python meets the spec's checks here."""
+def _day_objective(spec: GridSpec, gait_set: GaitSet) -> tuple[str | None, Callable]:
+    """What a reduced set sweep minimizes among the designs feasible in every condition: (the name of the
+    day's aggregate that it is, or None; its value as a function of a tile's per-condition metrics (C, ...)
+    and the day's aggregates): the day's weighted energy (J/day); a metric's largest value over the
+    conditions (``over = "worst"``) or one condition's; the actuator's mass for the day; the system mass
+    (that and the battery for the day's energy, at ``gaitset.DEFAULT_SPECIFIC_ENERGY_WH_PER_KG``). A
+    GridSpec of Python meets the spec's checks here."""
     metric, over, names = spec.objective, spec.over, list(gait_set.names)
     spec.check_over(names)
     if metric in DAY_MASS_OBJECTIVES and over != "weighted":
@@ -333,7 +336,9 @@ def _day_objective(spec: GridSpec, gait_set: GaitSet) -> Callable:
             return agg["E_elec_weighted_J" if metric == "E_elec_J" else "E_elec_noregen_weighted_J"]
         return jnp.max(per[metric], axis=0) if over == "worst" else per[metric][names.index(over)]
 
-    return value
+    stored = ("actuator_mass_day_kg" if metric == "actuator_mass_kg" else None if metric == "system_mass_kg"
+              or over != "weighted" else "E_elec_weighted_J" if metric == "E_elec_J" else "E_elec_noregen_weighted_J")
+    return stored, value
 
 
 def chunk_origin(plan: Plan, cid: int) -> np.ndarray:
