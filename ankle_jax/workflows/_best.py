@@ -583,7 +583,7 @@ class SetBest:
     # with a cap on the day's energy (J/day): the lightest design feasible all day under it
     lightest_under: dict | None = None
     max_energy_J: float | None = None
-    # what the sweep minimized (``set_objective``) and, where that is neither the day's energy nor a
+    # what the sweep minimized (``swept_objective``) and, where that is neither the day's energy nor a
     # mass for the day (answered above), the design of its least value feasible all day
     objective: str = "E_elec_J"
     least: dict | None = None
