@@ -144,17 +144,26 @@ def label(name: str) -> str:
     return f"{name} [{q.unit}]" if q is not None and q.unit else name
 
 
-def _of_conditions(name: str) -> tuple[Quantity | None, str]:
-    """A set objective's metric and words: '<metric>_worst' (', worst condition') or '<metric>@<condition>'
-    (', in <condition>'); (None, "") for any other name."""
+def per_condition(name: str) -> tuple[str, str | None] | None:
+    """A gait set's value of a metric over its conditions, by name: '<metric>_worst' -> (metric, None),
+    its worst condition's; '<metric>@<condition>' -> (metric, condition), one condition's; None for
+    any other name (a registered one among them). The one reading of these names."""
     if name in REGISTRY:
-        return None, ""
+        return None
     metric, at, cond = name.partition("@")
-    if at and metric in REGISTRY:
-        return REGISTRY[metric], f", in {cond}"
-    if name.endswith("_worst") and name[:-len("_worst")] in REGISTRY:
-        return REGISTRY[name[:-len("_worst")]], ", worst condition"
-    return None, ""
+    if at:
+        return (metric, cond) if metric in REGISTRY and cond else None
+    base = name.removesuffix("_worst")
+    return (base, None) if base != name and base in REGISTRY else None
+
+
+def _of_conditions(name: str) -> tuple[Quantity | None, str]:
+    """A set objective's metric and words (``per_condition``): ', worst condition' or ', in <condition>';
+    (None, "") for any other name."""
+    got = per_condition(name)
+    if got is None:
+        return None, ""
+    return REGISTRY[got[0]], ", worst condition" if got[1] is None else f", in {got[1]}"
 
 
 def axis_label(name: str) -> str:
@@ -199,6 +208,12 @@ def figure_axis(name: str) -> tuple[str, float]:
     day's energies (J/day) in Wh/day (``_shown_as``), and the factor its stored values are drawn with."""
     _, _, scale = _shown_as(name)
     return (axis_label(name), 1.0) if scale == 1.0 else (axis_label(f"{name[:-2]}_Wh"), scale)
+
+
+def energy(regen: bool = True) -> str:
+    """The electrical energy per stride a sweep, a cube or an answer counts: ``E_elec_J`` (eq. 13, with
+    regeneration) or ``E_elec_noregen_J`` (its positive part only)."""
+    return "E_elec_J" if regen else "E_elec_noregen_J"
 
 
 def count(k: int, noun: str) -> str:

@@ -218,7 +218,7 @@ def _chunk_fn(terms, stage, conds, options, objective, energy_cap, K, *, dense=F
                 ok = ok_c if ok is None else ok & ok_c
         ok = ok & (energy <= energy_cap)
         mass = d["mass"][:, None, None] + spring
-        if objective.startswith("E_elec_J_worst"):
+        if objective == "E_elec_J_worst":
             obj = functools.reduce(jnp.maximum, each)
         elif "@" in objective:  # "E_elec_J@<condition index>"
             obj = each[int(objective.partition("@")[2])]
@@ -474,16 +474,16 @@ def engine_objective(objective: str, names: tuple[str, ...], keep: str = "argmin
     one (``E_elec_J@<name>``, which the passes read as its index)."""
     if objective in OBJECTIVES:
         return objective
-    base, at, cond = objective.partition("@")
-    if base not in ("E_elec_J", "E_elec_J_worst") or bool(at) == (base == "E_elec_J_worst") or not names:
+    metric, cond = quantities.per_condition(objective) or (None, None)
+    if metric != "E_elec_J" or not names:
         raise InputError("objective", f"one of {', '.join(OBJECTIVES)}, or over a gait set E_elec_J_worst or "
                                       f"E_elec_J@<condition>, got {objective!r}")
     if keep != "argmin":
         raise InputError("objective", f"{objective} is an optimum's objective (the front and every design stored "
                                       "are kept whatever it is)")
-    if at and cond not in names:
+    if cond is not None and cond not in names:
         raise InputError("objective", f"{cond!r} is not a condition of the set ({', '.join(names)})")
-    return f"E_elec_J@{names.index(cond)}" if at else base
+    return "E_elec_J_worst" if cond is None else f"E_elec_J@{names.index(cond)}"
 
 
 def drive_plan(catalog: MgdbCatalog, pairs, stage_ratios, configs: dict, gait: Gait | GaitSet,

@@ -18,6 +18,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from ankle_jax import quantities
 from ankle_jax.physics import model
 from ankle_jax._precision import in_float64
 from ankle_jax.physics.catalog import Catalog
@@ -101,7 +102,7 @@ def optimize(topology: str, criterion: str, motor_name: str, catalog: Catalog, g
              options: model.ModelOptions = model.ModelOptions(), *, regen: bool = True) -> Optimum | None:
     """One cell column of Table II. Returns None when EEC finds no feasible design for this motor."""
     motor = catalog[motor_name]
-    energy = "E_elec_J" if regen else "E_elec_noregen_J"
+    energy = quantities.energy(regen)
 
     def metrics(params):
         return model.evaluate_many(_design(params), motor, gait, options)

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ankle_jax import quantities
 from ankle_jax.physics import catalog as catalog_mod
 from ankle_jax.physics import gait as gait_mod
 from ankle_jax.physics import model, springs
@@ -54,10 +55,15 @@ class GridSpec:
     source: dict[str, Any] = dataclasses.field(default_factory=dict)  # the TOML document as given
 
     @property
+    def energy(self) -> str:
+        """The energy the sweep counts, per stride: without regeneration where ``regen`` is false (what
+        its cap caps, and its objective unless ``metric`` names another)."""
+        return quantities.energy(self.regen)
+
+    @property
     def objective(self) -> str:
-        """What each reduction minimizes: ``metric``, else the energy per stride (without
-        regeneration where ``regen`` is false)."""
-        return self.metric or ("E_elec_J" if self.regen else "E_elec_noregen_J")
+        """What each reduction minimizes: ``metric``, else ``energy``."""
+        return self.metric or self.energy
 
     @property
     def objective_name(self) -> str:

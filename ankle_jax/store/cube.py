@@ -272,7 +272,7 @@ class Cube:
     def energy(self) -> str:
         """The energy per stride the cube counts: E_elec_J, or E_elec_noregen_J where swept without
         regeneration (its objective, unless the sweep minimized another metric)."""
-        return "E_elec_J" if self.regen else "E_elec_noregen_J"
+        return quantities.energy(self.regen)
 
     def close(self) -> None:
         self._f.close()

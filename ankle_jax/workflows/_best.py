@@ -109,7 +109,7 @@ class BestDesigns(Answer):
     @property
     def energy(self) -> str:
         """The energy the cube counts (with or without regeneration): what ``max_energy_J`` caps."""
-        return "E_elec_J" if self.regen else "E_elec_noregen_J"
+        return quantities.energy(self.regen)
 
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -485,10 +485,10 @@ def check_cap(max_energy: float | None, unit: str) -> None:
 
 
 def swept_cap(max_energy: float | None, meta: dict, unit: str) -> float | None:
-    """The cap an answer of a cube keeps: ``max_energy`` where given, else the sweep's own (a capped grid
-    sweep's ``max_energy_J``: its designs over it are not feasible in the file); one above the sweep's
-    is refused, since the designs over that were not kept."""
-    check_cap(max_energy, unit)
+    """The cap an answer of a cube keeps: ``max_energy`` (``check_cap``-ed by the caller, before the cube
+    is opened) where given, else the sweep's own (a capped grid sweep's ``max_energy_J``: its designs over
+    it are not feasible in the file); one above the sweep's is refused, since the designs over that were
+    not kept."""
     swept = float(meta.get("max_energy_J", math.inf))
     if not math.isfinite(swept):
         return max_energy
@@ -680,19 +680,17 @@ def set_by(ds, by: str) -> tuple[str, str | int]:
     names = [str(x) for x in ds["condition"].values]
     if by in (*DRIVE_BY, "system_mass_kg"):
         return by, "day"
-    metric, at, cond = by.partition("@")
-    metric = metric if at else by.removesuffix("_worst")
-    minimized = metric in quantities.OBJECTIVE_METRICS and quantities.get(metric).sense == "min"
-    if minimized and (cond in names if at else by.endswith("_worst")):
-        return metric, names.index(cond) if at else "worst"
+    metric, cond = quantities.per_condition(by) or (None, None)
+    if metric in quantities.OBJECTIVE_METRICS and quantities.get(metric).sense == "min" and cond in (None, *names):
+        return metric, "worst" if cond is None else names.index(cond)
     raise InputError("by", f"one of {', '.join((*DRIVE_BY, 'system_mass_kg'))}, <metric>_worst (the worst "
                            f"condition's) or <metric>@<condition> (e.g. P_elec_peak_W_worst, E_elec_J@{names[0]}; "
                            f"conditions: {', '.join(names)}), got {by!r}")
 
 
 def set_by_metric(by: str) -> str:
-    """The metric of a '<metric>_worst' or '<metric>@<condition>' ``by``."""
-    return by.partition("@")[0] if "@" in by else by.removesuffix("_worst")
+    """The metric of a '<metric>_worst' or '<metric>@<condition>' ``by`` (``quantities.per_condition``)."""
+    return quantities.per_condition(by)[0]
 
 
 def set_values(ds, by: str) -> np.ndarray:
@@ -719,13 +717,13 @@ def set_objective(ds, name: str) -> tuple[np.ndarray, str]:
     massed = "actuator_mass_day_kg" in ds.data_vars
     if name == "system_mass_kg" and massed:
         return set_system_mass(ds), "min"
-    metric, at, cond = name.partition("@")
+    metric, cond = quantities.per_condition(name) or (None, None)
     names = [str(x) for x in ds["condition"].values]
-    if at and metric in quantities.OBJECTIVE_METRICS and cond in names:
-        return ds[metric].values[names.index(cond)].astype(np.float64), quantities.get(metric).sense
-    if name.endswith("_worst") and name[:-6] in quantities.OBJECTIVE_METRICS:
-        q = quantities.get(name[:-6])
-        v = ds[q.name].values.astype(np.float64)
+    if metric in quantities.OBJECTIVE_METRICS and cond in (None, *names):
+        q = quantities.get(metric)
+        v = ds[metric].values.astype(np.float64)
+        if cond is not None:
+            return v[names.index(cond)], q.sense
         return (np.max(v, axis=0) if q.sense == "min" else np.min(v, axis=0)), q.sense
     known = day + (["system_mass_kg"] if massed else []) + [f"{m}_worst" for m in quantities.OBJECTIVE_METRICS]
     raise InputError("objectives", f"unknown set objective {name!r} (known: {', '.join(known)}, or "
@@ -1288,10 +1286,16 @@ def check_by(by: str, field: str = "by") -> None:
 _READ = ("feasible", "feasible_all", "E_elec_J", "E_elec_weighted_J", "actuator_mass_kg", "actuator_mass_day_kg")
 
 
-def stored_cells(path, extra=()):
+def drive_meta(path) -> dict:
+    """A drive file's metadata; any other file is one line."""
     if store.kind(path) not in ("drive", "drive-1"):
         raise InputError("cube", f"{path} is not a drive file (ankle-jax drives SPEC -o FILE.h5 writes one)")
-    meta = store.meta(path)
+    return store.meta(path)
+
+
+def stored_cells(path, extra=(), meta: dict | None = None):
+    """(a drive file's ``_READ`` variables and ``extra``, its metadata): ``meta`` where the caller read it."""
+    meta = drive_meta(path) if meta is None else meta
     names = [*_READ, *extra]
     if "weights" in meta:  # over a set: the day's aggregates, not each condition's metrics (unless asked)
         names = [n for n in names if n not in ("feasible", "E_elec_J", "actuator_mass_kg") or n in extra]
@@ -1505,7 +1509,7 @@ def _drive_words(meta: dict) -> dict:
 
 def of_conditions(by: str | None) -> bool:
     """Whether ``by`` names a metric's worst condition or one condition's (``set_by``)."""
-    return by is not None and ("@" in by or by.endswith("_worst"))
+    return by is not None and quantities.per_condition(by) is not None
 
 
 def drive_best(path, *, by: str | None = None, max_energy: float | None = None, top: int = 10,
@@ -1520,11 +1524,11 @@ def drive_best(path, *, by: str | None = None, max_energy: float | None = None, 
 
     ``condition`` (a file over a set only): also the drive best for that condition alone and what
     it costs on the day (``best_for_condition``; ``progress`` as ``drive_sweep.sweep_drives``'s)."""
-    meta = store.meta(path) if store.kind(path) in ("drive", "drive-1") else {}
+    meta = drive_meta(path)
     swept = str(meta.get("objective", "E_elec_J"))
     by = by if by is not None else swept if of_conditions(swept) else "E_elec_J"
     metric = set_by_metric(by) if of_conditions(by) else None
-    ds, meta = stored_cells(path, () if metric is None else (metric,))
+    ds, meta = stored_cells(path, () if metric is None else (metric,), meta)
     v = cell_view(ds)
     unit = "J per day" if v["many"] else "J per stride"
     if condition is not None and not v["many"]:

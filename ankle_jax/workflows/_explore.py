@@ -99,8 +99,9 @@ def quantity_info(name: str) -> dict:
         q = quantities.get(name)
         return {"label": q.label, "unit": q.unit, "sense": q.sense, "compact": q.compact,
                 **({"symbol": q.symbol} if q.symbol else {})}
-    if name.endswith("_worst") and name[:-6] in quantities.REGISTRY:
-        q = quantities.get(name[:-6])
+    metric, cond = quantities.per_condition(name) or (None, "")
+    if metric is not None and cond is None:  # '<metric>_worst'
+        q = quantities.get(metric)
         short = q.short or q.symbol or q.label
         return {"label": f"{q.label}, worst condition", "unit": q.unit, "sense": q.sense,
                 "compact": f"{short}, worst" + (f" [{q.unit}]" if q.unit else "")}

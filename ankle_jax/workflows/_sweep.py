@@ -893,7 +893,7 @@ def sweep_drives_to(path, catalog, pairs, stage_ratios, configs: dict, gait, opt
     variables = {} if every else {
         "best_config": (optimum, np.int64, -1, {"units": "1", "comment": "index into config (-1: none feasible)"}),
         "objective_value": (optimum, np.float64, np.inf,
-                            {"units": units(objective.partition("@")[0].removesuffix("_worst")),
+                            {"units": units((quantities.per_condition(objective) or (objective,))[0]),
                              "comment": f"the sweep's {objective}"
                                         f"{' per day' if many and objective in DRIVE_OBJECTIVES else ''}"
                                         " at its optimum (inf: none feasible)"})}

@@ -238,7 +238,7 @@ def capped_energy(spec: GridSpec) -> tuple[str, bool]:
     if capped and not spec.reduce:
         raise InputError("max_energy_J", "a cap picks each reduction's optimum; a sweep reduced over no axis "
                                          "stores every design (give the cap to `ankle-jax best --max-energy`)")
-    return ("E_elec_J" if spec.regen else "E_elec_noregen_J"), capped
+    return spec.energy, capped
 
 
 def _set_plan(spec: GridSpec, gait_set: GaitSet, catalog: Catalog, kernel: str, dtype: DTypeLike) -> Plan:
