@@ -259,6 +259,9 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
         if isinstance(front_size, bool) or not isinstance(front_size, int) or not 1 <= front_size <= 1024:
             raise InputError("reduce.front_size", f"must be an integer in [1, 1024], got {front_size!r}")
         red = red.get("axes", [])
+    if "max_energy_J" in obj and set_src is not None:  # over paper and catalog drives alike
+        raise InputError(seen["max_energy_J"], "a cap per stride does not apply to a gait set "
+                                               "(objective.max_energy_Wh_per_day)")
     if "max_energy_Wh_per_day" in obj:
         cap = obj["max_energy_Wh_per_day"]
         if set_src is None:
@@ -289,8 +292,6 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
                                         f"none (every design stored): give some of "
                                         f"[{', '.join(repr(a) for a in springs_)}], [] or leave it out, got {red!r}")
         kept = tuple(a for a in springs_ if red_field and keep != "all" and a not in red)
-        if "max_energy_J" in obj and set_src is not None:
-            raise InputError(seen["max_energy_J"], "a cap per stride does not apply to a gait set")
         ddoc = dict(drives)
         if "chunk_drives" in doc:
             ddoc["chunk_drives"] = doc["chunk_drives"]
@@ -315,7 +316,7 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
     if "stage_ratio" in axes:
         raise InputError("axes.stage_ratio", "paper drives take n (the gear ratio); stage_ratio is for catalog "
                                              "drives")
-    cap = _paper_cap(obj, seen, set_src is not None, red, keep)
+    cap = _paper_cap(obj, seen, red, keep)
     if metric in _spec.DAY_MASS_OBJECTIVES and set_src is None:
         raise InputError(seen.get("metric", "objective.metric"),
                          f"{metric} is the day's (the springs sized for its heaviest condition): sweep it over a "
@@ -353,7 +354,7 @@ def _from_dict(doc: dict, base: Path | None, cli_set: str | None, cli_mass: floa
     return SweepSpec("paper", conditions, grid=grid, keep=keep, front_size=front_size, source=doc)
 
 
-def _paper_cap(obj: dict, seen: dict, many: bool, red, keep: str) -> float:
+def _paper_cap(obj: dict, seen: dict, red, keep: str) -> float:
     """A reduced sweep's cap on the energy over paper drives, in J (per stride; over a set per day), or inf:
     ``max_energy_J`` over one gait, ``max_energy_Wh_per_day`` over a set."""
     given = [k for k in ("max_energy_J", "max_energy_Wh_per_day") if k in obj]
@@ -366,9 +367,6 @@ def _paper_cap(obj: dict, seen: dict, many: bool, red, keep: str) -> float:
     if not red:
         raise InputError(field, "a cap picks each reduction's optimum; a sweep reduced over no axis stores every "
                                 "design (give the cap to `ankle-jax best --max-energy`)")
-    if "max_energy_J" in obj and many:
-        raise InputError(seen["max_energy_J"], "a cap per stride does not apply to a gait set "
-                                               "(objective.max_energy_Wh_per_day)")
     cap = obj[given[0]]
     if isinstance(cap, bool) or not isinstance(cap, (int, float)) or not cap > 0 or not math.isfinite(cap):
         raise InputError(field, f"must be a number > 0, got {cap!r}")
@@ -383,7 +381,7 @@ def _over(obj: dict, metric: str, many: bool, seen: dict) -> str:
     field = seen.get("over", "objective.over")
     if over is not None and (not isinstance(over, str) or not over):
         raise InputError(field, f"'weighted', 'worst' or a condition's name, got {over!r}")
-    if over is None or over == "weighted" and metric not in _spec.PEAK_OBJECTIVES:
+    if over is None or (over == "weighted" and metric not in _spec.PEAK_OBJECTIVES):
         return "worst" if metric in _spec.PEAK_OBJECTIVES and many else "weighted"
     if not many:
         raise InputError(field, "applies to a gait set (conditions.gait_set): one gait is its only condition")

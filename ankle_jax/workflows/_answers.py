@@ -34,11 +34,11 @@ from ankle_jax.errors import InputError, check_count
 from ankle_jax.physics import model
 from ankle_jax.store import cube as cube_mod
 from ankle_jax.store import dataset
-from ankle_jax.workflows._best import (best_designs, drive_best, refined_rows, set_answers, set_by_words, set_objective,
-                                      swept_objective)
+from ankle_jax.workflows._best import best_designs, drive_best, refined_rows, set_answers, set_objective, swept_objective
 from ankle_jax.workflows._pareto import (ParetoFront, default_objectives, drive_pareto, pareto_front, set_pareto_front,
                                         stored_front)
-from ankle_jax.workflows._refine import NotStoredError, check_storable, refine_cube, refine_drives, refine_set
+from ankle_jax.workflows._refine import (NotStoredError, check_storable, refine_cube, refine_drives, refine_set,
+                                        refuse_swept_for)
 
 #: What each kind is called in a refusal (None: not a file of a sweep; its reader says what is wrong).
 _WHAT = {"plain": "a plain cube", "set": "a gait-set cube", "drive": "a drive file",
@@ -179,8 +179,7 @@ def refine(path, *, top: int | None = None, objective=None, nearly_feasible: boo
         _refuse(path, k, "each drive is fixed and only its stage ratio and springs move, for one objective",
                 **grid_only)
     if k == "set" and swept_objective(ds := dataset.open_dataset(path)) != "E_elec_J":
-        raise InputError("cube", f"{path} was swept for {set_by_words(swept_objective(ds))} ({ds.attrs['objective']}), "
-                                 "and refine minimizes the day's energy: `ankle-jax best` answers the cube's objective")
+        refuse_swept_for(path, swept_objective(ds), ds.attrs["objective"])
     if store:
         check_storable(path)
     t0 = time.perf_counter()

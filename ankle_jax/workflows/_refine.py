@@ -333,6 +333,13 @@ def refine_set(ds, gait_set: GaitSet, *, top: int = 4, bounds=None, options=None
     return out
 
 
+def refuse_swept_for(path, swept: str, named: str) -> None:
+    """``refine`` minimizes the day's energy: a set cube or drive file swept for another objective
+    (``swept``, as ``best --by`` names it; ``named``, as the file does) is refused in one line."""
+    raise InputError("cube", f"{path} was swept for {set_by_words(swept)} ({named}), and refine minimizes the "
+                             "day's energy: `ankle-jax best` answers the file's objective")
+
+
 def _drive_starts(path, **kw):
     """``drive_best``'s rows, the refinement's starts; a file with none feasible is refused in one line."""
     best = drive_best(path, **kw)
@@ -384,8 +391,7 @@ def refine_drives(path, *, top: int = 3, objective: str = "E_elec_J", max_energy
     ds, meta = stored_cells(path)
     day = "weights" in meta
     if of_conditions(meta.get("objective")):  # as a set cube swept so
-        raise InputError("cube", f"{path} was swept for {set_by_words(meta['objective'])} ({meta['objective']}), "
-                                 "and refine minimizes the day's energy: `ankle-jax best` answers the file's objective")
+        refuse_swept_for(path, meta["objective"], meta["objective"])
     if day and objective == "E_elec_weighted_J":  # the day's energy by its own name
         objective = "E_elec_J"
     check_by(objective, "objective")
